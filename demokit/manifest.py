@@ -1,0 +1,139 @@
+"""Manifests: one small schema for every artifact demokit writes, as JSON next to the data.
+
+A manifest records what went in (paths with SHA-256), the parameters and seeds, the versions of the stack,
+the exact command, the parent manifests (embedded, so a card can be rendered from one file) and results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import shlex
+import sys
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from demokit.errors import BadInput
+from demokit.hashing import sha256_path
+
+MANIFEST_SCHEMA = 1
+MANIFEST_KINDS = ("generation", "replay", "merge", "split", "export", "training", "evaluation", "expert", "audit")
+_VERSIONED = ("demokit", "mani-skill", "sapien", "lerobot", "torch", "numpy", "h5py", "zarr", "rerun-sdk", "stable-baselines3")
+
+
+def stack_versions() -> dict[str, str]:
+    """Versions of Python and the packages demokit's outputs depend on (read without importing them)."""
+    out = {"python": platform.python_version()}
+    for name in _VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def current_command() -> str:
+    """The command line that is running, as a user would retype it."""
+    argv = list(sys.argv)
+    if argv and Path(argv[0]).name in ("demokit", "__main__.py"):
+        argv[0] = "demokit"
+    return shlex.join(argv)
+
+
+def file_entry(path: Path | str, role: str = "input") -> dict[str, str]:
+    path = Path(path)
+    return {"path": str(path), "sha256": sha256_path(path), "role": role}
+
+
+@dataclasses.dataclass
+class Manifest:
+    """What made one artifact. ``kind`` is one of MANIFEST_KINDS."""
+
+    kind: str
+    parameters: dict[str, Any] = dataclasses.field(default_factory=dict)
+    inputs: list[dict[str, str]] = dataclasses.field(default_factory=list)
+    outputs: list[dict[str, str]] = dataclasses.field(default_factory=list)
+    seeds: dict[str, Any] = dataclasses.field(default_factory=dict)
+    results: dict[str, Any] = dataclasses.field(default_factory=dict)
+    parents: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    command: str = dataclasses.field(default_factory=current_command)
+    versions: dict[str, str] = dataclasses.field(default_factory=stack_versions)
+    created_at: str = dataclasses.field(default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds"))
+    schema: int = MANIFEST_SCHEMA
+
+    def __post_init__(self) -> None:
+        if self.kind not in MANIFEST_KINDS:
+            raise ValueError(f"unknown manifest kind {self.kind!r}")
+
+    def add_input(self, path: Path | str, role: str = "input") -> None:
+        self.inputs.append(file_entry(path, role))
+
+    def add_parent(self, manifest: Manifest | None) -> None:
+        if manifest is not None:
+            self.parents.append(manifest.to_dict())
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def write(self, path: Path | str) -> Path:
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(), indent=2, sort_keys=False, default=_json_default) + "\n")
+        return path
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Manifest:
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+    @classmethod
+    def read(cls, path: Path | str) -> Manifest:
+        path = Path(path)
+        try:
+            return cls.from_dict(json.loads(path.read_text()))
+        except (OSError, json.JSONDecodeError, TypeError, ValueError) as e:
+            raise BadInput(f"{path}: not a readable demokit manifest ({e})") from e
+
+    def ancestors(self) -> list[Manifest]:
+        """This manifest's parents, grandparents, ... depth first."""
+        found: list[Manifest] = []
+        for p in self.parents:
+            m = Manifest.from_dict(p)
+            found.append(m)
+            found.extend(m.ancestors())
+        return found
+
+    def find(self, kind: str) -> Manifest | None:
+        """The nearest manifest of ``kind``: this one or an ancestor."""
+        if self.kind == kind:
+            return self
+        return next((m for m in self.ancestors() if m.kind == kind), None)
+
+
+def _json_default(obj: Any) -> Any:
+    try:
+        import numpy as np
+
+        if isinstance(obj, np.integer):
+            return int(obj)
+        if isinstance(obj, np.floating):
+            return float(obj)
+        if isinstance(obj, np.ndarray):
+            return obj.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
+
+
+def manifest_beside(data_path: Path | str) -> Manifest | None:
+    """The manifest written next to a dataset (``manifest.json`` in its folder), if any."""
+    from demokit.workspace import MANIFEST_FILE
+
+    p = Path(data_path)
+    folder = p if p.is_dir() else p.parent
+    m = folder / MANIFEST_FILE
+    return Manifest.read(m) if m.is_file() else None

@@ -1,0 +1,70 @@
+"""Seed policy, written down once and enforced by every command.
+
+- Episode seeds are ManiSkill reset seeds. Official/shared demos use small seeds (the fixtures: 0-120).
+- Generation draws seeds upward from ``--seed`` (default GENERATION_SEED_BASE), skipping every seed already
+  present in the workspace's demos (``reserved``), so generated demos never repeat an official initial state.
+  A failed attempt consumes its seed; retries take the next free seed. Same ``--seed`` -> same seeds.
+- Split seeds (``subsample --seed``) only seed a permutation; they never touch the simulator.
+- Evaluation seeds default to EVAL_SEED_BASE upward, skipping every seed found in the training data's
+  manifests, so an evaluation never scores a policy on an initial state it was trained on.
+- Duplicate reset seeds inside one file are reported (info, audit) and excluded from splits by default.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable, Iterator
+
+GENERATION_SEED_BASE = 10_000
+EVAL_SEED_BASE = 1_000_000
+
+
+def free_seeds(start: int, reserved: Iterable[int] = ()) -> Iterator[int]:
+    """Seeds start, start+1, ... with every reserved seed skipped."""
+    taken = set(int(s) for s in reserved)
+    s = int(start)
+    while True:
+        if s not in taken:
+            yield s
+        s += 1
+
+
+def take_seeds(start: int, n: int, reserved: Iterable[int] = ()) -> list[int]:
+    it = free_seeds(start, reserved)
+    return [next(it) for _ in range(n)]
+
+
+def eval_seeds(n: int, training_seeds: Iterable[int] = (), start: int | None = None) -> list[int]:
+    """``n`` evaluation seeds disjoint from the training seeds."""
+    return take_seeds(EVAL_SEED_BASE if start is None else start, n, training_seeds)
+
+
+def duplicate_seeds(pairs: Iterable[tuple[int, int | None]]) -> dict[int, list[int]]:
+    """{seed: [episode ids]} for every reset seed used by more than one episode; pairs are (id, seed)."""
+    by_seed: dict[int, list[int]] = defaultdict(list)
+    for episode_id, seed in pairs:
+        if seed is not None:
+            by_seed[int(seed)].append(int(episode_id))
+    return {s: ids for s, ids in sorted(by_seed.items()) if len(ids) > 1}
+
+
+def workspace_seeds(ws) -> set[int]:
+    """Every episode seed recorded in a workspace's demos and configured sources."""
+    import json
+
+    from demokit.workspace import TRAJECTORY_STEM
+
+    seen: set[int] = set()
+    jsons = list(ws.dir("demos").rglob(f"{TRAJECTORY_STEM}.json"))
+    for paths in ws.sources.values():
+        jsons += [p.with_suffix(".json") for p in map(ws.resolve, paths)]
+    for j in jsons:
+        try:
+            data = json.loads(j.read_text())
+        except (OSError, ValueError):
+            continue
+        for ep in data.get("episodes", []):
+            s = ep.get("episode_seed", ep.get("reset_kwargs", {}).get("seed"))
+            if isinstance(s, int):
+                seen.add(s)
+    return seen

@@ -1,0 +1,77 @@
+"""Making ManiSkill environments the same way everywhere (CPU sim, state obs, no window)."""
+
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from typing import Any
+
+from demokit.errors import BadInput
+
+
+def quiet_imports() -> None:
+    """Silence ManiSkill/SAPIEN start-up chatter that is not actionable for users."""
+    os.environ.setdefault("SAPIEN_NO_DISPLAY", "1")
+    import logging
+
+    logging.getLogger("mani_skill").setLevel(logging.ERROR)
+
+
+@lru_cache(maxsize=1)
+def registered_envs() -> frozenset[str]:
+    quiet_imports()
+    import mani_skill.envs  # noqa: F401  (registers the envs)
+    from mani_skill.utils.registration import REGISTERED_ENVS
+
+    return frozenset(REGISTERED_ENVS)
+
+
+def check_env_id(env_id: str, where: str = "") -> None:
+    if env_id not in registered_envs():
+        near = sorted(e for e in registered_envs() if e.split("-")[0].lower() in env_id.lower())[:3]
+        hint = f" (did you mean {', '.join(near)}?)" if near else ""
+        raise BadInput(f"{where + ': ' if where else ''}unknown ManiSkill env id {env_id!r}{hint}")
+
+
+def env_spec(env_id: str) -> dict[str, Any]:
+    """max_episode_steps and control frequency of a registered env (no sim created)."""
+    check_env_id(env_id)
+    from mani_skill.utils.registration import REGISTERED_ENVS
+
+    spec = REGISTERED_ENVS[env_id]
+    return {"max_episode_steps": spec.max_episode_steps}
+
+
+def make_env(
+    env_id: str,
+    obs_mode: str = "state",
+    control_mode: str | None = None,
+    sim_backend: str = "physx_cpu",
+    max_episode_steps: int | None = None,
+    render_mode: str | None = None,
+    **kwargs: Any,
+):
+    """A single CPU ManiSkill env (gymnasium API), raising BadInput on an unknown id or mode."""
+    check_env_id(env_id)
+    import gymnasium as gym
+
+    kw: dict[str, Any] = {"obs_mode": obs_mode, "sim_backend": sim_backend, "render_mode": render_mode, **kwargs}
+    if control_mode:
+        kw["control_mode"] = control_mode
+    if max_episode_steps is not None:
+        kw["max_episode_steps"] = max_episode_steps
+    try:
+        return gym.make(env_id, **kw)
+    except (AssertionError, KeyError, ValueError) as e:
+        raise BadInput(f"{env_id}: cannot make env with {kw} ({e})") from e
+    except RuntimeError as e:
+        if "vulkan" in str(e).lower() or "render" in str(e).lower():
+            raise BadInput(
+                f"{env_id}: SAPIEN found no Vulkan device ({e}); run scripts/setup.sh (Mesa >= 24.3 lavapipe)"
+            ) from e
+        raise
+
+
+def control_freq(env) -> float:
+    """Control frequency in Hz (steps per second of the policy)."""
+    return float(env.unwrapped.control_freq)

@@ -1,0 +1,35 @@
+"""Episode sources: every reader yields the same Episodes, keyed by format."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from demokit.errors import BadInput
+from demokit.sources.maniskill import ManiSkillSource
+
+# format -> (detector, opener); later formats (lerobot, zarr) register here.
+_SOURCES: dict[str, tuple[Callable[[Path], bool], Callable[[Path], Any]]] = {}
+
+
+def register_source(fmt: str, detect: Callable[[Path], bool], opener: Callable[[Path], Any]) -> None:
+    _SOURCES[fmt] = (detect, opener)
+
+
+def _is_maniskill(p: Path) -> bool:
+    return p.suffix in (".h5", ".json") or (p.is_dir() and any(p.glob("*.h5")))
+
+
+def open_source(path: Path | str) -> Any:
+    """Open any supported dataset path as an Episode source."""
+    p = Path(path)
+    if not p.exists() and not p.with_suffix(".h5").exists():
+        raise BadInput(f"{p}: no such file or directory")
+    for detect, opener in _SOURCES.values():
+        if detect(p):
+            return opener(p)
+    raise BadInput(f"{p}: not a dataset demokit can read (ManiSkill .h5/.json, LeRobot export or zarr export)")
+
+
+register_source("maniskill", _is_maniskill, ManiSkillSource)
