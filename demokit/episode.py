@@ -22,9 +22,19 @@ class EpisodeRecord:
     elapsed_steps: int
     success: bool | None
     origin: dict[str, Any] | None = None  # {"file", "sha256", "episode_id", "episode_seed"} after merges
-    extra: dict[str, Any] = dataclasses.field(default_factory=dict)  # other keys ManiSkill wrote ("info", ...)
+    extra: dict[str, Any] = dataclasses.field(
+        default_factory=dict
+    )  # other keys ManiSkill wrote ("info", ...)
 
-    _KNOWN = ("episode_id", "episode_seed", "reset_kwargs", "control_mode", "elapsed_steps", "success", "origin")
+    _KNOWN = (
+        "episode_id",
+        "episode_seed",
+        "reset_kwargs",
+        "control_mode",
+        "elapsed_steps",
+        "success",
+        "origin",
+    )
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> EpisodeRecord:
@@ -108,7 +118,9 @@ def flatten_tree(tree: ArrayTree) -> np.ndarray:
     parts = []
     for _, v in iter_leaves(tree):
         a = np.asarray(v)
-        parts.append(a.reshape(a.shape[0], -1).astype(np.float32) if a.ndim != 1 else a[:, None].astype(np.float32))
+        parts.append(
+            a.reshape(a.shape[0], -1).astype(np.float32) if a.ndim != 1 else a[:, None].astype(np.float32)
+        )
     return np.concatenate(parts, axis=1)
 
 

@@ -133,7 +133,9 @@ class Layout:
         for t in self.tasks.values():
             off, ends, places = t.offsets(), dict.fromkeys(GROUPS, 0), []
             for f in t.fields:
-                places.append(Placement(f.name, off[f.name], f.group, (ends[f.group], ends[f.group] + f.size)))
+                places.append(
+                    Placement(f.name, off[f.name], f.group, (ends[f.group], ends[f.group] + f.size))
+                )
                 ends[f.group] += f.size
             self.placements[t.env_id] = places
 
@@ -229,7 +231,9 @@ class Layout:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Layout:
         tasks = [TaskFields(e, tuple(Field(n, int(s)) for n, s in fs)) for e, fs in d["tasks"].items()]
-        return cls.build(tasks, d.get("align", "fields"), {k: int(v) for k, v in d.get("action_dims", {}).items()})
+        return cls.build(
+            tasks, d.get("align", "fields"), {k: int(v) for k, v in d.get("action_dims", {}).items()}
+        )
 
     def write(self, path: Path | str) -> Path:
         path = Path(path)
@@ -299,6 +303,8 @@ def task_fields(env_id: str) -> TaskFields:
     return tf
 
 
-def layout_for(env_ids: list[str], align: str = "fields", action_dims: dict[str, int] | None = None) -> Layout:
+def layout_for(
+    env_ids: list[str], align: str = "fields", action_dims: dict[str, int] | None = None
+) -> Layout:
     """The (union) layout of one or more tasks."""
     return Layout.build([task_fields(e) for e in dict.fromkeys(env_ids)], align, action_dims)

@@ -20,8 +20,29 @@ from demokit.errors import BadInput
 from demokit.hashing import sha256_path
 
 MANIFEST_SCHEMA = 1
-MANIFEST_KINDS = ("generation", "replay", "merge", "split", "export", "training", "evaluation", "expert", "audit")
-_VERSIONED = ("demokit", "mani-skill", "sapien", "lerobot", "torch", "numpy", "h5py", "zarr", "rerun-sdk", "stable-baselines3")
+MANIFEST_KINDS = (
+    "generation",
+    "replay",
+    "merge",
+    "split",
+    "export",
+    "training",
+    "evaluation",
+    "expert",
+    "audit",
+)
+_VERSIONED = (
+    "demokit",
+    "mani-skill",
+    "sapien",
+    "lerobot",
+    "torch",
+    "numpy",
+    "h5py",
+    "zarr",
+    "rerun-sdk",
+    "stable-baselines3",
+)
 
 
 def stack_versions() -> dict[str, str]:
@@ -61,7 +82,9 @@ class Manifest:
     parents: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     command: str = dataclasses.field(default_factory=current_command)
     versions: dict[str, str] = dataclasses.field(default_factory=stack_versions)
-    created_at: str = dataclasses.field(default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds"))
+    created_at: str = dataclasses.field(
+        default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds")
+    )
     schema: int = MANIFEST_SCHEMA
 
     def __post_init__(self) -> None:

@@ -55,7 +55,12 @@ def make_env(
     check_env_id(env_id)
     import gymnasium as gym
 
-    kw: dict[str, Any] = {"obs_mode": obs_mode, "sim_backend": sim_backend, "render_mode": render_mode, **kwargs}
+    kw: dict[str, Any] = {
+        "obs_mode": obs_mode,
+        "sim_backend": sim_backend,
+        "render_mode": render_mode,
+        **kwargs,
+    }
     if control_mode:
         kw["control_mode"] = control_mode
     if max_episode_steps is not None:

@@ -29,7 +29,9 @@ def open_source(path: Path | str) -> Any:
     for detect, opener in _SOURCES.values():
         if detect(p):
             return opener(p)
-    raise BadInput(f"{p}: not a dataset demokit can read (ManiSkill .h5/.json, LeRobot export or zarr export)")
+    raise BadInput(
+        f"{p}: not a dataset demokit can read (ManiSkill .h5/.json, LeRobot export or zarr export)"
+    )
 
 
 register_source("maniskill", _is_maniskill, ManiSkillSource)

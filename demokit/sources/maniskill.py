@@ -160,7 +160,9 @@ class ManiSkillSource:
     def read(self, record: EpisodeRecord, with_obs: bool = True, with_states: bool = True) -> Episode:
         name = self.group_name(record.episode_id)
         if name not in self.h5:
-            raise BadInput(f"{self.h5_path}: episode {record.episode_id} is in the .json but has no group {name}")
+            raise BadInput(
+                f"{self.h5_path}: episode {record.episode_id} is in the .json but has no group {name}"
+            )
         g = self.h5[name]
         try:
             data = read_tree(g)
@@ -206,7 +208,9 @@ class ManiSkillSource:
         if isinstance(obs, h5py.Dataset):
             return {"obs": tuple(obs.shape[1:])}
         out: dict[str, tuple[int, ...]] = {}
-        obs.visititems(lambda n, o: out.__setitem__(n, tuple(o.shape[1:])) if isinstance(o, h5py.Dataset) else None)
+        obs.visititems(
+            lambda n, o: out.__setitem__(n, tuple(o.shape[1:])) if isinstance(o, h5py.Dataset) else None
+        )
         return out
 
     def lengths(self) -> np.ndarray:

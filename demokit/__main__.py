@@ -1,0 +1,3 @@
+from demokit.cli import run
+
+run()

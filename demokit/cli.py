@@ -1,0 +1,87 @@
+"""The ``demokit`` command: a thin layer that parses arguments and calls one library function.
+
+Commands load lazily (``demokit --help`` does not import the simulator). Every DemokitError becomes one
+line on stderr and its exit code; ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from demokit import __version__
+from demokit.errors import EXIT_BAD_INPUT, DemokitError
+
+# name -> (module, short help). Each module defines ``command``, a click command.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "init": ("demokit.commands.init", "Create a workspace (demokit.toml and its folders)."),
+    "info": ("demokit.commands.info", "Summarize a trajectory file."),
+    "validate": ("demokit.commands.validate", "Check a trajectory file; one line per problem."),
+    "layout": ("demokit.commands.layout", "Print the (union) layout of one or more tasks."),
+    "doctor": ("demokit.commands.doctor", "What works on this machine and what does not."),
+    "pipeline": ("demokit.commands.pipeline", "Run the main job end to end in a workspace."),
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return list(COMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS:
+            return None
+        module = importlib.import_module(COMMANDS[name][0])
+        return module.command
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(n, h) for n, (_, h) in COMMANDS.items()]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="demokit")
+@click.option("--debug", is_flag=True, help="Show tracebacks instead of one-line errors.")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool) -> None:
+    """demokit: demonstration datasets for robot learning."""
+    ctx.ensure_object(dict)["debug"] = debug
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in args
+    try:
+        rv = cli.main(args=args, prog_name="demokit", standalone_mode=False)
+    except click.exceptions.Exit as e:
+        return int(e.exit_code)
+    except click.ClickException as e:
+        e.show()
+        return EXIT_BAD_INPUT
+    except click.Abort:
+        click.echo("demokit: aborted", err=True)
+        return 130
+    except DemokitError as e:
+        if debug:
+            raise
+        click.echo(f"demokit: error: {e}", err=True)
+        return e.exit_code
+    except OSError as e:
+        if debug:
+            raise
+        click.echo(f"demokit: error: {e.filename or ''}: {e.strerror or e}", err=True)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        click.echo("demokit: interrupted", err=True)
+        return 130
+    return int(rv or 0)
+
+
+def run() -> None:
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

@@ -1,0 +1,67 @@
+"""CLI conventions shared by every command: options, progress, tables, JSON output.
+
+- ``--out`` is a directory for commands that write datasets, a file for ``viz`` and ``card``.
+- ``--force`` replaces an existing output; without it demokit refuses.
+- ``--json`` prints machine-readable output on stdout.
+- Exit codes: 0 ok, 1 findings (audit, validate --strict), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Iterable, Iterator, Sequence
+from typing import Any, TypeVar
+
+import click
+
+T = TypeVar("T")
+
+force_option = click.option("--force", is_flag=True, help="Replace an existing output.")
+json_option = click.option("--json", "as_json", is_flag=True, help="Machine-readable output on stdout.")
+workers_option = click.option(
+    "--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Worker processes."
+)
+
+
+def out_dir_option(required: bool = False, help: str = "Output directory.") -> Any:
+    return click.option("--out", type=click.Path(file_okay=False), required=required, help=help)
+
+
+def out_file_option(required: bool = False, help: str = "Output file.") -> Any:
+    return click.option("--out", type=click.Path(dir_okay=False), required=required, help=help)
+
+
+def progress(
+    iterable: Iterable[T], total: int | None = None, desc: str = "", unit: str = "ep"
+) -> Iterator[T]:
+    """A progress bar on stderr (tqdm), quiet when stderr is not a terminal and DEMOKIT_PROGRESS is unset."""
+    import os
+
+    from tqdm import tqdm
+
+    disable = not (sys.stderr.isatty() or os.environ.get("DEMOKIT_PROGRESS"))
+    yield from tqdm(iterable, total=total, desc=desc, unit=unit, disable=disable, dynamic_ncols=True)
+
+
+def print_table(rows: Sequence[Sequence[Any]], headers: Sequence[str], title: str | None = None) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=title, show_lines=False)
+    for h in headers:
+        t.add_column(str(h))
+    for r in rows:
+        t.add_row(*[str(c) for c in r])
+    Console(width=max(100, Console().width)).print(t)
+
+
+def print_json(obj: Any) -> None:
+    from demokit.manifest import _json_default
+
+    click.echo(json.dumps(obj, indent=2, default=_json_default))
+
+
+def summary(line: str) -> None:
+    """The short closing line every long command prints."""
+    click.secho(line, fg="green", err=True)

@@ -1,0 +1,140 @@
+"""Validate a ManiSkill trajectory file: the ``.json`` and ``.h5`` agree, shapes, dtypes, NaN/Inf, keys."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from demokit.episode import iter_leaves
+from demokit.errors import BadInput
+from demokit.sources.maniskill import ManiSkillSource
+
+_REQUIRED_RECORD_KEYS = ("episode_id", "reset_kwargs", "control_mode", "elapsed_steps")
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    file: str
+    message: str
+    episode_id: int | None = None
+
+    def line(self) -> str:
+        where = f" episode {self.episode_id}:" if self.episode_id is not None else ""
+        return f"{self.file}:{where} {self.message}"
+
+
+def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Problem]:
+    """Problems found from the ``.json`` and the ``.h5`` metadata alone (no arrays read)."""
+    import h5py
+
+    f = str(src.h5_path)
+    probs: list[Problem] = []
+    if check_env:
+        try:
+            from demokit.sim import check_env_id
+
+            check_env_id(src.env_id)
+        except BadInput as e:
+            probs.append(Problem(f, str(e)))
+    ids = src.ids
+    if len(set(ids)) != len(ids):
+        probs.append(Problem(f, "the .json lists an episode id more than once"))
+    groups = {k for k in src.h5.keys() if k.startswith("traj_")}
+    names = {src.group_name(i) for i in ids}
+    for g in sorted(groups - names, key=lambda s: int(s.split("_")[1]) if s.split("_")[1].isdigit() else -1):
+        probs.append(Problem(f, f"group {g} is in the .h5 but not in the .json"))
+    for rec, raw in zip(src.records, src.meta["episodes"], strict=True):
+        eid = rec.episode_id
+        missing = [k for k in _REQUIRED_RECORD_KEYS if k not in raw]
+        if missing:
+            probs.append(Problem(f, f"record lacks {', '.join(missing)}", eid))
+        g = src.h5.get(src.group_name(eid))
+        if g is None:
+            probs.append(Problem(f, f"in the .json but the .h5 has no group traj_{eid}", eid))
+            continue
+        if "actions" not in g:
+            probs.append(Problem(f, "no 'actions' dataset", eid))
+            continue
+        a = g["actions"]
+        t = a.shape[0]
+        if a.ndim != 2:
+            probs.append(Problem(f, f"actions have shape {a.shape}, expected (T, A)", eid))
+        if not np.issubdtype(a.dtype, np.floating):
+            probs.append(Problem(f, f"actions have dtype {a.dtype}, expected float", eid))
+        if "elapsed_steps" in raw and int(raw["elapsed_steps"]) != t:
+            probs.append(
+                Problem(f, f"the .json says {raw['elapsed_steps']} steps, the .h5 has {t} actions", eid)
+            )
+        if rec.control_mode and src.control_mode and rec.control_mode != src.control_mode:
+            probs.append(
+                Problem(f, f"control mode {rec.control_mode} differs from the file's {src.control_mode}", eid)
+            )
+        for key in ("success", "terminated", "truncated", "fail", "rewards"):
+            if key in g and g[key].shape[:1] != (t,):
+                probs.append(Problem(f, f"{key} has {g[key].shape[0]} steps for {t} actions", eid))
+        for key in ("env_states", "obs"):
+            if key not in g:
+                if key == "env_states":
+                    probs.append(Problem(f, "no 'env_states' (needed for replay)", eid))
+                continue
+            obj = g[key]
+            leaves = [("", obj)] if isinstance(obj, h5py.Dataset) else []
+            if isinstance(obj, h5py.Group):
+                obj.visititems(
+                    lambda n, o, acc=leaves: acc.append((n, o)) if isinstance(o, h5py.Dataset) else None
+                )
+            for name, d in leaves:
+                if d.shape[0] != t + 1:
+                    label = f"{key}/{name}".rstrip("/")
+                    probs.append(Problem(f, f"{label} has {d.shape[0]} steps, expected T+1 = {t + 1}", eid))
+    return probs
+
+
+def data_problems(src: ManiSkillSource) -> list[Problem]:
+    """NaN/Inf in any stored array (reads every episode)."""
+    f = str(src.h5_path)
+    probs: list[Problem] = []
+    for rec in src.records:
+        if src.group_name(rec.episode_id) not in src.h5:
+            continue
+        ep = src.read(rec)
+        arrays = [("actions", ep.actions), ("rewards", ep.rewards)]
+        for tree_name, tree in (("env_states", ep.env_states), ("obs", ep.obs)):
+            if isinstance(tree, dict):
+                arrays += [(f"{tree_name}/{n}", v) for n, v in iter_leaves(tree)]
+            elif tree is not None:
+                arrays.append((tree_name, tree))
+        for name, arr in arrays:
+            if arr is None or not np.issubdtype(np.asarray(arr).dtype, np.floating):
+                continue
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                steps = np.unique(np.nonzero(bad)[0])
+                probs.append(Problem(f, f"{name} has NaN/Inf at steps {_ranges(steps)}", rec.episode_id))
+    return probs
+
+
+def _ranges(steps: np.ndarray, most: int = 5) -> str:
+    s = [int(x) for x in steps[:most]]
+    return ", ".join(map(str, s)) + (f" (+{len(steps) - most} more)" if len(steps) > most else "")
+
+
+def validate(path: Path | str, check_data: bool = True) -> list[Problem]:
+    with ManiSkillSource(path) as src:
+        probs = structural_problems(src)
+        if check_data:
+            probs += data_problems(src)
+        return probs
+
+
+def open_checked(path: Path | str, check_env: bool = True) -> ManiSkillSource:
+    """Open a trajectory file, raising BadInput with the first structural problem."""
+    src = ManiSkillSource(path)
+    probs = structural_problems(src, check_env=check_env)
+    if probs:
+        src.close()
+        more = f" (and {len(probs) - 1} more problems; run `demokit validate`)" if len(probs) > 1 else ""
+        raise BadInput(probs[0].line() + more)
+    return src

@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Set up (system packages + .venv, re-runnable) and run the main job end to end on small defaults,
+# as a workspace in ./workspace (override with WORKSPACE=DIR; extra arguments go to `demokit pipeline`).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 PYTHONUNBUFFERED=1
+SHARED=${DEMOKIT_SHARED:-$(cd .. && pwd)/shared}
+exec .venv/bin/demokit pipeline --workspace "${WORKSPACE:-workspace}" --fixtures "$SHARED/fixtures/maniskill" "$@"
