@@ -22,6 +22,18 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "layout": ("demokit.commands.layout", "Print the (union) layout of one or more tasks."),
     "doctor": ("demokit.commands.doctor", "What works on this machine and what does not."),
     "pipeline": ("demokit.commands.pipeline", "Run the main job end to end in a workspace."),
+    "generate": ("demokit.commands.generate", "Generate demos with an expert (scripted or ppo:CHECKPOINT)."),
+    "expert": ("demokit.commands.expert", "Train RL (PPO) experts: `demokit expert train`."),
+    "replay": ("demokit.commands.replay", "Convert demos to another control/obs mode with ManiSkill's replay."),
+    "merge": ("demokit.commands.merge", "Merge trajectory files of one env/control/obs mode."),
+    "subsample": ("demokit.commands.subsample", "Nested seeded subsets (--n, or --sizes/--seeds grids)."),
+    "export": ("demokit.commands.export", "Export to LeRobot v3.0 or Diffusion Policy zarr, padded to a layout."),
+    "train": ("demokit.commands.train", "Train LeRobot's diffusion policy on an export."),
+    "eval": ("demokit.commands.eval", "Evaluate a policy in the ManiSkill simulator."),
+    "study": ("demokit.commands.study", "Run a grid of train/eval runs from a config."),
+    "viz": ("demokit.commands.viz", "Write a Rerun recording of a dataset."),
+    "audit": ("demokit.commands.audit", "Automatic quality checks of a dataset."),
+    "card": ("demokit.commands.card", "Render a dataset's data card from its manifests."),
 }
 
 
