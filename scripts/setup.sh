@@ -59,7 +59,11 @@ fi
 stamp=.venv/.demokit-installed
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   say "installing demokit and its pinned dependencies into .venv (first time: several GB, pip's cache is kept)"
-  .venv/bin/pip install -q -e '.[dev]' || fail "pip install failed: is PyPI reachable?"
+  # (pip's notes about this machine's local wheel folders are noise: filter them, keep real errors)
+  set +o pipefail
+  .venv/bin/pip install -q -e '.[dev]' 2>&1 | grep -v "Location 'file:" ; rc=${PIPESTATUS[0]}
+  set -o pipefail
+  [ "$rc" -eq 0 ] || fail "pip install failed (exit $rc): is PyPI reachable?"
   touch "$stamp"
 else
   say ".venv up to date"
