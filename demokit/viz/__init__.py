@@ -1,0 +1,106 @@
+"""``demokit viz``: a Rerun recording (``.rrd``) of any dataset demokit reads, built with ``send_columns``."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from demokit.viz.episodes import parse_episodes, select
+
+
+@dataclasses.dataclass
+class VizResult:
+    out: Path | None
+    episodes: int
+    frames: int
+    entities: int
+    findings: int
+    url: str | None = None
+
+
+def write_recording(
+    path: Path | str,
+    out: Path | str | None = None,
+    episodes: str | None = None,
+    force: bool = False,
+    with_findings: bool = True,
+) -> VizResult:
+    """Write ``out`` (.rrd) with the selected episodes of ``path``; nothing opens a window."""
+    import rerun as rr
+
+    from demokit.atomic import atomic_file, check_writable
+    from demokit.errors import BadInput
+    from demokit.viz.recording import blueprint, load, log_dataset, recording_id
+
+    if out is None:
+        out = Path.cwd() / f"{_default_name(path)}.rrd"
+    out = Path(out)
+    if out.suffix != ".rrd":
+        raise BadInput(f"--out {out}: a Rerun recording must end in .rrd")
+    check_writable(out, force)
+    view, eps, findings = _open(path, episodes, with_findings, load)
+    try:
+        with atomic_file(out, force=force) as tmp:
+            rec = rr.RecordingStream("demokit", recording_id=recording_id(view, [e.episode_id for e in eps]))
+            rec.save(tmp, default_blueprint=blueprint(eps))
+            tl = log_dataset(rec, eps, findings)
+            rec.flush()
+            rec.disconnect()
+    finally:
+        view.close()
+    return VizResult(out, len(eps), sum(tl.lengths.values()), _count_entities(eps), len(findings))
+
+
+def serve(
+    path: Path | str, episodes: str | None = None, web_port: int = 9090, grpc_port: int = 9876
+) -> VizResult:
+    """Serve the recording to a browser viewer (``http://localhost:<web_port>``) until interrupted."""
+    import time
+
+    import rerun as rr
+
+    from demokit.viz.recording import blueprint, load, log_dataset, recording_id
+
+    view, eps, findings = _open(path, episodes, True, load)
+    try:
+        rec = rr.RecordingStream("demokit", recording_id=recording_id(view, [e.episode_id for e in eps]))
+        uri = rec.serve_grpc(grpc_port=grpc_port, default_blueprint=blueprint(eps))
+        rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=uri)
+        tl = log_dataset(rec, eps, findings)
+        rec.flush()
+    finally:
+        view.close()
+    url = f"http://localhost:{web_port}/?url={uri}"
+    from demokit.cli_util import summary
+
+    summary(f"viz: serving {len(eps)} episodes at {url} (Ctrl-C to stop)")
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    return VizResult(None, len(eps), sum(tl.lengths.values()), _count_entities(eps), len(findings), url)
+
+
+def _open(path, episodes, with_findings, load):
+    from demokit.audit.view import DatasetView
+
+    with DatasetView(path) as v:
+        ids = select(v.ids, episodes) if episodes else None
+    return load(path, ids, with_findings)
+
+
+def _default_name(path: Path | str) -> str:
+    from demokit.audit import dataset_name
+
+    return dataset_name(path)
+
+
+def _count_entities(eps) -> int:
+    if not eps:
+        return 0
+    e = eps[0]
+    return len(e.actions.names) + sum(len(s.names) for s in e.groups.values())
+
+
+__all__ = ["VizResult", "parse_episodes", "serve", "write_recording"]
