@@ -1,0 +1,82 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from demokit.cli_util import force_option, json_option, print_json, print_table, summary, workers_option
+
+
+@click.command("eval")
+@click.option(
+    "--policy", "policy", type=click.Path(), required=True, help="Run folder or LeRobot checkpoint."
+)
+@click.option("--env", "env_id", required=True, help="ManiSkill env id to evaluate in.")
+@click.option("--episodes", type=int, default=10, show_default=True)
+@click.option("--seed", type=int, help="First eval seed (default 1000000); training seeds are skipped.")
+@workers_option
+@click.option("--max-episode-steps", type=int, help="Default: the longest training demo.")
+@click.option(
+    "--record", type=click.Path(file_okay=False), help="Write the rollouts as ManiSkill demos here."
+)
+@click.option("--video", is_flag=True, help="Also save videos (with --record).")
+@click.option("--rrd", type=click.Path(dir_okay=False), help="Write a Rerun recording of the rollouts.")
+@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), help="Write the report JSON here.")
+@force_option
+@json_option
+def command(
+    policy: str,
+    env_id: str,
+    episodes: int,
+    seed: int | None,
+    workers: int,
+    max_episode_steps: int | None,
+    record: str | None,
+    video: bool,
+    rrd: str | None,
+    device: str,
+    out: str | None,
+    force: bool,
+    as_json: bool,
+) -> None:
+    """Evaluate a trained policy in the ManiSkill simulator: success_once and success_at_end with 95% CIs."""
+    import json
+
+    from demokit.atomic import atomic_file, check_writable
+    from demokit.evaluation import EvalConfig, evaluate_policy, report_rows
+
+    if out:
+        check_writable(Path(out), force)
+    cfg = EvalConfig(
+        policy=Path(policy),
+        env_id=env_id,
+        episodes=episodes,
+        seed=seed,
+        workers=workers,
+        max_episode_steps=max_episode_steps,
+        record=Path(record) if record else None,
+        video=video,
+        rrd=Path(rrd) if rrd else None,
+        device=device,
+        force=force,
+    )
+    report = evaluate_policy(cfg)
+    if out:
+        with atomic_file(out, force=force) as tmp:
+            tmp.write_text(json.dumps(report, indent=2) + "\n")
+    if as_json:
+        print_json(report)
+    else:
+        print_table(
+            report_rows(report),
+            ["seed", "success_once", "success_at_end", "first success step", "return"],
+            title=f"{env_id}: {report['episodes']} episodes, {report['max_episode_steps']} steps "
+            f"({report['max_episode_steps_source']})",
+        )
+    so, se = report["success_once"], report["success_at_end"]
+    summary(
+        f"{env_id}: success_once {so['rate']:.2f} [{so['ci95'][0]:.2f}, {so['ci95'][1]:.2f}], "
+        f"success_at_end {se['rate']:.2f} [{se['ci95'][0]:.2f}, {se['ci95'][1]:.2f}] over {report['episodes']} "
+        f"episodes in {report['seconds']:.0f} s" + (f"; rollouts in {record}" if record else "")
+    )

@@ -1,0 +1,212 @@
+"""``demokit eval``: a trained policy in the ManiSkill simulator, observed and controlled the way its training
+data was (layout, control mode and seeds all read from the run's manifests and layout.json)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+from demokit.atomic import atomic_dir, atomic_file, check_writable
+from demokit.errors import BadInput
+from demokit.evaluation.observation import layout_for_env
+from demokit.evaluation.record import merge_chunks, write_rrd
+from demokit.evaluation.rollout import EvalSpec, chunk_task, run_chunk
+from demokit.evaluation.stats import rate
+from demokit.manifest import Manifest
+from demokit.seeds import EVAL_SEED_BASE, eval_seeds
+from demokit.sim import check_env_id, env_spec
+from demokit.training.checkpoint import Checkpoint, resolve_checkpoint
+from demokit.training.dataset import CONTROL_MODE_KEYS, find_value, manifest_seeds
+from demokit.workspace import MANIFEST_FILE
+
+REPORT_FILE = "report.json"
+
+
+@dataclasses.dataclass
+class EvalConfig:
+    policy: Path
+    env_id: str
+    episodes: int = 10
+    seed: int | None = None  # first eval seed (default EVAL_SEED_BASE); training seeds are always skipped
+    workers: int = 1
+    max_episode_steps: int | None = None
+    record: Path | None = None
+    video: bool = False
+    rrd: Path | None = None
+    device: str = "cpu"
+    force: bool = False
+
+
+def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
+    """Control mode, layout, seeds and step limit for this evaluation, each with where it came from."""
+    check_env_id(cfg.env_id, "--env")
+    if cfg.episodes < 1:
+        raise BadInput(f"--episodes {cfg.episodes}: need at least one episode")
+    if ckpt.layout is None or ckpt.manifest is None:
+        raise BadInput(
+            f"{ckpt.pretrained}: no demokit training run around this checkpoint (manifest.json and layout.json "
+            "of `demokit train`), so the observation layout and control mode are unknown"
+        )
+    layout = layout_for_env(ckpt.layout, cfg.env_id)
+    control_mode = find_value(ckpt.manifest, CONTROL_MODE_KEYS)
+    if not control_mode:
+        raise BadInput(f"{ckpt.run_dir}: the training manifests record no control mode; cannot evaluate")
+    reserved = manifest_seeds(ckpt.manifest)
+    seeds = eval_seeds(cfg.episodes, reserved, start=cfg.seed)
+    if cfg.max_episode_steps is not None:
+        if cfg.max_episode_steps < 1:
+            raise BadInput(f"--max-episode-steps {cfg.max_episode_steps}: must be at least 1")
+        max_steps, why = cfg.max_episode_steps, "--max-episode-steps"
+    else:
+        longest = find_value(ckpt.manifest, ("max_episode_length",))
+        if longest:
+            max_steps, why = int(longest), f"the longest training demo ({int(longest)} steps)"
+        else:
+            max_steps = int(env_spec(cfg.env_id)["max_episode_steps"])
+            why = "the env's default limit (the training manifests record no demo length)"
+    return {
+        "layout": layout,
+        "control_mode": control_mode,
+        "seeds": seeds,
+        "reserved_seeds": len(reserved),
+        "max_steps": max_steps,
+        "max_steps_source": why,
+    }
+
+
+def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
+    """Run the evaluation and return its report (also written with --record)."""
+    from demokit.pool import ordered_map
+
+    ckpt = resolve_checkpoint(cfg.policy)
+    plan = eval_plan(ckpt, cfg)
+    if cfg.video and cfg.record is None:
+        raise BadInput("--video saves the videos beside the recorded rollouts: add --record DIR")
+    for out in (cfg.record, cfg.rrd):
+        if out is not None:
+            check_writable(Path(out), cfg.force)
+    seeds: list[int] = plan["seeds"]
+    t0 = time.perf_counter()
+    workers = max(1, min(cfg.workers, len(seeds)))
+    chunks = [seeds[i::workers] for i in range(workers)]
+    with _record_area(cfg) as rec_tmp:
+        specs = [
+            EvalSpec(
+                pretrained=str(ckpt.pretrained),
+                layout=plan["layout"].to_dict(),
+                env_id=cfg.env_id,
+                control_mode=plan["control_mode"],
+                max_steps=plan["max_steps"],
+                device=cfg.device,
+                record_dir=str(rec_tmp / f"chunk-{i}") if rec_tmp else None,
+                video=cfg.video,
+                keep_arrays=cfg.rrd is not None,
+            )
+            for i in range(workers)
+        ]
+        if workers == 1:
+            results = run_chunk(specs[0], chunks[0], on_episode)
+        else:
+            results = [
+                r
+                for rs in ordered_map(chunk_task, list(zip(specs, chunks, strict=True)), workers)
+                for r in rs
+            ]
+        results.sort(key=lambda r: seeds.index(r["seed"]))
+        report = _report(ckpt, cfg, plan, results, time.perf_counter() - t0)
+        if rec_tmp is not None:
+            chunk_dirs = [Path(s.record_dir) for s in specs if s.record_dir]
+            merge_chunks(chunk_dirs, seeds, rec_tmp)
+            for d in chunk_dirs:
+                shutil.rmtree(d)
+            _manifest(ckpt, cfg, plan, report).write(rec_tmp / MANIFEST_FILE)
+            (rec_tmp / REPORT_FILE).write_text(json.dumps(report, indent=2) + "\n")
+    if cfg.rrd is not None:
+        with atomic_file(cfg.rrd, force=cfg.force) as tmp:
+            write_rrd(tmp, cfg.env_id, results, fps=float(find_value(ckpt.manifest, ("fps",)) or 20.0))
+    for r in results:
+        r.pop("arrays", None)
+    return report
+
+
+class _NoRecord:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
+
+
+def _record_area(cfg: EvalConfig):
+    return atomic_dir(cfg.record, force=cfg.force) if cfg.record is not None else _NoRecord()
+
+
+def _report(ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any]], seconds: float):
+    n = len(results)
+    lengths = [r["episode_length"] for r in results]
+    return {
+        "policy": str(ckpt.pretrained),
+        "checkpoint_step": ckpt.step,
+        "run": str(ckpt.run_dir) if ckpt.run_dir else None,
+        "env_id": cfg.env_id,
+        "control_mode": plan["control_mode"],
+        "control_mode_source": "the training data's manifests",
+        "layout_tasks": plan["layout"].env_ids,
+        "episodes": n,
+        "seeds": plan["seeds"],
+        "seed_policy": f"from {cfg.seed if cfg.seed is not None else EVAL_SEED_BASE} upward, skipping "
+        f"{plan['reserved_seeds']} seeds recorded in the training manifests",
+        "max_episode_steps": plan["max_steps"],
+        "max_episode_steps_source": plan["max_steps_source"],
+        "success_once": rate(sum(r["success_once"] for r in results), n),
+        "success_at_end": rate(sum(r["success_at_end"] for r in results), n),
+        "episode_length": {
+            "mean": sum(lengths) / n,
+            "min": min(lengths),
+            "max": max(lengths),
+            "meaning": "steps to first success (max_episode_steps when never successful)",
+        },
+        "per_seed": [{k: v for k, v in r.items() if k != "arrays"} for r in results],
+        "seconds": round(seconds, 2),
+    }
+
+
+def _manifest(ckpt: Checkpoint, cfg: EvalConfig, plan, report: dict[str, Any]) -> Manifest:
+    m = Manifest(
+        "evaluation",
+        parameters={
+            "env_id": cfg.env_id,
+            "control_mode": plan["control_mode"],
+            "obs_mode": "state",
+            "sim_backend": "physx_cpu",
+            "max_episode_steps": plan["max_steps"],
+            "max_episode_steps_source": plan["max_steps_source"],
+            "episodes": cfg.episodes,
+            "device": cfg.device,
+            "policy": str(ckpt.pretrained),
+            "recorded": "every rollout, failures included (ManiSkill RecordEpisode)",
+        },
+        seeds={"episode_seeds": plan["seeds"]},
+        results={k: report[k] for k in ("success_once", "success_at_end", "episode_length")},
+    )
+    m.add_input(ckpt.pretrained / "model.safetensors", role="policy")
+    m.add_parent(ckpt.manifest)
+    return m
+
+
+def report_rows(report: dict[str, Any]) -> list[tuple[Any, ...]]:
+    """Per-seed table rows."""
+    return [
+        (
+            r["seed"],
+            "yes" if r["success_once"] else "no",
+            "yes" if r["success_at_end"] else "no",
+            r["first_success_step"] if r["first_success_step"] is not None else "-",
+            f"{r['return']:.2f}",
+        )
+        for r in report["per_seed"]
+    ]

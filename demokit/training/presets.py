@@ -1,0 +1,92 @@
+"""Training presets: the LeRobot diffusion-policy settings behind ``--preset small|paper``.
+
+Values are LeRobot ``lerobot-train`` options (``--policy.X`` and top-level ones), so a run folder's
+command is exactly what a user could retype without demokit.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from demokit.errors import BadInput
+
+# LeRobot 0.4.4's diffusion default maps only VISUAL, STATE and ACTION; observation.environment_state (type
+# ENV) would be left unnormalized. Diffusion Policy normalizes every low-dim input to [-1, 1] (min-max).
+NORMALIZATION_MAPPING = {"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"}
+
+# Checked in lerobot/policies/diffusion/{configuration,modeling}_diffusion.py (0.4.4): no EMA of weights.
+EMA_NOTE = (
+    "not applied: LeRobot 0.4.4's diffusion policy has no EMA of weights (the reference setup uses one); "
+    "checkpoints hold the raw trained weights"
+)
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Reference setup: conditional U-Net [64,128,256], horizon 16, 2 obs steps, 8 action steps,
+    # DDPM with 100 train steps, AdamW-style Adam (LeRobot's preset: weight decay 1e-6) at 1e-4, cosine.
+    "paper": {
+        "policy": {
+            "down_dims": [64, 128, 256],
+            "horizon": 16,
+            "n_obs_steps": 2,
+            "n_action_steps": 8,
+            "noise_scheduler_type": "DDPM",
+            "num_train_timesteps": 100,
+            "num_inference_steps": 100,
+            "optimizer_lr": 1e-4,
+            "scheduler_name": "cosine",
+            "scheduler_warmup_steps": 500,
+        },
+        "batch_size": 256,
+        "num_workers": 4,
+        "steps": 30_000,
+    },
+    # CPU plumbing checks: a tiny U-Net and 4 denoising steps, trains and evaluates in seconds.
+    "small": {
+        "policy": {
+            "down_dims": [16, 32],
+            "horizon": 16,
+            "n_obs_steps": 2,
+            "n_action_steps": 8,
+            "kernel_size": 3,
+            "n_groups": 4,
+            "diffusion_step_embed_dim": 16,
+            "noise_scheduler_type": "DDPM",
+            "num_train_timesteps": 100,
+            "num_inference_steps": 4,
+            "optimizer_lr": 1e-4,
+            "scheduler_name": "cosine",
+            "scheduler_warmup_steps": 0,
+        },
+        "batch_size": 8,
+        "num_workers": 0,
+        "steps": 20,
+    },
+}
+
+# Options that describe the network; a fine-tuned run keeps the checkpoint's and sets only training ones.
+ARCHITECTURE_KEYS = (
+    "down_dims",
+    "horizon",
+    "n_obs_steps",
+    "kernel_size",
+    "n_groups",
+    "diffusion_step_embed_dim",
+    "num_train_timesteps",
+    "noise_scheduler_type",
+)
+
+
+def preset(name: str) -> dict[str, Any]:
+    if name not in PRESETS:
+        raise BadInput(f"unknown preset {name!r}: choose one of {', '.join(PRESETS)}")
+    return json.loads(json.dumps(PRESETS[name]))
+
+
+def cli_value(v: Any) -> str:
+    """A value as lerobot-train's draccus parser reads it on the command line."""
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, list | tuple | dict):
+        return json.dumps(v, separators=(",", ":"))
+    return str(v)

@@ -1,0 +1,240 @@
+"""``demokit train``: LeRobot's own trainer (``lerobot.scripts.lerobot_train``) on a demokit export.
+
+demokit only decides the options (offline, explicit dataset root, environment state normalized, no hub push,
+no wandb, a preset), runs LeRobot's trainer in a child process and writes the run folder around LeRobot's
+output: manifest (kind "training", parent: the dataset's manifest), layout.json, command.txt, train.log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+from demokit.atomic import atomic_dir
+from demokit.errors import BadInput, DemokitError, Unavailable
+from demokit.manifest import Manifest, stack_versions
+from demokit.training.checkpoint import (
+    COMMAND_FILE,
+    LEROBOT_DIR,
+    LOG_FILE,
+    checkpoint_dirs,
+    resolve_checkpoint,
+)
+from demokit.training.compat import check_init_compatible
+from demokit.training.dataset import DatasetFacts, read_dataset
+from demokit.training.presets import ARCHITECTURE_KEYS, EMA_NOTE, NORMALIZATION_MAPPING, cli_value, preset
+from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+
+POLICIES = ("diffusion",)
+DEVICES = ("cpu", "cuda")
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    dataset: Path
+    out: Path
+    policy: str = "diffusion"
+    preset: str = "small"
+    steps: int | None = None
+    batch_size: int | None = None
+    device: str = "cpu"
+    init_from: Path | None = None
+    seed: int = 0
+    save_every: int | None = None  # checkpoint every N steps (periodic eval); default: only the last
+    num_workers: int | None = None
+    force: bool = False
+
+
+@dataclasses.dataclass
+class TrainResult:
+    run_dir: Path
+    steps: int
+    checkpoints: list[int]
+    seconds: float
+    final_loss: float | None
+
+
+def lerobot_args(
+    cfg: TrainConfig, data: DatasetFacts, output_dir: Path, pretrained: Path | None
+) -> list[str]:
+    """The lerobot-train options for this run (everything explicit, nothing left to LeRobot's defaults
+    that matters for a ManiSkill export)."""
+    p = preset(cfg.preset)
+    steps = cfg.steps if cfg.steps is not None else p["steps"]
+    args = [
+        f"--dataset.repo_id={data.repo_id}",
+        f"--dataset.root={data.root}",
+        "--dataset.video_backend=pyav",
+        f"--output_dir={output_dir}",
+        f"--steps={steps}",
+        f"--batch_size={cfg.batch_size or p['batch_size']}",
+        f"--num_workers={p['num_workers'] if cfg.num_workers is None else cfg.num_workers}",
+        f"--save_freq={cfg.save_every or steps}",
+        f"--log_freq={max(1, min(200, (cfg.save_every or steps)))}",
+        "--eval_freq=0",
+        f"--seed={cfg.seed}",
+        "--wandb.enable=false",
+        f"--policy.device={cfg.device}",
+        "--policy.push_to_hub=false",
+    ]
+    policy_opts = dict(p["policy"])
+    if pretrained is None:
+        args.insert(0, f"--policy.type={cfg.policy}")
+        policy_opts["normalization_mapping"] = NORMALIZATION_MAPPING
+    else:
+        args.insert(0, f"--policy.path={pretrained}")
+        policy_opts = {k: v for k, v in policy_opts.items() if k not in ARCHITECTURE_KEYS}
+        policy_opts.pop("n_action_steps", None)
+        policy_opts.pop("num_inference_steps", None)
+    args += [f"--policy.{k}={cli_value(v)}" for k, v in policy_opts.items()]
+    return args
+
+
+def _check_device(device: str) -> None:
+    if device not in DEVICES:
+        raise BadInput(f"--device {device}: choose one of {', '.join(DEVICES)}")
+    if device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise Unavailable("--device cuda: torch finds no CUDA GPU on this machine; use --device cpu")
+
+
+def _run_lerobot(args: list[str], log_path: Path, total: int) -> tuple[int, deque[str], float | None, float]:
+    """Run LeRobot's trainer; its output goes to the log, a progress bar follows its step counter."""
+    import time
+
+    from tqdm import tqdm
+
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled"}
+    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", *args]
+    tail: deque[str] = deque(maxlen=30)
+    loss, done = None, 0
+    disable = not (sys.stderr.isatty() or os.environ.get("DEMOKIT_PROGRESS"))
+    t0 = time.perf_counter()
+    with (
+        log_path.open("w") as log,
+        tqdm(total=total, desc="train", unit="step", disable=disable, dynamic_ncols=True) as bar,
+    ):
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        assert proc.stdout is not None
+        for raw in proc.stdout:
+            log.write(raw)
+            for line in raw.split("\r"):
+                tail.append(line.rstrip())
+                m = re.search(r"Training:.*?\|\s*(\d+)/(\d+)", line)
+                if m and int(m.group(1)) > done:
+                    bar.update(int(m.group(1)) - done)
+                    done = int(m.group(1))
+                lm = re.search(r"\bloss:([0-9.eE+-]+)", line)
+                if lm:
+                    loss = float(lm.group(1))
+        rc = proc.wait()
+    return rc, tail, loss if rc == 0 else None, time.perf_counter() - t0
+
+
+def train_policy(cfg: TrainConfig) -> TrainResult:
+    """Train a policy on a LeRobot export with LeRobot's trainer and write the run folder atomically."""
+    if cfg.policy not in POLICIES:
+        raise BadInput(f"--policy {cfg.policy}: demokit trains {', '.join(POLICIES)}")
+    _check_device(cfg.device)
+    p = preset(cfg.preset)
+    steps = cfg.steps if cfg.steps is not None else p["steps"]
+    if steps < 1:
+        raise BadInput(f"--steps {steps}: need at least one gradient step")
+    data = read_dataset(cfg.dataset)
+    source = resolve_checkpoint(cfg.init_from) if cfg.init_from else None
+    if source is not None:
+        check_init_compatible(source, data)
+    out = Path(cfg.out)
+    with atomic_dir(out, force=cfg.force) as tmp:
+        args = lerobot_args(cfg, data, tmp / LEROBOT_DIR, source.pretrained if source else None)
+        rc, tail, loss, seconds = _run_lerobot(args, tmp / LOG_FILE, steps)
+        if rc != 0:
+            errors = [ln for ln in tail if "Error" in ln or "error" in ln] or list(tail)[-3:]
+            raise DemokitError(
+                f"lerobot-train failed (exit {rc}): {errors[-1].strip() if errors else 'no output'} "
+                f"(full log was {out / LOG_FILE})"
+            )
+        ckpts = [s for s, _ in checkpoint_dirs(tmp)]
+        final_args = [a.replace(str(tmp), str(out.resolve())) for a in args]
+        _write_run_files(tmp, cfg, data, source, final_args, steps, ckpts, seconds, loss)
+        _rewrite_paths(tmp, str(tmp.resolve()), str(out.resolve()))
+    return TrainResult(out, steps, ckpts, seconds, loss)
+
+
+def _write_run_files(
+    run: Path,
+    cfg: TrainConfig,
+    data: DatasetFacts,
+    source,
+    args: list[str],
+    steps: int,
+    ckpts: list[int],
+    seconds: float,
+    loss: float | None,
+) -> None:
+    from demokit.manifest import current_command
+
+    lerobot_cmd = shlex.join(["lerobot-train", *args])
+    (run / COMMAND_FILE).write_text(f"{current_command()}\n# LeRobot's trainer, as run:\n{lerobot_cmd}\n")
+    if data.layout is not None:
+        shutil.copyfile(data.root / LAYOUT_FILE, run / LAYOUT_FILE)
+    params: dict[str, Any] = {
+        "policy": cfg.policy,
+        "preset": cfg.preset,
+        "preset_values": preset(cfg.preset),
+        "steps": steps,
+        "batch_size": cfg.batch_size or preset(cfg.preset)["batch_size"],
+        "device": cfg.device,
+        "save_every": cfg.save_every or steps,
+        "normalization_mapping": NORMALIZATION_MAPPING
+        if source is None
+        else source.config.get("normalization_mapping"),
+        "normalization_stats": {
+            "source": "the training dataset's meta/stats.json (LeRobot replaces a fine-tuned checkpoint's "
+            "normalizer stats with the new dataset's)",
+            "export_stats_choice": data.stats_choice,
+        },
+        "ema": EMA_NOTE,
+        "init_from": str(source.pretrained) if source else None,
+        "lerobot_command": lerobot_cmd,
+        "env_ids": data.env_ids,
+        "control_mode": data.control_mode,
+        "fps": data.fps,
+    }
+    m = Manifest(
+        "training",
+        parameters=params,
+        seeds={"training_seed": cfg.seed},
+        results={
+            "checkpoints": ckpts,
+            "final_loss": loss,
+            "seconds": round(seconds, 2),
+            "dataset": data.summary(),
+            "max_episode_length": data.max_episode_length,
+        },
+        versions=stack_versions(),
+    )
+    m.add_input(data.root / "meta" / "info.json", role="dataset")
+    if (data.root / "meta" / "stats.json").is_file():
+        m.add_input(data.root / "meta" / "stats.json", role="normalization stats")
+    if source is not None:
+        m.add_input(source.pretrained / "model.safetensors", role="init-from checkpoint")
+        m.add_parent(source.manifest)
+    m.add_parent(data.manifest)
+    m.write(run / MANIFEST_FILE)
+
+
+def _rewrite_paths(run: Path, old: str, new: str) -> None:
+    """LeRobot writes its output_dir into train_config.json; point it at the final folder, not the temp one."""
+    for f in run.glob(f"{LEROBOT_DIR}/checkpoints/*/pretrained_model/train_config.json"):
+        f.write_text(f.read_text().replace(old, new))
