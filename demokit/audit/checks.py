@@ -36,7 +36,7 @@ class AuditConfig:
     """Thresholds of the checks (recorded in the audit report)."""
 
     horizon: int = 16  # policy horizon (Diffusion Policy's default): shorter episodes fill no window
-    outlier_z: float = 3.5  # robust z-score (median/MAD) of an episode length
+    outlier_iqr: float = 3.0  # Tukey's far-out fences on episode lengths
     min_episodes_for_outliers: int = 8
     idle_frames: int = 10  # shortest idle run reported
     motion_tol: float = 1e-4  # per-step TCP (m) or joint (rad) motion below which the robot is still
@@ -234,20 +234,22 @@ def check_gripper_chatter(ep: EpisodeView, spec: ActionSpec | None, cfg: AuditCo
 
 # --- dataset checks ---------------------------------------------------------------------------
 def check_length_outliers(eps: list[EpisodeView], cfg: AuditConfig) -> list[Finding]:
+    """Tukey's far-out fences on episode lengths: beyond ``outlier_iqr`` interquartile ranges of the quartiles.
+
+    The spread used is at least 10% of the median, so a tight set of lengths does not flag small differences.
+    """
     if len(eps) < cfg.min_episodes_for_outliers:
         return []
     lengths = np.array([e.num_steps for e in eps], dtype=float)
-    med = np.median(lengths)
-    mad = np.median(np.abs(lengths - med))
-    if mad == 0:
-        return []
-    z = 0.6745 * (lengths - med) / mad
+    q1, med, q3 = np.percentile(lengths, [25, 50, 75])
+    spread = max(q3 - q1, 0.1 * med)
+    lo, hi = q1 - cfg.outlier_iqr * spread, q3 + cfg.outlier_iqr * spread
     out = []
-    for e, t, zi in zip(eps, lengths, z, strict=True):
-        if abs(zi) > cfg.outlier_z:
-            kind = "long" if zi > 0 else "short"
-            msg = f"{int(t)} steps is an outlier ({kind}; median {med:g}, robust z {zi:+.1f})"
-            out.append(_one("length_outlier", "info", msg, e, steps=int(t), median=float(med), z=float(zi)))
+    for e, t in zip(eps, lengths, strict=True):
+        if t < lo or t > hi:
+            kind = "long" if t > hi else "short"
+            msg = f"{int(t)} steps is an outlier ({kind}; median {med:g}, typical range {lo:.0f}-{hi:.0f})"
+            out.append(_one("length_outlier", "info", msg, e, steps=int(t), median=float(med)))
     return out
 
 

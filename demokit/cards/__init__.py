@@ -1,0 +1,89 @@
+"""Data cards: ``write_card(dataset_path)`` renders a dataset's card from its manifests (and audit report).
+
+Default output: inside a workspace ``data_cards/<dataset>.md``; elsewhere ``README.md`` in the dataset's
+folder (where the Hugging Face Hub reads a dataset card).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from demokit.cards.context import card_context
+from demokit.cards.render import DEFAULT_LICENSE, render_card
+from demokit.errors import BadInput
+from demokit.manifest import Manifest, manifest_beside
+
+CARD_FILE = "README.md"
+
+
+def dataset_manifest(dataset_path: Path | str) -> Manifest:
+    p = Path(dataset_path)
+    if not p.exists():
+        raise BadInput(f"{p}: no such file or directory")
+    m = manifest_beside(p)
+    if m is None:
+        folder = p if p.is_dir() else p.parent
+        raise BadInput(f"{folder}: no manifest.json: a card is rendered from the manifests demokit writes")
+    return m
+
+
+def find_audit(dataset_path: Path | str) -> dict[str, Any] | None:
+    """The workspace's audit report of this dataset, if one was written."""
+    from demokit.audit import workspace_report_path
+
+    p = workspace_report_path(dataset_path)
+    if p is None or not p.is_file():
+        return None
+    try:
+        return json.loads(p.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def default_card_path(dataset_path: Path | str) -> Path:
+    from demokit.audit import dataset_name
+    from demokit.workspace import find_workspace
+
+    p = Path(dataset_path).resolve()
+    folder = p if p.is_dir() else p.parent
+    ws = find_workspace(folder)
+    if ws is not None:
+        return ws.card_path(dataset_name(p, ws.root))
+    return folder / CARD_FILE
+
+
+def card_text(
+    dataset_path: Path | str, audit: dict[str, Any] | None = None, license: str = DEFAULT_LICENSE
+) -> str:
+    from demokit.audit import dataset_name
+    from demokit.workspace import find_workspace
+
+    m = dataset_manifest(dataset_path)
+    p = Path(dataset_path).resolve()
+    ws = find_workspace(p if p.is_dir() else p.parent)
+    name = dataset_name(p, ws.root if ws else None)
+    return render_card(
+        m, audit if audit is not None else find_audit(dataset_path), name=name, license=license
+    )
+
+
+def write_card(
+    dataset_path: Path | str,
+    out: Path | str | None = None,
+    force: bool = False,
+    audit: dict[str, Any] | None = None,
+    license: str = DEFAULT_LICENSE,
+) -> Path:
+    """Render the card of ``dataset_path`` and write it atomically; returns its path."""
+    from demokit.atomic import atomic_file
+
+    target = Path(out) if out is not None else default_card_path(dataset_path)
+    text = card_text(dataset_path, audit, license)
+    with atomic_file(target, force=force) as tmp:
+        tmp.write_bytes(text.encode())
+    return target
+
+
+__all__ = ["CARD_FILE", "card_context", "card_text", "dataset_manifest", "render_card", "write_card"]

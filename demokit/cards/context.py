@@ -1,0 +1,301 @@
+"""Everything a data card says, gathered from a dataset's manifest and its ancestors (never from memory).
+
+``card_context(manifest, audit)`` returns plain data (strings, numbers, lists of rows) for the template.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from demokit.layout import GROUPS, PAD, Layout
+from demokit.manifest import Manifest
+
+_BIG_RESULTS = ("id_map", "episode_table", "layout", "dropped", "per_episode", "ids", "episodes_list")
+
+
+def id_ranges(ids: list[int] | None, most: int = 40) -> str:
+    """``0-24, 30, 32-40`` for a list of ids (in the given order, runs of consecutive ids collapsed)."""
+    if not ids:
+        return "none"
+    parts: list[str] = []
+    start = prev = int(ids[0])
+    for i in [int(x) for x in ids[1:]] + [None]:
+        if i is not None and i == prev + 1:
+            prev = i
+            continue
+        parts.append(str(start) if start == prev else f"{start}-{prev}")
+        if i is not None:
+            start = prev = i
+    shown = ", ".join(parts[:most])
+    return shown + (f", … ({len(parts) - most} more runs)" if len(parts) > most else "")
+
+
+def _compact(v: Any, limit: int = 160) -> str:
+    s = json.dumps(v, sort_keys=True, default=str)
+    return s if len(s) <= limit else s[: limit - 1] + "…"
+
+
+def chain(m: Manifest) -> list[Manifest]:
+    """The manifest and its ancestors, oldest first (how the data was made, step by step)."""
+    return list(reversed([m, *m.ancestors()]))
+
+
+def _step(m: Manifest) -> dict[str, Any]:
+    results = {k: v for k, v in m.results.items() if k not in _BIG_RESULTS}
+    return {
+        "kind": m.kind,
+        "command": m.command,
+        "created_at": m.created_at,
+        "inputs": [
+            {"path": i.get("path", ""), "sha256": i.get("sha256", ""), "role": i.get("role", "")}
+            for i in m.inputs
+        ],
+        "parameters": [(k, _compact(v)) for k, v in m.parameters.items() if k != "maniskill_replay"],
+        "seeds": [(k, _compact(v)) for k, v in m.seeds.items()],
+        "results": [(k, _compact(v)) for k, v in results.items()],
+    }
+
+
+def _sources(steps: list[Manifest]) -> list[dict[str, str]]:
+    """Inputs no step of the chain produced: the original files, with their SHA-256."""
+    produced = {o.get("sha256") for m in steps for o in m.outputs}
+    seen, out = set(), []
+    for m in steps:
+        for i in m.inputs:
+            key = (i.get("path"), i.get("sha256"))
+            if i.get("sha256") in produced or key in seen:
+                continue
+            seen.add(key)
+            out.append(
+                {
+                    "path": i.get("path", ""),
+                    "sha256": i.get("sha256", ""),
+                    "role": i.get("role", ""),
+                    "step": m.kind,
+                }
+            )
+    return out
+
+
+def _layout_rows(lay: Layout) -> tuple[list[list[str]], list[list[str]]]:
+    """(field rows, padded-dimension rows) of a layout."""
+    fields = [[g, r, n, e] for g, r, n, e in lay.table()]
+    pads = []
+    for e in lay.env_ids:
+        for g in GROUPS:
+            dims = lay.padded_dims(e, g)
+            if dims:
+                pads.append([e, g, str(len(dims)), id_ranges(dims)])
+    return fields, pads
+
+
+def _dim_names(lay: Layout) -> dict[str, list[str]]:
+    return {g: lay.dim_names(g) for g in GROUPS}
+
+
+def _length_stats(lengths: list[int]) -> dict[str, Any]:
+    if not lengths:
+        return {}
+    s = sorted(lengths)
+    n = len(s)
+    median = s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
+    return {"min": s[0], "median": median, "max": s[-1], "mean": round(sum(s) / n, 2), "total": sum(s)}
+
+
+def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "") -> dict[str, Any]:
+    steps = chain(m)
+    export = m.find("export")
+    replay = m.find("replay")
+    gen = m.find("generation")
+    expert = m.find("expert")
+    splits = [s for s in steps if s.kind == "split"]
+    merges = [s for s in steps if s.kind == "merge"]
+    ctx: dict[str, Any] = {
+        "name": name,
+        "kind": m.kind,
+        "steps": [_step(s) for s in steps],
+        "sources": _sources(steps),
+        "versions": sorted(m.versions.items()),
+        "command": m.command,
+    }
+    # what it is
+    fmt = (export.parameters.get("format") if export else None) or "maniskill"
+    ctx["format"] = fmt
+    res = export.results if export else {}
+    layout = Layout.from_dict(res["layout"]) if isinstance(res.get("layout"), dict) else None
+    env_ids = layout.env_ids if layout else _env_ids(steps)
+    ctx["env_ids"] = env_ids
+    ctx["repo_id"] = export.parameters.get("repo_id", "") if export else ""
+    ctx["control_mode"] = (
+        res.get("control_mode")
+        or (replay.parameters.get("control_mode") if replay else None)
+        or _param(steps, "control_mode")
+        or "unknown"
+    )
+    ctx["obs_mode"] = (
+        ", ".join(res.get("obs_modes", []))
+        or (replay.parameters.get("obs_mode") if replay else None)
+        or "unknown"
+    )
+    ctx["tasks"] = sorted((res.get("tasks") or {}).items())
+    ctx["fps"] = res.get("fps")
+    ctx["cameras"] = sorted((res.get("cameras") or {}).items())
+    ctx["reward"] = res.get("reward", "")
+    ctx["time_padding"] = res.get("time_padding", "")
+    # statistics
+    table = res.get("episode_table") or []
+    lengths = [int(r.get("length", 0)) for r in table]
+    succ = [r.get("success") for r in table if r.get("success") is not None]
+    ctx["stats"] = {
+        "episodes": res.get("episodes", len(table) or _result(steps, "episodes")),
+        "distinct_episodes": res.get("distinct_episodes"),
+        "frames": res.get("frames", sum(lengths) if lengths else None),
+        "lengths": _length_stats(lengths),
+        "success_rate": (f"{sum(map(bool, succ)) / len(succ):.1%}" if succ else "unknown"),
+        "seeds": id_ranges(
+            sorted({int(r["episode_seed"]) for r in table if isinstance(r.get("episode_seed"), int)})
+        ),
+        "ids": id_ranges([int(r["episode_id"]) for r in table if "episode_id" in r]),
+    }
+    # layout and normalization
+    if layout is not None:
+        ctx["layout_fields"], ctx["layout_pads"] = _layout_rows(layout)
+        ctx["layout_sizes"] = [(g, layout.sizes[g]) for g in GROUPS]
+        ctx["layout_align"] = layout.align
+        ctx["action_dims"] = sorted(layout.action_dims.items())
+        ctx["dim_names"] = [(g, ", ".join(n)) for g, n in _dim_names(layout).items()]
+        ctx["n_padded"] = sum(int(r[2]) for r in ctx["layout_pads"])
+    else:
+        ctx.update(
+            layout_fields=[], layout_pads=[], layout_sizes=[], layout_align="", action_dims=[], dim_names=[]
+        )
+        ctx["n_padded"] = 0
+    stats_choice = export.parameters.get("stats") if export else None
+    stats_over = export.parameters.get("stats_over", {}) if export else {}
+    ctx["normalization"] = {
+        "choice": stats_choice or "not applicable (no export)",
+        "over": _compact(stats_over) if stats_over else "",
+        "inputs": (export.parameters.get("stats_inputs") or []) if export else [],
+    }
+    # how it was made
+    ctx["generation"] = [(k, _compact(v)) for k, v in (gen.results.items() if gen else [])]
+    ctx["expert"] = [(k, _compact(v)) for k, v in (expert.results.items() if expert else [])]
+    if replay is not None:
+        r = replay.results
+        ctx["replay"] = {
+            "from": f"{replay.parameters.get('source_control_mode', '?')} / {replay.parameters.get('source_obs_mode', '?')}",
+            "to": f"{replay.parameters.get('control_mode', '?')} / {replay.parameters.get('obs_mode', '?')}",
+            "episodes_in": r.get("episodes_in"),
+            "converted": r.get("converted"),
+            "dropped": len(r.get("dropped") or [])
+            if isinstance(r.get("dropped"), list)
+            else r.get("dropped"),
+            "dropped_reasons": _reasons(r.get("dropped")),
+            "lengths_before": _compact(r.get("lengths_before", {})),
+            "lengths_after": _compact(r.get("lengths_after", {})),
+            "lengthened": r.get("lengthened"),
+            "shortened": r.get("shortened"),
+            "tool": (replay.parameters.get("maniskill_replay") or {}).get("entry", ""),
+        }
+    else:
+        ctx["replay"] = None
+    ctx["merges"] = [_step(s) for s in merges]
+    ctx["splits"] = [_split(s) for s in splits]
+    ctx["audit"] = _audit(audit)
+    ctx["limitations"] = _limitations(ctx, steps, audit)
+    return ctx
+
+
+def _env_ids(steps: list[Manifest]) -> list[str]:
+    ids: list[str] = []
+    for s in steps:
+        for key in ("env_id", "env_ids", "pad_to"):
+            v = s.parameters.get(key)
+            for e in [v] if isinstance(v, str) else v or []:
+                if e not in ids:
+                    ids.append(e)
+    return ids
+
+
+def _param(steps: list[Manifest], key: str) -> Any:
+    for s in reversed(steps):
+        if s.parameters.get(key):
+            return s.parameters[key]
+    return None
+
+
+def _result(steps: list[Manifest], key: str) -> Any:
+    for s in reversed(steps):
+        if key in s.results and not isinstance(s.results[key], list | dict):
+            return s.results[key]
+    return None
+
+
+def _reasons(dropped: Any) -> str:
+    if not isinstance(dropped, list) or not dropped:
+        return ""
+    counts: dict[str, int] = {}
+    for d in dropped:
+        k = str(d.get("reason_code") or d.get("reason") or "unknown") if isinstance(d, dict) else str(d)
+        counts[k] = counts.get(k, 0) + 1
+    return ", ".join(f"{k}: {v}" for k, v in sorted(counts.items()))
+
+
+def _split(s: Manifest) -> dict[str, Any]:
+    ids = s.results.get("ids") or s.results.get("episode_ids") or s.parameters.get("ids") or []
+    return {
+        "parameters": [(k, _compact(v)) for k, v in s.parameters.items()],
+        "seeds": [(k, _compact(v)) for k, v in s.seeds.items()],
+        "results": [(k, _compact(v)) for k, v in s.results.items() if k not in ("ids", "episode_ids")],
+        "ids": id_ranges(ids if isinstance(ids, list) else []),
+        "n": len(ids) if isinstance(ids, list) else None,
+        "command": s.command,
+    }
+
+
+def _audit(report: dict[str, Any] | None) -> dict[str, Any] | None:
+    if not report:
+        return None
+    findings = report.get("findings", [])
+    lines = []
+    for f in findings[:12]:
+        eps = ", ".join(map(str, f.get("episodes", [])[:6]))
+        lines.append(f"{f.get('severity')}: {f.get('check')} (episodes {eps}): {f.get('message')}")
+    return {
+        "counts": sorted((report.get("counts") or {}).items()),
+        "by_check": [(k, v) for k, v in (report.get("by_check") or {}).items()],
+        "lines": lines,
+        "more": max(len(findings) - 12, 0),
+        "episodes": report.get("episodes"),
+        "checks": ", ".join(report.get("checks", [])),
+    }
+
+
+def _limitations(ctx: dict[str, Any], steps: list[Manifest], audit: dict[str, Any] | None) -> list[str]:
+    out = ["Simulated data (ManiSkill3, CPU PhysX); no real-robot transfer is claimed."]
+    lengths = ctx["stats"]["lengths"]
+    if lengths and lengths.get("max", 0) > 50:
+        out.append(
+            f"Episodes run up to {lengths['max']} steps; ManiSkill's default step limit for these tasks is 50, "
+            "so evaluation with the default limit truncates behaviour seen in training."
+        )
+    if ctx["n_padded"]:
+        out.append(
+            f"{ctx['n_padded']} state dimensions are zero padding for some task (see the layout): "
+            "a policy must be evaluated with the same layout."
+        )
+    if ctx["reward"] and "sparse" in str(ctx["reward"]):
+        out.append(f"Rewards: {ctx['reward']}.")
+    if ctx["replay"] and ctx["replay"].get("dropped"):
+        out.append(
+            f"{ctx['replay']['dropped']} source episodes did not survive conversion to "
+            f"{ctx['replay']['to']} ({ctx['replay']['dropped_reasons']})."
+        )
+    if audit:
+        c = dict((audit.get("counts") or {}))
+        if c.get("error"):
+            out.append(f"The audit reports {c['error']} error-level findings (see the audit summary).")
+    if not ctx["cameras"]:
+        out.append("No camera observations: state-based policies only.")
+    return out
