@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +28,8 @@ class LoadedPolicy:
         cfg.device = device
         cfg.pretrained_path = Path(pretrained)
         self.config = cfg
-        self.policy = get_policy_class(cfg.type).from_pretrained(str(pretrained), config=cfg)
+        with contextlib.redirect_stdout(sys.stderr):  # LeRobot prints "Loading weights ..." on stdout
+            self.policy = get_policy_class(cfg.type).from_pretrained(str(pretrained), config=cfg)
         self.policy.eval()
         self.preprocessor, self.postprocessor = make_pre_post_processors(
             policy_cfg=cfg,

@@ -1,0 +1,60 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from demokit.cli_util import force_option, json_option, print_json, print_table, summary
+
+
+@click.command("study")
+@click.option("--config", "config", type=click.Path(dir_okay=False), required=True, help="Study TOML.")
+@click.option("--out", type=click.Path(file_okay=False), help="Study folder (default: runs/study-<name>).")
+@click.option("--dry-run", is_flag=True, help="List the runs and what is already done; train nothing.")
+@force_option
+@json_option
+def command(config: str, out: str | None, dry_run: bool, force: bool, as_json: bool) -> None:
+    """Run a grid of train/eval runs (resumable): per-run CSVs, metrics table and plot."""
+    from demokit.study import load_study, plan_study, run_study
+    from demokit.study.runner import default_out
+
+    if dry_run:
+        cfg = load_study(config)
+        plan = plan_study(cfg, Path(out) if out else default_out(cfg))
+        if as_json:
+            print_json(plan)
+            return
+        rows = [
+            (r["condition"], r["seed"], " -> ".join(r["stages"]), f"{sum(r['done'])}/{len(r['done'])}")
+            for r in plan
+        ]
+        print_table(
+            rows, ["condition", "seed", "stages", "trained"], title=f"study {cfg.name}: {len(plan)} runs"
+        )
+        return
+    r = run_study(config, out, force=force, log=lambda m: click.echo(m, err=True))
+    if as_json:
+        print_json(
+            {"out": str(r.out), "metrics": r.metrics, "files": {k: str(v) for k, v in r.files.items()}}
+        )
+    else:
+        from demokit.study.metrics import fmt
+
+        print_table(
+            [
+                (
+                    m["condition"],
+                    m["seeds"],
+                    f"{fmt(m['saturation_mean'])} ± {fmt(m['saturation_sd'])}",
+                    f"{fmt(m['steps_to_threshold_mean'], 0)} ± {fmt(m['steps_to_threshold_sd'], 0)}",
+                    m["reached_threshold"],
+                )
+                for m in r.metrics
+            ],
+            ["condition", "seeds", "saturation", "steps to threshold", "reached"],
+            title=f"study {r.out.name}",
+        )
+    summary(
+        f"study: {r.runs} runs ({r.trained} stages trained, {r.skipped} reused, {r.evaluated} evaluations, "
+        f"{len(r.partial_removed)} partial removed) in {r.seconds:.0f} s: {r.files['metrics_md']}, {r.files['plot']}"
+    )
