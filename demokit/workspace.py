@@ -5,6 +5,7 @@ Directory spec (the only place file names are defined)::
     demokit.toml
     demos/<env_id>/<name>/trajectory.h5, trajectory.json, manifest.json      sources, generated, replayed, merged
     splits/<env_id>/<name>/n<size>-seed<seed>/trajectory.{h5,json}, manifest.json
+    splits/<env_id>/<name>/val-seed<seed>/trajectory.{h5,json}, manifest.json   (subsample --val)
     exports/<format>/<env_id>/<split>/...  (LeRobot root or zarr store), manifest.json, layout.json
     data_cards/<dataset>.md
     audits/<dataset>.json
@@ -41,6 +42,11 @@ DEFAULTS: dict[str, Any] = {
 
 def split_dirname(size: int, seed: int) -> str:
     return f"n{size}-seed{seed}"
+
+
+def val_dirname(seed: int) -> str:
+    """The validation set carved from split seed ``seed`` (disjoint from every ``split_dirname(n, seed)``)."""
+    return f"val-seed{seed}"
 
 
 def trajectory_paths(folder: Path) -> tuple[Path, Path]:

@@ -1,0 +1,142 @@
+"""Benchmark: `demokit replay --workers 2` vs ManiSkill's replay CLI at -n 1 and -n 2, on the same file.
+
+Each tool runs as its own process, one after the other, timed from the shell's point of view (imports and
+worker start-up included), converting the shared PushCube fixture to pd_ee_delta_pos + state obs.
+
+    .venv/bin/python bench/bench_replay.py [--count 120] [--out bench/results/replay.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("DEMOKIT_SHARED", REPO.parent / "shared"))
+PUSH = SHARED / "fixtures" / "maniskill" / "PushCube-v1" / "motionplanning" / "trajectory.h5"
+PY = sys.executable
+CONTROL, OBS = "pd_ee_delta_pos", "state"
+
+
+def _run(cmd: list[str], cwd: Path) -> tuple[float, str]:
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
+    dt = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise SystemExit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr[-2000:]}")
+    return dt, p.stdout + p.stderr
+
+
+def _subset(src: Path, dst: Path, count: int) -> Path:
+    """The first ``count`` episodes of the fixture as a file of their own (so both tools read the same file)."""
+    sys.path.insert(0, str(REPO))
+    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.splits.files import copy_episodes
+
+    dst.mkdir(parents=True, exist_ok=True)
+    with ManiSkillSource(src) as s:
+        recs = s.records[:count]
+        return copy_episodes(dst, s.env_info, ((s.h5, r, None) for r in recs), "motionplanning", "bench")
+
+
+def _maniskill(traj: Path, procs: int, work: Path) -> tuple[float, int]:
+    cmd = [PY, "-m", "mani_skill.trajectory.replay_trajectory", "--traj-path", str(traj)]
+    cmd += ["-c", CONTROL, "-o", OBS, "--save-traj", "-n", str(procs)]
+    dt, log = _run(cmd, work)
+    m = re.search(r"Replayed (\d+) episodes, (\d+)/(\d+)", log)
+    kept = int(m.group(2)) if m else -1
+    for p in traj.parent.glob(f"{traj.stem}.{OBS}.{CONTROL}.*"):
+        p.unlink()
+    return dt, kept
+
+
+def _demokit(traj: Path, workers: int, work: Path) -> tuple[float, int, dict]:
+    out = work / f"demokit-w{workers}"
+    cmd = [PY, "-m", "demokit", "replay", str(traj), "--control-mode", CONTROL, "--obs-mode", OBS]
+    cmd += ["--workers", str(workers), "--out", str(out), "--force"]
+    dt, _ = _run(cmd, REPO)
+    m = json.loads((out / "manifest.json").read_text())
+    return dt, m["results"]["converted"], m
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--count", type=int, default=120)
+    ap.add_argument("--out", default=str(REPO / "bench" / "results" / "replay.md"))
+    ap.add_argument("--skip-demokit-w1", action="store_true")
+    a = ap.parse_args()
+    sys.path.insert(0, str(REPO))
+    from demokit.hashing import sha256_file
+    from demokit.manifest import stack_versions
+
+    load0 = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="bench-replay-") as d:
+        work = Path(d)
+        traj = _subset(PUSH, work / "src", a.count)
+        rows = []
+        t_ms1, kept_ms1 = _maniskill(traj, 1, work)
+        rows.append(("ManiSkill replay_trajectory -n 1", t_ms1, kept_ms1))
+        t_ms2, kept_ms2 = _maniskill(traj, 2, work)
+        rows.append(("ManiSkill replay_trajectory -n 2", t_ms2, kept_ms2))
+        t_dk2, kept_dk2, man = _demokit(traj, 2, work)
+        rows.append(("demokit replay --workers 2", t_dk2, kept_dk2))
+        same = None
+        if not a.skip_demokit_w1:
+            t_dk1, kept_dk1, _ = _demokit(traj, 1, work)
+            rows.append(("demokit replay --workers 1", t_dk1, kept_dk1))
+            h1 = sha256_file(work / "demokit-w1" / "trajectory.h5")
+            h2 = sha256_file(work / "demokit-w2" / "trajectory.h5")
+            same = h1 == h2
+    load1 = os.getloadavg()
+    v = stack_versions()
+    dropped = man["results"]["dropped"]
+    lines = [
+        "# Replay benchmark (`bench/bench_replay.py`)",
+        "",
+        f"{a.count} PushCube-v1 motion-planning episodes (shared fixture), pd_joint_pos -> {CONTROL}, "
+        f"obs {OBS}, CPU sim. Wall-clock seconds per process, imports and worker start-up included, "
+        "run one after the other on the same file.",
+        "",
+        f"Machine: {os.cpu_count()} CPU cores, shared with other jobs: load average "
+        f"{load0[0]:.1f} before, {load1[0]:.1f} after (1-min).",
+        "",
+        "| tool | seconds | episodes kept | episodes/s | vs ManiSkill -n 1 |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for name, t, kept in rows:
+        lines.append(f"| {name} | {t:.1f} | {kept}/{a.count} | {a.count / t:.2f} | {t_ms1 / t:.2f}x |")
+    lines += [
+        "",
+        f"- demokit --workers 2 vs ManiSkill -n 1: **{t_ms1 / t_dk2:.2f}x** (target >= 1.5x); "
+        f"vs ManiSkill -n 2: **{t_ms2 / t_dk2:.2f}x** (target >= 1.0x).",
+    ]
+    if same is not None:
+        lines.append(f"- demokit output SHA-256 equal for --workers 1 and 2: **{same}**.")
+    lines.append(
+        "- dropped by demokit (ManiSkill's rule: the converted replay must end in success): "
+        + (
+            ", ".join(f"episode {d['source_id']} (seed {d['episode_seed']}): {d['reason']}" for d in dropped)
+            or "none"
+        )
+    )
+    lines += [
+        "",
+        "Versions: "
+        + ", ".join(f"{k} {v[k]}" for k in ("python", "mani-skill", "sapien", "torch", "numpy", "h5py")),
+        "",
+    ]
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+from __future__ import annotations
+
+import click
+
+from demokit.cli_util import force_option, json_option, out_dir_option, print_json, summary
+
+
+@click.command("replay")
+@click.argument("path", type=click.Path(), required=False)
+@click.option("--control-mode", "-c", help="Target control mode, e.g. pd_ee_delta_pos, pd_ee_delta_pose.")
+@click.option("--obs-mode", "-o", help="Target observation mode: state, state_dict, rgb, ...")
+@click.option("--workers", type=click.IntRange(min=1), help="Worker processes (output is the same for any).")
+@click.option("--count", type=int, help="Replay only the first N episodes (as ManiSkill's --count).")
+@click.option("--keep-failed", is_flag=True, help="Keep episodes whose replay does not end in success.")
+@click.option("--use-env-states", is_flag=True, help="Replay by env states (same control mode only).")
+@click.option("--record-rewards", is_flag=True, help="Record rewards in the converted file.")
+@out_dir_option(help="Output folder (trajectory.h5/.json + manifest.json).")
+@force_option
+@json_option
+def command(
+    path: str | None,
+    control_mode: str | None,
+    obs_mode: str | None,
+    workers: int | None,
+    count: int | None,
+    keep_failed: bool,
+    use_env_states: bool,
+    record_rewards: bool,
+    out: str | None,
+    force: bool,
+    as_json: bool,
+) -> None:
+    """Convert the demos in PATH to another control/obs mode with ManiSkill's own replay tool.
+
+    Output is SHA-256-identical whatever --workers is. The manifest records the episodes dropped (replays that
+    do not end in success) and why, the id mapping, and lengths before and after. Inside a workspace, PATH
+    defaults to its sources and --out to demos/<env>/<name>.<obs>.<control>.
+    """
+    from demokit.replay.paths import replay_paths
+
+    results = replay_paths(
+        path,
+        out,
+        control_mode,
+        obs_mode,
+        workers=workers,
+        force=force,
+        count=count,
+        keep_failed=keep_failed,
+        use_env_states=use_env_states,
+        record_rewards=record_rewards,
+    )
+    if as_json:
+        print_json(
+            [
+                {k: str(v) if k in ("out", "h5", "json", "manifest") else v for k, v in vars(r).items()}
+                for r in results
+            ]
+        )
+    for r in results:
+        summary(r.line())

@@ -1,0 +1,344 @@
+"""``replay_file``: convert a ManiSkill trajectory file to another control / observation mode.
+
+The conversion itself is ManiSkill's (``mani_skill.trajectory.replay_trajectory.main``, see ``worker.py``).
+demokit adds what that tool lacks:
+
+- **Output independent of ``--workers``.** ManiSkill's CPU replay carries simulator state from one episode to
+  the next inside an env, so its output depends on how episodes are split across processes (``-n``). demokit
+  cuts the source into shards whose size depends only on the episode count (``shard_plan``), replays every
+  shard with fresh envs, and assembles the result in source order with ``ManiSkillWriter.copy_from``:
+  ``--workers 1`` and ``--workers 2`` give SHA-256-equal files.
+- **Drops are recorded, not just counted.** ManiSkill is asked to keep failed replays (``allow_failure``), and
+  demokit applies ManiSkill's own rule (an episode whose replay does not end in success is dropped) itself, so
+  the manifest says which episode was dropped and why, and maps new ids to source ids.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+from demokit.atomic import atomic_dir, check_writable
+from demokit.cli_util import progress
+from demokit.converters.maniskill import ManiSkillWriter
+from demokit.episode import EpisodeRecord
+from demokit.errors import BadInput
+from demokit.manifest import Manifest, manifest_beside
+from demokit.pool import ordered_map
+from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
+from demokit.sources.maniskill import ManiSkillSource
+from demokit.splits.files import copy_episodes, output_entries
+from demokit.validation import open_checked
+from demokit.workspace import MANIFEST_FILE, trajectory_paths
+
+SHARD_TARGET = 8  # shards per file (so 2-8 workers stay busy) ...
+SHARD_MAX = 32  # ... but never more episodes than this in one shard (load balance on long files)
+REPLAY_ENTRY = "mani_skill.trajectory.replay_trajectory.main"
+
+
+@dataclasses.dataclass
+class ReplayResult:
+    out: Path
+    h5: Path
+    json: Path
+    manifest: Path
+    episodes_in: int
+    converted: int
+    dropped: list[dict[str, Any]]
+    id_map: list[dict[str, Any]]
+    control_mode: str
+    obs_mode: str
+    seconds: float
+
+    def line(self) -> str:
+        why = ", ".join(f"{d['source_id']} ({d['reason_code']})" for d in self.dropped[:5])
+        more = f" +{len(self.dropped) - 5} more" if len(self.dropped) > 5 else ""
+        drop = f"; dropped {len(self.dropped)}: {why}{more}" if self.dropped else ""
+        return (
+            f"replay: {self.converted} of {self.episodes_in} episodes converted to "
+            f"{self.control_mode} + {self.obs_mode}{drop} in {self.seconds:.1f} s -> {self.out}"
+        )
+
+
+def shard_size_for(n: int) -> int:
+    """Episodes per shard: a function of the episode count only (never of the worker count)."""
+    return max(1, min(SHARD_MAX, math.ceil(n / SHARD_TARGET)))
+
+
+def shard_plan(n: int, shard_size: int | None = None) -> list[range]:
+    """Contiguous index ranges covering ``range(n)``."""
+    size = shard_size or shard_size_for(n)
+    return [range(i, min(i + size, n)) for i in range(0, n, size)]
+
+
+def maniskill_args(
+    control_mode: str | None,
+    obs_mode: str | None,
+    sim_backend: str = "physx_cpu",
+    use_env_states: bool = False,
+    record_rewards: bool = False,
+) -> dict[str, Any]:
+    """The fields of ManiSkill's replay ``Args`` demokit sets (recorded in the manifest)."""
+    return {
+        "sim_backend": sim_backend,
+        "obs_mode": obs_mode,
+        "target_control_mode": control_mode,
+        "save_traj": True,
+        "allow_failure": True,  # demokit applies ManiSkill's success rule itself, to record what it drops
+        "use_env_states": use_env_states,
+        "record_rewards": record_rewards,
+        "num_envs": 1,
+        "count": None,
+        "max_retry": 0,
+    }
+
+
+def _desc(src: ManiSkillSource, control_mode: str, obs_mode: str) -> str:
+    return (
+        f"demokit replay of {src.h5_path.name} (sha256 {src.sha256[:12]}) with {REPLAY_ENTRY} "
+        f"to control_mode={control_mode}, obs_mode={obs_mode}"
+    )
+
+
+def _write_shard(src: ManiSkillSource, records: list[EpisodeRecord], folder: Path) -> str:
+    folder.mkdir(parents=True)
+    items = ((src.h5, r, None) for r in records)
+    return str(
+        copy_episodes(folder, src.env_info, items, src.meta.get("source_type"), "demokit replay shard")
+    )
+
+
+def _match(shard_records: list[EpisodeRecord], replayed: list[EpisodeRecord]):
+    """Pair source records with ManiSkill's output records, in order, by reset seed."""
+    j = 0
+    for rec in shard_records:
+        if j < len(replayed) and replayed[j].episode_seed == rec.episode_seed:
+            yield rec, replayed[j]
+            j += 1
+        else:
+            yield rec, None
+
+
+def _stats(lengths: list[int]) -> dict[str, Any]:
+    if not lengths:
+        return {"episodes": 0, "total": 0}
+    return {
+        "episodes": len(lengths),
+        "total": int(sum(lengths)),
+        "mean": round(sum(lengths) / len(lengths), 2),
+        "min": int(min(lengths)),
+        "max": int(max(lengths)),
+    }
+
+
+def replay_file(
+    src: Path | str,
+    out: Path | str,
+    control_mode: str | None = None,
+    obs_mode: str | None = None,
+    workers: int = 1,
+    force: bool = False,
+    count: int | None = None,
+    *,
+    use_env_states: bool = False,
+    keep_failed: bool = False,
+    record_rewards: bool = False,
+    shard_size: int | None = None,
+    sim_backend: str = "physx_cpu",
+) -> ReplayResult:
+    """Replay ``src`` through ManiSkill into ``out/trajectory.{h5,json}`` + ``out/manifest.json``.
+
+    ``count`` replays only the first N episodes (as ManiSkill's ``--count``). Episodes whose replay does not end
+    in success are dropped (recorded in the manifest) unless ``keep_failed``.
+    """
+    t0 = time.perf_counter()
+    out = Path(out)
+    check_writable(out, force)
+    if count is not None and count < 1:
+        raise BadInput(f"--count {count}: give a positive number of episodes to replay")
+    if workers < 1:
+        raise BadInput(f"--workers {workers}: give at least 1 worker")
+    with open_checked(src, check_env=False) as source:
+        records = source.records[:count] if count is not None else list(source.records)
+        if not records:
+            raise BadInput(f"{source.h5_path}: no episodes to replay")
+        before = {r.episode_id: int(n) for r, n in zip(source.records, source.lengths(), strict=True)}
+        target_control = control_mode or source.control_mode
+        target_obs = obs_mode or source.obs_mode
+        dropped: list[dict[str, Any]] = []
+        todo = []
+        for r in records:
+            if before[r.episode_id] == 0:
+                dropped.append(_drop(r, 0, None, "no_actions", "the source episode has no actions to replay"))
+            else:
+                todo.append(r)
+        if not todo:
+            raise BadInput(f"{source.h5_path}: none of the {len(records)} episodes has actions to replay")
+        plan = shard_plan(len(todo), shard_size)
+        args = maniskill_args(control_mode, obs_mode, sim_backend, use_env_states, record_rewards)
+
+        with atomic_dir(out, force=force) as tmp:
+            shard_root = tmp / ".shards"
+            tasks = [
+                ShardTask(i, _write_shard(source, [todo[k] for k in rng], shard_root / f"{i:04d}"), args)
+                for i, rng in enumerate(plan)
+            ]
+            h5_out, json_out = trajectory_paths(tmp)
+            writer: ManiSkillWriter | None = None
+            id_map: list[dict[str, Any]] = []
+            results = ordered_map(
+                replay_shard, tasks, workers=min(workers, len(tasks)), initializer=init_worker
+            )
+            try:
+                for res in progress(results, total=len(tasks), desc="replay", unit="shard"):
+                    shard_records = [todo[k] for k in plan[res.index]]
+                    _check(res, shard_records, source)
+                    with ManiSkillSource(res.out_h5) as rs:
+                        if writer is None:
+                            writer = ManiSkillWriter(
+                                h5_out,
+                                rs.env_info,
+                                source.meta.get("source_type"),
+                                _desc(source, target_control, target_obs),
+                            )
+                        for rec, new in _match(shard_records, rs.records):
+                            if new is None:
+                                dropped.append(
+                                    _drop(
+                                        rec,
+                                        before[rec.episode_id],
+                                        None,
+                                        "not_recorded",
+                                        "ManiSkill's replay wrote no episode for it: "
+                                        + ("; ".join(res.log) or "no message"),
+                                    )
+                                )
+                            elif not new.success and not keep_failed:
+                                dropped.append(
+                                    _drop(
+                                        rec,
+                                        before[rec.episode_id],
+                                        new.elapsed_steps,
+                                        "replay_failed",
+                                        f"the replay in {target_control} did not end in success "
+                                        "(ManiSkill's replay drops these; --keep-failed keeps them)",
+                                    )
+                                )
+                            else:
+                                new_id = len(id_map)
+                                writer.copy_from(rs.h5, dataclasses.replace(new, origin=rec.origin), new_id)
+                                id_map.append(
+                                    {
+                                        "episode_id": new_id,
+                                        "source_id": rec.episode_id,
+                                        "episode_seed": rec.episode_seed,
+                                        "steps_before": before[rec.episode_id],
+                                        "steps_after": new.elapsed_steps,
+                                        "success": bool(new.success),
+                                    }
+                                )
+                    shutil.rmtree(Path(res.out_h5).parent)
+            finally:
+                results.close()
+                if writer is not None:
+                    writer.close()
+            if not id_map:
+                raise BadInput(
+                    f"{source.h5_path}: none of the {len(records)} episodes replayed successfully to "
+                    f"{target_control} + {target_obs}; nothing written (--keep-failed keeps failed replays)"
+                )
+            shutil.rmtree(shard_root)
+            order = {r.episode_id: i for i, r in enumerate(records)}
+            dropped.sort(key=lambda d: order[d["source_id"]])
+            manifest = _manifest(
+                source, records, id_map, dropped, before, args, workers, count, keep_failed, plan, tmp, out
+            )
+            manifest.write(tmp / MANIFEST_FILE)
+    h5_final, json_final = trajectory_paths(out)
+    return ReplayResult(
+        out=out,
+        h5=h5_final,
+        json=json_final,
+        manifest=out / MANIFEST_FILE,
+        episodes_in=len(records),
+        converted=len(id_map),
+        dropped=dropped,
+        id_map=id_map,
+        control_mode=target_control,
+        obs_mode=target_obs,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def _drop(
+    rec: EpisodeRecord, steps_before: int, steps_after: int | None, code: str, reason: str
+) -> dict[str, Any]:
+    return {
+        "source_id": rec.episode_id,
+        "episode_seed": rec.episode_seed,
+        "reason_code": code,
+        "reason": reason,
+        "steps_before": steps_before,
+        "steps_after": steps_after,
+        "source_success": rec.success,
+    }
+
+
+def _check(res: ShardResult, shard_records: list[EpisodeRecord], source: ManiSkillSource) -> None:
+    if res.error is not None or res.out_h5 is None:
+        first, last = shard_records[0].episode_id, shard_records[-1].episode_id
+        raise BadInput(
+            f"{source.h5_path}: ManiSkill's replay failed on episodes {first}-{last} ({source.env_id}, "
+            f"{source.control_mode} source): {res.error}"
+        )
+
+
+def _manifest(
+    source: ManiSkillSource,
+    records: list[EpisodeRecord],
+    id_map: list[dict[str, Any]],
+    dropped: list[dict[str, Any]],
+    before: dict[int, int],
+    args: dict[str, Any],
+    workers: int,
+    count: int | None,
+    keep_failed: bool,
+    plan: list[range],
+    folder: Path,
+    final: Path,
+) -> Manifest:
+    m = Manifest(
+        kind="replay",
+        parameters={
+            "env_id": source.env_id,
+            "source_control_mode": source.control_mode,
+            "source_obs_mode": source.obs_mode,
+            "control_mode": args["target_control_mode"] or source.control_mode,
+            "obs_mode": args["obs_mode"] or source.obs_mode,
+            "count": count,
+            "keep_failed": keep_failed,
+            "workers": workers,
+            "shard_sizes": [len(r) for r in plan],
+            "maniskill_replay": {"entry": REPLAY_ENTRY, "args": args},
+        },
+        seeds={"episode_seeds": [m["episode_seed"] for m in id_map]},
+        results={
+            "episodes_in": len(records),
+            "converted": len(id_map),
+            "dropped": dropped,
+            "id_map": id_map,
+            "lengths_before": _stats([before[r.episode_id] for r in records]),
+            "lengths_after": _stats([m["steps_after"] for m in id_map]),
+            "lengthened": sum(1 for m in id_map if m["steps_after"] > m["steps_before"]),
+            "shortened": sum(1 for m in id_map if m["steps_after"] < m["steps_before"]),
+        },
+    )
+    m.add_input(source.h5_path, "source")
+    m.add_input(source.json_path, "source_json")
+    m.add_parent(manifest_beside(source.h5_path))
+    m.outputs = output_entries(folder, final)
+    return m

@@ -1,0 +1,80 @@
+"""Where ``demokit replay`` reads and writes by default: explicit paths, or the workspace's sources."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from demokit.errors import BadInput
+from demokit.replay.core import ReplayResult, replay_file
+from demokit.sources.maniskill import read_env_info, trajectory_pair
+from demokit.workspace import Workspace, find_workspace
+
+
+def demo_name(source: Path | str, obs_mode: str, control_mode: str) -> str:
+    """``<source name>.<obs_mode>.<control_mode>``, after ManiSkill's ``<name>.<obs>.<control>.<backend>.h5``."""
+    import json
+
+    h5, js = trajectory_pair(source)
+    source_type = json.loads(js.read_text()).get("source_type")
+    name = source_type or (h5.parent.name if h5.stem == "trajectory" else h5.stem)
+    return f"{name}.{obs_mode}.{control_mode}"
+
+
+def default_out(ws: Workspace, source: Path | str, obs_mode: str, control_mode: str) -> Path:
+    """``demos/<env_id>/<source name>.<obs>.<control>`` in the workspace."""
+    env_id = read_env_info(source)["env_id"]
+    return ws.demo_dir(env_id, demo_name(source, obs_mode, control_mode))
+
+
+def replay_paths(
+    path: str | Path | None,
+    out: str | Path | None,
+    control_mode: str | None,
+    obs_mode: str | None,
+    workers: int | None = None,
+    force: bool = False,
+    count: int | None = None,
+    **kw,
+) -> list[ReplayResult]:
+    """The ``demokit replay`` command: one file to ``out``, or, inside a workspace, defaults from it.
+
+    In a workspace: no PATH replays every source in ``demokit.toml``; no ``--out`` writes to
+    ``demos/<env_id>/<name>.<obs>.<control>``; ``--control-mode``/``--obs-mode``/``--workers`` default to the
+    workspace defaults. Outside one, PATH, ``--out`` and a target mode are required.
+    """
+    ws = find_workspace()
+    if ws is not None:
+        control_mode = control_mode or ws.defaults.get("control_mode")
+        obs_mode = obs_mode or ws.defaults.get("obs_mode")
+        workers = workers or int(ws.defaults.get("workers", 1))
+    workers = workers or 1
+    if not control_mode and not obs_mode:
+        raise BadInput("demokit replay: give --control-mode and/or --obs-mode")
+    if path is None:
+        if ws is None:
+            raise BadInput("demokit replay: give PATH (or run inside a workspace to replay its sources)")
+        sources = [ws.resolve(p) for paths in ws.sources.values() for p in paths]
+        if not sources:
+            raise BadInput(f"{ws.root}: the workspace lists no sources; give PATH")
+        if out is not None and len(sources) > 1:
+            raise BadInput(
+                "demokit replay: --out names one folder; give PATH too (the workspace has several)"
+            )
+    else:
+        sources = [Path(path)]
+    jobs = []
+    for s in sources:
+        if out is not None:
+            o = Path(out)
+        elif ws is not None:
+            info = read_env_info(s)
+            kw_cm = control_mode or info["env_kwargs"].get("control_mode", "")
+            kw_om = obs_mode or info["env_kwargs"].get("obs_mode", "none")
+            o = default_out(ws, s, kw_om, kw_cm)
+        else:
+            raise BadInput("demokit replay: give --out DIR (or run inside a workspace)")
+        jobs.append((s, o))
+    return [
+        replay_file(s, o, control_mode, obs_mode, workers=workers, force=force, count=count, **kw)
+        for s, o in jobs
+    ]

@@ -1,0 +1,1 @@
+"""Nested seeded splits, merges, and the group-copy file helpers they share."""
