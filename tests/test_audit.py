@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from conftest import PICK, PUSH
 from vizaudit_data import CLEAN_IDS, CLEAN_LIMIT, clean_copy, splice
 
-from conftest import PICK, PUSH
 from demokit.audit import audit_dataset
 
 E = 2  # the episode (index into CLEAN_IDS) a defect is planted in

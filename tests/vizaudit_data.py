@@ -9,7 +9,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-
 from conftest import PICK, PUSH, write_subset
 
 # PickCube fixture episodes with distinct seeds and no defects (lengths 71-86 steps).

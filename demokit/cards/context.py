@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from demokit.layout import GROUPS, PAD, Layout
+from demokit.layout import GROUPS, Layout
 from demokit.manifest import Manifest
 
 _BIG_RESULTS = ("id_map", "episode_table", "layout", "dropped", "per_episode", "ids", "episodes_list")
@@ -124,8 +124,10 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
     ctx["format"] = fmt
     res = export.results if export else {}
     layout = Layout.from_dict(res["layout"]) if isinstance(res.get("layout"), dict) else None
-    env_ids = layout.env_ids if layout else _env_ids(steps)
+    in_data = list(dict.fromkeys(r["env_id"] for r in res.get("episode_table") or [] if r.get("env_id")))
+    env_ids = in_data or (layout.env_ids if layout else _env_ids(steps))
     ctx["env_ids"] = env_ids
+    ctx["pad_to"] = layout.env_ids if layout else []
     ctx["repo_id"] = export.parameters.get("repo_id", "") if export else ""
     ctx["control_mode"] = (
         res.get("control_mode")
@@ -142,7 +144,8 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
     ctx["fps"] = res.get("fps")
     ctx["cameras"] = sorted((res.get("cameras") or {}).items())
     ctx["reward"] = res.get("reward", "")
-    ctx["time_padding"] = res.get("time_padding", "")
+    tp = res.get("time_padding", "")
+    ctx["time_padding"] = sorted(tp.items()) if isinstance(tp, dict) else ([("rule", str(tp))] if tp else [])
     # statistics
     table = res.get("episode_table") or []
     lengths = [int(r.get("length", 0)) for r in table]
@@ -205,6 +208,21 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
     ctx["audit"] = _audit(audit)
     ctx["limitations"] = _limitations(ctx, steps, audit)
     return ctx
+
+
+def _step_limits(env_ids: list[str]) -> dict[str, int]:
+    """The registered ``max_episode_steps`` of each task (ManiSkill's registry; empty if unknown)."""
+    out = {}
+    for e in env_ids:
+        try:
+            from demokit.sim import env_spec
+
+            n = env_spec(e)["max_episode_steps"]
+        except Exception:  # an env this ManiSkill does not register: say nothing about its limit
+            continue
+        if n:
+            out[e] = int(n)
+    return out
 
 
 def _env_ids(steps: list[Manifest]) -> list[str]:
@@ -275,10 +293,12 @@ def _audit(report: dict[str, Any] | None) -> dict[str, Any] | None:
 def _limitations(ctx: dict[str, Any], steps: list[Manifest], audit: dict[str, Any] | None) -> list[str]:
     out = ["Simulated data (ManiSkill3, CPU PhysX); no real-robot transfer is claimed."]
     lengths = ctx["stats"]["lengths"]
-    if lengths and lengths.get("max", 0) > 50:
+    limits = _step_limits(ctx["env_ids"])
+    if lengths and limits and lengths.get("max", 0) > min(limits.values()):
+        said = ", ".join(f"{e} {n}" for e, n in limits.items())
         out.append(
-            f"Episodes run up to {lengths['max']} steps; ManiSkill's default step limit for these tasks is 50, "
-            "so evaluation with the default limit truncates behaviour seen in training."
+            f"Episodes run up to {lengths['max']} steps, longer than the registered step limit ({said}): "
+            "evaluation with the default limit truncates behaviour seen in training."
         )
     if ctx["n_padded"]:
         out.append(
@@ -293,7 +313,7 @@ def _limitations(ctx: dict[str, Any], steps: list[Manifest], audit: dict[str, An
             f"{ctx['replay']['to']} ({ctx['replay']['dropped_reasons']})."
         )
     if audit:
-        c = dict((audit.get("counts") or {}))
+        c = dict(audit.get("counts") or {})
         if c.get("error"):
             out.append(f"The audit reports {c['error']} error-level findings (see the audit summary).")
     if not ctx["cameras"]:

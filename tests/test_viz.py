@@ -1,0 +1,107 @@
+"""demokit viz: the .rrd reads back with Rerun's own API, with the expected entities and row counts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rerun.dataframe as rd
+from conftest import PICK, write_subset
+from vizaudit_data import edit_copy, state_obs_file
+
+from demokit.layout import layout_for
+from demokit.sources import open_source
+from demokit.viz import write_recording
+
+
+@pytest.fixture(scope="module")
+def state_obs(request):
+    """Two PushCube episodes replayed by ManiSkill to state obs + pd_ee_delta_pos (cached across runs)."""
+    return state_obs_file(request.config.cache.mkdir("demokit-viz-state-obs"))
+
+
+def entities(rec) -> set[str]:
+    return {c.entity_path for c in rec.schema().component_columns()}
+
+
+def rows(rec, entity: str, index: str = "frame") -> int:
+    return rec.view(index=index, contents=entity).select().read_all().num_rows
+
+
+def test_state_obs_recording(state_obs, tmp_path):
+    out = tmp_path / "push.rrd"
+    r = write_recording(state_obs, out=out)
+    rec = rd.load_recording(out)
+    ents = entities(rec)
+    with open_source(state_obs) as src:
+        lengths = [int(n) for n in src.lengths()]
+    lay = layout_for(["PushCube-v1"])
+    state_names = [n for n in lay.task_dim_names("PushCube-v1", "observation.state") if n != "pad"]
+    env_names = [n for n in lay.task_dim_names("PushCube-v1", "observation.environment_state") if n != "pad"]
+    want = {f"/action/{n}" for n in ("arm.0", "arm.1", "arm.2", "gripper.0")}
+    want |= {f"/observation.state/{n}" for n in state_names}
+    want |= {f"/observation.environment_state/{n}" for n in env_names}
+    want |= {"/success", "/world/ee", "/world/object", "/world/goal", "/findings"}
+    want |= {f"/world/ee_path/{i}" for i in range(len(lengths))}
+    assert want <= ents, sorted(want - ents)
+    assert r.episodes == 2 and r.frames == sum(n + 1 for n in lengths)
+    assert rows(rec, "/action/arm.0") == sum(lengths)  # one row per action
+    assert rows(rec, "/observation.state/agent/qpos.0") == sum(n + 1 for n in lengths)  # per state
+    assert rows(rec, "/world/ee") == sum(n + 1 for n in lengths)
+    assert rows(rec, "/action/arm.0", index="step") == max(lengths)  # steps 0..T-1 inside each episode
+    # values round-trip: the first episode's first action
+    t = rec.view(index="frame", contents="/action/arm.1").select().read_all()
+    with open_source(state_obs) as src:
+        first = next(src.episodes())
+    got = np.array([v[0] for v in t.column("/action/arm.1:Scalars:scalars").to_pylist()[: lengths[0]]])
+    assert np.allclose(got, first.actions[:, 1])
+
+
+def test_findings_are_text_logs_on_their_frames(state_obs, tmp_path):
+    out = tmp_path / "f.rrd"
+    write_recording(state_obs, out=out, episodes="1")
+    t = rd.load_recording(out).view(index="frame", contents="/findings").select().read_all().to_pydict()
+    texts = [x[0] for x in t["/findings:TextLog:text"]]
+    hit = [i for i, x in enumerate(texts) if "step_limit" in x]
+    assert hit and t["step"][hit[0]] == 50 and t["episode"][hit[0]] == 1  # PushCube's limit is 50 steps
+
+
+def test_env_states_and_tcp_path_from_kinematics(tmp_path):
+    """Without observations: env-state series, object points and a TCP path by forward kinematics."""
+    src = write_subset(PICK, tmp_path / "pick" / "trajectory.h5", [0])
+    out = tmp_path / "pick.rrd"
+    write_recording(src, out=out)
+    rec = rd.load_recording(out)
+    ents = entities(rec)
+    assert {"/env_states/actors/cube/p.x", "/env_states/articulations/panda/qpos.0", "/world/cube"} <= ents
+    assert {"/world/goal_site", "/world/ee", "/world/ee_path/0", "/action/arm.6", "/action/gripper.0"} <= ents
+    assert "/world/table-workspace" not in ents
+    ee = rec.view(index="frame", contents="/world/ee").select().read_all()
+    p = np.array(ee.column("/world/ee:Points3D:positions").to_pylist()[0][0])
+    assert 0.0 < p[2] < 0.5 and abs(p[0]) < 0.3  # the TCP hovers above the table near the origin
+
+
+def test_camera_frames(tmp_path):
+    def add_camera(eps):
+        for ep in eps:
+            n = ep.num_steps + 1
+            ep.obs = {"sensor_data": {"base_camera": {"rgb": np.full((n, 8, 6, 3), 7, dtype=np.uint8)}}}
+
+    src = edit_copy(PICK, tmp_path / "cam" / "trajectory.h5", [0], add_camera)
+    out = tmp_path / "cam.rrd"
+    write_recording(src, out=out)
+    rec = rd.load_recording(out)
+    with open_source(src) as s:
+        n = int(s.lengths()[0]) + 1
+    assert rows(rec, "/camera/sensor_data_base_camera_rgb") == n
+
+
+def test_cli_refuses_overwrite_and_bad_episodes(state_obs, tmp_path, run_cli):
+    out = tmp_path / "x.rrd"
+    rc, _, err = run_cli("viz", state_obs, "--out", out, "--episodes", "0")
+    assert rc == 0 and out.is_file()
+    rc, _, err = run_cli("viz", state_obs, "--out", out)
+    assert rc == 2 and "already exists" in err and err.count("\n") == 1
+    rc, _, err = run_cli("viz", state_obs, "--out", tmp_path / "y.rrd", "--episodes", "0,7")
+    assert rc == 2 and "no episode 7" in err and not (tmp_path / "y.rrd").exists()
+    rc, _, err = run_cli("viz", state_obs, "--out", tmp_path / "y.txt")
+    assert rc == 2 and ".rrd" in err
