@@ -201,6 +201,9 @@ def test_ppo_expert_rolls_out_in_any_obs_mode(push_cli_expert):
             np.testing.assert_allclose(a, want, atol=1e-6)
             obs_b, *_ = blind.step(a)
             obs_s, *_ = seen.step(a)
+        # the GPU path pads batched torch obs the same way as the numpy path
+        raw = torch.arange(2 * 35, dtype=torch.float32).reshape(2, 35)
+        np.testing.assert_array_equal(seen.observation(raw).numpy(), seen.observation(raw.numpy()))
     finally:
         blind.close()
         seen.close()
@@ -222,3 +225,37 @@ def test_ppo_spec_errors(push_cli_expert, tmp_path):
     (broken / "model.zip").write_bytes(b"not a zip")
     with pytest.raises(BadInput, match="not a loadable stable-baselines3"):
         make_expert(f"ppo:{broken / 'model.zip'}", PUSH_ID)
+
+
+def test_generate_rolls_out_ppo_expert(push_cli_expert, run_cli, tmp_path):
+    """`demokit generate --expert ppo:DIR` records the (barely trained) expert; failures kept on request."""
+    from demokit.sources.maniskill import ManiSkillSource
+
+    out = tmp_path / "gen"
+    rc, _, err = run_cli(
+        "generate",
+        "--env",
+        PUSH_ID,
+        "--expert",
+        f"ppo:{push_cli_expert}",
+        "--n",
+        "1",
+        "--max-attempts",
+        "2",
+        "--max-episode-steps",
+        "10",
+        "--keep-failed",
+        "--out",
+        out,
+    )
+    assert rc in (0, 1), err
+    counts = {}
+    for name, folder in (("ok", out), ("failed", out / "failed")):
+        if (folder / "trajectory.h5").exists():
+            with ManiSkillSource(folder / "trajectory.h5") as src:
+                assert src.control_mode == "pd_ee_delta_pos" and src.env_id == PUSH_ID
+                counts[name] = len(src.records)
+                assert all(r.elapsed_steps <= 10 for r in src.records)
+    assert sum(counts.values()) == (1 if rc == 0 and counts.get("failed", 0) == 0 else 2)
+    m = json.loads((out / "manifest.json").read_text())
+    assert "ppo" in json.dumps(m["parameters"])
