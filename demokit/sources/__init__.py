@@ -35,3 +35,27 @@ def open_source(path: Path | str) -> Any:
 
 
 register_source("maniskill", _is_maniskill, ManiSkillSource)
+
+
+def _open_lerobot(p: Path) -> Any:
+    from demokit.sources.lerobot import LeRobotSource
+
+    return LeRobotSource(p)
+
+
+def _open_zarr(p: Path) -> Any:
+    from demokit.sources.zarr_store import ZarrSource
+
+    return ZarrSource(p)
+
+
+def _is_lerobot(p: Path) -> bool:
+    return p.is_dir() and (p / "meta" / "info.json").is_file()
+
+
+def _is_zarr(p: Path) -> bool:
+    return p.is_dir() and (p / ".zgroup").is_file() and (p / "meta" / "episode_ends").exists()
+
+
+register_source("lerobot", _is_lerobot, _open_lerobot)
+register_source("zarr", _is_zarr, _open_zarr)

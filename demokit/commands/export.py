@@ -1,0 +1,138 @@
+from __future__ import annotations
+
+import click
+
+from demokit.cli_util import (
+    force_option,
+    json_option,
+    out_dir_option,
+    print_json,
+    progress,
+    summary,
+    workers_option,
+)
+from demokit.layout import ALIGNMENTS
+
+
+@click.command("export")
+@click.argument("paths", nargs=-1, type=click.Path())
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["lerobot", "zarr"]),
+    multiple=True,
+    help="Export format (repeatable in a workspace; default: the workspace's formats).",
+)
+@click.option("--pad-to", help="Union layout of these envs, e.g. PickCube-v1,PushCube-v1.")
+@click.option("--layout", "layout_file", type=click.Path(dir_okay=False), help="A layout.json to pad to.")
+@click.option(
+    "--align", type=click.Choice(ALIGNMENTS), default=None, help="Union alignment [default: fields]."
+)
+@click.option(
+    "--stats",
+    type=click.Choice(["own", "union"]),
+    default=None,
+    help="Normalization stats [default: union when the layout has several tasks].",
+)
+@click.option(
+    "--stats-from",
+    multiple=True,
+    type=click.Path(),
+    help="Other tasks' trajectory files (with observations) that union stats also cover.",
+)
+@click.option("--repo-id", help="LeRobot repo id recorded in the dataset [default: demokit/<out name>].")
+@click.option("--task", multiple=True, help="Task text: TEXT for every task, or ENV=TEXT (repeatable).")
+@click.option("--mix", type=float, help="BASE... TARGET: repeat TARGET episodes to this share of frames.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the mixture's repeat choice.")
+@out_dir_option(help="Export folder (default in a workspace: exports/<format>/<env>/<split>).")
+@force_option
+@workers_option
+@json_option
+def command(
+    paths,
+    fmt,
+    pad_to,
+    layout_file,
+    align,
+    stats,
+    stats_from,
+    repo_id,
+    task,
+    mix,
+    seed,
+    out,
+    force,
+    workers,
+    as_json,
+) -> None:
+    """Export trajectories (replayed with observations) to LeRobot v3.0 or Diffusion Policy zarr.
+
+    With PATHS and --out: one export holding all PATHS. Without PATHS inside a workspace: one export per
+    split and format, padded to the workspace layout.
+    """
+    from demokit.errors import BadInput
+    from demokit.export import export_dataset, export_workspace, quiet_env
+
+    quiet_env()
+    if paths:
+        if not out:
+            raise BadInput("export: give --out DIR (or run without PATHS inside a workspace)")
+        if len(fmt) != 1:
+            raise BadInput("export: give exactly one --format (lerobot or zarr) for PATHS")
+        results = [
+            export_dataset(
+                list(paths),
+                fmt[0],
+                out,
+                pad_to=pad_to,
+                layout=layout_file,
+                align=align or "fields",
+                stats=stats,
+                repo_id=repo_id,
+                task=list(task),
+                mix=mix,
+                seed=seed,
+                force=force,
+                workers=workers,
+                stats_from=list(stats_from),
+            )
+        ]
+    else:
+        from demokit.workspace import require_workspace
+
+        if out:
+            raise BadInput("export: --out needs PATHS (a workspace export writes every split)")
+        ws = require_workspace()
+        results = export_workspace(
+            ws,
+            list(fmt) or None,
+            force=force,
+            workers=workers,
+            pad_to=pad_to,
+            layout=layout_file,
+            align=align,
+            stats=stats,
+            task=list(task),
+        )
+    rows = []
+    for r in progress(results, total=len(results), desc="exports"):
+        rows.append(
+            {
+                "out": str(r.out),
+                "format": r.format,
+                "episodes": r.episodes,
+                "frames": r.frames,
+                "envs": r.env_ids,
+                "fps": r.fps,
+                "stats": r.stats,
+                "target_share": r.target_share,
+            }
+        )
+    if as_json:
+        print_json(rows)
+    for r in rows:
+        share = f", target share {r['target_share']:.3f}" if r["target_share"] is not None else ""
+        summary(
+            f"exported {r['episodes']} episodes ({r['frames']} frames, {r['fps']} fps, {r['stats']} stats"
+            f"{share}) as {r['format']} to {r['out']}"
+        )

@@ -1,0 +1,141 @@
+"""Write export frames into a LeRobot v3.0 dataset through LeRobot's own API.
+
+``LeRobotDataset.create`` makes the dataset; state-only episodes are handed to ``save_episode`` as one
+whole-array episode buffer (no per-frame Python); episodes with cameras go through ``add_frame`` (every
+frame becomes an image for LeRobot's video encoder anyway). ``finalize()`` always runs, also on error.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demokit.converters.frames import ACTION, DONE, IMAGE_PREFIX, REWARD, SUCCESS, Frames
+from demokit.layout import ENV_STATE, STATE, Layout
+
+VIDEO_CODEC = "h264"  # decodable by pyav everywhere; LeRobot's default (libsvtav1) is slower on CPU
+
+
+def lerobot_features(layout: Layout, cameras: dict[str, tuple[int, ...]] | None = None) -> dict[str, dict]:
+    """LeRobot feature schema of an export: padded groups with per-dimension names, per-frame flags."""
+    action_dim = layout.action_dim
+    if action_dim is None:
+        raise ValueError("the layout has no action size")
+    feats: dict[str, dict[str, Any]] = {
+        STATE: {"dtype": "float32", "shape": (layout.sizes[STATE],), "names": layout.dim_names(STATE)},
+        ENV_STATE: {
+            "dtype": "float32",
+            "shape": (layout.sizes[ENV_STATE],),
+            "names": layout.dim_names(ENV_STATE),
+        },
+        ACTION: {"dtype": "float32", "shape": (action_dim,), "names": action_names(layout)},
+        REWARD: {"dtype": "float32", "shape": (1,), "names": None},
+        DONE: {"dtype": "bool", "shape": (1,), "names": None},
+        SUCCESS: {"dtype": "bool", "shape": (1,), "names": None},
+    }
+    for cam, shape in (cameras or {}).items():
+        feats[IMAGE_PREFIX + cam] = {
+            "dtype": "video",
+            "shape": tuple(int(s) for s in shape),
+            "names": ["height", "width", "channels"],
+        }
+    return feats
+
+
+def action_names(layout: Layout) -> list[str]:
+    """``action.<i>`` for dimensions some task uses, ``pad`` for dimensions no task fills."""
+    used = max(layout.action_dims.values())
+    return [f"action.{i}" if i < used else "pad" for i in range(layout.action_dim or 0)]
+
+
+class LeRobotWriter:
+    """One LeRobot dataset at ``root`` (which must not exist yet)."""
+
+    format = "lerobot"
+
+    def __init__(
+        self,
+        root: Path | str,
+        repo_id: str,
+        fps: int,
+        layout: Layout,
+        cameras: dict[str, tuple[int, ...]] | None = None,
+    ):
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        logging.getLogger("lerobot").setLevel(logging.WARNING)
+        self.root = Path(root)
+        self.features = lerobot_features(layout, cameras)
+        self.has_video = bool(cameras)
+        self.dataset = LeRobotDataset.create(
+            repo_id=repo_id,
+            fps=int(fps),
+            root=self.root,
+            features=self.features,
+            use_videos=self.has_video,
+            vcodec=VIDEO_CODEC,
+        )
+        self.episodes = 0
+        self.frames = 0
+
+    def write(self, frames: Frames) -> None:
+        if self.has_video:
+            self._write_frame_by_frame(frames)
+        else:
+            self._write_whole(frames)
+        self.episodes += 1
+        self.frames += frames.length
+
+    def _write_whole(self, frames: Frames) -> None:
+        ds, T = self.dataset, frames.length
+        buf = ds.create_episode_buffer()
+        buf["size"] = T
+        buf["task"] = [frames.task] * T
+        buf["frame_index"] = np.arange(T, dtype=np.int64)
+        buf["timestamp"] = (np.arange(T, dtype=np.float32) / np.float32(ds.fps)).astype(np.float32)
+        buf["index"] = None
+        buf["task_index"] = None
+        for key in (STATE, ENV_STATE, ACTION):
+            buf[key] = frames.arrays[key]
+        for key in (REWARD, DONE, SUCCESS):
+            buf[key] = frames.arrays[key].reshape(T, 1)
+        ds.save_episode(episode_data=buf)
+
+    def _write_frame_by_frame(self, frames: Frames) -> None:
+        ds, a = self.dataset, frames.arrays
+        for t in range(frames.length):
+            frame = {
+                STATE: a[STATE][t],
+                ENV_STATE: a[ENV_STATE][t],
+                ACTION: a[ACTION][t],
+                REWARD: a[REWARD][t : t + 1],
+                DONE: a[DONE][t : t + 1],
+                SUCCESS: a[SUCCESS][t : t + 1],
+                "task": frames.task,
+            }
+            for cam, img in frames.images.items():
+                frame[IMAGE_PREFIX + cam] = img[t]
+            ds.add_frame(frame)
+        ds.save_episode()
+
+    def close(self) -> None:
+        self.dataset.finalize()
+
+    def __enter__(self) -> LeRobotWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def write_stats(root: Path, stats: dict[str, dict[str, np.ndarray]]) -> None:
+    """Replace the numeric features' entries of ``meta/stats.json`` (LeRobot's own writer)."""
+    from lerobot.datasets.utils import load_stats
+    from lerobot.datasets.utils import write_stats as lr_write_stats
+
+    current = load_stats(root) or {}
+    current.update(stats)
+    lr_write_stats(current, root)

@@ -1,0 +1,668 @@
+"""Export ManiSkill trajectories to LeRobot v3.0 or Diffusion Policy zarr, padded to a shared Layout.
+
+``export_dataset`` is the one library call (the CLI and tests call it): it plans the episodes (mixture
+repeats included), packs each into T frames (see ``demokit.converters.frames`` for the time-padding rule),
+writes them with the format's writer inside an atomic temporary sibling of ``out`` (optionally as shards in
+worker processes joined by LeRobot's ``aggregate_datasets``), writes the statistics, ``manifest.json`` and
+``layout.json``, and renames the folder into place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import shutil
+from collections.abc import Iterator, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demokit.atomic import atomic_dir, check_writable
+from demokit.converters.frames import TIME_PADDING, Frames, camera_images, episode_frames, task_text
+from demokit.converters.stats import STATS_CHOICES, StatsAccumulator, stats_to_json
+from demokit.errors import BadInput
+from demokit.layout import ALIGNMENTS, Layout, layout_for
+from demokit.manifest import Manifest, manifest_beside
+from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+
+FORMATS = ("lerobot", "zarr")
+DEFAULT_REPO_PREFIX = "demokit"
+STATS_FILE = "stats.json"  # zarr exports: the normalization stats beside the store
+
+
+@dataclasses.dataclass
+class PlannedEpisode:
+    """One episode to write: which source episode, and which copy of it (mixtures repeat target data)."""
+
+    source: int  # index into the export's sources
+    episode_id: int
+    env_id: str
+    task: str
+    role: str  # "data", "base" or "target"
+    copy: int = 0  # 0-based copy number
+    copies: int = 1
+    length: int = 0
+
+
+@dataclasses.dataclass
+class ExportResult:
+    out: Path
+    format: str
+    episodes: int
+    frames: int
+    env_ids: list[str]
+    fps: int
+    stats: str
+    layout: Layout
+    manifest: Manifest
+    target_share: float | None = None
+
+
+# --- inputs -------------------------------------------------------------------------------------------
+def _open_sources(paths: Sequence[Path | str]):
+    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.validation import open_checked
+
+    out = []
+    for p in paths:
+        src = open_checked(p)
+        if not isinstance(src, ManiSkillSource):
+            raise BadInput(f"{p}: export reads ManiSkill trajectory files (.h5 + .json)")
+        if src.obs_mode in ("none", "", None):
+            raise BadInput(
+                f"{src.h5_path}: has no observations (obs_mode none); "
+                "run `demokit replay --obs-mode state` first"
+            )
+        out.append(src)
+    return out
+
+
+@lru_cache(maxsize=32)
+def env_facts(env_id: str, control_mode: str) -> tuple[int, int]:
+    """(action size, control frequency in Hz) of ``env_id`` under ``control_mode``, read from the env."""
+    from demokit.sim import control_freq, make_env
+
+    env = make_env(env_id, obs_mode="state", control_mode=control_mode or None)
+    try:
+        act = int(np.prod(env.action_space.shape[-1:]))
+        hz = control_freq(env)
+    finally:
+        env.close()
+    if abs(hz - round(hz)) > 1e-6:
+        raise BadInput(f"{env_id}: control frequency {hz} Hz is not a whole number of frames per second")
+    return act, int(round(hz))
+
+
+def resolve_layout(
+    env_ids: list[str],
+    control_mode: str,
+    pad_to: Sequence[str] | str | None = None,
+    layout: Layout | Path | str | None = None,
+    align: str = "fields",
+) -> Layout:
+    """The export's layout: a layout file, the union of ``pad_to``, or the sources' own tasks."""
+    if align not in ALIGNMENTS:
+        raise BadInput(f"unknown alignment {align!r}: choose one of {', '.join(ALIGNMENTS)}")
+    if layout is not None and pad_to:
+        raise BadInput("give --pad-to or --layout, not both")
+    if layout is not None:
+        lay = layout if isinstance(layout, Layout) else Layout.read(layout)
+    else:
+        tasks = _split_envs(pad_to) if pad_to else list(env_ids)
+        for e in env_ids:
+            if e not in tasks:
+                raise BadInput(f"--pad-to {','.join(tasks)} does not include {e}, the env of an input")
+        action_dims = {e: env_facts(e, control_mode)[0] for e in tasks}
+        lay = layout_for(tasks, align, action_dims)
+    missing = [e for e in env_ids if e not in lay.tasks]
+    if missing:
+        raise BadInput(
+            f"the layout covers {', '.join(lay.env_ids)}, not {', '.join(missing)} (mismatched layout)"
+        )
+    if not lay.action_dims:
+        lay = Layout.build(
+            list(lay.tasks.values()), lay.align, {e: env_facts(e, control_mode)[0] for e in lay.tasks}
+        )
+    return lay
+
+
+def _split_envs(pad_to: Sequence[str] | str) -> list[str]:
+    items = [pad_to] if isinstance(pad_to, str) else list(pad_to)
+    return list(dict.fromkeys(e.strip() for s in items for e in s.split(",") if e.strip()))
+
+
+# --- mixtures -------------------------------------------------------------------------------------------
+def mixture_repeats(base_frames: int, target_lengths: list[int], share: float, seed: int) -> list[int]:
+    """Copies of each target episode so target frames make up ``share`` of all frames (as near as whole
+    episodes allow). Every target episode appears at least once; base data is never cut."""
+    if not 0.0 < share < 1.0:
+        raise BadInput(f"--mix {share}: the target share must be between 0 and 1 (exclusive)")
+    if not target_lengths:
+        raise BadInput("--mix needs target episodes")
+    want = share * base_frames / (1.0 - share)
+    total = float(sum(target_lengths))
+    k = max(1, int(math.floor(want / total)))
+    reps = [k] * len(target_lengths)
+    have = k * total
+    order = np.random.default_rng(seed).permutation(len(target_lengths))
+    for i in order:
+        add = target_lengths[i]
+        if abs(have + add - want) < abs(have - want):
+            reps[i] += 1
+            have += add
+    return reps
+
+
+def plan_episodes(
+    sources: list, tasks: dict[str, str], mix: float | None, seed: int
+) -> tuple[list[PlannedEpisode], float | None]:
+    """Episodes in write order: all inputs, or with ``mix`` the base inputs then the repeated target."""
+    plan: list[PlannedEpisode] = []
+    for i, src in enumerate(sources):
+        role = "data" if mix is None else ("target" if i == len(sources) - 1 else "base")
+        for r, n in zip(src.records, src.lengths(), strict=True):
+            plan.append(PlannedEpisode(i, r.episode_id, src.env_id, tasks[src.env_id], role, length=int(n)))
+    if mix is None:
+        return plan, None
+    if len(sources) < 2:
+        raise BadInput("--mix needs at least two inputs: BASE [BASE ...] TARGET")
+    base = [p for p in plan if p.role == "base"]
+    target = [p for p in plan if p.role == "target"]
+    base_frames = sum(p.length for p in base)
+    reps = mixture_repeats(base_frames, [p.length for p in target], mix, seed)
+    out = list(base)
+    for p, n in zip(target, reps, strict=True):
+        out.extend(dataclasses.replace(p, copy=c, copies=n) for c in range(n))
+    tf = sum(p.length for p in out if p.role == "target")
+    return out, tf / (tf + base_frames)
+
+
+# --- frames -------------------------------------------------------------------------------------------
+def _iter_frames(
+    sources: list, plan: list[PlannedEpisode], layout: Layout
+) -> Iterator[tuple[PlannedEpisode, Frames]]:
+    cache: dict[tuple[int, int], Frames] = {}
+    for p in plan:
+        key = (p.source, p.episode_id)
+        fr = cache.get(key)
+        if fr is None:
+            src = sources[p.source]
+            ep = next(src.episodes([p.episode_id], with_states=False))
+            fr = episode_frames(ep, p.env_id, layout, p.task, str(src.h5_path))
+            if p.copies > 1:
+                cache[key] = fr
+        if p.copy == p.copies - 1:
+            cache.pop(key, None)
+        yield p, fr
+
+
+def _cameras(sources: list) -> dict[str, tuple[int, ...]]:
+    shapes: dict[str, tuple[int, ...]] | None = None
+    for src in sources:
+        if not src.records:
+            continue
+        ep = next(src.episodes([src.records[0].episode_id], with_states=False))
+        cams = {k: tuple(v.shape[1:]) for k, v in camera_images(ep).items()}
+        if shapes is not None and cams != shapes:
+            raise BadInput(f"{src.h5_path}: cameras {cams} differ from the other inputs' {shapes}")
+        shapes = cams
+    return shapes or {}
+
+
+def union_stats(stat_sources: list, layout: Layout, tasks: dict[str, str]) -> StatsAccumulator:
+    """Statistics over every distinct episode of ``stat_sources`` (ManiSkill files with observations)."""
+    acc = StatsAccumulator()
+    for src in stat_sources:
+        if src.env_id not in layout.tasks:
+            raise BadInput(f"{src.h5_path}: {src.env_id} is not in the layout ({', '.join(layout.env_ids)})")
+        for ep in src.episodes(with_states=False):
+            acc.add(
+                episode_frames(ep, src.env_id, layout, tasks.get(src.env_id, ""), str(src.h5_path), False)
+            )
+    return acc
+
+
+# --- writing ------------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class _ShardJob:
+    paths: list[str]
+    plan: list[PlannedEpisode]
+    layout: dict[str, Any]
+    root: str
+    repo_id: str
+    fps: int
+    cameras: dict[str, tuple[int, ...]]
+
+
+def _write_lerobot_shard(job: _ShardJob) -> int:
+    """Worker: write one LeRobot dataset from a slice of the plan (also used in-process)."""
+    from demokit.converters.lerobot import LeRobotWriter
+    from demokit.sources.maniskill import ManiSkillSource
+
+    _quiet()
+    layout = Layout.from_dict(job.layout)
+    sources = [ManiSkillSource(p) for p in job.paths]
+    try:
+        writer = LeRobotWriter(job.root, job.repo_id, job.fps, layout, job.cameras)
+        try:
+            for _, fr in _iter_frames(sources, job.plan, layout):
+                writer.write(fr)
+        finally:
+            writer.close()
+        return writer.frames
+    finally:
+        for s in sources:
+            s.close()
+
+
+def _quiet() -> None:
+    import logging
+
+    try:
+        import datasets
+
+        datasets.disable_progress_bars()
+    except ImportError:  # pragma: no cover
+        pass
+    logging.getLogger("lerobot").setLevel(logging.WARNING)
+
+
+def _shards(plan: list[PlannedEpisode], n: int) -> list[list[PlannedEpisode]]:
+    """Contiguous slices with about equal frame counts (order kept, so ids match a 1-worker export)."""
+    total = sum(p.length for p in plan)
+    out, cur, acc = [], [], 0
+    for p in plan:
+        cur.append(p)
+        acc += p.length
+        if acc >= total * (len(out) + 1) / n and len(out) < n - 1:
+            out.append(cur)
+            cur = []
+    if cur:
+        out.append(cur)
+    return out
+
+
+def _write_lerobot(
+    tmp: Path,
+    sources: list,
+    plan: list[PlannedEpisode],
+    layout: Layout,
+    repo_id: str,
+    fps: int,
+    cameras: dict[str, tuple[int, ...]],
+    workers: int,
+) -> None:
+    from demokit.pool import ordered_map
+
+    paths = [str(s.h5_path) for s in sources]
+    tmp.rmdir()  # LeRobotDataset.create makes the root itself
+    if workers <= 1 or len(plan) < 2:
+        _write_lerobot_shard(_ShardJob(paths, plan, layout.to_dict(), str(tmp), repo_id, fps, cameras))
+        return
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    shard_dir = tmp.parent / f"{tmp.name}.shards"
+    if shard_dir.exists():
+        shutil.rmtree(shard_dir)
+    shard_dir.mkdir()
+    try:
+        parts = _shards(plan, workers)
+        jobs = [
+            _ShardJob(paths, part, layout.to_dict(), str(shard_dir / f"shard-{i:03d}"), repo_id, fps, cameras)
+            for i, part in enumerate(parts)
+        ]
+        list(ordered_map(_write_lerobot_shard, jobs, workers=min(workers, len(jobs))))
+        _quiet()
+        aggregate_datasets(
+            [f"{repo_id}-shard{i}" for i in range(len(jobs))],
+            repo_id,
+            roots=[Path(j.root) for j in jobs],
+            aggr_root=tmp,
+        )
+    finally:
+        shutil.rmtree(shard_dir, ignore_errors=True)
+
+
+def _write_zarr(tmp: Path, sources: list, plan: list[PlannedEpisode], layout: Layout) -> None:
+    from demokit.converters.zarr_store import ZarrWriter
+
+    writer = ZarrWriter(tmp)
+    for _, fr in _iter_frames(sources, plan, layout):
+        writer.write(fr)
+    writer.close()
+
+
+# --- the export -----------------------------------------------------------------------------------------
+def export_dataset(
+    paths: Sequence[Path | str],
+    fmt: str,
+    out: Path | str,
+    pad_to: Sequence[str] | str | None = None,
+    layout: Layout | Path | str | None = None,
+    align: str = "fields",
+    stats: str | None = None,
+    repo_id: str | None = None,
+    task: dict[str, str] | str | None = None,
+    mix: float | None = None,
+    seed: int = 0,
+    force: bool = False,
+    workers: int = 1,
+    stats_from: Sequence[Path | str] | None = None,
+    union: StatsAccumulator | None = None,
+) -> ExportResult:
+    """Write one export of ``paths`` (ManiSkill files with observations) at ``out``; see the module doc.
+
+    ``stats``: ``own`` or ``union`` (default ``union`` when the layout has several tasks). Union statistics
+    are computed over the inputs plus ``stats_from`` (other tasks' files), or taken from ``union`` (an
+    accumulator shared by several exports of one layout); every task of the layout must contribute data.
+    """
+    from demokit.converters.frames import parse_task_option
+
+    if fmt not in FORMATS:
+        raise BadInput(f"unknown export format {fmt!r}: choose one of {', '.join(FORMATS)}")
+    if not paths:
+        raise BadInput("export needs at least one input trajectory")
+    out = Path(out)
+    check_writable(out, force)
+    overrides = parse_task_option(task) if not isinstance(task, dict) else dict(task)
+    sources = _open_sources(paths)
+    try:
+        return _export(
+            sources,
+            fmt,
+            out,
+            pad_to,
+            layout,
+            align,
+            stats,
+            repo_id,
+            overrides,
+            mix,
+            seed,
+            force,
+            workers,
+            stats_from,
+            union,
+        )
+    finally:
+        for s in sources:
+            s.close()
+
+
+def _export(
+    sources,
+    fmt,
+    out,
+    pad_to,
+    layout,
+    align,
+    stats,
+    repo_id,
+    overrides,
+    mix,
+    seed,
+    force,
+    workers,
+    stats_from,
+    union,
+) -> ExportResult:
+    env_ids = list(dict.fromkeys(s.env_id for s in sources))
+    modes = {s.control_mode for s in sources}
+    if len(modes) != 1:
+        raise BadInput(
+            f"inputs have different control modes ({', '.join(sorted(modes))}); replay them to one"
+        )
+    control_mode = modes.pop()
+    obs_modes = {s.obs_mode for s in sources}
+    lay = resolve_layout(env_ids, control_mode, pad_to, layout, align)
+    fps_by_env = {e: env_facts(e, control_mode)[1] for e in env_ids}
+    if len(set(fps_by_env.values())) != 1:
+        raise BadInput(f"inputs run at different control frequencies {fps_by_env}; export them separately")
+    fps = next(iter(fps_by_env.values()))
+    tasks = {e: task_text(e, overrides) for e in lay.env_ids}
+    stats = stats or ("union" if len(lay.env_ids) > 1 else "own")
+    if stats not in STATS_CHOICES:
+        raise BadInput(f"unknown --stats {stats!r}: choose one of {', '.join(STATS_CHOICES)}")
+
+    plan, share = plan_episodes(sources, tasks, mix, seed)
+    if not plan:
+        raise BadInput("the inputs hold no episodes")
+    cameras = _cameras(sources)
+
+    acc = None
+    stat_paths: list[str] = []
+    if stats == "union":
+        if union is not None:
+            acc = union
+        else:
+            extra = _open_sources(stats_from or [])
+            try:
+                acc = union_stats(sources + extra, lay, tasks)
+            finally:
+                for s in extra:
+                    s.close()
+            stat_paths = [str(s.h5_path) for s in sources + extra]
+        lacking = [e for e in lay.env_ids if e not in acc.env_ids]
+        if lacking:
+            raise BadInput(
+                f"--stats union needs data of every task in the layout; none for {', '.join(lacking)}: "
+                "export all tasks' inputs together, pass --stats-from PATH, or use --stats own"
+            )
+
+    repo_id = repo_id or f"{DEFAULT_REPO_PREFIX}/{out.name}"
+    with atomic_dir(out, force=force) as tmp:
+        if fmt == "lerobot":
+            _write_lerobot(tmp, sources, plan, lay, repo_id, fps, cameras, workers)
+        else:
+            _write_zarr(tmp, sources, plan, lay)
+        stats_written = None
+        if acc is not None:
+            numeric = acc.stats()
+            stats_written = stats_to_json(numeric)
+            if fmt == "lerobot":
+                from demokit.converters.lerobot import write_stats
+
+                write_stats(tmp, numeric)
+        if fmt == "zarr":
+            (tmp / STATS_FILE).write_text(
+                json.dumps(stats_written or stats_to_json(_own_stats(sources, plan, lay)), indent=1) + "\n"
+            )
+        lay.write(tmp / LAYOUT_FILE)
+        manifest = _manifest(
+            sources,
+            fmt,
+            out,
+            plan,
+            lay,
+            stats,
+            stat_paths,
+            acc,
+            fps,
+            tasks,
+            mix,
+            seed,
+            share,
+            repo_id,
+            control_mode,
+            sorted(obs_modes),
+            cameras,
+            workers,
+        )
+        manifest.write(tmp / MANIFEST_FILE)
+    frames = sum(p.length for p in plan)
+    return ExportResult(out, fmt, len(plan), frames, lay.env_ids, fps, stats, lay, manifest, share)
+
+
+def _own_stats(sources, plan, lay) -> dict:
+    acc = StatsAccumulator()
+    for _, fr in _iter_frames(sources, [p for p in plan if p.copy == 0], lay):
+        acc.add(fr)
+    return acc.stats()
+
+
+def _manifest(
+    sources,
+    fmt,
+    out,
+    plan,
+    lay,
+    stats,
+    stat_paths,
+    acc,
+    fps,
+    tasks,
+    mix,
+    seed,
+    share,
+    repo_id,
+    control_mode,
+    obs_modes,
+    cameras,
+    workers,
+) -> Manifest:
+    m = Manifest(
+        kind="export",
+        parameters={
+            "format": fmt,
+            "out": str(out),
+            "repo_id": repo_id,
+            "pad_to": lay.env_ids,
+            "align": lay.align,
+            "stats": stats,
+            "stats_over": {"episodes": acc.episodes, "frames": acc.frames, "per_task": acc.env_ids}
+            if acc is not None
+            else "this export's frames",
+            "stats_inputs": stat_paths,
+            "mix": mix,
+            "workers": workers,
+        },
+        seeds={"mix_seed": seed} if mix is not None else {},
+    )
+    for s in sources:
+        m.add_input(s.h5_path, "trajectory")
+        m.add_input(s.json_path, "trajectory-json")
+        m.add_parent(manifest_beside(s.h5_path))
+    episodes = []
+    for i, p in enumerate(plan):
+        src = sources[p.source]
+        rec = next(r for r in src.records if r.episode_id == p.episode_id)
+        episodes.append(
+            {
+                "index": i,
+                "env_id": p.env_id,
+                "task": p.task,
+                "role": p.role,
+                "episode_id": p.episode_id,
+                "episode_seed": rec.episode_seed,
+                "reset_kwargs": rec.reset_kwargs,
+                "control_mode": rec.control_mode or control_mode,
+                "elapsed_steps": rec.elapsed_steps,
+                "success": rec.success,
+                "length": p.length,
+                "copy": p.copy,
+                "copies": p.copies,
+                "origin": rec.origin
+                or {"file": str(src.h5_path), "sha256": src.sha256, "episode_id": p.episode_id},
+            }
+        )
+    m.results = {
+        "episodes": len(plan),
+        "frames": sum(p.length for p in plan),
+        "distinct_episodes": sum(1 for p in plan if p.copy == 0),
+        "fps": fps,
+        "fps_source": "env control frequency (demokit.sim.control_freq)",
+        "control_mode": control_mode,
+        "obs_modes": obs_modes,
+        "cameras": {k: list(v) for k, v in cameras.items()},
+        "tasks": tasks,
+        "time_padding": TIME_PADDING,
+        "layout": lay.to_dict(),
+        "target_share": share,
+        "episode_table": episodes,
+        "reward": "source rewards"
+        if _has_rewards(sources)
+        else "sparse: 1.0 where success (source has none)",
+        "store": "the export folder is the LeRobot dataset root"
+        if fmt == "lerobot"
+        else "the export folder is the zarr (format 2) replay buffer",
+    }
+    return m
+
+
+def _has_rewards(sources) -> bool:
+    for s in sources:
+        if s.records:
+            g = s.h5.get(s.group_name(s.records[0].episode_id))
+            return g is not None and "rewards" in g
+    return False
+
+
+def quiet_env() -> None:
+    """Offline, quiet LeRobot/HF (exports never download)."""
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
+    _quiet()
+
+
+# --- workspaces -----------------------------------------------------------------------------------------
+def workspace_splits(ws) -> list[tuple[str, str, Path]]:
+    """(env_id, split name, trajectory .h5) of every split in a workspace, sorted."""
+    from demokit.workspace import TRAJECTORY_STEM
+
+    found = []
+    for h5 in sorted(ws.dir("splits").glob(f"*/*/*/{TRAJECTORY_STEM}.h5")):
+        split_dir = h5.parent
+        found.append((split_dir.parent.parent.name, f"{split_dir.parent.name}/{split_dir.name}", h5))
+    return found
+
+
+def export_workspace(
+    ws, formats: Sequence[str] | None = None, force: bool = False, workers: int = 1, **kw: Any
+) -> list[ExportResult]:
+    """One export per split and format at ``ws.export_dir(fmt, env, split)``, padded to the workspace
+    layout, with union statistics computed once over every split of every task."""
+    splits = workspace_splits(ws)
+    if not splits:
+        raise BadInput(f"{ws.dir('splits')}: no splits yet; run `demokit subsample` first")
+    formats = list(formats or ws.defaults.get("formats", FORMATS))
+    pad_to = kw.pop("pad_to", None) or ws.layout.get("pad_to", ws.tasks)
+    align = kw.pop("align", None) or ws.layout.get("align", "fields")
+    jobs = [
+        (fmt, env, name, h5, ws.export_dir(fmt, env, name)) for fmt in formats for env, name, h5 in splits
+    ]
+    for *_, out in jobs:
+        check_writable(out, force)
+    sources = _open_sources([h5 for _, _, h5 in splits])
+    try:
+        control_mode = sources[0].control_mode
+        lay = resolve_layout(
+            list(dict.fromkeys(s.env_id for s in sources)),
+            control_mode,
+            pad_to,
+            kw.pop("layout", None),
+            align,
+        )
+        overrides = kw.get("task")
+        from demokit.converters.frames import parse_task_option
+
+        tasks = {
+            e: task_text(e, overrides if isinstance(overrides, dict) else parse_task_option(overrides))
+            for e in lay.env_ids
+        }
+        stats = kw.pop("stats", None) or ("union" if len(lay.env_ids) > 1 else "own")
+        acc = union_stats(sources, lay, tasks) if stats == "union" else None
+    finally:
+        for s in sources:
+            s.close()
+    results = []
+    for fmt, _env, _name, h5, out in jobs:
+        results.append(
+            export_dataset(
+                [h5], fmt, out, layout=lay, stats=stats, union=acc, force=force, workers=workers, **kw
+            )
+        )
+    return results

@@ -1,0 +1,95 @@
+"""What LeRobot and zarr export readers share: the export's manifest, layout and episode records."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demokit.episode import Episode, EpisodeRecord
+from demokit.errors import BadInput
+from demokit.layout import ENV_STATE, STATE, Layout
+from demokit.manifest import Manifest
+from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+
+
+class ExportMeta:
+    """Manifest + layout of an export folder, and per-episode records rebuilt from the manifest."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+        mpath, lpath = self.root / MANIFEST_FILE, self.root / LAYOUT_FILE
+        self.manifest: Manifest | None = Manifest.read(mpath) if mpath.is_file() else None
+        if lpath.is_file():
+            self.layout: Layout | None = Layout.read(lpath)
+        elif self.manifest is not None and "layout" in self.manifest.results:
+            self.layout = Layout.from_dict(self.manifest.results["layout"])
+        else:
+            self.layout = None
+        self.table: list[dict[str, Any]] = list(
+            (self.manifest.results if self.manifest else {}).get("episode_table", [])
+        )
+
+    @property
+    def env_ids(self) -> list[str]:
+        if self.table:
+            return list(dict.fromkeys(e["env_id"] for e in self.table))
+        return self.layout.env_ids if self.layout else []
+
+    def record(self, index: int, length: int) -> EpisodeRecord:
+        """The source record of export episode ``index`` (id, seed, reset kwargs, origin, copy)."""
+        if index < len(self.table):
+            e = self.table[index]
+            origin = dict(e.get("origin") or {})
+            origin.update({"export_index": index, "copy": e.get("copy", 0), "copies": e.get("copies", 1)})
+            return EpisodeRecord(
+                episode_id=int(e["episode_id"]),
+                episode_seed=e.get("episode_seed"),
+                reset_kwargs=dict(e.get("reset_kwargs") or {}),
+                control_mode=e.get("control_mode", ""),
+                elapsed_steps=int(e.get("elapsed_steps", length)),
+                success=e.get("success"),
+                origin=origin,
+                extra={"env_id": e["env_id"], "task": e.get("task"), "role": e.get("role", "data")},
+            )
+        return EpisodeRecord(index, None, {}, "", length, None, {"export_index": index}, {})
+
+    def env_of(self, index: int) -> str | None:
+        return self.table[index]["env_id"] if index < len(self.table) else None
+
+
+def make_episode(
+    meta: ExportMeta,
+    index: int,
+    state: np.ndarray,
+    env_state: np.ndarray,
+    actions: np.ndarray,
+    reward: np.ndarray,
+    done: np.ndarray,
+    success: np.ndarray,
+    images: dict[str, np.ndarray],
+) -> Episode:
+    """An export episode as an Episode: obs = padded groups (+ cameras), T frames (no terminal obs);
+    actions cut back to the task's own action size."""
+    T = int(actions.shape[0])
+    rec = meta.record(index, T)
+    env_id = meta.env_of(index)
+    if meta.layout is not None and env_id in meta.layout.action_dims:
+        actions = actions[:, : meta.layout.action_dims[env_id]]
+    obs: dict[str, np.ndarray] = {STATE: state, ENV_STATE: env_state, **images}
+    return Episode(
+        record=rec,
+        actions=actions,
+        obs=obs,
+        rewards=reward.reshape(T),
+        success=success.reshape(T).astype(bool),
+        terminated=None,
+        truncated=None,
+        extra={"done": done.reshape(T).astype(bool)},
+    )
+
+
+def require(cond: bool, msg: str) -> None:
+    if not cond:
+        raise BadInput(msg)

@@ -1,0 +1,148 @@
+"""Read a demokit LeRobot export back as Episodes (through LeRobot's own loader, offline).
+
+``Episode.obs`` of an export holds T frames per episode (the terminal observation is not exported, see
+``demokit.converters.frames``): ``{"observation.state": (T, 18), "observation.environment_state": (T, De),
+"observation.images.<cam>": (T, H, W, 3) uint8}``; ``layout.unpack(env_id, obs)`` gives the task's own
+flat state. Actions are cut back to the task's own action size.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from demokit.converters.frames import ACTION, DONE, IMAGE_PREFIX, REWARD, SUCCESS
+from demokit.episode import Episode
+from demokit.errors import BadInput
+from demokit.layout import ENV_STATE, STATE
+from demokit.sources.export_common import ExportMeta, make_episode
+
+
+def is_lerobot(p: Path) -> bool:
+    return p.is_dir() and (p / "meta" / "info.json").is_file()
+
+
+class LeRobotSource:
+    """A LeRobot dataset folder (a demokit export, or any LeRobot v3.0 dataset with these features)."""
+
+    format = "lerobot"
+
+    def __init__(self, path: Path | str, repo_id: str | None = None):
+        import os
+
+        os.environ.setdefault("HF_HUB_OFFLINE", "1")
+        self.root = Path(path)
+        if not is_lerobot(self.root):
+            raise BadInput(f"{self.root}: not a LeRobot dataset (no meta/info.json)")
+        self._meta = ExportMeta(self.root)
+        m = self._meta.manifest
+        self.repo_id = repo_id or (m.parameters.get("repo_id") if m else None) or f"local/{self.root.name}"
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        try:
+            self.dataset = LeRobotDataset(self.repo_id, root=self.root, video_backend="pyav")
+        except Exception as e:  # LeRobot raises many types on a broken folder
+            raise BadInput(f"{self.root}: LeRobot cannot load this dataset ({type(e).__name__}: {e})") from e
+        for key in (STATE, ENV_STATE, ACTION):
+            if key not in self.dataset.features:
+                raise BadInput(f"{self.root}: has no {key} feature (not a demokit export)")
+        self._columns = None
+
+    # --- metadata -------------------------------------------------------------------------
+    @property
+    def layout(self):
+        return self._meta.layout
+
+    @property
+    def manifest(self):
+        return self._meta.manifest
+
+    @property
+    def env_ids(self) -> list[str]:
+        return self._meta.env_ids
+
+    @property
+    def env_id(self) -> str:
+        ids = self.env_ids
+        return ids[0] if len(ids) == 1 else ",".join(ids)
+
+    @property
+    def fps(self) -> int:
+        return int(self.dataset.fps)
+
+    @property
+    def ids(self) -> list[int]:
+        return list(range(self.dataset.meta.total_episodes))
+
+    def __len__(self) -> int:
+        return int(self.dataset.meta.total_episodes)
+
+    def lengths(self) -> np.ndarray:
+        eps = self.dataset.meta.episodes
+        return np.asarray([int(eps[i]["length"]) for i in self.ids], dtype=np.int64)
+
+    # --- data -----------------------------------------------------------------------------
+    def _cols(self) -> dict[str, np.ndarray]:
+        if self._columns is None:
+            hf = self.dataset.hf_dataset.with_format("numpy")
+            keys = [STATE, ENV_STATE, ACTION, REWARD, DONE, SUCCESS, "index"]
+            self._columns = {k: np.asarray(hf[k]) for k in keys if k in hf.column_names}
+        return self._columns
+
+    def read(self, index: int) -> Episode:
+        ep = self.dataset.meta.episodes[index]
+        a, b = int(ep["dataset_from_index"]), int(ep["dataset_to_index"])
+        c = self._cols()
+        T = b - a
+        images = {}
+        for key in self.dataset.meta.video_keys:
+            images[key] = self._decode(index, key, T)
+        zeros = np.zeros(T, dtype=np.float32)
+        return make_episode(
+            self._meta,
+            index,
+            c[STATE][a:b].astype(np.float32),
+            c[ENV_STATE][a:b].astype(np.float32),
+            c[ACTION][a:b].astype(np.float32),
+            c.get(REWARD, zeros)[a:b],
+            c.get(DONE, zeros)[a:b],
+            c.get(SUCCESS, zeros)[a:b],
+            images,
+        )
+
+    def _decode(self, index: int, key: str, T: int) -> np.ndarray:
+        from lerobot.datasets.video_utils import decode_video_frames
+
+        ep = self.dataset.meta.episodes[index]
+        start = float(ep[f"videos/{key}/from_timestamp"])
+        ts = [start + t / self.fps for t in range(T)]
+        path = self.root / self.dataset.meta.get_video_file_path(index, key)
+        frames = decode_video_frames(path, ts, self.dataset.tolerance_s, backend="pyav")
+        return (frames.permute(0, 2, 3, 1).numpy() * 255.0).round().clip(0, 255).astype(np.uint8)
+
+    def episodes(self, ids: Iterable[int] | None = None, **_kw) -> Iterator[Episode]:
+        for i in self.ids if ids is None else ids:
+            if not 0 <= int(i) < len(self):
+                raise BadInput(f"{self.root}: no episode {i} (export has {len(self)})")
+            yield self.read(int(i))
+
+    def __iter__(self) -> Iterator[Episode]:
+        return self.episodes()
+
+    def obs_shapes(self) -> dict[str, tuple[int, ...]]:
+        return {
+            k: tuple(f["shape"])
+            for k, f in self.dataset.features.items()
+            if k in (STATE, ENV_STATE) or k.startswith(IMAGE_PREFIX)
+        }
+
+    def close(self) -> None:
+        self._columns = None
+
+    def __enter__(self) -> LeRobotSource:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
