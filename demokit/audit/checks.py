@@ -139,7 +139,10 @@ def check_idle(ep: EpisodeView, spec: ActionSpec | None, cfg: AuditConfig) -> li
     t = ep.num_steps
     if m is None or t == 0:
         return []
-    moved = np.abs(np.diff(m[: t + 1], axis=0)).max(axis=1) > cfg.motion_tol
+    moved = np.ones(t, dtype=bool)  # an action whose next state is not stored counts as moving
+    k = min(t, len(m) - 1)
+    if k > 0:
+        moved[:k] = np.abs(np.diff(m[: k + 1], axis=0)).max(axis=1) > cfg.motion_tol
     idle = ~moved & _no_action(ep, spec, cfg.action_tol)
     out = []
     for s, e in runs(idle):
@@ -280,7 +283,7 @@ def check_constant_dims(eps: list[EpisodeView]) -> list[Finding]:
 def check_duplicate_seeds(eps: list[EpisodeView]) -> list[Finding]:
     from demokit.seeds import duplicate_seeds
 
-    dups = duplicate_seeds((e.episode_id, e.seed) for e in eps if isinstance(e.seed, int))
+    dups = duplicate_seeds((e.episode_id, e.seed) for e in eps if isinstance(e.seed, int) and not e.copy)
     return [
         Finding(
             "duplicate_seed",
@@ -304,7 +307,8 @@ def data_digest(ep: EpisodeView) -> str:
 def check_duplicate_data(eps: list[EpisodeView]) -> list[Finding]:
     by: dict[str, list[int]] = {}
     for e in eps:
-        by.setdefault(data_digest(e), []).append(e.episode_id)
+        if not e.copy:  # deliberate repeats (export mixtures) are not duplicates
+            by.setdefault(data_digest(e), []).append(e.episode_id)
     return [
         Finding(
             "duplicate_data",

@@ -109,6 +109,8 @@ def check_replay(view, eps, cfg: AuditConfig) -> tuple[list[Finding], dict[str, 
         env.close()
     summary = {
         "episodes": len(per_episode),
+        "skipped": len(eps) - len(per_episode),
+        "note": "" if per_episode else "no env states stored: nothing to re-simulate from",
         "max_position_drift_m": max((s["max_position_drift_m"] for s in per_episode.values()), default=0.0),
         "per_episode": per_episode,
     }

@@ -57,6 +57,8 @@ class EpisodeView:
     robot_qpos: np.ndarray | None  # (T+1, n) joint positions, for motion when no TCP pose is stored
     robot_root: np.ndarray | None = None  # (T+1, 7) robot base pose (p, q wxyz) from env states
     episode: Episode | None = None
+    source_id: int | None = None  # the source file's episode id (exports number episodes 0..N-1)
+    copy: int = 0  # > 0: a deliberate repeat of an episode (export mixtures)
 
     @property
     def num_steps(self) -> int:
@@ -138,7 +140,13 @@ class DatasetView:
 
     @property
     def control_mode(self) -> str:
-        return str(getattr(self.src, "control_mode", "") or "")
+        mode = getattr(self.src, "control_mode", None)
+        if not mode and self.manifest is not None:
+            export = self.manifest.find("export")
+            mode = (export.results.get("control_mode") if export else None) or self.manifest.parameters.get(
+                "control_mode"
+            )
+        return str(mode or "")
 
     @property
     def max_episode_steps(self) -> int | None:
@@ -225,8 +233,12 @@ class DatasetView:
             s = groups[STATE]
             cols = [i for i, n in enumerate(s.names) if n.startswith("agent/qpos.")]
             qpos = s.values[:, cols] if cols else None
+        origin = ep.record.origin or {}
+        index = origin.get("export_index")
         return EpisodeView(
-            episode_id=ep.episode_id,
+            episode_id=int(index) if index is not None else ep.episode_id,
+            source_id=ep.episode_id,
+            copy=int(origin.get("copy", 0) or 0),
             seed=ep.record.episode_seed,
             env_id=env_id,
             actions=Series(names, a),

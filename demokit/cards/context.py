@@ -210,21 +210,6 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
     return ctx
 
 
-def _step_limits(env_ids: list[str]) -> dict[str, int]:
-    """The registered ``max_episode_steps`` of each task (ManiSkill's registry; empty if unknown)."""
-    out = {}
-    for e in env_ids:
-        try:
-            from demokit.sim import env_spec
-
-            n = env_spec(e)["max_episode_steps"]
-        except Exception:  # an env this ManiSkill does not register: say nothing about its limit
-            continue
-        if n:
-            out[e] = int(n)
-    return out
-
-
 def _env_ids(steps: list[Manifest]) -> list[str]:
     ids: list[str] = []
     for s in steps:
@@ -281,7 +266,7 @@ def _audit(report: dict[str, Any] | None) -> dict[str, Any] | None:
         eps = ", ".join(map(str, f.get("episodes", [])[:6]))
         lines.append(f"{f.get('severity')}: {f.get('check')} (episodes {eps}): {f.get('message')}")
     return {
-        "counts": sorted((report.get("counts") or {}).items()),
+        "counts": [(k, (report.get("counts") or {}).get(k, 0)) for k in ("error", "warning", "info")],
         "by_check": [(k, v) for k, v in (report.get("by_check") or {}).items()],
         "lines": lines,
         "more": max(len(findings) - 12, 0),
@@ -293,12 +278,17 @@ def _audit(report: dict[str, Any] | None) -> dict[str, Any] | None:
 def _limitations(ctx: dict[str, Any], steps: list[Manifest], audit: dict[str, Any] | None) -> list[str]:
     out = ["Simulated data (ManiSkill3, CPU PhysX); no real-robot transfer is claimed."]
     lengths = ctx["stats"]["lengths"]
-    limits = _step_limits(ctx["env_ids"])
-    if lengths and limits and lengths.get("max", 0) > min(limits.values()):
-        said = ", ".join(f"{e} {n}" for e, n in limits.items())
+    limit = (audit or {}).get("step_limit")
+    over = ((audit or {}).get("by_check") or {}).get("step_limit", 0)
+    if lengths and limit and over:
         out.append(
-            f"Episodes run up to {lengths['max']} steps, longer than the registered step limit ({said}): "
-            "evaluation with the default limit truncates behaviour seen in training."
+            f"{over} episodes run longer than the env's step limit of {limit} (up to {lengths['max']} steps): "
+            "evaluation with that limit truncates behaviour seen in training."
+        )
+    elif lengths and not audit:
+        out.append(
+            f"Episodes run up to {lengths['max']} steps: compare with the step limit you evaluate with "
+            "(`demokit audit` reports episodes past the env's limit)."
         )
     if ctx["n_padded"]:
         out.append(

@@ -32,6 +32,7 @@ def write_recording(
     from demokit.errors import BadInput
     from demokit.viz.recording import blueprint, load, log_dataset, recording_id
 
+    rr.set_strict_mode(True)  # a malformed column raises instead of warning and writing a broken file
     if out is None:
         out = Path.cwd() / f"{_default_name(path)}.rrd"
     out = Path(out)
@@ -61,6 +62,7 @@ def serve(
 
     from demokit.viz.recording import blueprint, load, log_dataset, recording_id
 
+    rr.set_strict_mode(True)
     view, eps, findings = _open(path, episodes, True, load)
     try:
         rec = rr.RecordingStream("demokit", recording_id=recording_id(view, [e.episode_id for e in eps]))

@@ -99,27 +99,39 @@ def log_dataset(rec, eps: list[EpisodeView], findings: list[Finding]) -> Timelin
         return tl
     act_idx = _indexes(tl, eps, lambda e: e.num_steps)
     _send_series(rec, "/action", eps[0].actions.names, [e.actions.values for e in eps], act_idx)
-    state_idx = _indexes(tl, eps, lambda e: e.num_steps + 1)
     for g, s in eps[0].groups.items():
         same = [e for e in eps if g in e.groups and e.groups[g].names == s.names]
         if len(same) != len(eps):
             continue
-        _send_series(
-            rec, group_root(g), s.names, [e.groups[g].values[: e.num_steps + 1] for e in eps], state_idx
-        )
+        idx = _indexes(tl, eps, lambda e, g=g: _n_states(e, e.groups[g].values))
+        blocks = [e.groups[g].values[: _n_states(e, e.groups[g].values)] for e in eps]
+        _send_series(rec, group_root(g), s.names, blocks, idx)
     if all(e.rewards is not None for e in eps):
         vals = np.concatenate([e.rewards[: e.num_steps] for e in eps]).astype(np.float64)
         rr.send_columns("/reward", indexes=act_idx, columns=rr.Scalars.columns(scalars=vals), recording=rec)
     if all(e.success is not None for e in eps):
         vals = np.concatenate([e.success[: e.num_steps] for e in eps]).astype(np.float64)
         rr.send_columns("/success", indexes=act_idx, columns=rr.Scalars.columns(scalars=vals), recording=rec)
-    _log_world(rec, tl, eps, state_idx)
+    _log_world(rec, tl, eps)
     _log_cameras(rec, tl, eps)
     _log_findings(rec, tl, findings)
     return tl
 
 
-def _log_world(rec, tl: Timeline, eps: list[EpisodeView], state_idx: list) -> None:
+def _n_states(e: EpisodeView, values: np.ndarray) -> int:
+    """States to show: T+1 from ManiSkill files, T from exports (their terminal observation is dropped)."""
+    return min(len(values), e.num_steps + 1)
+
+
+def _points(rec, tl: Timeline, eps: list[EpisodeView], path: str, get) -> None:
+    import rerun as rr
+
+    idx = _indexes(tl, eps, lambda e: _n_states(e, get(e)))
+    pos = np.concatenate([get(e)[: _n_states(e, get(e))] for e in eps])
+    rr.send_columns(path, indexes=idx, columns=rr.Points3D.columns(positions=pos), recording=rec)
+
+
+def _log_world(rec, tl: Timeline, eps: list[EpisodeView]) -> None:
     import rerun as rr
 
     rr.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True, recording=rec)
@@ -127,20 +139,14 @@ def _log_world(rec, tl: Timeline, eps: list[EpisodeView], state_idx: list) -> No
         for e in eps:
             rr.log(
                 f"/world/ee_path/{e.episode_id}",
-                rr.LineStrips3D([e.ee[: e.num_steps + 1]], radii=0.002),
+                rr.LineStrips3D([e.ee[: _n_states(e, e.ee)]], radii=0.002),
                 static=True,
                 recording=rec,
             )
-        pos = np.concatenate([e.ee[: e.num_steps + 1] for e in eps])
-        rr.send_columns(
-            "/world/ee", indexes=state_idx, columns=rr.Points3D.columns(positions=pos), recording=rec
-        )
+        _points(rec, tl, eps, "/world/ee", lambda e: e.ee)
     names = [n for n in eps[0].objects if all(n in e.objects for e in eps)]
     for n in names:
-        pos = np.concatenate([e.objects[n][: e.num_steps + 1] for e in eps])
-        rr.send_columns(
-            f"/world/{n}", indexes=state_idx, columns=rr.Points3D.columns(positions=pos), recording=rec
-        )
+        _points(rec, tl, eps, f"/world/{n}", lambda e, n=n: e.objects[n])
 
 
 def _log_cameras(rec, tl: Timeline, eps: list[EpisodeView]) -> None:
