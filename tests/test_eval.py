@@ -1,0 +1,136 @@
+"""demokit eval: observations built with the training layout, control mode and seeds from the manifests,
+recorded rollouts that validate and subsample, refusals, Wilson intervals."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from trainkit_data import CONTROL_MODE, lerobot_export, trained_run
+
+from demokit.evaluation import EvalConfig, ObservationBuilder, eval_plan, layout_for_env, wilson_interval
+from demokit.layout import ENV_STATE, STATE, Layout, layout_for
+from demokit.manifest import Manifest
+from demokit.training import resolve_checkpoint
+
+
+@pytest.fixture(scope="session")
+def run(tmp_path_factory):
+    return trained_run(tmp_path_factory)
+
+
+@pytest.fixture(scope="session")
+def pick_export(tmp_path_factory):
+    return lerobot_export(tmp_path_factory, "PickCube-v1")
+
+
+def test_reset_observation_equals_exported_first_frame(pick_export):
+    """Eval's observation at reset with a training demo's seed is that demo's exported first frame.
+
+    Exact for the first episode of a replay. Later episodes of one ManiSkill replay run carry a stale
+    ``extra/is_grasped`` in their first frame (contacts of the previous episode's end survive the reset until
+    the next physics step), so for those every other dimension must match.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from demokit.sim import make_env
+
+    m = Manifest.read(pick_export / "manifest.json")
+    layout = Layout.read(pick_export / "layout.json")
+    ds = LeRobotDataset(m.parameters["repo_id"], root=pick_export)
+    env = make_env("PickCube-v1", obs_mode="state", control_mode=m.results["control_mode"])
+    builder = ObservationBuilder(layout, "PickCube-v1")
+    names = layout.task_dim_names("PickCube-v1", ENV_STATE)
+    keep = np.array([n != "extra/is_grasped.0" for n in names])
+    try:
+        for i, ep in enumerate(m.results["episode_table"]):
+            frame = ds[int(ds.meta.episodes["dataset_from_index"][i])]
+            obs, _ = env.reset(seed=ep["episode_seed"])
+            got = builder.build_one(obs)
+            np.testing.assert_allclose(got[STATE], frame[STATE].numpy(), atol=1e-6)
+            want = frame[ENV_STATE].numpy()
+            sel = slice(None) if i == 0 else keep
+            np.testing.assert_allclose(got[ENV_STATE][sel], want[sel], atol=1e-6)
+            assert np.count_nonzero(got[ENV_STATE]) > 10
+    finally:
+        env.close()
+
+
+def test_plan_reads_control_mode_seeds_and_limit_from_manifests(run, pick_export):
+    export_m = Manifest.read(pick_export / "manifest.json")
+    plan = eval_plan(resolve_checkpoint(run), EvalConfig(run, "PickCube-v1", episodes=3, seed=0))
+    assert plan["control_mode"] == export_m.results["control_mode"] == CONTROL_MODE
+    train_seeds = {e["episode_seed"] for e in export_m.results["episode_table"]}
+    assert train_seeds == {0, 1}
+    assert plan["seeds"] == [2, 3, 4]  # from --seed 0 upward, training seeds 0, 1 skipped
+    assert plan["max_steps"] == 74 and "longest training demo" in plan["max_steps_source"]
+    default = eval_plan(resolve_checkpoint(run), EvalConfig(run, "PickCube-v1", episodes=2))
+    assert default["seeds"] == [1_000_000, 1_000_001]
+
+
+def test_eval_records_rollouts_that_validate_and_subsample(run_cli, run, tmp_path):
+    from demokit.validation import validate
+
+    rec = tmp_path / "rollouts"
+    rc, out, err = run_cli(
+        "eval", "--policy", run, "--env", "PickCube-v1", "--episodes", "2", "--max-episode-steps", "6",
+        "--record", rec, "--rrd", tmp_path / "eval.rrd", "--json",
+    )  # fmt: skip
+    assert rc == 0, err
+    report = json.loads(out)
+    assert report["episodes"] == 2 and report["max_episode_steps"] == 6
+    assert report["max_episode_steps_source"] == "--max-episode-steps"
+    for key in ("success_once", "success_at_end"):
+        lo, hi = report[key]["ci95"]
+        assert 0.0 <= lo <= report[key]["rate"] <= hi <= 1.0
+    assert [r["seed"] for r in report["per_seed"]] == [1_000_000, 1_000_001]
+    assert validate(rec / "trajectory.h5") == []
+    meta = json.loads((rec / "trajectory.json").read_text())
+    assert [e["episode_seed"] for e in meta["episodes"]] == [1_000_000, 1_000_001]
+    assert [e["elapsed_steps"] for e in meta["episodes"]] == [6, 6]
+    assert meta["env_info"]["env_kwargs"]["control_mode"] == CONTROL_MODE
+    m = Manifest.read(rec / "manifest.json")
+    assert m.kind == "evaluation" and m.parents[0]["kind"] == "training"
+    assert m.seeds["episode_seeds"] == [1_000_000, 1_000_001]
+    assert (tmp_path / "eval.rrd").stat().st_size > 0
+    splits = pytest.importorskip("demokit.splits.subsample")
+    res = splits.subsample(rec / "trajectory.h5", 1, 0, tmp_path / "splits", include_failed=True)
+    assert len(res[0].ids) == 1
+    assert validate(res[0].dir / "trajectory.h5") == []
+
+
+def test_layout_the_env_cannot_fill_is_refused(run_cli, run, tmp_path):
+    """A PushCube-layout checkpoint on PickCube: PickCube's extra fields have no place; one clear line."""
+    other = tmp_path / "push-layout-run"
+    shutil.copytree(run, other, symlinks=True)
+    layout_for(["PushCube-v1"]).write(other / "layout.json")
+    rc, out, err = run_cli("eval", "--policy", other, "--env", "PickCube-v1", "--episodes", "1")
+    assert rc == 2 and out == ""
+    line = err.strip()
+    assert len(line.splitlines()) == 1
+    assert "cannot hold PickCube-v1" in line and "--pad-to PushCube-v1,PickCube-v1" in line
+
+
+def test_layout_extends_to_an_env_whose_fields_it_has():
+    """PushCube's fields are a subset of PickCube's: a PickCube layout fills PushCube without moving anything."""
+    pick = layout_for(["PickCube-v1"])
+    ext = layout_for_env(pick, "PushCube-v1")
+    assert ext.sizes == pick.sizes
+    assert ext.task_dim_names("PickCube-v1", ENV_STATE) == pick.task_dim_names("PickCube-v1", ENV_STATE)
+
+
+def test_bad_eval_inputs(run_cli, run, tmp_path):
+    rc, _, err = run_cli("eval", "--policy", run, "--env", "PickCub-v1")
+    assert rc == 2 and "unknown ManiSkill env id" in err
+    rc, _, err = run_cli("eval", "--policy", tmp_path, "--env", "PickCube-v1")
+    assert rc == 2 and "no LeRobot checkpoint" in err
+    rc, _, err = run_cli("eval", "--policy", run, "--env", "PickCube-v1", "--video")
+    assert rc == 2 and "--record" in err
+
+
+def test_wilson_interval():
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)
