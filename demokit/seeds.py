@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Iterable, Iterator
+from pathlib import Path
 
 GENERATION_SEED_BASE = 10_000
 EVAL_SEED_BASE = 1_000_000
@@ -48,16 +49,21 @@ def duplicate_seeds(pairs: Iterable[tuple[int, int | None]]) -> dict[int, list[i
     return {s: ids for s, ids in sorted(by_seed.items()) if len(ids) > 1}
 
 
-def workspace_seeds(ws) -> set[int]:
-    """Every episode seed recorded in a workspace's demos and configured sources."""
+def workspace_seeds(ws, exclude: Iterable[Path | str] = ()) -> set[int]:
+    """Every episode seed recorded in a workspace's demos and configured sources.
+
+    Files under an ``exclude`` folder are ignored (the output being regenerated or resumed).
+    """
     import json
 
     from demokit.workspace import TRAJECTORY_STEM
 
+    skip = [Path(e).resolve() for e in exclude]
     seen: set[int] = set()
     jsons = list(ws.dir("demos").rglob(f"{TRAJECTORY_STEM}.json"))
     for paths in ws.sources.values():
         jsons += [p.with_suffix(".json") for p in map(ws.resolve, paths)]
+    jsons = [j for j in jsons if not any(j.resolve().is_relative_to(d) for d in skip)]
     for j in jsons:
         try:
             data = json.loads(j.read_text())

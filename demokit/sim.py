@@ -15,6 +15,10 @@ def quiet_imports() -> None:
     import logging
 
     logging.getLogger("mani_skill").setLevel(logging.ERROR)
+    # ManiSkill 3.0.1's logger is named "mani_skill " (trailing space) and set to INFO on import
+    from mani_skill.utils.logging_utils import logger
+
+    logger.setLevel(logging.ERROR)
 
 
 @lru_cache(maxsize=1)
