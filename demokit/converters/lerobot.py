@@ -82,10 +82,14 @@ class LeRobotWriter:
         self.frames = 0
 
     def write(self, frames: Frames) -> None:
-        if self.has_video:
-            self._write_frame_by_frame(frames)
-        else:
-            self._write_whole(frames)
+        import warnings
+
+        with warnings.catch_warnings():  # LeRobot's stats note that bool flags are histogrammed as uint8
+            warnings.filterwarnings("ignore", "Converting input from bool", RuntimeWarning)
+            if self.has_video:
+                self._write_frame_by_frame(frames)
+            else:
+                self._write_whole(frames)
         self.episodes += 1
         self.frames += frames.length
 
@@ -101,7 +105,7 @@ class LeRobotWriter:
         for key in (STATE, ENV_STATE, ACTION):
             buf[key] = frames.arrays[key]
         for key in (REWARD, DONE, SUCCESS):
-            buf[key] = frames.arrays[key].reshape(T, 1)
+            buf[key] = frames.arrays[key].reshape(T)
         ds.save_episode(episode_data=buf)
 
     def _write_frame_by_frame(self, frames: Frames) -> None:

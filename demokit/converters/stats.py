@@ -31,7 +31,7 @@ class StatsAccumulator:
     """Collects distinct episodes' numeric frames; ``stats()`` runs LeRobot's get_feature_stats once."""
 
     def __init__(self) -> None:
-        self._parts: dict[str, list[np.ndarray]] = {k: [] for k in NUMERIC}
+        self._parts: dict[str, list[tuple[str, np.ndarray]]] = {k: [] for k in NUMERIC}
         self._seen: set[str] = set()
         self.episodes = 0
         self.frames = 0
@@ -44,7 +44,7 @@ class StatsAccumulator:
         self._seen.add(key)
         for k in NUMERIC:
             a = frames.arrays[k]
-            self._parts[k].append(a.reshape(a.shape[0], -1))
+            self._parts[k].append((key, a.reshape(a.shape[0], -1)))
         self.episodes += 1
         self.frames += frames.length
         self.env_ids[frames.env_id] = self.env_ids.get(frames.env_id, 0) + 1
@@ -60,7 +60,8 @@ class StatsAccumulator:
         for k, parts in self._parts.items():
             if not parts:
                 continue
-            arr = np.concatenate(parts, axis=0)
+            # content order, so the same episodes give the same stats whatever order they came in
+            arr = np.concatenate([a for _, a in sorted(parts, key=lambda p: p[0])], axis=0)
             if arr.dtype == bool:
                 arr = arr.astype(np.float32)
             out[k] = get_feature_stats(arr, axis=0, keepdims=arr.ndim == 1)

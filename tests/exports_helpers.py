@@ -1,0 +1,113 @@
+"""Data for the export tests, built once per test session: state-obs replays of fixture episodes made by
+ManiSkill's own replay tool, a copy with one episode cut shorter than a policy horizon, and exports."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import FIXTURE, write_subset
+
+IDS = [0, 2]  # PickCube: 74 and 50 steps; PushCube: 71 and 72
+CONTROL_MODE = "pd_ee_delta_pos"
+UNION = ["PickCube-v1", "PushCube-v1"]
+SHORT = 6  # frames of the short episode (shorter than a 16-step horizon)
+_MEMO: dict[str, Path] = {}
+
+
+def base(factory: pytest.TempPathFactory) -> Path:
+    if "base" not in _MEMO:
+        _MEMO["base"] = factory.mktemp("exports")
+    return _MEMO["base"]
+
+
+def replay(folder: Path, src: Path, obs_mode: str, count: int) -> Path:
+    cmd = [
+        sys.executable, "-m", "mani_skill.trajectory.replay_trajectory", "--traj-path", str(src),
+        "--save-traj", "--obs-mode", obs_mode, "-c", CONTROL_MODE, "-b", "physx_cpu", "--count", str(count),
+    ]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True, cwd=folder)
+    return folder / f"trajectory.{obs_mode}.{CONTROL_MODE}.physx_cpu.h5"
+
+
+def state_replay(factory: pytest.TempPathFactory, env_id: str) -> Path:
+    """A state-obs pd_ee_delta_pos copy of two fixture episodes."""
+    key = f"replay-{env_id}"
+    if key not in _MEMO:
+        folder = base(factory) / env_id
+        src = write_subset(FIXTURE[env_id], folder / "trajectory.h5", IDS)
+        _MEMO[key] = replay(folder, src, "state", len(IDS))
+    return _MEMO[key]
+
+
+def with_short_episode(factory: pytest.TempPathFactory) -> Path:
+    """The PickCube replay plus a third episode cut to SHORT steps (T+1 observations kept consistent)."""
+    if "short" not in _MEMO:
+        from demokit.converters.maniskill import ManiSkillWriter
+        from demokit.episode import slice_tree
+        from demokit.sources.maniskill import ManiSkillSource
+
+        out = base(factory) / "short" / "trajectory.h5"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with (
+            ManiSkillSource(state_replay(factory, "PickCube-v1")) as src,
+            ManiSkillWriter(out, src.env_info, "test", "short episode") as w,
+        ):
+            eps = list(src.episodes())
+            for ep in eps:
+                w.write(ep)
+            first = eps[0]
+            cut = dataclasses.replace(
+                first,
+                record=dataclasses.replace(first.record, episode_id=99, elapsed_steps=SHORT),
+                actions=first.actions[:SHORT],
+                obs=first.obs[: SHORT + 1],
+                env_states=slice_tree(first.env_states, slice(0, SHORT + 1)),
+                success=first.success[:SHORT],
+                terminated=first.terminated[:SHORT],
+                truncated=first.truncated[:SHORT],
+            )
+            w.write(cut)
+        _MEMO["short"] = out
+    return _MEMO["short"]
+
+
+def with_nan(factory: pytest.TempPathFactory) -> Path:
+    """The PushCube replay with one NaN in an observation."""
+    if "nan" not in _MEMO:
+        import shutil
+
+        import h5py
+
+        src = state_replay(factory, "PushCube-v1")
+        out = base(factory) / "nan" / "trajectory.h5"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(src, out)
+        shutil.copy(src.with_suffix(".json"), out.with_suffix(".json"))
+        with h5py.File(out, "r+") as f:
+            obs = f["traj_0/obs"]
+            row = obs[3]
+            row[5] = np.nan
+            obs[3] = row
+        _MEMO["nan"] = out
+    return _MEMO["nan"]
+
+
+def union_export(factory: pytest.TempPathFactory, env_id: str, fmt: str = "lerobot") -> Path:
+    """``env_id``'s replay exported padded to both tasks, union stats over both tasks' data."""
+    from demokit.export import export_dataset
+
+    key = f"export-{env_id}-{fmt}"
+    if key not in _MEMO:
+        other = next(e for e in UNION if e != env_id)
+        out = base(factory) / f"{fmt}-{env_id}"
+        export_dataset(
+            [state_replay(factory, env_id)], fmt, out, pad_to=UNION,
+            stats_from=[state_replay(factory, other)],
+        )  # fmt: skip
+        _MEMO[key] = out
+    return _MEMO[key]
