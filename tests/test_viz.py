@@ -105,3 +105,28 @@ def test_cli_refuses_overwrite_and_bad_episodes(state_obs, tmp_path, run_cli):
     assert rc == 2 and "no episode 7" in err and not (tmp_path / "y.rrd").exists()
     rc, _, err = run_cli("viz", state_obs, "--out", tmp_path / "y.txt")
     assert rc == 2 and ".rrd" in err
+
+
+def test_default_blueprint_is_stored(state_obs, tmp_path):
+    """The .rrd carries a blueprint: time series, the 3D scene and the findings log, side by side."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path / "bp.rrd"
+    write_recording(state_obs, out=out, episodes="0")
+    rerun_cli = Path(sys.executable).with_name("rerun")
+    text = subprocess.run(
+        [rerun_cli, "rrd", "print", "-vvv", out], capture_output=True, text=True, check=True
+    ).stdout
+    assert "Blueprint" in text
+    for token in (
+        "[TimeSeries]",
+        "[3D]",
+        "[TextLog]",
+        "[/action]",
+        "[/observation.state]",
+        "[/world]",
+        "[/findings]",
+    ):
+        assert token in text, token

@@ -13,8 +13,11 @@ from demokit.cli_util import force_option, out_file_option, summary
 @out_file_option(help="Recording to write (.rrd; default ./<dataset>.rrd).")
 @click.option("--serve", is_flag=True, help="Serve to a browser viewer instead of (or besides) a file.")
 @click.option("--web-port", type=int, default=9090, show_default=True, help="Web viewer port with --serve.")
+@click.option("--grpc-port", type=int, default=9876, show_default=True, help="Data server port with --serve.")
 @force_option
-def command(path: str, spec: str | None, out: str | None, serve: bool, web_port: int, force: bool) -> None:
+def command(
+    path: str, spec: str | None, out: str | None, serve: bool, web_port: int, grpc_port: int, force: bool
+) -> None:
     """Write a Rerun recording of the dataset PATH (ManiSkill .h5, LeRobot or zarr export)."""
     from demokit import viz
 
@@ -25,4 +28,4 @@ def command(path: str, spec: str | None, out: str | None, serve: bool, web_port:
             f"{r.findings} findings -> {r.out} (open with: rerun {r.out})"
         )
     if serve:
-        viz.serve(path, episodes=spec, web_port=web_port)
+        viz.serve(path, episodes=spec, web_port=web_port, grpc_port=grpc_port)
