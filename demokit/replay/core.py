@@ -38,6 +38,7 @@ from demokit.workspace import MANIFEST_FILE, trajectory_paths
 SHARD_TARGET = 8  # shards per file (so 2-8 workers stay busy) ...
 SHARD_MAX = 32  # ... but never more episodes than this in one shard (load balance on long files)
 REPLAY_ENTRY = "mani_skill.trajectory.replay_trajectory.main"
+ID_MAP_KEYS = ("episode_id", "source_id", "episode_seed", "steps_before", "steps_after")
 
 
 @dataclasses.dataclass
@@ -330,7 +331,10 @@ def _manifest(
             "episodes_in": len(records),
             "converted": len(id_map),
             "dropped": dropped,
-            "id_map": id_map,
+            "id_map": {
+                "columns": "one entry per converted episode, by new episode id",
+                **{k: [m[k] for m in id_map] for k in ID_MAP_KEYS},
+            },
             "lengths_before": _stats([before[r.episode_id] for r in records]),
             "lengths_after": _stats([m["steps_after"] for m in id_map]),
             "lengthened": sum(1 for m in id_map if m["steps_after"] > m["steps_before"]),

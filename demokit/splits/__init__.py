@@ -1,1 +1,18 @@
-"""Nested seeded splits, merges, and the group-copy file helpers they share."""
+"""Nested seeded splits (``subsample``), merges (``merge``), and the group-copy helpers they share."""
+
+from demokit.splits.merge import MergeResult, merge
+from demokit.splits.plan import eligible, parse_int_list, parse_val, permutation, plan_seed
+from demokit.splits.subsample import SplitResult, subsample, subsample_many
+
+__all__ = [
+    "MergeResult",
+    "SplitResult",
+    "eligible",
+    "merge",
+    "parse_int_list",
+    "parse_val",
+    "permutation",
+    "plan_seed",
+    "subsample",
+    "subsample_many",
+]

@@ -10,7 +10,9 @@ import h5py
 
 from demokit.converters.maniskill import ManiSkillWriter
 from demokit.episode import EpisodeRecord
+from demokit.errors import BadInput
 from demokit.manifest import file_entry
+from demokit.sources.maniskill import ManiSkillSource
 from demokit.workspace import trajectory_paths
 
 
@@ -20,13 +22,59 @@ def copy_episodes(
     items: Iterable[tuple[h5py.File, EpisodeRecord, int | None]],
     source_type: str | None,
     source_desc: str | None,
+    native: bool = True,
 ) -> Path:
-    """Write ``folder/trajectory.{h5,json}`` from (source h5, record, new id or None) triples, in order."""
+    """Write ``folder/trajectory.{h5,json}`` from (source h5, record, new id or None) triples, in order.
+
+    ``native`` uses HDF5's object copy (right for sources that are fixed files; see ``ManiSkillWriter``).
+    """
     h5, _ = trajectory_paths(folder)
     with ManiSkillWriter(h5, env_info, source_type, source_desc) as w:
         for src_h5, rec, new_id in items:
-            w.copy_from(src_h5, rec, new_id)
+            w.copy_from(src_h5, rec, new_id, native=native)
     return h5
+
+
+def open_for_copy(path: Path | str) -> ManiSkillSource:
+    """Open a trajectory to copy episodes from, checking what a copy needs without reading every group.
+
+    The ``.json`` must parse with unique ids and a group per record in the ``.h5`` (one ``keys()`` call);
+    ``check_selected`` then checks the episodes actually copied. ``demokit validate`` does the full check.
+    """
+    src = ManiSkillSource(path)
+    try:
+        ids = src.ids
+        if len(set(ids)) != len(ids):
+            raise BadInput(f"{src.json_path}: the .json lists an episode id more than once")
+        names = set(src.h5.keys())
+        missing = [i for i in ids if src.group_name(i) not in names]
+        if missing:
+            raise BadInput(
+                f"{src.h5_path}: {len(missing)} episodes of the .json have no group in the .h5 "
+                f"(first: traj_{missing[0]}); the .h5 is truncated or does not match its .json"
+            )
+    except BadInput:
+        src.close()
+        raise
+    return src
+
+
+def check_selected(src: ManiSkillSource, ids: Iterable[int]) -> None:
+    """Each episode to copy has readable ``actions`` whose length matches its record."""
+    by_id = {r.episode_id: r for r in src.records}
+    for i in ids:
+        try:
+            a = src.h5[src.group_name(i)].get("actions")
+            t = None if a is None else a.shape[0]
+        except (OSError, KeyError, RuntimeError) as e:
+            raise BadInput(f"{src.h5_path}: episode {i} cannot be read ({e})") from e
+        if t is None:
+            raise BadInput(f"{src.h5_path}: traj_{i} has no 'actions'")
+        steps = by_id[i].elapsed_steps
+        if steps and steps != t:
+            raise BadInput(
+                f"{src.h5_path}: episode {i}: the .json says {steps} steps, the .h5 has {t} actions"
+            )
 
 
 def output_entries(folder: Path, final: Path) -> list[dict[str, str]]:

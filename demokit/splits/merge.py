@@ -1,0 +1,155 @@
+"""``merge``: one trajectory file from several of the same env, control mode and obs mode.
+
+Episodes are renumbered 0..N-1 in input order; each record's ``origin`` says where it came from (file,
+SHA-256, original id, seed). Reset seeds used by more than one episode are reported, not dropped (``subsample``
+excludes repeats by default).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from demokit.atomic import atomic_dir, check_writable
+from demokit.cli_util import progress
+from demokit.errors import BadInput
+from demokit.hashing import sha256_file
+from demokit.manifest import Manifest, manifest_beside
+from demokit.seeds import duplicate_seeds
+from demokit.sources.maniskill import ManiSkillSource
+from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
+from demokit.workspace import MANIFEST_FILE, trajectory_paths
+
+MUST_MATCH = ("env_id", "control_mode", "obs_mode")
+
+
+@dataclasses.dataclass
+class MergeResult:
+    out: Path
+    h5: Path
+    json: Path
+    manifest: Path
+    episodes: int
+    inputs: list[dict[str, Any]]
+    duplicate_seeds: dict[int, list[int]]
+    duplicate_seeds_across_inputs: dict[int, list[int]]
+
+    def line(self) -> str:
+        d = self.duplicate_seeds_across_inputs
+        dup = f"; {len(d)} seeds appear in more than one input" if d else ""
+        within = len(self.duplicate_seeds) - len(d)
+        dup += f"; {within} seeds repeat within an input" if within else ""
+        return f"merge: {self.episodes} episodes from {len(self.inputs)} files{dup} -> {self.out}"
+
+
+def check_compatible(sources: Sequence[ManiSkillSource]) -> None:
+    """Refuse to merge files that differ in env id, control mode or obs mode (one line naming the files)."""
+    for key in MUST_MATCH:
+        values = [getattr(s, key) for s in sources]
+        if len(set(values)) > 1:
+            listed = ", ".join(f"{s.h5_path}: {v}" for s, v in zip(sources, values, strict=True))
+            raise BadInput(f"refusing to merge: the {key.replace('_', ' ')} differs ({listed})")
+
+
+def _origin(src: ManiSkillSource, rec) -> dict[str, Any]:
+    o: dict[str, Any] = {
+        "file": str(src.h5_path.resolve()),
+        "sha256": src.sha256,
+        "episode_id": rec.episode_id,
+        "episode_seed": rec.episode_seed,
+    }
+    if rec.origin is not None:
+        o["origin"] = rec.origin  # a merge of merges keeps the whole chain
+    return o
+
+
+def _kwargs_differences(sources: Sequence[ManiSkillSource]) -> dict[str, list[Any]]:
+    keys = sorted({k for s in sources for k in s.env_kwargs})
+    return {
+        k: [s.env_kwargs.get(k) for s in sources]
+        for k in keys
+        if len({repr(s.env_kwargs.get(k)) for s in sources}) > 1
+    }
+
+
+def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> MergeResult:
+    """Write ``out/trajectory.{h5,json}`` + ``out/manifest.json`` holding every episode of ``paths``."""
+    if len(paths) < 2:
+        raise BadInput("demokit merge: give at least two trajectory files")
+    out = Path(out).absolute()
+    check_writable(out, force)
+    with contextlib.ExitStack() as stack:
+        sources = [stack.enter_context(open_for_copy(p)) for p in paths]
+        check_compatible(sources)
+        for s in sources:
+            check_selected(s, s.ids)
+        items: list[tuple[Any, Any, int]] = []
+        origins: dict[str, list[Any]] = {"input": [], "source_id": [], "episode_seed": []}
+        inputs = []
+        for k, src in enumerate(sources):
+            first = len(items)
+            for rec in src.records:
+                items.append((src.h5, dataclasses.replace(rec, origin=_origin(src, rec)), len(items)))
+                origins["input"].append(k)
+                origins["source_id"].append(rec.episode_id)
+                origins["episode_seed"].append(rec.episode_seed)
+            inputs.append(
+                {
+                    "file": str(src.h5_path),
+                    "sha256": src.sha256,
+                    "episodes": len(src),
+                    "new_ids": [first, len(items) - 1] if len(src) else [],
+                }
+            )
+        dups = duplicate_seeds(enumerate(origins["episode_seed"]))
+        across = {s: ids for s, ids in dups.items() if len({origins["input"][i] for i in ids}) > 1}
+        types = {s.meta.get("source_type") for s in sources}
+        source_type = types.pop() if len(types) == 1 else "merged"
+        desc = "demokit merge of " + ", ".join(f"{s.h5_path.name} (sha256 {s.sha256[:12]})" for s in sources)
+        with atomic_dir(out, force=force) as tmp:
+            copy_episodes(tmp, sources[0].env_info, progress(items, len(items), "merge"), source_type, desc)
+            m = Manifest(
+                kind="merge",
+                parameters={
+                    "inputs": [str(s.h5_path) for s in sources],
+                    "renumbered": "0..N-1 in input order",
+                    "must_match": list(MUST_MATCH),
+                    "env_kwargs_differences": _kwargs_differences(sources),
+                },
+                seeds={"episode_seeds": origins["episode_seed"]},
+                results={
+                    "episodes": len(items),
+                    "per_input": inputs,
+                    "origins": {
+                        "columns": "indexed by new episode id; input = index in per_input",
+                        **origins,
+                    },
+                    "duplicate_seeds": {str(k): v for k, v in dups.items()},
+                    "duplicate_seeds_across_inputs": {str(k): v for k, v in across.items()},
+                },
+            )
+            parents_seen: set[Path] = set()
+            for s in sources:
+                m.inputs.append({"path": str(s.h5_path), "sha256": s.sha256, "role": "input"})
+                m.inputs.append(
+                    {"path": str(s.json_path), "sha256": sha256_file(s.json_path), "role": "input_json"}
+                )
+                if s.h5_path.resolve() not in parents_seen:
+                    parents_seen.add(s.h5_path.resolve())
+                    m.add_parent(manifest_beside(s.h5_path))
+            m.outputs = output_entries(tmp, out)
+            m.write(tmp / MANIFEST_FILE)
+    h5, js = trajectory_paths(out)
+    return MergeResult(out, h5, js, out / MANIFEST_FILE, len(items), inputs, dups, across)
+
+
+def merge_command(paths: Sequence[str | Path], out: str | Path | None, force: bool = False) -> MergeResult:
+    """``demokit merge``: ``--out`` defaults to ``demos/<env_id>/merged`` inside a workspace."""
+    from demokit.splits.paths import merge_out
+
+    if len(paths) < 2:
+        raise BadInput("demokit merge: give at least two trajectory files")
+    return merge(paths, merge_out(list(paths), out), force)

@@ -1,0 +1,249 @@
+"""``subsample``: nested, seeded subsets of a trajectory file, written by group copy (no re-simulation).
+
+Every subset is a ManiSkill ``.h5`` + ``.json`` pair ManiSkill's own tools replay, plus a split manifest. The
+whole grid is planned (and every impossible size refused) before anything is written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from demokit.atomic import atomic_dir, check_writable
+from demokit.cli_util import progress
+from demokit.errors import BadInput
+from demokit.hashing import sha256_file
+from demokit.manifest import Manifest, manifest_beside, stack_versions
+from demokit.sources.maniskill import ManiSkillSource
+from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
+from demokit.splits.plan import METHOD, Eligibility, SeedPlan, eligible, plan_seed
+from demokit.workspace import MANIFEST_FILE, split_dirname, val_dirname
+
+
+@dataclasses.dataclass
+class SplitResult:
+    """One written subset (``role`` "train") or validation set (``role`` "validation")."""
+
+    dir: Path
+    role: str
+    size: int
+    seed: int
+    ids: list[int]
+    source: Path
+
+
+@dataclasses.dataclass
+class _Job:
+    src: ManiSkillSource
+    out: Path
+    elig: Eligibility
+    plans: list[SeedPlan]
+    h5_sha256: Future[str]  # hashed in a thread while the first subsets are copied
+    json_sha256: str
+    parent: dict[str, Any] | None  # the source's own manifest, embedded in every split manifest
+    versions: dict[str, str]
+
+    def targets(self) -> list[tuple[Path, str, int, SeedPlan]]:
+        t = []
+        for p in self.plans:
+            t += [(self.out / split_dirname(n, p.seed), "train", n, p) for n in p.subsets]
+            if p.n_val:
+                t.append((self.out / val_dirname(p.seed), "validation", p.n_val, p))
+        return t
+
+
+def _as_list(x: int | Sequence[int], what: str) -> list[int]:
+    vals = [x] if isinstance(x, int) else list(x)
+    if not vals:
+        raise BadInput(f"give at least one {what}")
+    return [int(v) for v in vals]
+
+
+def _final_success(src: ManiSkillSource) -> list[bool | None]:
+    """Per record: the ``.json``'s success, else the last step of the ``.h5``'s success array, else None."""
+    out: list[bool | None] = []
+    for r in src.records:
+        if r.success is not None:
+            out.append(bool(r.success))
+            continue
+        g = src.h5.get(src.group_name(r.episode_id))
+        s = g.get("success") if g is not None else None
+        out.append(bool(s[-1]) if s is not None and s.shape[0] else None)
+    return out
+
+
+def subsample(
+    source: Path | str,
+    sizes: int | Sequence[int],
+    seeds: int | Sequence[int],
+    out: Path | str,
+    val: int | float | None = None,
+    include_failed: bool = False,
+    keep_duplicate_seeds: bool = False,
+    force: bool = False,
+) -> list[SplitResult]:
+    """Write ``out/n<size>-seed<seed>/`` for every size and seed (and ``out/val-seed<seed>/`` with ``val``)."""
+    return subsample_many([(source, out)], sizes, seeds, val, include_failed, keep_duplicate_seeds, force)
+
+
+def subsample_many(
+    jobs: Sequence[tuple[Path | str, Path | str]],
+    sizes: int | Sequence[int],
+    seeds: int | Sequence[int],
+    val: int | float | None = None,
+    include_failed: bool = False,
+    keep_duplicate_seeds: bool = False,
+    force: bool = False,
+) -> list[SplitResult]:
+    """``subsample`` for several (source, out) pairs, all planned and checked before any is written."""
+    sizes, seeds = _as_list(sizes, "size"), _as_list(seeds, "seed")
+    versions = stack_versions()
+    with contextlib.ExitStack() as stack:
+        hasher = stack.enter_context(ThreadPoolExecutor(1))
+        planned: list[_Job] = []
+        for source, out in jobs:
+            src = stack.enter_context(open_for_copy(source))
+            elig = eligible(src.records, include_failed, keep_duplicate_seeds, _final_success(src))
+            try:
+                plans = [plan_seed(elig, sizes, s, val, len(src)) for s in seeds]
+            except BadInput as e:
+                raise BadInput(f"{src.h5_path}: {e}") from e
+            check_selected(src, sorted({i for p in plans for i in p.train_pool[: max(sizes)] + p.val_ids}))
+            parent = manifest_beside(src.h5_path)
+            job = _Job(
+                src,
+                Path(out).absolute(),
+                elig,
+                plans,
+                hasher.submit(sha256_file, src.h5_path),
+                sha256_file(src.json_path),
+                parent.to_dict() if parent is not None else None,
+                versions,
+            )
+            planned.append(job)
+        targets = [(job, *t) for job in planned for t in job.targets()]
+        seen: set[Path] = set()
+        for _, folder, *_ in targets:
+            if folder.resolve() in seen:
+                raise BadInput(f"{folder}: two sources would write the same split; give --out per source")
+            seen.add(folder.resolve())
+            check_writable(folder, force)
+        results = []
+        for job, folder, role, n, plan in progress(
+            targets, total=len(targets), desc="subsample", unit="split"
+        ):
+            ids = plan.subsets[n] if role == "train" else plan.val_ids
+            _write_split(job, folder, role, n, plan, ids, sizes, val, force)
+            results.append(SplitResult(folder, role, n, plan.seed, ids, job.src.h5_path))
+        return results
+
+
+def _write_split(
+    job: _Job,
+    folder: Path,
+    role: str,
+    n: int,
+    plan: SeedPlan,
+    ids: list[int],
+    sizes: list[int],
+    val: int | float | None,
+    force: bool,
+) -> None:
+    src = job.src
+    by_id = {r.episode_id: r for r in src.records}
+    what = f"n={n} seed={plan.seed}" if role == "train" else f"validation n={n} seed={plan.seed}"
+    desc = f"demokit subsample {what} of {src.h5_path.name}"
+    with atomic_dir(folder, force=force) as tmp:
+        items = ((src.h5, by_id[i], None) for i in ids)
+        copy_episodes(tmp, src.env_info, items, src.meta.get("source_type"), desc)
+        m = Manifest(
+            kind="split",
+            parameters={
+                "role": role,
+                "size": n,
+                "seed": plan.seed,
+                "method": METHOD,
+                "sizes": sorted(set(sizes)),
+                "val": val,
+                "val_size": plan.n_val,
+                "eligibility": job.elig.rules(),
+            },
+            inputs=[
+                {"path": str(src.h5_path), "sha256": job.h5_sha256.result(), "role": "source"},
+                {"path": str(src.json_path), "sha256": job.json_sha256, "role": "source_json"},
+            ],
+            seeds={"split_seed": plan.seed, "episode_seeds": [by_id[i].episode_seed for i in ids]},
+            results=_results(job, role, n, plan, ids, folder),
+            parents=[job.parent] if job.parent is not None else [],
+            versions=job.versions,
+        )
+        m.outputs = output_entries(tmp, folder)
+        m.write(tmp / MANIFEST_FILE)
+
+
+def _results(job: _Job, role: str, n: int, plan: SeedPlan, ids: list[int], folder: Path) -> dict[str, Any]:
+    r: dict[str, Any] = {
+        "ids": ids,
+        "episodes": len(ids),
+        "source_episodes": len(job.src),
+        "eligible": len(job.elig.ids),
+        "excluded": job.elig.excluded,
+    }
+    if role == "train":
+        r["prefix_of"] = [split_dirname(m, plan.seed) for m in plan.subsets if m > n]
+        r["validation_ids"] = plan.val_ids
+        if plan.n_val:
+            r["validation_dir"] = str(folder.parent / val_dirname(plan.seed))
+    else:
+        r["disjoint_from"] = [split_dirname(m, plan.seed) for m in plan.subsets]
+    return r
+
+
+def subsample_command(
+    path: str | Path | None,
+    out: str | Path | None,
+    n: int | None = None,
+    seed: int | None = None,
+    sizes: str | None = None,
+    seeds: str | None = None,
+    val: str | None = None,
+    include_failed: bool = False,
+    keep_duplicate_seeds: bool = False,
+    force: bool = False,
+) -> list[SplitResult]:
+    """``demokit subsample``: parse the grid options, resolve workspace defaults, write every split.
+
+    ``--n``/``--sizes`` and ``--seed``/``--seeds`` exclude each other. Without them, a workspace's
+    ``defaults.sizes``/``defaults.split_seeds`` apply; outside one, a size is required and the seed is 0.
+    """
+    from demokit.splits.paths import subsample_jobs
+    from demokit.splits.plan import parse_int_list, parse_val
+    from demokit.workspace import find_workspace
+
+    if n is not None and sizes is not None:
+        raise BadInput("demokit subsample: give --n or --sizes, not both")
+    if seed is not None and seeds is not None:
+        raise BadInput("demokit subsample: give --seed or --seeds, not both")
+    ws = find_workspace()
+    if n is not None:
+        size_list = [n]
+    elif sizes is not None:
+        size_list = parse_int_list(sizes, "sizes")
+    elif ws is not None:
+        size_list = [int(s) for s in ws.defaults["sizes"]]
+    else:
+        raise BadInput("demokit subsample: give --n N or --sizes 25,50,100")
+    if seed is not None:
+        seed_list = [seed]
+    elif seeds is not None:
+        seed_list = parse_int_list(seeds, "seeds")
+    else:
+        seed_list = [int(s) for s in ws.defaults["split_seeds"]] if ws is not None else [0]
+    jobs = subsample_jobs(path, out)
+    return subsample_many(
+        jobs, size_list, seed_list, parse_val(val), include_failed, keep_duplicate_seeds, force
+    )
