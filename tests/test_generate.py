@@ -1,0 +1,180 @@
+"""demokit generate: scripted experts recorded by RecordEpisode; validity, replay, identities, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from demokit.hashing import sha256_file
+from demokit.manifest import Manifest
+from demokit.validation import validate
+
+ENV = "PushCube-v1"
+SEED = 3000
+N = 4
+
+
+@pytest.fixture(scope="module")
+def push_gen(tmp_path_factory):
+    """The uninterrupted, single-worker reference run every identity is checked against."""
+    from demokit.experts.generate import generate
+
+    out = tmp_path_factory.mktemp("gen") / "push"
+    res = generate(ENV, "scripted", N, out, seed=SEED, keep_failed=True, progress=False)
+    assert res.exit_code == 0 and res.successes == N and res.complete
+    return out
+
+
+def _sha(folder):
+    return {f: sha256_file(folder / f) for f in ("trajectory.h5", "trajectory.json")}
+
+
+def test_generated_file_is_valid_with_ids_seeds_and_manifest(push_gen):
+    assert validate(push_gen / "trajectory.h5") == []
+    data = json.loads((push_gen / "trajectory.json").read_text())
+    eps = data["episodes"]
+    assert [e["episode_id"] for e in eps] == list(range(N))
+    seeds = [e["episode_seed"] for e in eps]
+    assert seeds == sorted(seeds) and seeds[0] >= SEED
+    assert all(e["reset_kwargs"]["seed"] == e["episode_seed"] for e in eps)
+    assert all(e["success"] and e["control_mode"] == "pd_ee_delta_pos" for e in eps)
+    assert data["env_info"]["env_id"] == ENV and data["env_info"]["max_episode_steps"] == 50
+    m = Manifest.read(push_gen / "manifest.json")
+    assert m.kind == "generation" and m.command and m.versions["mani-skill"] == "3.0.1"
+    r = m.results
+    assert r["successes"] == N and r["attempts"] == N + r["failures"] and r["complete"]
+    assert r["success_rate"] == round(N / r["attempts"], 4)
+    assert r["episode_length"]["count"] == N and 0 < r["episode_length"]["min"] <= 50
+    assert m.parameters["max_episode_steps"] == 50 and m.parameters["max_episode_steps_is_env_default"]
+    assert m.seeds["successful"] == seeds and m.seeds["attempted"][0] == SEED
+    assert {o["path"] for o in m.outputs} >= {"trajectory.h5", "trajectory.json", "failed/trajectory.h5"}
+    with __import__("h5py").File(push_gen / "trajectory.h5") as f:
+        ep = f["traj_0"]
+        assert ep["actions"].shape[1] == 4 and "env_states" in ep and ep["obs"].shape[1] == 35
+
+
+def test_recorded_actions_replay_from_the_seed(push_gen):
+    """Reset with the recorded seed (not the stored states) and step the recorded actions: still succeeds."""
+    import h5py
+
+    from demokit.sim import make_env
+
+    info = json.loads((push_gen / "trajectory.json").read_text())
+    kw = info["env_info"]["env_kwargs"]
+    env = make_env(ENV, obs_mode="none", control_mode=kw["control_mode"], sim_backend=kw["sim_backend"])
+    with h5py.File(push_gen / "trajectory.h5") as f:
+        for rec in info["episodes"][:3]:
+            g = f[f"traj_{rec['episode_id']}"]
+            env.reset(**rec["reset_kwargs"])
+            first = env.unwrapped.get_state_dict()
+            np.testing.assert_allclose(
+                first["actors"]["cube"][0].numpy(), g["env_states/actors/cube"][0], atol=1e-6
+            )
+            for a in g["actions"][()]:
+                *_, info_step = env.step(a)
+            assert bool(info_step["success"][0]), f"episode {rec['episode_id']} did not succeed on replay"
+    env.close()
+
+
+def test_sigterm_mid_run_then_resume_is_identical(push_gen, tmp_path, monkeypatch):
+    """A SIGTERM after the 2nd kept episode leaves a valid partial file; --resume completes it bytewise."""
+    from demokit.experts import generate as gen
+
+    consume = gen._consume
+    calls = {"n": 0}
+
+    def consume_then_signal(*a, **kw):
+        consume(*a, **kw)
+        calls["n"] += 1
+        if calls["n"] == 2:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(gen, "_consume", consume_then_signal)
+    out = tmp_path / "push"
+    res = gen.generate(ENV, "scripted", N, out, seed=SEED, keep_failed=True, progress=False)
+    assert res.stopped == "interrupted" and res.exit_code == 143 and not res.complete
+    assert validate(out / "trajectory.h5") == []
+    m = Manifest.read(out / "manifest.json")
+    assert not m.results["complete"] and m.results["stopped"] == "interrupted"
+    assert 1 <= len(json.loads((out / "trajectory.json").read_text())["episodes"]) < N
+    monkeypatch.setattr(gen, "_consume", consume)
+    done = gen.generate(None, None, None, out, resume=True, progress=False)
+    assert done.complete and done.exit_code == 0
+    assert _sha(out) == _sha(push_gen)
+    assert sha256_file(out / "failed" / "trajectory.h5") == sha256_file(push_gen / "failed" / "trajectory.h5")
+    assert Manifest.read(out / "manifest.json").results["resumed"]
+
+
+def test_resume_of_a_complete_run_changes_nothing(push_gen):
+    from demokit.experts.generate import generate
+
+    before = _sha(push_gen)
+    res = generate(None, None, None, push_gen, resume=True, progress=False)
+    assert res.stopped == "already complete" and res.exit_code == 0
+    assert _sha(push_gen) == before
+
+
+def test_max_attempts_stops_short_and_says_so(tmp_path, run_cli):
+    rc, _, err = run_cli(
+        "generate", "--env", ENV, "--expert", "scripted", "--n", "3", "--max-attempts", "3",
+        "--max-episode-steps", "5", "--seed", str(SEED), "--out", tmp_path / "short",
+    )  # fmt: skip
+    assert rc == 1 and "stopped at --max-attempts" in err
+    m = Manifest.read(tmp_path / "short" / "manifest.json")
+    assert m.results["successes"] == 0 and m.results["attempts"] == 3
+    assert m.parameters["max_episode_steps"] == 5 and not m.parameters["max_episode_steps_is_env_default"]
+    assert all(r.startswith("time limit (5 steps)") for r in m.results["failure_reasons"])
+    assert validate(tmp_path / "short" / "trajectory.h5") == []
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--env", "PushCub-v9", "--expert", "scripted", "--n", "2"], "unknown ManiSkill env id"),
+        (["--env", ENV, "--expert", "oracle", "--n", "2"], "unknown expert 'oracle'"),
+        (["--env", ENV, "--expert", "scripted", "--n", "0"], "--n must be at least 1"),
+        (["--env", ENV, "--expert", "scripted", "--n", "5", "--max-attempts", "2"], "can never be reached"),
+        (["--env", "PegInsertionSide-v1", "--expert", "scripted", "--n", "2"], "no scripted controller"),
+        (["--env", ENV, "--expert", "scripted:fast", "--n", "2"], "takes no argument"),
+        (["--env", ENV, "--expert", "scripted", "--n", "2", "--control-mode", "pd_joint_pos"], "acts in"),
+        (["--env", ENV, "--expert", "ppo:/nonexistent/ckpt.zip", "--n", "2"], "ppo"),
+    ],
+)
+def test_bad_input_is_one_line(args, message, tmp_path, run_cli):
+    rc, _, err = run_cli("generate", *args, "--out", tmp_path / "x")
+    assert rc == 2, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and message.lower() in lines[0].lower() and "Traceback" not in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_existing_output_needs_force(push_gen, run_cli):
+    rc, _, err = run_cli("generate", "--env", ENV, "--expert", "scripted", "--n", "1", "--out", push_gen)
+    assert rc == 2 and "--force" in err
+
+
+def test_resume_with_different_parameters_is_refused(push_gen, run_cli):
+    rc, _, err = run_cli("generate", "--resume", "--seed", "7", "--out", push_gen)
+    assert rc == 2 and "differs from the earlier run" in err
+
+
+def test_maniskill_replay_replays_the_generated_file(push_gen, tmp_path):
+    """ManiSkill's own replay tool (its main, in this process) replays every generated episode."""
+    import shutil
+
+    from mani_skill.trajectory import replay_trajectory as rt
+
+    copy = tmp_path / "trajectory.h5"
+    shutil.copy(push_gen / "trajectory.h5", copy)
+    shutil.copy(push_gen / "trajectory.json", copy.with_suffix(".json"))
+    rt.main(rt.parse_args([f"--traj-path={copy}", "--save-traj", "-o", "state", "-b", "physx_cpu"]))
+    replayed = tmp_path / "trajectory.state.pd_ee_delta_pos.physx_cpu.json"
+    eps = json.loads(replayed.read_text())["episodes"]
+    assert len(eps) == N and all(e["success"] for e in eps)
+    assert [e["episode_seed"] for e in eps] == [
+        e["episode_seed"] for e in json.loads((push_gen / "trajectory.json").read_text())["episodes"]
+    ]
