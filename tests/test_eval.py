@@ -114,7 +114,7 @@ def test_layout_the_env_cannot_fill_is_refused(run_cli, run, tmp_path):
 
 
 def test_layout_extends_to_an_env_whose_fields_it_has():
-    """PushCube's fields are a subset of PickCube's: a PickCube layout fills PushCube without moving anything."""
+    """PushCube's fields are a subset of PickCube's: a PickCube layout fills PushCube, nothing moves."""
     pick = layout_for(["PickCube-v1"])
     ext = layout_for_env(pick, "PushCube-v1")
     assert ext.sizes == pick.sizes

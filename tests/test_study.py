@@ -103,7 +103,7 @@ def test_missing_datasets_refused(run_cli, tmp_path):
 
 
 def test_study_resumes_and_writes_curves_metrics_plot(run_cli, tmp_path_factory, tmp_path):
-    """A finished stage is reused, a partial one removed; every checkpoint is evaluated once; outputs appear."""
+    """A finished stage is reused, a partial one removed; each checkpoint is evaluated once; outputs appear."""
     export = lerobot_export(tmp_path_factory, "PickCube-v1")
     (tmp_path / "ex" / "PickCube-v1").mkdir(parents=True)
     (tmp_path / "ex" / "PickCube-v1" / "n2").symlink_to(export)

@@ -4,8 +4,6 @@ test module that asks gets the same folders): state-obs replays of fixture episo
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -25,17 +23,16 @@ def _base(factory: pytest.TempPathFactory) -> Path:
 
 
 def state_replay(factory: pytest.TempPathFactory, env_id: str) -> Path:
-    """A state-obs pd_ee_delta_pos copy of two fixture episodes, made by ManiSkill's own replay tool."""
+    """A state-obs pd_ee_delta_pos copy of two fixture episodes (demokit.replay: ManiSkill's replay tool),
+    with its replay manifest beside it."""
     key = f"replay-{env_id}"
     if key not in _MEMO:
+        from demokit.replay import replay_file
+
         folder = _base(factory) / env_id
-        src = write_subset(FIXTURE[env_id], folder / "trajectory.h5", IDS)
-        cmd = [
-            sys.executable, "-m", "mani_skill.trajectory.replay_trajectory", "--traj-path", str(src),
-            "--save-traj", "--obs-mode", "state", "-c", CONTROL_MODE, "-b", "physx_cpu", "--count", str(len(IDS)),
-        ]  # fmt: skip
-        subprocess.run(cmd, check=True, capture_output=True, cwd=folder)
-        _MEMO[key] = folder / f"trajectory.state.{CONTROL_MODE}.physx_cpu.h5"
+        src = write_subset(FIXTURE[env_id], folder / "source" / "trajectory.h5", IDS)
+        res = replay_file(src, folder / "replayed", control_mode=CONTROL_MODE, obs_mode="state")
+        _MEMO[key] = res.h5
     return _MEMO[key]
 
 
