@@ -289,9 +289,22 @@ class DatasetView:
             groups.setdefault(g, Series(names, np.concatenate(parts, axis=1)))
         return groups, images
 
+    def _names(self, env_id: str, group: str) -> list[str]:
+        """Per-dimension names of a padded group: the episode's task, or the union of the dataset's tasks
+        (so that every episode of a multi-task export has the same series)."""
+        present = [e for e in self.env_ids if e in self.layout.tasks]
+        if len(present) <= 1 or env_id not in present:
+            return self.layout.task_dim_names(env_id, group)
+        per_task = [self.layout.task_dim_names(e, group) for e in present]
+        out = []
+        for i in range(len(per_task[0])):
+            filled = list(dict.fromkeys(n[i] for n in per_task if n[i] != PAD))
+            out.append("|".join(filled) if filled else PAD)
+        return out
+
     def _named(self, env_id: str, group: str, arr: np.ndarray) -> Series:
         try:
-            names = self.layout.task_dim_names(env_id, group)
+            names = self._names(env_id, group)
         except BadInput:
             names = []
         if len(names) != arr.shape[1]:
