@@ -99,12 +99,23 @@ class ManiSkillWriter:
             write_tree(g, k, v)
         self.records.append(ep.record)
 
-    def copy_from(self, src_h5: h5py.File, record: EpisodeRecord, new_id: int | None = None) -> None:
-        """Copy an episode group from another ManiSkill file as stored (optionally under a new id)."""
+    def copy_from(
+        self, src_h5: h5py.File, record: EpisodeRecord, new_id: int | None = None, native: bool = False
+    ) -> None:
+        """Copy an episode group from another ManiSkill file as stored (optionally under a new id).
+
+        ``native=True`` copies with HDF5's own object copy (``H5Ocopy``, several times faster): the group's
+        bytes, timestamps included, come from the source, so the output is deterministic for a given source
+        file. Leave it False when the source is freshly written (its timestamps would leak into the output).
+        """
         import dataclasses
 
         rec = record if new_id is None else dataclasses.replace(record, episode_id=new_id)
-        copy_group(src_h5[f"traj_{record.episode_id}"], self.h5, f"traj_{rec.episode_id}")
+        src = src_h5[f"traj_{record.episode_id}"]
+        if native:
+            src_h5.copy(src, self.h5, f"traj_{rec.episode_id}")
+        else:
+            copy_group(src, self.h5, f"traj_{rec.episode_id}")
         self.records.append(rec)
 
     def close(self) -> None:
