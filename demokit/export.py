@@ -60,6 +60,7 @@ class ExportResult:
     layout: Layout
     manifest: Manifest
     target_share: float | None = None
+    card: Path | None = None
 
 
 # --- inputs -------------------------------------------------------------------------------------------
@@ -368,6 +369,7 @@ def export_dataset(
     workers: int = 1,
     stats_from: Sequence[Path | str] | None = None,
     union: StatsAccumulator | None = None,
+    card: bool = True,
 ) -> ExportResult:
     """Write one export of ``paths`` (ManiSkill files with observations) at ``out``; see the module doc.
 
@@ -402,6 +404,7 @@ def export_dataset(
             workers,
             stats_from,
             union,
+            card,
         )
     finally:
         for s in sources:
@@ -424,6 +427,7 @@ def _export(
     workers,
     stats_from,
     union,
+    card,
 ) -> ExportResult:
     env_ids = list(dict.fromkeys(s.env_id for s in sources))
     modes = {s.control_mode for s in sources}
@@ -509,7 +513,18 @@ def _export(
         )
         manifest.write(tmp / MANIFEST_FILE)
     frames = sum(p.length for p in plan)
-    return ExportResult(out, fmt, len(plan), frames, lay.env_ids, fps, stats, lay, manifest, share)
+    result = ExportResult(out, fmt, len(plan), frames, lay.env_ids, fps, stats, lay, manifest, share)
+    if card:
+        result.card = _write_card(out)
+    return result
+
+
+def _write_card(out: Path) -> Path | None:
+    """The data card rendered from the export's manifests (demokit.cards): in a workspace
+    ``data_cards/<dataset>.md``, elsewhere ``README.md`` in the export folder."""
+    from demokit.cards import write_card
+
+    return write_card(out, force=True)
 
 
 def _own_stats(sources, plan, lay) -> dict:
@@ -674,10 +689,20 @@ def export_workspace(
         for s in sources:
             s.close()
     results = []
-    for fmt, _env, _name, h5, out in jobs:
+    for fmt, env, name, h5, out in jobs:
+        repo_id = f"{DEFAULT_REPO_PREFIX}/{env}-{name.replace('/', '-')}"
         results.append(
             export_dataset(
-                [h5], fmt, out, layout=lay, stats=stats, union=acc, force=force, workers=workers, **kw
-            )
+                [h5],
+                fmt,
+                out,
+                layout=lay,
+                stats=stats,
+                union=acc,
+                force=force,
+                workers=workers,
+                repo_id=repo_id,
+                **kw,
+            )  # fmt: skip
         )
     return results

@@ -320,3 +320,25 @@ def test_killed_export_leaves_nothing_at_out(tmp_path_factory, tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not out.exists()
+
+
+def test_workspace_exports_every_split_with_one_layout_and_union_stats(tmp_path_factory, tmp_path):
+    import shutil
+
+    from demokit.export import export_workspace
+    from demokit.workspace import init_workspace
+
+    ws = init_workspace(tmp_path / "ws", UNION)
+    for env_id in UNION:
+        src = state_replay(tmp_path_factory, env_id)
+        split = ws.split_root(env_id, "replayed") / "n2-seed0"
+        split.mkdir(parents=True)
+        shutil.copy(src, split / "trajectory.h5")
+        shutil.copy(src.with_suffix(".json"), split / "trajectory.json")
+    results = export_workspace(ws, ["zarr"])
+    assert [r.out for r in results] == [ws.export_dir("zarr", e, "replayed/n2-seed0") for e in UNION]
+    stats = [json.loads((r.out / "stats.json").read_text()) for r in results]
+    assert stats[0] == stats[1] and all(r.stats == "union" for r in results)
+    assert results[0].layout.to_dict() == results[1].layout.to_dict()
+    with pytest.raises(OutputExists):
+        export_workspace(ws, ["zarr"])
