@@ -81,27 +81,33 @@ def test_recorded_actions_replay_from_the_seed(push_gen):
 
 
 def test_sigterm_mid_run_then_resume_is_identical(push_gen, tmp_path, monkeypatch):
-    """A SIGTERM after the 2nd kept episode leaves a valid partial file; --resume completes it bytewise."""
+    """A SIGTERM in the middle of the 3rd episode leaves a valid file of the finished ones; --resume
+    completes it to the uninterrupted run's bytes."""
     from demokit.experts import generate as gen
+    from demokit.experts.scripted import ScriptedExpert
 
-    consume = gen._consume
+    log = Manifest.read(push_gen / "manifest.json").results["attempt_log"]
+    trigger = log[0]["steps"] + log[1]["steps"] + 3  # the 3rd step of the 3rd attempt
+    act = ScriptedExpert.act
     calls = {"n": 0}
 
-    def consume_then_signal(*a, **kw):
-        consume(*a, **kw)
+    def act_then_signal(self, env, obs):
         calls["n"] += 1
-        if calls["n"] == 2:
+        if calls["n"] == trigger:
             os.kill(os.getpid(), signal.SIGTERM)
+        return act(self, env, obs)
 
-    monkeypatch.setattr(gen, "_consume", consume_then_signal)
+    monkeypatch.setattr(ScriptedExpert, "act", act_then_signal)
     out = tmp_path / "push"
     res = gen.generate(ENV, "scripted", N, out, seed=SEED, keep_failed=True, progress=False)
     assert res.stopped == "interrupted" and res.exit_code == 143 and not res.complete
     assert validate(out / "trajectory.h5") == []
     m = Manifest.read(out / "manifest.json")
     assert not m.results["complete"] and m.results["stopped"] == "interrupted"
-    assert 1 <= len(json.loads((out / "trajectory.json").read_text())["episodes"]) < N
-    monkeypatch.setattr(gen, "_consume", consume)
+    kept = json.loads((out / "trajectory.json").read_text())["episodes"]
+    assert m.results["attempt_log"] == log[:2]  # the interrupted attempt is not counted as a failure
+    assert len(kept) == sum(a["success"] for a in log[:2]) >= 1
+    monkeypatch.setattr(ScriptedExpert, "act", act)
     done = gen.generate(None, None, None, out, resume=True, progress=False)
     assert done.complete and done.exit_code == 0
     assert _sha(out) == _sha(push_gen)

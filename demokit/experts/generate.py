@@ -243,8 +243,8 @@ def _canonical_copy(h5: Path, record: dict[str, Any], cfg: GenConfig) -> Path:
 class _Stopper:
     """Turns SIGTERM/SIGINT into a clean stop: never while an episode is being copied into the output."""
 
-    class Stop(Exception):
-        pass
+    class Stop(BaseException):
+        """Not an Exception: an episode's own error handling must not swallow it."""
 
     def __init__(self) -> None:
         self.signum: int | None = None
@@ -383,9 +383,15 @@ def _resolve(
                     "(use --force to start over)"
                 )
             given[k] = prev[k]
-        for k in ("n", "max_attempts"):
-            if given[k] is None:
-                given[k] = prev[k]
+        if given["max_attempts"] is None:
+            grown = given["n"] is not None and int(given["n"]) > int(prev["n"])
+            given["max_attempts"] = (
+                max(int(prev["max_attempts"]), default_max_attempts(int(given["n"])))
+                if grown
+                else prev["max_attempts"]
+            )
+        if given["n"] is None:
+            given["n"] = prev["n"]
     p = dict(given)
     if not p["env_id"]:
         raise BadInput("--env is required")
@@ -495,8 +501,10 @@ def generate(
     prev_wall = float(previous["results"]["wall_time_s"]) if previous else 0.0
     prev_ok = sum(1 for a in done_log if a["success"])
     if previous is not None and (prev_ok >= n or len(done_log) >= max_att):
-        stopped = "already complete" if prev_ok >= n else "max_attempts"
-        return GenerationResult(out, n, prev_ok, len(done_log), prev_ok >= n, stopped, prev_wall, 0)
+        done = prev_ok >= n
+        stopped = "already complete" if done else "max_attempts"
+        code = 0 if done else EXIT_SHORT
+        return GenerationResult(out, n, prev_ok, len(done_log), done, stopped, prev_wall, code)
 
     from demokit.seeds import free_seeds
 

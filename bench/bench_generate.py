@@ -1,0 +1,108 @@
+"""Benchmark `demokit generate --expert scripted`: success over 100 unseen seeds and throughput, 2 workers.
+
+For each task, one `generate` run asks for 120 successes with 2 worker processes from seed 500000 (a range
+the controllers were never tuned on: tuning used seeds 0-99). The success rate is read from the first 100
+attempts of its manifest's attempt log; throughput is 120 successes / the run's wall time (pool start-up,
+worker imports and scene builds included). ManiSkill's motion planner cannot run on this stack (mplib needs
+numpy<2), so its figures are the ones measured on this machine with 2 processes and quoted in issue 3.
+
+Usage: .venv/bin/python bench/bench_generate.py [--tasks PickCube-v1 ...] [--n 120] [--out bench/results/generate.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+# seconds for 120 successes with ManiSkill's motion planner, 2 processes (issue 3)
+MOTION_PLANNER_S = {"PushCube-v1": 30.0, "PickCube-v1": 47.0, "PullCube-v1": 21.0, "StackCube-v1": 73.0}
+TARGET_SUCCESS = {"PushCube-v1": 0.95, "PickCube-v1": 0.95, "PullCube-v1": 0.95, "StackCube-v1": 0.85}
+SEED = 500_000
+
+
+def run_task(env_id: str, n: int, workers: int, root: Path) -> dict:
+    from demokit.experts.generate import generate
+    from demokit.manifest import Manifest
+
+    out = root / env_id
+    load0 = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    res = generate(env_id, "scripted", n, out, seed=SEED, workers=workers, max_attempts=3 * n, progress=False)
+    wall = time.perf_counter() - t0
+    m = Manifest.read(out / "manifest.json")
+    first = m.results["attempt_log"][:100]
+    ok100 = sum(a["success"] for a in first)
+    return {
+        "env": env_id,
+        "successes": res.successes,
+        "attempts": res.attempts,
+        "success_100": ok100 / len(first),
+        "n_first": len(first),
+        "wall_s": wall,
+        "eps_per_s": res.successes / wall,
+        "mean_len": m.results["episode_length"]["mean"],
+        "reasons": m.results["failure_reasons"],
+        "load": load0,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--tasks", nargs="+", default=list(MOTION_PLANNER_S))
+    ap.add_argument("--n", type=int, default=120)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "generate.md"))
+    args = ap.parse_args()
+
+    from demokit.manifest import stack_versions
+
+    versions = stack_versions()
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench-generate-") as tmp:
+        for env_id in args.tasks:
+            r = run_task(env_id, args.n, args.workers, Path(tmp))
+            rows.append(r)
+            print(
+                f"{env_id}: {r['success_100']:.0%} of first {r['n_first']} seeds; {r['successes']} successes "
+                f"in {r['wall_s']:.1f} s = {r['eps_per_s']:.2f} eps/s (load {r['load']:.1f})",
+                flush=True,
+            )
+
+    lines = [
+        "# demokit generate (scripted experts): success and throughput",
+        "",
+        f"Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `bench/bench_generate.py` on "
+        f"{platform.machine()} with {os.cpu_count()} cores shared with other jobs (1-min load average at the",
+        "start of each task in the table). "
+        f"{args.n} successes per task from seed {SEED} upward (controllers were tuned on seeds 0-99),",
+        f"{args.workers} worker processes, pd_ee_delta_pos, obs state, env step limit (50), env states recorded.",
+        "Success = successes among the first 100 attempted seeds. Wall time includes pool start-up and imports.",
+        "Motion-planner reference: ManiSkill 3.0.1's planner, 2 processes, 120 successes, measured on this machine"
+        " (issue 3; it cannot run here now: mplib needs numpy<2).",
+        "",
+        "| task | success (100 seeds) | target | successes / attempts | wall s | eps/s | motion planner s "
+        "(120) | speed-up | mean length | load | failure reasons |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        mp = MOTION_PLANNER_S.get(r["env"])
+        ours_120 = 120 / r["eps_per_s"]
+        speed = f"{mp / ours_120:.1f}x" if mp else "-"
+        reasons = "; ".join(f"{k}: {v}" for k, v in r["reasons"].items()) or "-"
+        lines.append(
+            f"| {r['env']} | {r['success_100']:.0%} | {TARGET_SUCCESS.get(r['env'], 0):.0%} | "
+            f"{r['successes']}/{r['attempts']} | {r['wall_s']:.1f} | {r['eps_per_s']:.2f} | {mp or '-'} | "
+            f"{speed} | {r['mean_len']} | {r['load']:.1f} | {reasons} |"
+        )
+    lines += ["", "Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()), ""]
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
