@@ -93,9 +93,18 @@ def _open(path, episodes, with_findings, load):
 
 
 def _default_name(path: Path | str) -> str:
+    """``<env id>-<folder>`` for a ManiSkill file (``PickCube-v1-motionplanning``), else the folder name."""
     from demokit.audit import dataset_name
 
-    return dataset_name(path)
+    name = dataset_name(path)
+    p = Path(path)
+    if p.suffix in (".h5", ".json"):
+        from demokit.sources.maniskill import read_env_info
+
+        env_id = read_env_info(p)["env_id"]
+        if env_id not in name:
+            name = f"{env_id}-{name}"
+    return name
 
 
 def _count_entities(eps) -> int:
