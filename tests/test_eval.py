@@ -134,3 +134,17 @@ def test_wilson_interval():
     assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
     assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
     assert wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)
+
+
+@pytest.mark.slow
+def test_recorded_rollouts_do_not_depend_on_worker_count(run, tmp_path):
+    from demokit.evaluation import evaluate_policy
+    from demokit.hashing import sha256_file
+
+    reports = []
+    for workers in (1, 2):
+        cfg = EvalConfig(run, "PickCube-v1", episodes=2, max_episode_steps=4, workers=workers)
+        cfg.record = tmp_path / f"w{workers}"
+        reports.append(evaluate_policy(cfg))
+    assert reports[0]["per_seed"] == reports[1]["per_seed"]
+    assert sha256_file(tmp_path / "w1" / "trajectory.h5") == sha256_file(tmp_path / "w2" / "trajectory.h5")

@@ -88,6 +88,9 @@ def run_chunk(
 
 
 def _episode(env, policy, builder, seed: int, max_steps: int, act_dim: int, keep: bool) -> dict[str, Any]:
+    import torch
+
+    torch.manual_seed(seed)  # diffusion sampling noise: the same episode whatever the worker or order
     policy.reset()
     obs, _ = env.reset(seed=seed)
     success = np.zeros(max_steps, dtype=bool)
