@@ -126,7 +126,11 @@ def test_expert_train_refuses_existing_output_and_missing_cuda(push_cli_expert, 
         assert rc == 2 and "CUDA" in err and len(err.strip().splitlines()) == 1
     rc, _, err = run_cli("expert", "train", "--env", "PushCub-v9", "--out", tmp_path / "bad")
     assert rc == 2 and "unknown ManiSkill env id" in err
-    assert not (tmp_path / "gpu").exists() and not (tmp_path / "bad").exists()
+    rc, _, err = run_cli(
+        "expert", "train", "--env", PUSH_ID, "--control-mode", "bogus", "--out", tmp_path / "cm"
+    )
+    assert rc == 2 and "bogus not in supported modes" in err and len(err.strip().splitlines()) == 1
+    assert not any((tmp_path / d).exists() for d in ("gpu", "bad", "cm"))
 
 
 def test_init_from_loads_source_weights_across_padded_tasks(pick_expert):

@@ -403,8 +403,11 @@ def train_ppo(
     final_seeds = eval_seeds(final_eval_episodes, train_seeds)
     curve_seeds = final_seeds[:eval_episodes]
 
-    vec = make_train_vec_env(env_id, layout, control_mode, n_envs, sim_backend, max_episode_steps)
+    # made first, in this process: a bad control mode is reported here, not from inside a worker
+    eval_env = make_cpu_env(env_id, layout, control_mode)
+    vec = None
     try:
+        vec = make_train_vec_env(env_id, layout, control_mode, n_envs, sim_backend, max_episode_steps)
         act_dim = int(vec.action_space.shape[-1])
         device = "cpu" if sim_backend == "physx_cpu" else "auto"
         model, loaded, frozen = make_model(vec, layout, seed, config, device, init_from, freeze)
@@ -412,8 +415,6 @@ def train_ppo(
         curve: list[dict[str, Any]] = []
         start = time.time()
         updates = -(-timesteps // (config.n_steps * n_envs))
-
-        eval_env = make_cpu_env(env_id, layout, control_mode)
 
         def curve_eval() -> dict[str, float]:
             return _summarize(evaluate_policy(model, env_id, layout, control_mode, curve_seeds, env=eval_env))
@@ -427,9 +428,10 @@ def train_ppo(
             cb.record()
         log(f"[ppo] final evaluation over {len(final_seeds)} seeds")
         final_rows = evaluate_policy(model, env_id, layout, control_mode, final_seeds, env=eval_env)
-        eval_env.close()
     finally:
-        vec.close()
+        eval_env.close()
+        if vec is not None:
+            vec.close()
 
     final = _summarize(final_rows)
     wall = time.time() - start
