@@ -2,6 +2,9 @@
 
     .venv/bin/python bench/bench_ppo.py --out /work/team/ppo/pushcube [--timesteps 1000000]
     .venv/bin/python bench/bench_ppo.py --evaluate /work/team/ppo/pushcube      # re-score a finished expert
+    .venv/bin/python bench/bench_ppo.py --report /work/team/ppo/pushcube [--log run.log]
+        # write bench/results/ppo.md, ppo_pushcube_curve.{png,csv} from a finished expert folder
+        # (or, while it still runs, from the "[ppo] ..." lines of its log)
 
 Side by side in one run it also measures the raw simulator rate (one CPU env, random actions, in this process),
 the ceiling a user gets from ManiSkill alone, so the training rate is reported as a ratio to it. Versions are
@@ -11,7 +14,9 @@ printed. Keep --n-envs at 2 on this 2-core machine.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import re
 import time
 from pathlib import Path
 
@@ -45,6 +50,110 @@ def evaluate(folder: Path, n: int) -> dict:
     return {**_summarize(rows), "episodes": len(rows), "first_seed": seeds[0]}
 
 
+RESULTS = Path(__file__).resolve().parent / "results"
+_LOG_LINE = re.compile(
+    r"\[ppo\] (\d+) steps\s+(\d+)s\s+train return (\S+)\s+eval return (\S+)\s+success (\d+)% \(at end (\d+)%\)"
+)
+
+
+NOTES = [
+    "- Start: the probe's PPO settings (n_steps 1024/env, batch 512, 8 epochs, gamma 0.8, GAE 0.9, lr 3e-4, "
+    "target_kl 0.1), MLP 256x256 tanh for actor and critic.",
+    "- Changed: log_std_init -0.5 (ManiSkill's PPO baseline; SB3's 0.0 saturates the [-1, 1] delta actions) and "
+    "terminations ignored during training (episodes run to the 50-step limit; the normalized dense reward is "
+    "maximal (1) while the task is solved, so staying solved is what pays; success = solved at any step, "
+    "success_at_end also reported).",
+    "- Control mode: pd_joint_delta_pos for the long run. Measured here (one process, loaded machine): "
+    "5.8 ms CPU per env step in pd_ee_delta_pos (its IK/pose maths dominate) vs 2.3 ms in pd_joint_delta_pos, "
+    "so 2.5x more samples per CPU second; ManiSkill's own PPO baseline uses pd_joint_delta_pos for PushCube. "
+    "A first pd_ee_delta_pos run was stopped after ~25 min (~60k steps) for this reason.",
+    "- The 2-core machine was shared with other engineers' jobs (load average 8-14): the run got ~15-35% of a "
+    "core per env process, so env steps/s here are far below the ~320/s of an idle machine.",
+]
+
+
+def curve_from_log(log: Path) -> list[dict]:
+    """Curve rows from the progress lines `demokit expert train` logs at every curve point."""
+    rows = []
+    for m in _LOG_LINE.finditer(log.read_text(errors="replace")):
+        t, wall, tr, er, s, se = m.groups()
+        rows.append(
+            {
+                "timesteps": int(t),
+                "wall_s": float(wall),
+                "train_return": float(tr),
+                "eval_return": float(er),
+                "eval_success": int(s) / 100,
+                "eval_success_at_end": int(se) / 100,
+            }
+        )
+    return rows
+
+
+def report(folder: Path, log: Path | None) -> Path:
+    """bench/results/ppo.md and the curve (PNG, CSV) for one expert run, finished or in progress."""
+    from demokit.experts.ppo import CURVE_CSV, write_curve
+    from demokit.workspace import MANIFEST_FILE
+
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    manifest = (
+        json.loads((folder / MANIFEST_FILE).read_text()) if (folder / MANIFEST_FILE).is_file() else None
+    )
+    if manifest is not None:
+        with open(folder / CURVE_CSV) as f:
+            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    elif log is not None:
+        rows = curve_from_log(log)
+    else:
+        raise SystemExit(f"{folder} is not finished (no manifest): pass --log with its training log")
+    for r in rows:
+        r["timesteps"] = int(r["timesteps"])
+    env = manifest["parameters"]["env_id"] if manifest else "PushCube-v1"
+    stem = "ppo_" + env.split("-")[0].lower() + "_curve"
+    write_curve(rows, RESULTS / f"{stem}.csv", RESULTS / f"{stem}.png", f"PPO {env} (2 CPU envs)")
+    lines = [f"# PPO expert: {env} on this CPU machine", ""]
+    if manifest:
+        p, r = manifest["parameters"], manifest["results"]
+        lines += [
+            f"- command: `{manifest['command']}`",
+            f"- control mode {p['control_mode']}, obs {p['obs_dim']}-d padded state ({p['layout']['align']} layout), "
+            f"reward {p['reward_mode']}, {p['n_envs']} envs ({p['sim_backend']}), episodes of {p['max_episode_steps']} steps",
+            f"- PPO: {json.dumps(p['ppo'])}",
+            f"- **{r['timesteps']} timesteps in {r['train_wall_s'] / 60:.1f} min training "
+            f"({r['env_steps_per_s']:.0f} env steps/s)**; wall {r['wall_s'] / 60:.1f} min with evaluation",
+            f"- **final success {r['final_success']:.0%} over {r['final_eval_episodes']} evaluation seeds** "
+            f"({manifest['seeds']['final_eval'][0]}..., disjoint from training), success at episode end "
+            f"{r['final_success_at_end']:.0%}, mean return {r['final_return']:.2f}",
+            f"- versions: {json.dumps(manifest['versions'])}",
+        ]
+    else:
+        last = rows[-1] if rows else None
+        lines += [
+            f"- run in progress (log {log}); last curve point: "
+            + (
+                f"{last['timesteps']} timesteps, {last['wall_s'] / 60:.0f} min, success {last['eval_success']:.0%} "
+                "on the 20 curve seeds"
+                if last
+                else "none yet"
+            ),
+        ]
+    lines += [
+        "",
+        f"Curve ({stem}.csv, {stem}.png): success on fixed evaluation seeds against timesteps.",
+        "",
+        "| timesteps | wall min | eval success | eval return |",
+        "|---|---|---|---|",
+    ]
+    lines += [
+        f"| {r['timesteps']} | {r['wall_s'] / 60:.1f} | {r['eval_success']:.0%} | {r['eval_return']:.2f} |"
+        for r in rows
+    ]
+    lines += ["", "## Choices", "", *NOTES]
+    out = RESULTS / "ppo.md"
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--env", default="PushCube-v1")
@@ -56,7 +165,12 @@ def main() -> None:
     ap.add_argument("--evaluate", type=Path, help="only evaluate this expert folder")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--force", action="store_true")
+    ap.add_argument("--report", type=Path, help="write bench/results/ppo.md for this expert folder")
+    ap.add_argument("--log", type=Path, help="with --report: the training log of a run still in progress")
     args = ap.parse_args()
+    if args.report:
+        print(report(args.report, args.log))
+        return
 
     from demokit.manifest import stack_versions
 
