@@ -343,13 +343,17 @@ def _write_lerobot(
         shutil.rmtree(shard_dir, ignore_errors=True)
 
 
-def _write_zarr(tmp: Path, sources: list, plan: list[PlannedEpisode], layout: Layout) -> None:
+def _write_zarr(tmp: Path, sources: list, plan: list[PlannedEpisode], layout: Layout) -> StatsAccumulator:
+    """Write the store; returns the statistics of its distinct episodes (for ``--stats own``)."""
     from demokit.converters.zarr_store import ZarrWriter
 
-    writer = ZarrWriter(tmp)
-    for _, fr in _iter_frames(sources, plan, layout):
+    writer, own = ZarrWriter(tmp), StatsAccumulator()
+    for p, fr in _iter_frames(sources, plan, layout):
         writer.write(fr)
+        if p.copy == 0:
+            own.add(fr)
     writer.close()
+    return own
 
 
 # --- the export -----------------------------------------------------------------------------------------
@@ -477,7 +481,7 @@ def _export(
         if fmt == "lerobot":
             _write_lerobot(tmp, sources, plan, lay, repo_id, fps, cameras, workers)
         else:
-            _write_zarr(tmp, sources, plan, lay)
+            own = _write_zarr(tmp, sources, plan, lay)
         stats_written = None
         if acc is not None:
             numeric = acc.stats()
@@ -488,7 +492,7 @@ def _export(
                 write_stats(tmp, numeric)
         if fmt == "zarr":
             (tmp / STATS_FILE).write_text(
-                json.dumps(stats_written or stats_to_json(_own_stats(sources, plan, lay)), indent=1) + "\n"
+                json.dumps(stats_written or stats_to_json(own.stats()), indent=1) + "\n"
             )
         lay.write(tmp / LAYOUT_FILE)
         manifest = _manifest(
@@ -525,13 +529,6 @@ def _write_card(out: Path) -> Path | None:
     from demokit.cards import write_card
 
     return write_card(out, force=True)
-
-
-def _own_stats(sources, plan, lay) -> dict:
-    acc = StatsAccumulator()
-    for _, fr in _iter_frames(sources, [p for p in plan if p.copy == 0], lay):
-        acc.add(fr)
-    return acc.stats()
 
 
 def _manifest(

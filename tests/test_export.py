@@ -342,3 +342,44 @@ def test_workspace_exports_every_split_with_one_layout_and_union_stats(tmp_path_
     assert results[0].layout.to_dict() == results[1].layout.to_dict()
     with pytest.raises(OutputExists):
         export_workspace(ws, ["zarr"])
+
+
+def test_skipping_lerobots_identity_embed_pass_writes_identical_parquet(tmp_path, monkeypatch):
+    import contextlib
+
+    import demokit.converters.lerobot as lr
+    from demokit.converters.frames import Frames
+    from demokit.layout import layout_for
+
+    layout = layout_for(["PickCube-v1"], action_dims={"PickCube-v1": 4})
+    rng = np.random.default_rng(0)
+
+    def frames(T: int) -> Frames:
+        a = {
+            STATE: rng.normal(size=(T, 18)).astype(np.float32),
+            ENV_STATE: rng.normal(size=(T, 24)).astype(np.float32),
+            "action": rng.normal(size=(T, 4)).astype(np.float32),
+            "next.reward": rng.random(T).astype(np.float32),
+            "next.done": np.arange(T) == T - 1,
+            "next.success": rng.random(T) > 0.5,
+        }
+        return Frames("PickCube-v1", "pick", a, {}, "test")
+
+    eps = [frames(7), frames(5)]
+    outs = []
+    for name, skip in (("skip", True), ("plain", False)):
+        if not skip:
+            monkeypatch.setattr(lr, "identity_embed_skipped", lambda _f: contextlib.nullcontext())
+        with lr.LeRobotWriter(tmp_path / name, "t/x", 20, layout) as w:
+            for f in eps:
+                w.write(f)
+        outs.append(sorted((tmp_path / name / "data").rglob("*.parquet")))
+    assert [p.name for p in outs[0]] == [p.name for p in outs[1]]
+    import pyarrow.parquet as pq
+
+    for a, b in zip(*outs, strict=True):
+        ta, tb = pq.read_table(a), pq.read_table(b)
+        assert ta.equals(tb) and ta.schema.equals(tb.schema)  # same columns, types and values
+        meta = [json.loads(t.schema.metadata[b"huggingface"]) for t in (ta, tb)]
+        meta[1].pop("fingerprint")  # the only difference: the id datasets' map() stamps on its output
+        assert meta[0] == meta[1]

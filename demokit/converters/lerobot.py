@@ -7,7 +7,9 @@ frame becomes an image for LeRobot's video encoder anyway). ``finalize()`` alway
 
 from __future__ import annotations
 
+import contextlib
 import logging
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +53,29 @@ def action_names(layout: Layout) -> list[str]:
     return [f"action.{i}" if i < used else "pad" for i in range(layout.action_dim or 0)]
 
 
+@contextlib.contextmanager
+def identity_embed_skipped(features: dict[str, dict]) -> Iterator[None]:
+    """Skip LeRobot's per-row ``embed_images`` pass while saving an episode of a dataset without ``image``
+    features: there it is an identity (``embed_table_storage`` only rewrites image columns) that costs most
+    of ``save_episode``. The parquet holds the same columns, types, values and features metadata (only the
+    fingerprint ``datasets.map`` stamps is absent; tests/test_export.py checks)."""
+    import lerobot.datasets.lerobot_dataset as lrd
+
+    if any(f["dtype"] == "image" for f in features.values()):
+        yield
+        return
+    original = lrd.embed_images
+    lrd.embed_images = _identity
+    try:
+        yield
+    finally:
+        lrd.embed_images = original
+
+
+def _identity(dataset):
+    return dataset
+
+
 class LeRobotWriter:
     """One LeRobot dataset at ``root`` (which must not exist yet)."""
 
@@ -84,7 +109,8 @@ class LeRobotWriter:
     def write(self, frames: Frames) -> None:
         import warnings
 
-        with warnings.catch_warnings():  # LeRobot's stats note that bool flags are histogrammed as uint8
+        with warnings.catch_warnings(), identity_embed_skipped(self.features):
+            # LeRobot's stats note that bool flags are histogrammed as uint8
             warnings.filterwarnings("ignore", "Converting input from bool", RuntimeWarning)
             if self.has_video:
                 self._write_frame_by_frame(frames)

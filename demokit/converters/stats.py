@@ -1,4 +1,4 @@
-"""Normalization statistics of export frames, computed with LeRobot's own statistics code.
+"""Normalization statistics of export frames, in the keys and shapes of LeRobot's ``stats.json``.
 
 ``own``: each export's statistics over its own frames (what LeRobot computes). ``union``: one set computed
 over every task's data of a layout and written into every export of that layout, so a shared field (e.g.
@@ -17,6 +17,8 @@ from demokit.layout import ENV_STATE, STATE
 
 STATS_CHOICES = ("own", "union")
 NUMERIC = (STATE, ENV_STATE, ACTION, REWARD, DONE, SUCCESS)
+QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
+QUANTILE_KEYS = ("q01", "q10", "q50", "q90", "q99")
 
 
 def frames_key(frames: Frames) -> str:
@@ -28,7 +30,7 @@ def frames_key(frames: Frames) -> str:
 
 
 class StatsAccumulator:
-    """Collects distinct episodes' numeric frames; ``stats()`` runs LeRobot's get_feature_stats once."""
+    """Collects distinct episodes' numeric frames; ``stats()`` computes the statistics once over all."""
 
     def __init__(self) -> None:
         self._parts: dict[str, list[tuple[str, np.ndarray]]] = {k: [] for k in NUMERIC}
@@ -54,18 +56,30 @@ class StatsAccumulator:
             self.add(f)
 
     def stats(self) -> dict[str, dict[str, np.ndarray]]:
-        from lerobot.datasets.compute_stats import get_feature_stats
-
+        """Per-dimension min/max/mean/std/count and the quantiles LeRobot's stats.json carries (exact,
+        numpy, in float64; the same keys and shapes as ``lerobot.datasets.compute_stats``)."""
         out = {}
         for k, parts in self._parts.items():
             if not parts:
                 continue
             # content order, so the same episodes give the same stats whatever order they came in
-            arr = np.concatenate([a for _, a in sorted(parts, key=lambda p: p[0])], axis=0)
-            if arr.dtype == bool:
-                arr = arr.astype(np.float32)
-            out[k] = get_feature_stats(arr, axis=0, keepdims=arr.ndim == 1)
+            arr = np.concatenate([a for _, a in sorted(parts, key=lambda p: p[0])], axis=0).astype(np.float64)
+            out[k] = feature_stats(arr)
         return out
+
+
+def feature_stats(arr: np.ndarray) -> dict[str, np.ndarray]:
+    """Statistics of (N, D) samples, per dimension."""
+    q = np.quantile(arr, QUANTILES, axis=0)
+    d = {
+        "min": arr.min(axis=0),
+        "max": arr.max(axis=0),
+        "mean": arr.mean(axis=0),
+        "std": arr.std(axis=0),
+        "count": np.array([arr.shape[0]]),
+    }
+    d.update({name: q[i] for i, name in enumerate(QUANTILE_KEYS)})
+    return d
 
 
 def stats_to_json(stats: dict[str, dict[str, np.ndarray]]) -> dict[str, dict[str, list]]:
