@@ -12,17 +12,30 @@ ORDER = ["generate", "ppo", "replay", "subsample", "export", "viz"]
 
 
 def machine() -> str:
-    cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
-                if ln.startswith("model name")), platform.processor())
+    cpu = next(
+        (
+            ln.split(":", 1)[1].strip()
+            for ln in Path("/proc/cpuinfo").read_text().splitlines()
+            if ln.startswith("model name")
+        ),
+        platform.processor(),
+    )
     cores = subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
-    mem = next(ln.split()[1] for ln in Path("/proc/meminfo").read_text().splitlines() if ln.startswith("MemTotal"))
+    mem = next(
+        ln.split()[1] for ln in Path("/proc/meminfo").read_text().splitlines() if ln.startswith("MemTotal")
+    )
     return f"{cpu}, {cores} cores, {int(mem) // 1024 // 1024} GiB RAM, no GPU, Python {platform.python_version()}"
 
 
 def main() -> None:
     results = ROOT / "bench" / "results"
-    files = sorted(results.glob("*.md"), key=lambda p: (ORDER.index(p.stem) if p.stem in ORDER else 99, p.stem))
-    versions = ", ".join(f"{n} {metadata.version(n)}" for n in ("mani-skill", "sapien", "lerobot", "torch", "zarr", "rerun-sdk", "h5py"))
+    files = sorted(
+        results.glob("*.md"), key=lambda p: (ORDER.index(p.stem) if p.stem in ORDER else 99, p.stem)
+    )
+    versions = ", ".join(
+        f"{n} {metadata.version(n)}"
+        for n in ("mani-skill", "sapien", "lerobot", "torch", "zarr", "rerun-sdk", "h5py")
+    )
     parts = [
         "# Benchmarks\n",
         "Ratios are measured side by side in one run of each script (these machines are noisy: a ratio from one "

@@ -24,10 +24,16 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "pipeline": ("demokit.commands.pipeline", "Run the main job end to end in a workspace."),
     "generate": ("demokit.commands.generate", "Generate demos with an expert (scripted or ppo:CHECKPOINT)."),
     "expert": ("demokit.commands.expert", "Train RL (PPO) experts: `demokit expert train`."),
-    "replay": ("demokit.commands.replay", "Convert demos to another control/obs mode with ManiSkill's replay."),
+    "replay": (
+        "demokit.commands.replay",
+        "Convert demos to another control/obs mode with ManiSkill's replay.",
+    ),
     "merge": ("demokit.commands.merge", "Merge trajectory files of one env/control/obs mode."),
     "subsample": ("demokit.commands.subsample", "Nested seeded subsets (--n, or --sizes/--seeds grids)."),
-    "export": ("demokit.commands.export", "Export to LeRobot v3.0 or Diffusion Policy zarr, padded to a layout."),
+    "export": (
+        "demokit.commands.export",
+        "Export to LeRobot v3.0 or Diffusion Policy zarr, padded to a layout.",
+    ),
     "train": ("demokit.commands.train", "Train LeRobot's diffusion policy on an export."),
     "eval": ("demokit.commands.eval", "Evaluate a policy in the ManiSkill simulator."),
     "study": ("demokit.commands.study", "Run a grid of train/eval runs from a config."),
