@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -30,9 +31,11 @@ def run_task(env_id: str, n: int, workers: int, root: Path) -> dict:
 
     out = root / env_id
     load0 = os.getloadavg()[0]
+    c0 = cpu_seconds()
     t0 = time.perf_counter()
     res = generate(env_id, "scripted", n, out, seed=SEED, workers=workers, max_attempts=3 * n, progress=False)
     wall = time.perf_counter() - t0
+    cpu = cpu_seconds() - c0
     m = Manifest.read(out / "manifest.json")
     first = m.results["attempt_log"][:100]
     ok100 = sum(a["success"] for a in first)
@@ -40,14 +43,23 @@ def run_task(env_id: str, n: int, workers: int, root: Path) -> dict:
         "env": env_id,
         "successes": res.successes,
         "attempts": res.attempts,
-        "success_100": ok100 / len(first),
+        "success_100": ok100 / max(len(first), 1),
         "n_first": len(first),
         "wall_s": wall,
         "eps_per_s": res.successes / wall,
         "mean_len": m.results["episode_length"]["mean"],
         "reasons": m.results["failure_reasons"],
         "load": load0,
+        "cpu_s": cpu,
+        # what `workers` processes would do with a core each: CPU seconds spread over the workers
+        "eps_per_s_idle": res.successes / (cpu / workers) if workers > 1 else res.successes / cpu,
     }
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process and its reaped children (the pool's workers once it has closed)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def main() -> None:
@@ -68,7 +80,8 @@ def main() -> None:
             rows.append(r)
             print(
                 f"{env_id}: {r['success_100']:.0%} of first {r['n_first']} seeds; {r['successes']} successes "
-                f"in {r['wall_s']:.1f} s = {r['eps_per_s']:.2f} eps/s (load {r['load']:.1f})",
+                f"in {r['wall_s']:.1f} s = {r['eps_per_s']:.2f} eps/s (load {r['load']:.1f}), "
+                f"CPU {r['cpu_s']:.1f} s = {r['eps_per_s_idle']:.2f} eps/s on idle cores",
                 flush=True,
             )
 
@@ -84,19 +97,24 @@ def main() -> None:
         "Motion-planner reference: ManiSkill 3.0.1's planner, 2 processes, 120 successes, measured on this machine"
         " (issue 3; it cannot run here now: mplib needs numpy<2).",
         "",
-        "| task | success (100 seeds) | target | successes / attempts | wall s | eps/s | motion planner s "
-        "(120) | speed-up | mean length | load | failure reasons |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "Throughput two ways: measured wall time on this shared machine (load in the table), and a CPU-time",
+        "figure: successes / (CPU seconds of the main process and workers / workers), i.e. what the same work",
+        "takes when each worker has a core to itself. Speed-ups are against the planner's 120-success time.",
+        "",
+        "| task | success (100 seeds) | target | successes / attempts | wall s | eps/s (wall) | CPU s | "
+        "eps/s (CPU, 2 idle cores) | motion planner s (120) | speed-up wall / CPU | mean length | load | "
+        "failure reasons |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         mp = MOTION_PLANNER_S.get(r["env"])
-        ours_120 = 120 / r["eps_per_s"]
-        speed = f"{mp / ours_120:.1f}x" if mp else "-"
+        speed = f"{mp * r['eps_per_s'] / 120:.1f}x / {mp * r['eps_per_s_idle'] / 120:.1f}x" if mp else "-"
         reasons = "; ".join(f"{k}: {v}" for k, v in r["reasons"].items()) or "-"
         lines.append(
             f"| {r['env']} | {r['success_100']:.0%} | {TARGET_SUCCESS.get(r['env'], 0):.0%} | "
-            f"{r['successes']}/{r['attempts']} | {r['wall_s']:.1f} | {r['eps_per_s']:.2f} | {mp or '-'} | "
-            f"{speed} | {r['mean_len']} | {r['load']:.1f} | {reasons} |"
+            f"{r['successes']}/{r['attempts']} | {r['wall_s']:.1f} | {r['eps_per_s']:.2f} | {r['cpu_s']:.1f} | "
+            f"{r['eps_per_s_idle']:.2f} | {mp or '-'} | {speed} | {r['mean_len']} | {r['load']:.1f} | "
+            f"{reasons} |"
         )
     lines += ["", "Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()), ""]
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -184,3 +184,23 @@ def test_maniskill_replay_replays_the_generated_file(push_gen, tmp_path):
     assert [e["episode_seed"] for e in eps] == [
         e["episode_seed"] for e in json.loads((push_gen / "trajectory.json").read_text())["episodes"]
     ]
+
+
+def test_inside_a_workspace_seeds_skip_the_workspace_demos_and_out_defaults(tmp_path, monkeypatch):
+    """The fixture is a workspace source: generation from seed 8 skips every seed it uses."""
+    from conftest import PUSH
+
+    from demokit.experts.generate import generate
+    from demokit.workspace import init_workspace
+
+    used = {e["episode_seed"] for e in json.loads(PUSH.with_suffix(".json").read_text())["episodes"]}
+    free = [s for s in range(8, 200) if s not in used][:2]
+    assert free[1] - free[0] > 1  # the fixture's quirks leave gaps (failed planner seeds)
+    ws = init_workspace(tmp_path / "ws", [ENV], [str(PUSH)])
+    monkeypatch.chdir(ws.root)
+    res = generate(ENV, "scripted", 2, None, seed=8, max_attempts=2, progress=False)
+    out = ws.demo_dir(ENV, "scripted")
+    assert res.out == out
+    m = Manifest.read(out / "manifest.json")
+    assert m.seeds["attempted"] == free
+    assert m.seeds["skipped_reserved"] == sorted(s for s in used if free[0] <= s <= free[1])

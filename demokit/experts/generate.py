@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import inspect
 import json
 import shutil
@@ -134,6 +135,9 @@ def _init_worker(cfg: GenConfig) -> None:
         max_episode_steps=cfg.max_episode_steps,
     )
     _W.update(cfg=cfg, env=env, keep_open=_KeepOpen(env), expert=expert)
+    # Rebuilding the scene each block runs gc.collect() (ManiSkill's _clear); freezing what exists now (the
+    # simulator, torch, ...) keeps that collection from walking every long-lived object (0.2 s -> 0.04 s).
+    gc.freeze()
 
 
 def _unbatch(x: Any) -> Any:
@@ -536,6 +540,7 @@ def generate(
             _write_manifest(tmp, p, ex, state, skipped, wall, previous)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+        gc.unfreeze()  # workers=1 froze this process's objects in _init_worker
     ok = sum(1 for a in state["log"] if a["success"])
     stopped = state["stopped"]
     code = 0 if stopped == "done" else EXIT_SHORT if stopped == "max_attempts" else state["exit_code"]
