@@ -148,3 +148,15 @@ def test_recorded_rollouts_do_not_depend_on_worker_count(run, tmp_path):
         reports.append(evaluate_policy(cfg))
     assert reports[0]["per_seed"] == reports[1]["per_seed"]
     assert sha256_file(tmp_path / "w1" / "trajectory.h5") == sha256_file(tmp_path / "w2" / "trajectory.h5")
+
+
+def test_plain_lerobot_checkpoint_uses_its_exports_manifest(run, pick_export, tmp_path):
+    """A checkpoint outside a demokit run (e.g. from lerobot-train directly) is read with its dataset root's
+    layout.json and manifest (train_config.json names the root)."""
+    plain = tmp_path / "pretrained_model"
+    shutil.copytree(run / "lerobot" / "checkpoints" / "000002" / "pretrained_model", plain)
+    ck = resolve_checkpoint(plain)
+    assert ck.run_dir is None and ck.manifest.kind == "export"
+    assert ck.layout.to_dict() == Layout.read(pick_export / "layout.json").to_dict()
+    plan = eval_plan(ck, EvalConfig(plain, "PickCube-v1", episodes=1, seed=0))
+    assert plan["control_mode"] == CONTROL_MODE and plan["seeds"] == [2] and plan["max_steps"] == 74

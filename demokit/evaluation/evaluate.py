@@ -48,8 +48,8 @@ def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
         raise BadInput(f"--episodes {cfg.episodes}: need at least one episode")
     if ckpt.layout is None or ckpt.manifest is None:
         raise BadInput(
-            f"{ckpt.pretrained}: no demokit training run around this checkpoint (manifest.json and layout.json "
-            "of `demokit train`), so the observation layout and control mode are unknown"
+            f"{ckpt.pretrained}: neither a demokit training run around this checkpoint nor a demokit export at "
+            "its dataset root (manifest.json and layout.json), so the observation layout and control mode are unknown"
         )
     layout = layout_for_env(ckpt.layout, cfg.env_id)
     control_mode = find_value(ckpt.manifest, CONTROL_MODE_KEYS)
@@ -62,7 +62,7 @@ def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
             raise BadInput(f"--max-episode-steps {cfg.max_episode_steps}: must be at least 1")
         max_steps, why = cfg.max_episode_steps, "--max-episode-steps"
     else:
-        longest = find_value(ckpt.manifest, ("max_episode_length",))
+        longest = find_value(ckpt.manifest, ("max_episode_length",)) or _longest_episode(ckpt.manifest)
         if longest:
             max_steps, why = int(longest), f"the longest training demo ({int(longest)} steps)"
         else:
@@ -76,6 +76,13 @@ def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
         "max_steps": max_steps,
         "max_steps_source": why,
     }
+
+
+def _longest_episode(m: Manifest | None) -> int | None:
+    """The longest episode of an export's episode table (a checkpoint trained outside demokit train)."""
+    table = m.results.get("episode_table") if m is not None else None
+    lengths = [int(e["length"]) for e in table or [] if isinstance(e, dict) and "length" in e]
+    return max(lengths) if lengths else None
 
 
 def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
@@ -120,7 +127,7 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
         report = _report(ckpt, cfg, plan, results, time.perf_counter() - t0)
         if rec_tmp is not None:
             chunk_dirs = [Path(s.record_dir) for s in specs if s.record_dir]
-            merge_chunks(chunk_dirs, seeds, rec_tmp)
+            merge_chunks(chunk_dirs, seeds, rec_tmp, chunks)
             for d in chunk_dirs:
                 shutil.rmtree(d)
             _manifest(ckpt, cfg, plan, report).write(rec_tmp / MANIFEST_FILE)

@@ -13,9 +13,11 @@ from demokit.sources.maniskill import ManiSkillSource
 from demokit.workspace import trajectory_paths
 
 
-def merge_chunks(chunk_dirs: list[Path], seeds: list[int], out_dir: Path) -> Path:
+def merge_chunks(
+    chunk_dirs: list[Path], seeds: list[int], out_dir: Path, chunk_seeds: list[list[int]] | None = None
+) -> Path:
     """Join the per-worker RecordEpisode files into ``out_dir/trajectory.{h5,json}``, episodes in seed order
-    with ids 0..N-1 (the same file whatever the worker count). Videos are moved beside it, named by chunk."""
+    with ids 0..N-1 (the same file whatever the worker count). Videos are moved beside it as ``seed<S>.mp4``."""
     by_seed: dict[int, tuple[ManiSkillSource, Any]] = {}
     sources = []
     try:
@@ -38,7 +40,10 @@ def merge_chunks(chunk_dirs: list[Path], seeds: list[int], out_dir: Path) -> Pat
     finally:
         for src in sources:
             src.close()
-    for d in chunk_dirs:
+    for d, its in zip(chunk_dirs, chunk_seeds or [[] for _ in chunk_dirs], strict=True):
+        for j, s in enumerate(its):  # RecordEpisode numbers a worker's videos 0, 1, ... in episode order
+            if (d / f"{j}.mp4").is_file():
+                (d / f"{j}.mp4").rename(out_dir / f"seed{s}.mp4")
         for v in d.glob("*.mp4"):
             v.rename(out_dir / f"{d.name}-{v.name}")
     return h5_out

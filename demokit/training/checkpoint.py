@@ -98,6 +98,17 @@ def resolve_checkpoint(path: Path | str) -> Checkpoint:
     pretrained = _pretrained_dir(p)
     step = int(pretrained.parent.name) if pretrained.parent.name.isdigit() else None
     run = _run_dir(pretrained)
-    manifest = Manifest.read(run / MANIFEST_FILE) if run else None
-    layout = Layout.read(run / LAYOUT_FILE) if run and (run / LAYOUT_FILE).is_file() else None
+    home = run or _dataset_root(pretrained)  # a plain lerobot-train checkpoint: its demokit export's files
+    manifest = Manifest.read(home / MANIFEST_FILE) if home and (home / MANIFEST_FILE).is_file() else None
+    layout = Layout.read(home / LAYOUT_FILE) if home and (home / LAYOUT_FILE).is_file() else None
     return Checkpoint(pretrained, step, run, manifest, layout)
+
+
+def _dataset_root(pretrained: Path) -> Path | None:
+    """The dataset root a LeRobot checkpoint was trained on (its train_config.json), if it still exists."""
+    cfg = pretrained / "train_config.json"
+    try:
+        root = json.loads(cfg.read_text()).get("dataset", {}).get("root") if cfg.is_file() else None
+    except ValueError:
+        return None
+    return Path(root) if root and Path(root).is_dir() else None
