@@ -23,6 +23,7 @@ SHARED = Path(os.environ.get("DEMOKIT_SHARED", REPO.parent / "shared"))
 PUSH = SHARED / "fixtures" / "maniskill" / "PushCube-v1" / "motionplanning" / "trajectory.h5"
 PY = sys.executable
 CONTROL, OBS = "pd_ee_delta_pos", "state"
+DROPPED: dict[int, list[int]] = {}  # ManiSkill -n -> episode ids it reported as not replayed successfully
 
 
 def _run(cmd: list[str], cwd: Path) -> tuple[float, str]:
@@ -53,6 +54,7 @@ def _maniskill(traj: Path, procs: int, work: Path) -> tuple[float, int]:
     dt, log = _run(cmd, work)
     m = re.search(r"Replayed (\d+) episodes, (\d+)/(\d+)", log)
     kept = int(m.group(2)) if m else -1
+    DROPPED[procs] = sorted(int(x) for x in re.findall(r"Episode (\d+) is not replayed successfully", log))
     for p in traj.parent.glob(f"{traj.stem}.{OBS}.{CONTROL}.*"):
         p.unlink()
     return dt, kept

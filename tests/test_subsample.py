@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import PICK, PUSH, write_subset
+
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
 from demokit.splits import parse_int_list, subsample
@@ -29,7 +29,9 @@ def grid(tmp_path_factory) -> tuple[Path, Path]:
 
     root = tmp_path_factory.mktemp("grid")
     for name in ("a", "b"):
-        rc = main(["subsample", str(PICK), "--sizes", "25,50,100", "--seeds", "0-4", "--out", str(root / name)])
+        rc = main(
+            ["subsample", str(PICK), "--sizes", "25,50,100", "--seeds", "0-4", "--out", str(root / name)]
+        )
         assert rc == 0
     return root / "a", root / "b"
 
@@ -49,7 +51,7 @@ def test_grid_writes_15_nested_subsets_without_the_repeated_seed(grid):
         assert m["inputs"][0]["sha256"] == sha256_file(PICK) and m["results"]["eligible"] == 119
         assert m["results"]["excluded"]["duplicate_seed"] == [60]
         assert m["parameters"]["eligibility"]["first_occurrence_of_each_reset_seed"] is True
-        assert m["results"]["prefix_of"] == ["n50-seed%d" % s, "n100-seed%d" % s]
+        assert m["results"]["prefix_of"] == [f"n50-seed{s}", f"n100-seed{s}"]
         assert m["versions"]["mani-skill"] and "subsample" in m["command"]
     assert len(firsts) == 5  # different seeds, different subsets
 
@@ -65,7 +67,15 @@ def test_grid_repeats_with_equal_sha256(grid):
 def test_subset_replays_in_maniskill(grid):
     a, _ = grid
     traj = a / split_dirname(25, 3) / "trajectory.h5"
-    cmd = [sys.executable, "-m", "mani_skill.trajectory.replay_trajectory", "--traj-path", str(traj), "--count", "2"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "mani_skill.trajectory.replay_trajectory",
+        "--traj-path",
+        str(traj),
+        "--count",
+        "2",
+    ]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     assert "Replayed 2 episodes, 2/2=100.00% demos saved" in p.stdout
@@ -122,7 +132,10 @@ def _failed_copy(tmp_path: Path) -> Path:
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--n", "200", "--seed", "0"], "--n 200 is larger than the 118 eligible of 120 (2 repeating an earlier reset seed excluded)"),
+        (
+            ["--n", "200", "--seed", "0"],
+            "--n 200 is larger than the 118 eligible of 120 (2 repeating an earlier reset seed excluded)",
+        ),
         (["--n", "0", "--seed", "0"], "--n 0: a subset needs at least 1 episode"),
         (["--n", "-3", "--seed", "0"], "--n -3: a subset needs at least 1 episode"),
         (["--sizes", "25,500", "--seeds", "0-1"], "--n 500 is larger"),
