@@ -17,7 +17,11 @@ from demokit.cli_util import force_option, json_option, print_json, summary
 @click.option("--batch-size", type=click.IntRange(min=1), help="Default: the preset's.")
 @click.option("--save-every", type=click.IntRange(min=1), help="Checkpoint every N steps (default: last).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Training seed (init, shuffling).")
-@click.option("--out", type=click.Path(file_okay=False), required=True, help="Run folder.")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    help="Run folder (default in a workspace: runs/train-<dataset>-...).",
+)
 @force_option
 @json_option
 def command(
@@ -30,12 +34,21 @@ def command(
     batch_size: int | None,
     save_every: int | None,
     seed: int,
-    out: str,
+    out: str | None,
     force: bool,
     as_json: bool,
 ) -> None:
     """Train LeRobot's diffusion policy on a demokit LeRobot export with LeRobot's own trainer."""
+    from demokit.errors import BadInput
     from demokit.training import TrainConfig, train_policy
+    from demokit.workspace import find_workspace
+
+    if out is None:
+        ws = find_workspace()
+        if ws is None:
+            raise BadInput("demokit train: give --out (the run folder), or run inside a workspace")
+        d = Path(dataset).resolve()
+        out = str(ws.dir("runs") / f"train-{d.parent.name}-{d.name}-{preset}-seed{seed}")
 
     cfg = TrainConfig(
         dataset=Path(dataset),
