@@ -160,9 +160,11 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
         rc, tail, loss, seconds = _run_lerobot(args, tmp / LOG_FILE, steps)
         if rc != 0:
             errors = [ln for ln in tail if "Error" in ln or "error" in ln] or list(tail)[-3:]
+            kept = out.parent / f"{out.name}.failed-{LOG_FILE}"  # the temp run folder is removed
+            shutil.copyfile(tmp / LOG_FILE, kept)
             raise DemokitError(
                 f"lerobot-train failed (exit {rc}): {errors[-1].strip() if errors else 'no output'} "
-                f"(full log was {out / LOG_FILE})"
+                f"(full log: {kept})"
             )
         ckpts = [s for s, _ in checkpoint_dirs(tmp)]
         final_args = [a.replace(str(tmp), str(out.resolve())) for a in args]
