@@ -59,6 +59,20 @@ def bare_copy(src: Path, dst: Path, ids: list[int]) -> None:
     )
 
 
+def maniskill_inproc(src: Path) -> float:
+    """ManiSkill's replay main() re-simulating the first 25 episodes, in this process (imports done first)."""
+    import contextlib
+    import io
+
+    from mani_skill.trajectory import replay_trajectory
+
+    args = replay_trajectory.Args(traj_path=str(src), count=N, save_traj=True)
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        replay_trajectory.main(args)
+    return time.perf_counter() - t0
+
+
 def best(fn, repeat: int) -> float:
     times = []
     for _ in range(repeat):
@@ -147,6 +161,7 @@ def main() -> None:
             "--save-traj",
         ]
         t_ms, rss_ms, _ = run_process(ms_cmd, cwd=work)
+        t_ms_in = maniskill_inproc(big)
         t_dk_p, rss_dk = min(x[0] for x in p_dk), max(x[1] for x in p_dk)
         t_bare_p, rss_bare = min(x[0] for x in p_bare), max(x[1] for x in p_bare)
         own_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -168,10 +183,12 @@ def main() -> None:
         f"| ManiSkill `replay_trajectory --count 25 --save-traj` (re-simulation, process) | {t_ms:.2f} | {rss_ms:.0f} |",
         f"| `demokit subsample --n 25` (process) | {t_dk_p:.3f} | {rss_dk:.0f} |",
         f"| bare h5py group copy (process) | {t_bare_p:.3f} | {rss_bare:.0f} |",
+        f"| ManiSkill `replay_trajectory.main(count=25, save_traj=True)` (in-process) | {t_ms_in:.2f} | - |",
         f"| `demokit.splits.subsample` (in-process) | {t_dk_big:.4f} | - |",
         f"| bare h5py group copy (in-process) | {t_bare_big:.4f} | - |",
         "",
-        f"- vs re-simulation: **{t_ms / t_dk_p:.0f}x** faster as processes (target >= 100x).",
+        f"- vs re-simulation: **{t_ms / t_dk_p:.0f}x** faster as processes, **{t_ms_in / t_dk_big:.0f}x** "
+        "in-process (target >= 100x).",
         f"- vs bare h5py copy: **{t_dk_p / t_bare_p:.2f}x** its time as processes, **{t_dk_big / t_bare_big:.2f}x** "
         "in-process (target <= 3x). demokit also parses and checks the 1,000 records, hashes the source "
         "(SHA-256, needed for the manifest) and writes the split manifest.",

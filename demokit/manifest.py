@@ -105,7 +105,8 @@ class Manifest:
 
     def write(self, path: Path | str) -> Path:
         path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=2, sort_keys=False, default=_json_default) + "\n")
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # no copy needed to dump
+        path.write_text(json.dumps(fields, indent=2, sort_keys=False, default=_json_default) + "\n")
         return path
 
     @classmethod
@@ -137,7 +138,12 @@ class Manifest:
         return next((m for m in self.ancestors() if m.kind == kind), None)
 
 
+_LEAVES = (str, int, float, bool, type(None))
+
+
 def _copy_containers(x: Any) -> Any:
+    if type(x) in _LEAVES:
+        return x
     if isinstance(x, dict):
         return {k: _copy_containers(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
@@ -161,6 +167,8 @@ def _json_default(obj: Any) -> Any:
         pass
     if isinstance(obj, Path):
         return str(obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return dataclasses.asdict(obj)
     raise TypeError(f"not JSON serializable: {type(obj).__name__}")
 
 

@@ -188,65 +188,21 @@ def replay_file(
                 ShardTask(i, _write_shard(source, [todo[k] for k in rng], shard_root / f"{i:04d}"), args)
                 for i, rng in enumerate(plan)
             ]
-            h5_out, json_out = trajectory_paths(tmp)
-            writer: ManiSkillWriter | None = None
-            id_map: list[dict[str, Any]] = []
+            asm = _Assembler(
+                trajectory_paths(tmp)[0], source, target_control, target_obs, before, keep_failed
+            )
             results = ordered_map(
                 replay_shard, tasks, workers=min(workers, len(tasks)), initializer=init_worker
             )
             try:
                 for res in progress(results, total=len(tasks), desc="replay", unit="shard"):
-                    shard_records = [todo[k] for k in plan[res.index]]
-                    _check(res, shard_records, source)
-                    with ManiSkillSource(res.out_h5) as rs:
-                        if writer is None:
-                            writer = ManiSkillWriter(
-                                h5_out,
-                                rs.env_info,
-                                source.meta.get("source_type"),
-                                _desc(source, target_control, target_obs),
-                            )
-                        for rec, new in _match(shard_records, rs.records):
-                            if new is None:
-                                dropped.append(
-                                    _drop(
-                                        rec,
-                                        before[rec.episode_id],
-                                        None,
-                                        "not_recorded",
-                                        "ManiSkill's replay wrote no episode for it: "
-                                        + ("; ".join(res.log) or "no message"),
-                                    )
-                                )
-                            elif not new.success and not keep_failed:
-                                dropped.append(
-                                    _drop(
-                                        rec,
-                                        before[rec.episode_id],
-                                        new.elapsed_steps,
-                                        "replay_failed",
-                                        f"the replay in {target_control} did not end in success "
-                                        "(ManiSkill's replay drops these; --keep-failed keeps them)",
-                                    )
-                                )
-                            else:
-                                new_id = len(id_map)
-                                writer.copy_from(rs.h5, dataclasses.replace(new, origin=rec.origin), new_id)
-                                id_map.append(
-                                    {
-                                        "episode_id": new_id,
-                                        "source_id": rec.episode_id,
-                                        "episode_seed": rec.episode_seed,
-                                        "steps_before": before[rec.episode_id],
-                                        "steps_after": new.elapsed_steps,
-                                        "success": bool(new.success),
-                                    }
-                                )
-                    shutil.rmtree(Path(res.out_h5).parent)
+                    _check(res, [todo[k] for k in plan[res.index]], source)
+                    asm.add(res, [todo[k] for k in plan[res.index]])
             finally:
                 results.close()
-                if writer is not None:
-                    writer.close()
+                asm.close()
+            id_map = asm.id_map
+            dropped += asm.dropped
             if not id_map:
                 raise BadInput(
                     f"{source.h5_path}: none of the {len(records)} episodes replayed successfully to "
@@ -273,6 +229,64 @@ def replay_file(
         obs_mode=target_obs,
         seconds=time.perf_counter() - t0,
     )
+
+
+class _Assembler:
+    """Copies each shard's converted episodes into the final file: source order, renumbered 0..N-1."""
+
+    def __init__(
+        self,
+        h5_out: Path,
+        source: ManiSkillSource,
+        control_mode: str,
+        obs_mode: str,
+        before: dict[int, int],
+        keep_failed: bool,
+    ):
+        self.h5_out, self.source, self.before, self.keep_failed = h5_out, source, before, keep_failed
+        self.control_mode, self.obs_mode = control_mode, obs_mode
+        self.writer: ManiSkillWriter | None = None
+        self.id_map: list[dict[str, Any]] = []
+        self.dropped: list[dict[str, Any]] = []
+
+    def add(self, res: ShardResult, shard_records: list[EpisodeRecord]) -> None:
+        with ManiSkillSource(res.out_h5) as rs:
+            if self.writer is None:  # env_info as ManiSkill's replay wrote it (new control/obs modes)
+                desc = _desc(self.source, self.control_mode, self.obs_mode)
+                self.writer = ManiSkillWriter(
+                    self.h5_out, rs.env_info, self.source.meta.get("source_type"), desc
+                )
+            for rec, new in _match(shard_records, rs.records):
+                steps = self.before[rec.episode_id]
+                if new is None:
+                    why = "ManiSkill's replay wrote no episode for it: " + (
+                        "; ".join(res.log) or "no message"
+                    )
+                    self.dropped.append(_drop(rec, steps, None, "not_recorded", why))
+                elif not new.success and not self.keep_failed:
+                    why = (
+                        f"the replay in {self.control_mode} did not end in success "
+                        "(ManiSkill's replay drops these; --keep-failed keeps them)"
+                    )
+                    self.dropped.append(_drop(rec, steps, new.elapsed_steps, "replay_failed", why))
+                else:
+                    new_id = len(self.id_map)
+                    self.writer.copy_from(rs.h5, dataclasses.replace(new, origin=rec.origin), new_id)
+                    self.id_map.append(
+                        {
+                            "episode_id": new_id,
+                            "source_id": rec.episode_id,
+                            "episode_seed": rec.episode_seed,
+                            "steps_before": steps,
+                            "steps_after": new.elapsed_steps,
+                            "success": bool(new.success),
+                        }
+                    )
+        shutil.rmtree(Path(res.out_h5).parent)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
 
 
 def _drop(
