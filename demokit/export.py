@@ -70,7 +70,8 @@ def _open_sources(paths: Sequence[Path | str]):
 
     out = []
     for p in paths:
-        src = open_checked(p)
+        # the env id is checked when its layout and env facts are resolved (cached, no ManiSkill import)
+        src = open_checked(p, check_env=False)
         if not isinstance(src, ManiSkillSource):
             raise BadInput(f"{p}: export reads ManiSkill trajectory files (.h5 + .json)")
         if src.obs_mode in ("none", "", None):
@@ -574,9 +575,10 @@ def _manifest(
         m.add_input(s.json_path, "trajectory-json")
         m.add_parent(manifest_beside(s.h5_path))
     episodes = []
+    by_id = [{r.episode_id: r for r in s.records} for s in sources]
     for i, p in enumerate(plan):
         src = sources[p.source]
-        rec = next(r for r in src.records if r.episode_id == p.episode_id)
+        rec = by_id[p.source][p.episode_id]
         episodes.append(
             {
                 "index": i,

@@ -383,3 +383,20 @@ def test_skipping_lerobots_identity_embed_pass_writes_identical_parquet(tmp_path
         meta = [json.loads(t.schema.metadata[b"huggingface"]) for t in (ta, tb)]
         meta[1].pop("fingerprint")  # the only difference: the id datasets' map() stamps on its output
         assert meta[0] == meta[1]
+
+
+@pytest.mark.slow
+def test_sharded_workers_give_the_same_dataset_as_one_writer(tmp_path_factory, tmp_path):
+    src = state_replay(tmp_path_factory, "PickCube-v1")
+    one = export_dataset([src, src], "lerobot", tmp_path / "one", workers=1)
+    two = export_dataset([src, src], "lerobot", tmp_path / "two", workers=2)
+    assert one.episodes == two.episodes == 4
+    a, b = LeRobotSource(one.out), LeRobotSource(two.out)
+    assert list(a.lengths()) == list(b.lengths())
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x.actions, y.actions) and np.array_equal(x.obs[STATE], y.obs[STATE])
+        assert x.record.origin == y.record.origin
+    assert (
+        json.loads((one.out / "meta" / "stats.json").read_text()).keys()
+        == json.loads((two.out / "meta" / "stats.json").read_text()).keys()
+    )
