@@ -156,7 +156,10 @@ def test_audit_summary_from_workspace_report(dataset, tmp_path, monkeypatch):
     out = write_card(target)
     assert out == ws.card_path("lerobot-PushCube-v1-n8-seed0")
     text = out.read_text()
-    assert "1 error, 0 warning, 0 info" in text and "error: success (episodes 5): success is false" in text
+    assert (
+        "1 error, 0 warning, 0 info" in text
+        and "success (error): 1 finding(s), episodes 5; e.g. success is false" in text
+    )
 
 
 def test_cli_errors_are_one_line(dataset, tmp_path, run_cli):

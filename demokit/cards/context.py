@@ -140,7 +140,7 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
         or (replay.parameters.get("obs_mode") if replay else None)
         or "unknown"
     )
-    ctx["tasks"] = sorted((res.get("tasks") or {}).items())
+    ctx["tasks"] = sorted((e, t) for e, t in (res.get("tasks") or {}).items() if e in env_ids)
     ctx["fps"] = res.get("fps")
     ctx["cameras"] = sorted((res.get("cameras") or {}).items())
     ctx["reward"] = res.get("reward", "")
@@ -159,7 +159,7 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
         "seeds": id_ranges(
             sorted({int(r["episode_seed"]) for r in table if isinstance(r.get("episode_seed"), int)})
         ),
-        "ids": id_ranges([int(r["episode_id"]) for r in table if "episode_id" in r]),
+        "ids": id_ranges([int(r["episode_id"]) for r in table if "episode_id" in r], most=10_000),
     }
     # layout and normalization
     if layout is not None:
@@ -251,25 +251,31 @@ def _split(s: Manifest) -> dict[str, Any]:
         "parameters": [(k, _compact(v)) for k, v in s.parameters.items()],
         "seeds": [(k, _compact(v)) for k, v in s.seeds.items()],
         "results": [(k, _compact(v)) for k, v in s.results.items() if k not in ("ids", "episode_ids")],
-        "ids": id_ranges(ids if isinstance(ids, list) else []),
+        "ids": id_ranges(ids if isinstance(ids, list) else [], most=10_000),
         "n": len(ids) if isinstance(ids, list) else None,
         "command": s.command,
     }
 
 
 def _audit(report: dict[str, Any] | None) -> dict[str, Any] | None:
+    """Counts per severity and per check, and one line per check that found something."""
     if not report:
         return None
     findings = report.get("findings", [])
     lines = []
-    for f in findings[:12]:
-        eps = ", ".join(map(str, f.get("episodes", [])[:6]))
-        lines.append(f"{f.get('severity')}: {f.get('check')} (episodes {eps}): {f.get('message')}")
+    for check in dict.fromkeys(f.get("check") for f in findings):
+        found = [f for f in findings if f.get("check") == check]
+        eps = sorted({int(e) for f in found for e in f.get("episodes", [])})
+        sev = ", ".join(dict.fromkeys(f.get("severity", "") for f in found))
+        lines.append(
+            f"{check} ({sev}): {len(found)} finding(s), episodes {id_ranges(eps, most=12)}; "
+            f"e.g. {found[0].get('message', '')}"
+        )
     return {
         "counts": [(k, (report.get("counts") or {}).get(k, 0)) for k in ("error", "warning", "info")],
         "by_check": [(k, v) for k, v in (report.get("by_check") or {}).items()],
         "lines": lines,
-        "more": max(len(findings) - 12, 0),
+        "more": 0,
         "episodes": report.get("episodes"),
         "checks": ", ".join(report.get("checks", [])),
     }
