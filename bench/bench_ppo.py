@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/bench_ppo.py --out /work/team/ppo/pushcube [--timesteps 1000000]
     .venv/bin/python bench/bench_ppo.py --evaluate /work/team/ppo/pushcube      # re-score a finished expert
+    .venv/bin/python bench/bench_ppo.py --evaluate SNAPSHOT.zip --control-mode pd_joint_delta_pos  # a snapshot
     .venv/bin/python bench/bench_ppo.py --report /work/team/ppo/pushcube [--log run.log]
         # write bench/results/ppo.md, ppo_pushcube_curve.{png,csv} from a finished expert folder
         # (or, while it still runs, from the "[ppo] ..." lines of its log)
@@ -39,15 +40,30 @@ def sim_rate(env_id: str, control_mode: str, steps: int = 1000) -> float:
     return rate
 
 
-def evaluate(folder: Path, n: int) -> dict:
+def evaluate(path: Path, n: int, env_id: str, control_mode: str, train_seeds: list[int]) -> dict:
+    """Success over ``n`` evaluation seeds of an expert folder, or of a bare snapshot zip (``--snapshot``)."""
     from demokit.experts.ppo import _summarize, evaluate_policy, load_model, read_expert_folder
+    from demokit.layout import layout_for
     from demokit.seeds import eval_seeds
 
-    model_path, layout, manifest = read_expert_folder(folder)
-    p = manifest["parameters"]
-    seeds = eval_seeds(n, manifest["seeds"]["train_reset_seeds"])
-    rows = evaluate_policy(load_model(model_path), p["env_id"], layout, p["control_mode"], seeds)
-    return {**_summarize(rows), "episodes": len(rows), "first_seed": seeds[0]}
+    if path.suffix == ".zip" and not (path.parent / "manifest.json").is_file():
+        model_path, layout = path, layout_for([env_id], "tail")
+    else:
+        model_path, layout, manifest = read_expert_folder(path)
+        env_id, control_mode = manifest["parameters"]["env_id"], manifest["parameters"]["control_mode"]
+        train_seeds = manifest["seeds"]["train_reset_seeds"]
+    seeds = eval_seeds(n, train_seeds)
+    t = time.time()
+    rows = evaluate_policy(load_model(model_path), env_id, layout, control_mode, seeds)
+    return {
+        **_summarize(rows),
+        "episodes": len(rows),
+        "seeds": f"{seeds[0]}..{seeds[-1]}",
+        "env_id": env_id,
+        "control_mode": control_mode,
+        "checkpoint": str(model_path),
+        "eval_wall_s": round(time.time() - t, 1),
+    }
 
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -162,7 +178,7 @@ def main() -> None:
     ap.add_argument("--n-envs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, help="expert folder to train into")
-    ap.add_argument("--evaluate", type=Path, help="only evaluate this expert folder")
+    ap.add_argument("--evaluate", type=Path, help="only evaluate this expert folder or snapshot .zip")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--force", action="store_true")
     ap.add_argument("--report", type=Path, help="write bench/results/ppo.md for this expert folder")
@@ -175,13 +191,15 @@ def main() -> None:
     from demokit.manifest import stack_versions
 
     print("versions:", json.dumps(stack_versions()))
-    rate = sim_rate(args.env, args.control_mode)
-    print(f"bare ManiSkill CPU env ({args.env}, {args.control_mode}, 1 process): {rate:.0f} steps/s")
     if args.evaluate:
-        print(json.dumps(evaluate(args.evaluate, args.episodes), indent=2))
+        train_seeds = [args.seed + i for i in range(args.n_envs)]
+        res = evaluate(args.evaluate, args.episodes, args.env, args.control_mode, train_seeds)
+        print(json.dumps(res, indent=2))
         return
     if args.out is None:
         ap.error("--out or --evaluate is required")
+    rate = sim_rate(args.env, args.control_mode)
+    print(f"bare ManiSkill CPU env ({args.env}, {args.control_mode}, 1 process): {rate:.0f} steps/s")
     from demokit.experts.ppo import train_ppo
 
     res = train_ppo(
