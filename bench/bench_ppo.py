@@ -173,7 +173,7 @@ def report(folder: Path, log: Path | None) -> Path:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--env", default="PushCube-v1")
-    ap.add_argument("--control-mode", default="pd_ee_delta_pos")
+    ap.add_argument("--control-mode", default="pd_joint_delta_pos")
     ap.add_argument("--timesteps", type=int, default=1_000_000)
     ap.add_argument("--n-envs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)

@@ -105,7 +105,9 @@ def test_expert_train_writes_checkpoint_curve_plot_manifest(push_cli_expert):
     assert (out / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     m = json.loads((out / "manifest.json").read_text())
     assert m["kind"] == "expert" and m["results"]["timesteps"] == 512
-    assert m["parameters"]["control_mode"] == "pd_ee_delta_pos" and m["parameters"]["max_episode_steps"] == 16
+    assert (
+        m["parameters"]["control_mode"] == "pd_joint_delta_pos" and m["parameters"]["max_episode_steps"] == 16
+    )
     assert m["parameters"]["reward_mode"] == "normalized_dense" and m["parameters"]["obs_dim"] == 35
     final = m["seeds"]["final_eval"]
     assert (
@@ -136,7 +138,7 @@ def test_expert_train_refuses_existing_output_and_missing_cuda(push_cli_expert, 
 def test_init_from_loads_source_weights_across_padded_tasks(pick_expert):
     layout, src = expert_layout(PUSH_ID, pick_expert)
     assert layout.env_ids == [PICK_ID, PUSH_ID] and sum(layout.sizes.values()) == 42
-    vec = make_train_vec_env(PUSH_ID, layout, "pd_ee_delta_pos", 1, max_episode_steps=16)
+    vec = make_train_vec_env(PUSH_ID, layout, "pd_joint_delta_pos", 1, max_episode_steps=16)
     try:
         assert vec.observation_space.shape == (42,)
         model, loaded, frozen = make_model(vec, layout, seed=1, config=TINY, init_from=pick_expert)
@@ -187,7 +189,7 @@ def test_ppo_expert_rolls_out_in_any_obs_mode(push_cli_expert):
     from demokit.sim import make_env
 
     expert = make_expert(f"ppo:{push_cli_expert}", PUSH_ID)
-    assert expert.control_mode == "pd_ee_delta_pos" and expert.deterministic
+    assert expert.control_mode == "pd_joint_delta_pos" and expert.deterministic
     model = load_model(push_cli_expert / "model.zip")
     layout = layout_for([PUSH_ID], "tail")
     blind = make_env(PUSH_ID, obs_mode="none", control_mode=expert.control_mode)
@@ -201,7 +203,7 @@ def test_ppo_expert_rolls_out_in_any_obs_mode(push_cli_expert):
         for _ in range(5):
             a = expert.act(blind, obs_b)
             want, _ = model.predict(np.asarray(obs_s).reshape(-1), deterministic=True)
-            assert a.shape == (4,) and a.dtype == np.float32
+            assert a.shape == (8,) and a.dtype == np.float32
             np.testing.assert_allclose(a, want, atol=1e-6)
             obs_b, *_ = blind.step(a)
             obs_s, *_ = seen.step(a)
@@ -257,7 +259,7 @@ def test_generate_rolls_out_ppo_expert(push_cli_expert, run_cli, tmp_path):
     for name, folder in (("ok", out), ("failed", out / "failed")):
         if (folder / "trajectory.h5").exists():
             with ManiSkillSource(folder / "trajectory.h5") as src:
-                assert src.control_mode == "pd_ee_delta_pos" and src.env_id == PUSH_ID
+                assert src.control_mode == "pd_joint_delta_pos" and src.env_id == PUSH_ID
                 counts[name] = len(src.records)
                 assert all(r.elapsed_steps <= 10 for r in src.records)
     assert sum(counts.values()) == (1 if rc == 0 and counts.get("failed", 0) == 0 else 2)

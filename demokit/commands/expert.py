@@ -13,7 +13,9 @@ def command() -> None:
 @command.command("train")
 @click.option("--env", "env_id", required=True, help="ManiSkill env id, e.g. PushCube-v1.")
 @click.option("--timesteps", type=int, default=500_000, show_default=True, help="Env steps to train for.")
-@click.option("--control-mode", default="pd_ee_delta_pos", show_default=True)
+@click.option(
+    "--control-mode", default="pd_joint_delta_pos", show_default=True, help="Control mode the expert acts in."
+)
 @click.option("--init-from", type=click.Path(), help="Start from another expert (its folder or model.zip).")
 @click.option(
     "--freeze-layers",

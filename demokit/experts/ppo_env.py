@@ -21,7 +21,7 @@ from demokit.errors import BadInput, Unavailable
 from demokit.layout import Layout
 
 REWARD_MODE = "normalized_dense"
-DEFAULT_CONTROL_MODE = "pd_ee_delta_pos"
+DEFAULT_CONTROL_MODE = "pd_joint_delta_pos"  # 2.5x cheaper CPU steps than ee-delta IK; learns PushCube faster
 SIM_BACKENDS = ("physx_cpu", "physx_cuda")
 
 
