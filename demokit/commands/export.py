@@ -126,6 +126,7 @@ def command(
                 "fps": r.fps,
                 "stats": r.stats,
                 "target_share": r.target_share,
+                "card": str(r.card) if r.card else None,
             }
         )
     if as_json:
@@ -134,5 +135,5 @@ def command(
         share = f", target share {r['target_share']:.3f}" if r["target_share"] is not None else ""
         summary(
             f"exported {r['episodes']} episodes ({r['frames']} frames, {r['fps']} fps, {r['stats']} stats"
-            f"{share}) as {r['format']} to {r['out']}"
+            f"{share}) as {r['format']} to {r['out']}; card {r['card']}"
         )
