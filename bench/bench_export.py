@@ -205,6 +205,12 @@ def write_report(rows: list[dict], episodes: int) -> None:
         "and time chunks); ratio column for zarr rows is against it (>= 0.5x meets 'within 2x').",
         "- Peak RSS includes the interpreter and imports (torch, lerobot); for `_w2` it is the larger of the parent "
         "and one worker.",
+        f"- Load average when the report was written: {', '.join(f'{x:.1f}' for x in os.getloadavg())} "
+        f"(on {os.cpu_count()} cores).",
+        "- Where the LeRobot time goes: `save_episode` per episode. Most of it was LeRobot's per-row "
+        "`embed_images` map, an identity for datasets without `image` features; demokit skips that pass (same "
+        "parquet columns, values and features metadata; tests/test_export.py checks). What is left is LeRobot's "
+        "`datasets.Dataset.from_dict` (fingerprint hashing) and per-episode stats, paid by both paths.",
         "",
     ]
     out = ROOT / "bench" / "results" / "export.md"
