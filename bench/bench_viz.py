@@ -120,6 +120,7 @@ def main() -> None:
         r = write_recording(FIXTURE, out=tmp / "e2e.rrd", episodes=f"0-{args.episodes - 1}")
         t_e2e = time.perf_counter() - t0
     ratio = t_base / t_col
+    e2e_fps = frames / t_e2e  # actions, as for the rows above
     lines = [
         "## viz: Rerun recordings\n",
         f"`bench/bench_viz.py`: {len(eps)} PickCube fixture episodes, {frames} frames, {scalars} scalars a frame, "
@@ -140,7 +141,11 @@ def main() -> None:
         f"**demokit is {ratio:.0f}x faster** than per-frame logging (target >= 20x).",
         "",
         f"`demokit viz` end to end on the same {r.episodes} episodes (read the .h5, audit, forward kinematics for "
-        f"the TCP path, {r.entities} series, findings, write): {t_e2e:.2f} s ({r.frames / t_e2e:,.0f} frames/s).",
+        f"the TCP path, {r.entities} series, findings, write): {t_e2e:.2f} s ({e2e_fps:,.0f} frames/s), "
+        f"{e2e_fps / (frames / t_base):.0f}x the per-frame loop's frames/s (which excludes reading)"
+        + (f" and {e2e_fps / (real[1] / real[0]):.0f}x lerobot-dataset-viz's own." if real else "."),
+        "",
+        "The machine is shared (2 cores, load average above 10 during these runs): compare ratios, not times.",
         "",
     ]
     text = "\n".join(lines)
