@@ -40,7 +40,21 @@ def _flag(info: dict[str, Any], key: str) -> bool:
 def run_chunk(
     spec: EvalSpec, seeds: list[int], on_episode: Callable[[dict[str, Any]], None] | None = None
 ) -> list[dict[str, Any]]:
-    """Run one episode per seed in one env (optionally recorded with ManiSkill's RecordEpisode)."""
+    """Run one episode per seed in one env (optionally recorded with ManiSkill's RecordEpisode), with one
+    torch thread (the simulator and a small policy step in lockstep; more threads only contend)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # measured: a small policy in the loop runs ~70x faster than with 2 threads here
+    try:
+        return _run_chunk(spec, seeds, on_episode)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run_chunk(
+    spec: EvalSpec, seeds: list[int], on_episode: Callable[[dict[str, Any]], None] | None
+) -> list[dict[str, Any]]:
     from demokit.evaluation.observation import ObservationBuilder
     from demokit.evaluation.policy import LoadedPolicy
     from demokit.sim import make_env

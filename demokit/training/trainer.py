@@ -108,6 +108,18 @@ def _check_device(device: str) -> None:
             raise Unavailable("--device cuda: torch finds no CUDA GPU on this machine; use --device cpu")
 
 
+THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def cpu_threads() -> int:
+    """Torch CPU threads for LeRobot's trainer: DEMOKIT_TORCH_THREADS, default 1. Measured on the 2-core
+    machine under load: 30 small-preset steps took 13 s with 1 thread and 71 s with 2 (threads contend)."""
+    try:
+        return max(1, int(os.environ.get("DEMOKIT_TORCH_THREADS", "1")))
+    except ValueError:
+        return 1
+
+
 def _run_lerobot(args: list[str], log_path: Path, total: int) -> tuple[int, deque[str], float | None, float]:
     """Run LeRobot's trainer; its output goes to the log, a progress bar follows its step counter."""
     import time
@@ -115,6 +127,7 @@ def _run_lerobot(args: list[str], log_path: Path, total: int) -> tuple[int, dequ
     from tqdm import tqdm
 
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled"}
+    env.update(dict.fromkeys(THREAD_VARS, str(cpu_threads())))
     cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", *args]
     tail: deque[str] = deque(maxlen=30)
     loss, done = None, 0
@@ -197,6 +210,7 @@ def _write_run_files(
         "steps": steps,
         "batch_size": cfg.batch_size or preset(cfg.preset)["batch_size"],
         "device": cfg.device,
+        "torch_cpu_threads": cpu_threads(),
         "save_every": cfg.save_every or steps,
         "normalization_mapping": NORMALIZATION_MAPPING
         if source is None
