@@ -84,8 +84,10 @@ def main() -> None:
 | eval rollouts, {EPISODES} episodes x {MAX_STEPS} steps, 1 worker | {rates[1]:.0f} steps/s (policy in the loop, incl. load) | random actions {random_rate:.0f} steps/s | {rates[1] / random_rate:.2f}x |
 | eval rollouts, 2 workers | {rates[2]:.0f} steps/s | 1 worker {rates[1]:.0f} steps/s | {rates[2] / rates[1]:.2f}x |
 
-Training time is LeRobot's (imports, dataset load, optimizer steps); demokit adds reading the export's manifests
-and writing the run folder. Eval rates include loading the policy and making the env in each worker.
+Training time is LeRobot's own trainer both times; the difference is threads: demokit runs it with one torch CPU
+thread (DEMOKIT_TORCH_THREADS), `lerobot-train` as a user would run it uses torch's default, and on 2 shared cores
+the threads contend. Eval rates include loading the policy and making the env in each worker (spawned workers
+import torch, LeRobot and ManiSkill each, so 2 workers pay off only for evaluations much longer than this one).
 """
     out = ROOT / "bench" / "results" / "train_eval.md"
     out.write_text(text)
