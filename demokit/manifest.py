@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import platform
 import shlex
 import sys
@@ -65,7 +66,8 @@ def current_command() -> str:
 
 
 def file_entry(path: Path | str, role: str = "input") -> dict[str, str]:
-    path = Path(path)
+    """A path (normalized: no ``..``) with its SHA-256 and role."""
+    path = Path(os.path.normpath(path))
     return {"path": str(path), "sha256": sha256_path(path), "role": role}
 
 

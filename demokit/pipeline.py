@@ -1,7 +1,13 @@
-"""The main job, end to end, as a workspace: each step is a library call that can be re-run alone.
+"""The main job, end to end, as a workspace: each step is one library call and can be re-run alone.
 
-Steps so far: workspace init, ``info`` + ``validate`` of each source, the union layout. Later steps (generate,
-replay, merge, subsample, export, audit, card, viz, train, eval) are added here as they land.
+For PickCube-v1 and PushCube-v1: the shared fixtures plus freshly generated scripted demos (seeds disjoint
+from the fixtures'), replayed to ``pd_ee_delta_pos`` with state observations, merged, cut into nested splits,
+exported to LeRobot and zarr padded to one union layout with union stats, audited, carded and recorded for
+Rerun, then a few steps of diffusion training and a short evaluation in the simulator.
+
+A step whose outputs exist is skipped ("up to date"); ``--force`` redoes every step. Sizes come from a
+profile (``tiny`` for tests, ``small`` by default, ``full`` for the reference grid), overridable per flag or in
+``demokit.toml``'s ``[defaults.pipeline]`` table.
 """
 
 from __future__ import annotations
@@ -14,20 +20,59 @@ from typing import Any
 
 import click
 
-from demokit.layout import layout_for
-from demokit.summary import trajectory_info
-from demokit.validation import validate
-from demokit.workspace import LAYOUT_FILE, WORKSPACE_FILE, Workspace, init_workspace, load_workspace
+from demokit.errors import BadInput
+from demokit.workspace import (
+    LAYOUT_FILE,
+    TRAJECTORY_STEM,
+    WORKSPACE_FILE,
+    Workspace,
+    init_workspace,
+    load_workspace,
+)
 
 TASKS = ("PickCube-v1", "PushCube-v1")
+CONTROL_MODE = "pd_ee_delta_pos"
+OBS_MODE = "state"
+GENERATED = "scripted"  # demos/<env>/scripted
+MERGED = "merged"  # demos/<env>/merged: replayed fixtures + generated demos
+
+PROFILES: dict[str, dict[str, Any]] = {
+    # replay: fixture episodes replayed per task (None: all); generate: scripted demos per task
+    "tiny": {"replay": 4, "generate": 2, "sizes": [3], "seeds": [0], "train_steps": 2, "eval_episodes": 1},
+    "small": {
+        "replay": 40,
+        "generate": 10,
+        "sizes": [10, 25],
+        "seeds": [0, 1],
+        "train_steps": 20,
+        "eval_episodes": 2,
+    },
+    "full": {
+        "replay": None,
+        "generate": 40,
+        "sizes": [25, 50, 100],
+        "seeds": [0, 1, 2, 3, 4],
+        "train_steps": 200,
+        "eval_episodes": 10,
+    },
+}
 
 
 @dataclasses.dataclass
 class PipelineConfig:
     workspace: Path
     fixtures: Path
-    tiny: bool = False
+    profile: str = "small"
     force: bool = False
+    workers: int = 2
+    overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def value(self, key: str, ws: Workspace | None = None) -> Any:
+        if key in self.overrides and self.overrides[key] is not None:
+            return self.overrides[key]
+        if ws is not None and key in ws.defaults.get("pipeline", {}):
+            return ws.defaults["pipeline"][key]
+        return PROFILES[self.profile][key]
 
 
 @dataclasses.dataclass
@@ -38,28 +83,41 @@ class StepResult:
     note: str = ""
 
 
+def _exists(folder: Path) -> bool:
+    return (folder / f"{TRAJECTORY_STEM}.h5").is_file() or (folder / "manifest.json").is_file()
+
+
 def _open_workspace(cfg: PipelineConfig) -> Workspace:
     root = Path(cfg.workspace)
     if (root / WORKSPACE_FILE).is_file() and not cfg.force:
         return load_workspace(root)
-    sources = [str(cfg.fixtures / env / "motionplanning" / "trajectory.h5") for env in TASKS]
-    return init_workspace(root, list(TASKS), sources, force=True)
+    sources = []
+    for env in TASKS:
+        p = cfg.fixtures / env / "motionplanning" / f"{TRAJECTORY_STEM}.h5"
+        if not p.is_file():
+            raise BadInput(f"{p}: fixture missing (--fixtures must hold <env>/motionplanning/trajectory.h5)")
+        sources.append(str(p))
+    ws = init_workspace(root, list(TASKS), sources, force=True)
+    ws.defaults.update({"control_mode": CONTROL_MODE, "obs_mode": OBS_MODE})
+    ws.save()
+    return ws
 
 
+# --- steps --------------------------------------------------------------------------------------------
 def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.summary import trajectory_info
+    from demokit.validation import validate
+
     made, notes = [], []
     for env_id, paths in ws.sources.items():
         for p in paths:
-            info = trajectory_info(p)
             problems = validate(p)
             if problems:
-                raise click.ClickException(
-                    f"{p}: {len(problems)} validation problems; first: {problems[0].line()}"
-                )
+                raise BadInput(f"{len(problems)} validation problems; first: {problems[0].line()}")
+            info = trajectory_info(p)
             notes.append(
-                f"{env_id}: {info['episodes']} episodes, {info['steps']['total']} steps, "
-                f"{info['episodes_over_step_limit']} over the {info['max_episode_steps']}-step limit, "
-                f"duplicate seeds {', '.join(info['duplicate_seeds']) or 'none'}"
+                f"{env_id}: {info['episodes']} episodes, {info['episodes_over_step_limit']} over the "
+                f"{info['max_episode_steps']}-step limit, duplicate seeds {', '.join(info['duplicate_seeds']) or 'none'}"
             )
             made.append(p)
     return StepResult("info + validate", 0.0, made, "; ".join(notes))
@@ -67,24 +125,228 @@ def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 def step_layout(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     from demokit.cli_util import print_table
+    from demokit.layout import layout_for
 
     layout = layout_for(list(ws.layout.get("pad_to", ws.tasks)), ws.layout.get("align", "fields"))
     path = layout.write(ws.root / LAYOUT_FILE)
+    sizes = ", ".join(f"{g} {n}" for g, n in layout.sizes.items())
     print_table(
         layout.table(),
         ["group", "indices", "field", "tasks"],
-        title=f"union layout ({layout.align}): " + ", ".join(f"{g} {n}" for g, n in layout.sizes.items()),
+        title=f"union layout ({layout.align}): {sizes}",
     )
-    return StepResult("layout", 0.0, [str(path)])
+    return StepResult("layout", 0.0, [str(path)], sizes)
+
+
+def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.experts.generate import generate
+
+    n = int(cfg.value("generate", ws))
+    made, notes = [], []
+    for env_id in ws.tasks:
+        out = ws.demo_dir(env_id, GENERATED)
+        if n <= 0:
+            continue
+        if _exists(out) and not cfg.force:
+            notes.append(f"{env_id}: up to date")
+        else:
+            r = generate(
+                env_id,
+                "scripted",
+                n,
+                out=out,
+                workers=cfg.workers,
+                control_mode=CONTROL_MODE,
+                obs_mode=OBS_MODE,
+                force=True,
+            )
+            notes.append(r.line())
+        made.append(str(out))
+    return StepResult("generate", 0.0, made, "; ".join(notes))
+
+
+def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.replay.core import replay_file
+    from demokit.replay.paths import default_out
+
+    count = cfg.value("replay", ws)
+    made, notes = [], []
+    for env_id, paths in ws.sources.items():
+        for p in paths:
+            out = default_out(ws, p, OBS_MODE, CONTROL_MODE)
+            if _exists(out) and not cfg.force:
+                notes.append(f"{env_id}: up to date")
+            else:
+                r = replay_file(p, out, CONTROL_MODE, OBS_MODE, workers=cfg.workers, force=True, count=count)
+                notes.append(f"{env_id}: {r.line()}")
+            made.append(str(out))
+    return StepResult("replay", 0.0, made, "; ".join(notes))
+
+
+def _merge_inputs(ws: Workspace, env_id: str) -> list[Path]:
+    from demokit.replay.paths import default_out
+
+    inputs = [default_out(ws, p, OBS_MODE, CONTROL_MODE) for p in ws.sources.get(env_id, [])]
+    inputs.append(ws.demo_dir(env_id, GENERATED))
+    return [d / f"{TRAJECTORY_STEM}.h5" for d in inputs if (d / f"{TRAJECTORY_STEM}.h5").is_file()]
+
+
+def step_merge(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.splits.merge import merge
+
+    made, notes = [], []
+    for env_id in ws.tasks:
+        out = ws.demo_dir(env_id, MERGED)
+        if _exists(out) and not cfg.force:
+            notes.append(f"{env_id}: up to date")
+        else:
+            r = merge(_merge_inputs(ws, env_id), out, force=True)
+            notes.append(f"{env_id}: {r.line()}")
+        made.append(str(out))
+    return StepResult("merge", 0.0, made, "; ".join(notes))
+
+
+def step_subsample(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.splits.subsample import subsample
+
+    sizes, seeds = list(cfg.value("sizes", ws)), list(cfg.value("seeds", ws))
+    made, notes = [], []
+    for env_id in ws.tasks:
+        out = ws.split_root(env_id, MERGED)
+        if out.is_dir() and any(out.iterdir()) and not cfg.force:
+            notes.append(f"{env_id}: up to date")
+        else:
+            results = subsample(ws.demo_dir(env_id, MERGED), sizes, seeds, out, force=True)
+            notes.append(f"{env_id}: {len(results)} subsets")
+        made.append(str(out))
+    return StepResult("subsample", 0.0, made, f"sizes {sizes} x seeds {seeds}; " + "; ".join(notes))
+
+
+def _exports(ws: Workspace) -> list[Path]:
+    root = ws.dir("exports")
+    return sorted(p.parent for p in root.glob("*/*/*/*/manifest.json"))
+
+
+def step_export(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.export import export_workspace
+
+    existing = _exports(ws)
+    if existing and not cfg.force:
+        return StepResult("export", 0.0, [str(ws.dir("exports"))], f"up to date ({len(existing)} exports)")
+    results = export_workspace(ws, formats=["lerobot", "zarr"], force=True, workers=1)
+    return StepResult(
+        "export", 0.0, [str(ws.dir("exports"))], f"{len(results)} exports (LeRobot + zarr), union stats"
+    )
+
+
+def _audit_targets(ws: Workspace) -> list[Path]:
+    """What the main job audits and records: each task's merged demos and each LeRobot export."""
+    return [ws.demo_dir(env, MERGED) for env in ws.tasks] + [
+        e for e in _exports(ws) if e.parts[-4] == "lerobot"
+    ]
+
+
+def step_audit(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.audit import dataset_name, write_report
+    from demokit.audit.report import audit_dataset
+
+    made, errors = [], 0
+    for path in _audit_targets(ws):
+        out = ws.audit_path(dataset_name(path, ws.root))
+        if not (out.is_file() and not cfg.force):
+            report = audit_dataset(path)
+            errors += sum(1 for f in report.findings if f.severity == "error")
+            write_report(report, out, force=True)
+        made.append(str(out))
+    return StepResult("audit", 0.0, made, f"{len(made)} reports; {errors} new error-level findings")
+
+
+def step_cards(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    """Re-render every export's card (export wrote one already) now that the audit reports exist."""
+    from demokit.cards import default_card_path, write_card
+
+    made = [str(write_card(e, default_card_path(e), force=True)) for e in _exports(ws)]
+    return StepResult("cards", 0.0, made, f"{len(made)} data cards (with audit summaries where audited)")
+
+
+def step_viz(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.audit import dataset_name
+    from demokit.viz import write_recording
+
+    made = []
+    for path in _audit_targets(ws):
+        out = ws.recording_path(dataset_name(path, ws.root))
+        if not (out.is_file() and not cfg.force):
+            write_recording(path, out, force=True)
+        made.append(str(out))
+    return StepResult("viz", 0.0, made, f"{len(made)} Rerun recordings")
+
+
+def _train_dataset(ws: Workspace, cfg: PipelineConfig) -> Path:
+    sizes, seeds = list(cfg.value("sizes", ws)), list(cfg.value("seeds", ws))
+    from demokit.workspace import split_dirname
+
+    name = f"{MERGED}/{split_dirname(max(sizes), seeds[0])}"
+    return ws.export_dir("lerobot", TASKS[0], name)
+
+
+def step_train(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.training.trainer import TrainConfig, train_policy
+
+    run = ws.dir("runs") / f"train-{TASKS[0]}"
+    if (run / "manifest.json").is_file() and not cfg.force:
+        return StepResult("train", 0.0, [str(run)], "up to date")
+    steps = int(cfg.value("train_steps", ws))
+    r = train_policy(
+        TrainConfig(
+            dataset=_train_dataset(ws, cfg),
+            out=run,
+            preset="small",
+            steps=steps,
+            batch_size=4,
+            device="cpu",
+            force=True,
+        )
+    )
+    loss = f", final loss {r.final_loss:.3f}" if r.final_loss is not None else ""
+    return StepResult(
+        "train", 0.0, [str(r.run_dir)], f"{r.steps} diffusion steps on {_train_dataset(ws, cfg).name}{loss}"
+    )
+
+
+def step_eval(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.evaluation.evaluate import EvalConfig, evaluate_policy
+
+    run = ws.dir("runs") / f"train-{TASKS[0]}"
+    out = ws.dir("runs") / f"eval-{TASKS[0]}"
+    if out.is_dir() and not cfg.force:
+        return StepResult("eval", 0.0, [str(out)], "up to date")
+    n = int(cfg.value("eval_episodes", ws))
+    report = evaluate_policy(EvalConfig(policy=run, env_id=TASKS[0], episodes=n, record=out, force=True))
+    so = report.get("success_once", {})
+    rate = so.get("rate") if isinstance(so, dict) else so
+    return StepResult("eval", 0.0, [str(out)], f"{n} episodes, success_once {rate}")
 
 
 STEPS: list[tuple[str, Callable[[Workspace, PipelineConfig], StepResult]]] = [
     ("inspect", step_inspect),
     ("layout", step_layout),
+    ("generate", step_generate),
+    ("replay", step_replay),
+    ("merge", step_merge),
+    ("subsample", step_subsample),
+    ("export", step_export),
+    ("audit", step_audit),
+    ("cards", step_cards),
+    ("viz", step_viz),
+    ("train", step_train),
+    ("eval", step_eval),
 ]
 
 
 def run_pipeline(cfg: PipelineConfig, only: list[str] | None = None) -> list[StepResult]:
+    if cfg.profile not in PROFILES:
+        raise BadInput(f"unknown profile {cfg.profile!r}: choose one of {', '.join(PROFILES)}")
     ws = _open_workspace(cfg)
     results = []
     for name, fn in STEPS:
@@ -96,7 +358,3 @@ def run_pipeline(cfg: PipelineConfig, only: list[str] | None = None) -> list[Ste
         r.seconds = time.perf_counter() - t0
         results.append(r)
     return results
-
-
-def summarize(results: list[StepResult]) -> list[dict[str, Any]]:
-    return [dataclasses.asdict(r) for r in results]

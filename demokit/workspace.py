@@ -8,7 +8,7 @@ Directory spec (the only place file names are defined)::
     splits/<env_id>/<name>/val-seed<seed>/trajectory.{h5,json}, manifest.json   (subsample --val)
     exports/<format>/<env_id>/<split>/...  (LeRobot root or zarr store), manifest.json, layout.json
     data_cards/<dataset>.md
-    audits/<dataset>.json
+    audits/<dataset>.json, audits/<dataset>.rrd          audit reports, Rerun recordings
     runs/<run>/manifest.json, checkpoints, reports
 """
 
@@ -82,6 +82,9 @@ class Workspace:
 
     def card_path(self, dataset: str) -> Path:
         return self.dir("data_cards") / f"{dataset}.md"
+
+    def recording_path(self, dataset: str) -> Path:
+        return self.dir("audits") / f"{dataset}.rrd"
 
     def audit_path(self, dataset: str) -> Path:
         return self.dir("audits") / f"{dataset}.json"

@@ -41,7 +41,7 @@ def _how_to(ctx: dict[str, Any]) -> str:
             f'ds = LeRobotDataset("{repo}", root="./{name}", video_backend="pyav")\n'
             "frame = ds[0]  # observation.state, observation.environment_state, action, ...\n"
             "```\n\n"
-            f"Train LeRobot's diffusion policy on it: `demokit train ./{name}` "
+            f"Train LeRobot's diffusion policy on it: `demokit train --dataset ./{name} --out runs/{name}` "
             f"(or `lerobot-train --policy.type=diffusion --dataset.repo_id={repo} --dataset.root=./{name}`); "
             "evaluate in the simulator with `demokit eval`, which pads observations with the same layout."
         )
@@ -85,7 +85,7 @@ def render_card(
     )
     kind_line = (
         f"Demonstrations of {', '.join(ctx['env_ids']) or 'ManiSkill tasks'} for robot learning, "
-        f"built by demokit ({manifest.kind} of {len(ctx['steps'])} recorded steps)."
+        f"built by demokit: the {manifest.kind} at the end of {len(ctx['steps'])} recorded steps."
     )
     card = DatasetCard.from_template(
         data,
