@@ -13,6 +13,7 @@ import click
 
 from demokit import __version__
 from demokit.errors import EXIT_BAD_INPUT, DemokitError
+from demokit.manifest import set_cli_argv
 
 # name -> (module, short help). Each module defines ``command``, a click command.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -71,6 +72,7 @@ def cli(ctx: click.Context, debug: bool) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args
+    set_cli_argv(list(args))
     try:
         rv = cli.main(args=args, prog_name="demokit", standalone_mode=False)
     except click.exceptions.Exit as e:
@@ -94,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         click.echo("demokit: interrupted", err=True)
         return 130
+    finally:
+        set_cli_argv(None)
     return int(rv or 0)
 
 

@@ -57,9 +57,18 @@ def stack_versions() -> dict[str, str]:
     return out
 
 
+_CLI_ARGV: list[str] | None = None  # set by demokit.cli.main while a command runs (also in-process)
+
+
+def set_cli_argv(argv: list[str] | None) -> None:
+    """Record the arguments of the running ``demokit`` command (None: fall back to ``sys.argv``)."""
+    global _CLI_ARGV
+    _CLI_ARGV = None if argv is None else ["demokit", *argv]
+
+
 def current_command() -> str:
     """The command line that is running, as a user would retype it."""
-    argv = list(sys.argv)
+    argv = list(_CLI_ARGV) if _CLI_ARGV is not None else list(sys.argv)
     if argv and Path(argv[0]).name in ("demokit", "__main__.py"):
         argv[0] = "demokit"
     return shlex.join(argv)

@@ -59,6 +59,29 @@ class ExportMeta:
         return self.table[index]["env_id"] if index < len(self.table) else None
 
 
+class ExportSourceMixin:
+    """What LeRobot and zarr export readers share: metadata read from the export's manifest and layout."""
+
+    _meta: ExportMeta
+
+    @property
+    def layout(self) -> Layout | None:
+        return self._meta.layout
+
+    @property
+    def manifest(self) -> Manifest | None:
+        return self._meta.manifest
+
+    @property
+    def env_ids(self) -> list[str]:
+        return self._meta.env_ids
+
+    @property
+    def env_id(self) -> str:
+        ids = self.env_ids
+        return ids[0] if len(ids) == 1 else ",".join(ids)
+
+
 def make_episode(
     meta: ExportMeta,
     index: int,

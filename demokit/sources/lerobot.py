@@ -17,14 +17,14 @@ from demokit.converters.frames import ACTION, DONE, IMAGE_PREFIX, REWARD, SUCCES
 from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
-from demokit.sources.export_common import ExportMeta, make_episode
+from demokit.sources.export_common import ExportMeta, ExportSourceMixin, make_episode
 
 
 def is_lerobot(p: Path) -> bool:
     return p.is_dir() and (p / "meta" / "info.json").is_file()
 
 
-class LeRobotSource:
+class LeRobotSource(ExportSourceMixin):
     """A LeRobot dataset folder (a demokit export, or any LeRobot v3.0 dataset with these features)."""
 
     format = "lerobot"
@@ -51,23 +51,6 @@ class LeRobotSource:
         self._columns = None
 
     # --- metadata -------------------------------------------------------------------------
-    @property
-    def layout(self):
-        return self._meta.layout
-
-    @property
-    def manifest(self):
-        return self._meta.manifest
-
-    @property
-    def env_ids(self) -> list[str]:
-        return self._meta.env_ids
-
-    @property
-    def env_id(self) -> str:
-        ids = self.env_ids
-        return ids[0] if len(ids) == 1 else ",".join(ids)
-
     @property
     def fps(self) -> int:
         return int(self.dataset.fps)

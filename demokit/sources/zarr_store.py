@@ -16,7 +16,7 @@ from demokit.converters.frames import IMAGE_PREFIX
 from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
-from demokit.sources.export_common import ExportMeta, make_episode
+from demokit.sources.export_common import ExportMeta, ExportSourceMixin, make_episode
 
 _LOW_DIM = ("state", "action", "reward", "done", "success")
 
@@ -25,7 +25,7 @@ def is_zarr(p: Path) -> bool:
     return p.is_dir() and (p / ".zgroup").is_file() and (p / "meta" / "episode_ends").exists()
 
 
-class ZarrSource:
+class ZarrSource(ExportSourceMixin):
     """A replay-buffer zarr store written by ``demokit export --format zarr``."""
 
     format = "zarr"
@@ -49,23 +49,6 @@ class ZarrSource:
         if self._meta.layout is None:
             raise BadInput(f"{self.root}: has no layout.json (not a demokit export)")
         self.cameras = [k for k in self.data.array_keys() if k not in _LOW_DIM]
-
-    @property
-    def layout(self):
-        return self._meta.layout
-
-    @property
-    def manifest(self):
-        return self._meta.manifest
-
-    @property
-    def env_ids(self) -> list[str]:
-        return self._meta.env_ids
-
-    @property
-    def env_id(self) -> str:
-        ids = self.env_ids
-        return ids[0] if len(ids) == 1 else ",".join(ids)
 
     @property
     def ids(self) -> list[int]:
