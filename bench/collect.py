@@ -8,7 +8,7 @@ from importlib import metadata
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-ORDER = ["generate", "ppo", "replay", "subsample", "export", "viz"]
+ORDER = ["summary", "generate", "ppo", "replay", "subsample", "export", "viz"]
 
 
 def machine() -> str:
@@ -27,6 +27,21 @@ def machine() -> str:
     return f"{cpu}, {cores} cores, {int(mem) // 1024 // 1024} GiB RAM, no GPU, Python {platform.python_version()}"
 
 
+def demote(md: str) -> str:
+    """Shift a result file's headings so its top heading is a section (##) of this page."""
+    lines, fence, levels = md.splitlines(), False, []
+    for line in lines:
+        fence = fence ^ line.startswith("```")
+        if line.startswith("#") and not fence:
+            levels.append(len(line) - len(line.lstrip("#")))
+    shift = 2 - min(levels) if levels else 0
+    out, fence = [], False
+    for line in lines:
+        fence = fence ^ line.startswith("```")
+        out.append("#" * shift + line if shift > 0 and line.startswith("#") and not fence else line)
+    return "\n".join(out)
+
+
 def main() -> None:
     results = ROOT / "bench" / "results"
     files = sorted(
@@ -43,7 +58,7 @@ def main() -> None:
         "`.venv/bin/python bench/collect.py` rebuilds this page from `bench/results/`.\n",
         f"- Machine: {machine()}\n- Versions: {versions}\n",
     ]
-    parts += [f.read_text().strip() + "\n" for f in files]
+    parts += [demote(f.read_text().strip()) + "\n" for f in files]
     (ROOT / "BENCHMARKS.md").write_text("\n".join(parts))
     print(f"wrote BENCHMARKS.md from {len(files)} result files")
 
