@@ -53,6 +53,9 @@ def evaluate(path: Path, n: int, env_id: str, control_mode: str, train_seeds: li
         env_id, control_mode = manifest["parameters"]["env_id"], manifest["parameters"]["control_mode"]
         train_seeds = manifest["seeds"]["train_reset_seeds"]
     seeds = eval_seeds(n, train_seeds)
+    import torch
+
+    torch.set_num_threads(1)  # a 256x256 MLP per step: extra threads only spin on a shared machine
     t = time.time()
     rows = evaluate_policy(load_model(model_path), env_id, layout, control_mode, seeds)
     return {
