@@ -84,3 +84,23 @@ def make_env(
 def control_freq(env) -> float:
     """Control frequency in Hz (steps per second of the policy)."""
     return float(env.unwrapped.control_freq)
+
+
+def flat_state(env: Any) -> Any:
+    """The flat ``state`` observation (D,) of a single env, whatever obs mode it was made with.
+
+    Tasks add privileged object state (goal, object pose) to their observation only in state obs modes, so
+    the env's obs-mode structure is switched to ``state`` while the state dict is read.
+    """
+    import numpy as np
+    from mani_skill.envs.utils.observations import parse_obs_mode_to_struct
+    from mani_skill.utils import common
+
+    base = env.unwrapped
+    saved = base.obs_mode_struct
+    base.obs_mode_struct = parse_obs_mode_to_struct("state")
+    try:
+        flat = common.flatten_state_dict(base._get_obs_state_dict(base.get_info()), use_torch=True)
+    finally:
+        base.obs_mode_struct = saved
+    return np.asarray(flat.cpu().numpy().reshape(-1), dtype=np.float32)

@@ -80,3 +80,18 @@ def test_wrong_shape_is_refused():
     layout = layout_for(["PushCube-v1"])
     with pytest.raises(BadInput, match="35"):
         layout.pack("PushCube-v1", np.zeros((2, 42)))
+
+
+@pytest.mark.parametrize("obs_mode", ["none", "state_dict"])
+def test_flat_state_whatever_obs_mode(obs_mode):
+    from demokit.sim import flat_state
+
+    ref = make_env("PushCube-v1", obs_mode="state")
+    expected, _ = ref.reset(seed=5)
+    env = make_env("PushCube-v1", obs_mode=obs_mode)
+    env.reset(seed=5)
+    got = flat_state(env)
+    assert got.shape == (35,)  # goal and cube pose included although obs_mode hides them
+    np.testing.assert_allclose(got, np.asarray(expected).reshape(-1), atol=1e-6)
+    ref.close()
+    env.close()

@@ -113,9 +113,6 @@ def make_expert(spec: str, env_id: str) -> Expert:
 
 def state_obs(env: Any) -> np.ndarray:
     """The flat ``state`` observation (D,) of a single env, whatever obs mode the env was made with."""
-    from mani_skill.utils import common
+    from demokit.sim import flat_state
 
-    base = env.unwrapped
-    info = base.get_info()
-    flat = common.flatten_state_dict(base._get_obs_state_dict(info), use_torch=True, device=base.device)
-    return np.asarray(flat.cpu().numpy()[0], dtype=np.float32)
+    return flat_state(env)

@@ -26,9 +26,9 @@ from demokit.experts.ppo_env import (
     make_train_vec_env,
     pad_index,
     padded_size,
-    single_state,
 )
 from demokit.layout import Layout, layout_for
+from demokit.sim import flat_state
 from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
 
 MODEL_FILE = "model.zip"
@@ -534,7 +534,7 @@ class PPOExpert(Expert):
             )
 
     def padded_obs(self, env: Any) -> np.ndarray:
-        flat = single_state(env.unwrapped)
+        flat = flat_state(env)
         if flat.shape[0] != len(self.index):
             raise BadInput(
                 f"{self.env_id}: state has {flat.shape[0]} dims, the expert's layout expects {len(self.index)}"

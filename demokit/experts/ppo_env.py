@@ -80,25 +80,6 @@ class IgnoreTerminations(gym.Wrapper):
         return obs, rew, terminated & False, truncated, info
 
 
-def single_state(base_env: Any) -> np.ndarray:
-    """The flat ``state`` observation (D,) of a single env, whatever obs mode it was made with.
-
-    Tasks add privileged object state to their observation only in state obs modes, so the env's obs-mode
-    structure is switched to ``state`` while the state dict is read.
-    """
-    from mani_skill.envs.utils.observations import parse_obs_mode_to_struct
-    from mani_skill.utils import common
-
-    saved = base_env.obs_mode_struct
-    base_env.obs_mode_struct = parse_obs_mode_to_struct("state")
-    try:
-        info = base_env.get_info()
-        flat = common.flatten_state_dict(base_env._get_obs_state_dict(info), use_torch=True)
-    finally:
-        base_env.obs_mode_struct = saved
-    return np.asarray(flat.cpu().numpy().reshape(-1), dtype=np.float32)
-
-
 def make_cpu_env(
     env_id: str,
     layout: Layout,
