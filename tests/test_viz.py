@@ -130,3 +130,32 @@ def test_default_blueprint_is_stored(state_obs, tmp_path):
         "[/findings]",
     ):
         assert token in text, token
+
+
+def test_default_out_in_a_workspace_is_beside_the_audit(state_obs, tmp_path, monkeypatch, run_cli):
+    """Inside a workspace, `demokit viz PATH` writes audits/<dataset>.rrd (the README's spec), else ./."""
+    import shutil
+
+    from demokit.workspace import init_workspace
+
+    ws = init_workspace(tmp_path / "ws", ["PushCube-v1"])
+    folder = ws.demo_dir("PushCube-v1", "mini")
+    folder.mkdir(parents=True)
+    shutil.copy(state_obs, folder / "trajectory.h5")
+    shutil.copy(state_obs.with_suffix(".json"), folder / "trajectory.json")
+    monkeypatch.chdir(ws.root)
+    rc, _, err = run_cli("viz", "demos/PushCube-v1/mini", "--episodes", "0")
+    assert rc == 0, err
+    assert (ws.root / "audits" / "PushCube-v1-mini.rrd").is_file()
+    assert not list(ws.root.glob("*.rrd"))
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run_cli("viz", folder / "trajectory.h5", "--episodes", "0", "--force")
+    assert rc == 0, err
+    assert not list(tmp_path.glob("*.rrd"))  # a workspace dataset goes to its audits/ from anywhere
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    shutil.copy(state_obs, outside / "trajectory.h5")
+    shutil.copy(state_obs.with_suffix(".json"), outside / "trajectory.json")
+    rc, _, err = run_cli("viz", outside / "trajectory.h5", "--episodes", "0")
+    assert rc == 0, err
+    assert [p.name for p in tmp_path.glob("*.rrd")] == ["PushCube-v1-elsewhere.rrd"]

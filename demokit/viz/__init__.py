@@ -34,7 +34,7 @@ def write_recording(
 
     rr.set_strict_mode(True)  # a malformed column raises instead of warning and writing a broken file
     if out is None:
-        out = Path.cwd() / f"{_default_name(path)}.rrd"
+        out = default_out(path)
     out = Path(out)
     if out.suffix != ".rrd":
         raise BadInput(f"--out {out}: a Rerun recording must end in .rrd")
@@ -90,6 +90,18 @@ def _open(path, episodes, with_findings, load):
     with DatasetView(path) as v:
         ids = select(v.ids, episodes) if episodes else None
     return load(path, ids, with_findings)
+
+
+def default_out(path: Path | str) -> Path:
+    """``audits/<dataset>.rrd`` inside a workspace (beside the audit report), else ``./<dataset>.rrd``."""
+    from demokit.audit import dataset_name
+    from demokit.workspace import find_workspace
+
+    p = Path(path).resolve()
+    ws = find_workspace(p if p.is_dir() else p.parent) or find_workspace()
+    if ws is not None:
+        return ws.recording_path(dataset_name(p, ws.root))
+    return Path.cwd() / f"{_default_name(path)}.rrd"
 
 
 def _default_name(path: Path | str) -> str:
