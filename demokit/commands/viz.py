@@ -10,7 +10,9 @@ from demokit.cli_util import force_option, out_file_option, summary
 @click.command("viz")
 @click.argument("path", type=click.Path())
 @click.option("--episodes", "spec", default=None, help="Episode ids, e.g. '0-9,12' (default: all).")
-@out_file_option(help="Recording to write (.rrd; default: audits/<dataset>.rrd in a workspace, else ./<dataset>.rrd).")
+@out_file_option(
+    help="Recording to write (.rrd; default: audits/<dataset>.rrd in a workspace, else ./<dataset>.rrd)."
+)
 @click.option("--serve", is_flag=True, help="Serve to a browser viewer instead of (or besides) a file.")
 @click.option("--web-port", type=int, default=9090, show_default=True, help="Web viewer port with --serve.")
 @click.option("--grpc-port", type=int, default=9876, show_default=True, help="Data server port with --serve.")
