@@ -68,17 +68,21 @@ def command(
         Path(workspace), Path(fixtures), "tiny" if tiny else profile, force, workers, overrides
     )
     results = run_pipeline(cfg, list(only) or None)
+    root = Path(workspace).resolve()
+
+    def short(text: str) -> str:
+        """Paths inside the workspace, relative to it (the table's title names the workspace)."""
+        return text.replace(f"{root}/", "")
+
     rows = [
         (
             r.name,
             f"{r.seconds:.1f}s",
-            "\n".join(r.made[:4]) + (f"\n(+{len(r.made) - 4} more)" if len(r.made) > 4 else ""),
-            r.note,
+            "\n".join(map(short, r.made[:4])) + (f"\n(+{len(r.made) - 4} more)" if len(r.made) > 4 else ""),
+            short(r.note),
         )
         for r in results
     ]
-    print_table(
-        rows, ["step", "time", "made", "note"], title=f"demokit pipeline ({cfg.profile}): {workspace}"
-    )
+    print_table(rows, ["step", "time", "made", "note"], title=f"demokit pipeline ({cfg.profile}): {root}")
     total = sum(r.seconds for r in results)
     summary(f"main job finished: {len(results)} steps in {total:.1f}s; workspace {Path(workspace).resolve()}")
