@@ -204,3 +204,21 @@ def test_inside_a_workspace_seeds_skip_the_workspace_demos_and_out_defaults(tmp_
     m = Manifest.read(out / "manifest.json")
     assert m.seeds["attempted"] == free
     assert m.seeds["skipped_reserved"] == sorted(s for s in used if free[0] <= s <= free[1])
+
+
+def test_run_inside_a_workspace_with_out_elsewhere_still_skips_its_seeds(tmp_path, monkeypatch):
+    """`cd ws && demokit generate --out /elsewhere` must not repeat the workspace's seeds (README seed policy)."""
+    from conftest import PUSH
+
+    from demokit.experts.generate import _reserved_seeds
+    from demokit.workspace import init_workspace
+
+    used = {e["episode_seed"] for e in json.loads(PUSH.with_suffix(".json").read_text())["episodes"]}
+    ws = init_workspace(tmp_path / "ws", [ENV], [str(PUSH)])
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert _reserved_seeds(elsewhere / "gen") == set()
+    monkeypatch.chdir(ws.root)
+    assert _reserved_seeds(elsewhere / "gen") == used
+    assert _reserved_seeds(tmp_path / "missing" / "gen") == used

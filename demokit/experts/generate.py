@@ -315,7 +315,8 @@ def _default_out(env_id: str, expert_name: str) -> Path:
 
 
 def _reserved_seeds(out: Path) -> set[int]:
-    ws = find_workspace(out.parent if out.parent.exists() else None)
+    """Seeds of the workspace holding ``out``, else of the one the command runs in (none outside both)."""
+    ws = (find_workspace(out.parent) if out.parent.exists() else None) or find_workspace()
     if ws is None:
         return set()
     from demokit.seeds import workspace_seeds
