@@ -3,10 +3,11 @@
 Directory spec (the only place file names are defined)::
 
     demokit.toml
+    layout.json                                       union layout of the tasks (layout --out, the pipeline)
     demos/<env_id>/<name>/trajectory.h5, trajectory.json, manifest.json      sources, generated, replayed, merged
     splits/<env_id>/<name>/n<size>-seed<seed>/trajectory.{h5,json}, manifest.json
     splits/<env_id>/<name>/val-seed<seed>/trajectory.{h5,json}, manifest.json   (subsample --val)
-    exports/<format>/<env_id>/<split>/...  (LeRobot root or zarr store), manifest.json, layout.json
+    exports/<format>/<env_id>/<name>/<split>/...  (LeRobot root or zarr store), manifest.json, layout.json
     data_cards/<dataset>.md
     audits/<dataset>.json, audits/<dataset>.rrd          audit reports, Rerun recordings
     runs/<run>/manifest.json, checkpoints, reports
