@@ -26,7 +26,10 @@ from demokit.layout import ALIGNMENTS
 @click.option("--pad-to", help="Union layout of these envs, e.g. PickCube-v1,PushCube-v1.")
 @click.option("--layout", "layout_file", type=click.Path(dir_okay=False), help="A layout.json to pad to.")
 @click.option(
-    "--align", type=click.Choice(ALIGNMENTS), default=None, help="Union alignment [default: fields]."
+    "--align",
+    type=click.Choice(ALIGNMENTS),
+    default=None,
+    help="Alignment of the --pad-to union [default: fields]; a --layout file keeps its own.",
 )
 @click.option(
     "--stats",
