@@ -9,7 +9,11 @@ from demokit.cli_util import force_option, json_option, print_json, print_table,
 
 @click.command("study")
 @click.option("--config", "config", type=click.Path(dir_okay=False), required=True, help="Study TOML.")
-@click.option("--out", type=click.Path(file_okay=False), help="Study folder (default: runs/study-<name>).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    help="Study folder (default: runs/study-<name> of the config's workspace, else runs/ beside the config).",
+)
 @click.option("--dry-run", is_flag=True, help="List the runs and what is already done; train nothing.")
 @force_option
 @json_option
