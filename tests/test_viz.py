@@ -159,3 +159,23 @@ def test_default_out_in_a_workspace_is_beside_the_audit(state_obs, tmp_path, mon
     rc, _, err = run_cli("viz", outside / "trajectory.h5", "--episodes", "0")
     assert rc == 0, err
     assert [p.name for p in tmp_path.glob("*.rrd")] == ["PushCube-v1-elsewhere.rrd"]
+
+
+@pytest.mark.timeout(90)
+def test_serve_starts_the_web_viewer_and_returns(state_obs):
+    """`viz --serve`: the gRPC server and the web viewer come up (rerun 0.26.2 hung with a default blueprint)."""
+    import socket
+    import urllib.request
+
+    from demokit.viz import start_server
+
+    def free_port() -> int:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+    web, grpc = free_port(), free_port()
+    r = start_server(state_obs, "0", web_port=web, grpc_port=grpc)
+    assert r.episodes == 1 and r.url.startswith(f"http://localhost:{web}/?url=rerun+http://")
+    assert str(grpc) in r.url
+    assert urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10).status == 200

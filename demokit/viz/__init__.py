@@ -58,6 +58,22 @@ def serve(
     """Serve the recording to a browser viewer (``http://localhost:<web_port>``) until interrupted."""
     import time
 
+    from demokit.cli_util import summary
+
+    r = start_server(path, episodes, web_port, grpc_port)
+    summary(f"viz: serving {r.episodes} episodes at {r.url} (Ctrl-C to stop)")
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    return r
+
+
+def start_server(
+    path: Path | str, episodes: str | None = None, web_port: int = 9090, grpc_port: int = 9876
+) -> VizResult:
+    """Start Rerun's gRPC server and web viewer in this process with the recording logged; returns at once."""
     import rerun as rr
 
     from demokit.viz.recording import blueprint, load, log_dataset, recording_id
@@ -66,21 +82,15 @@ def serve(
     view, eps, findings = _open(path, episodes, True, load)
     try:
         rec = rr.RecordingStream("demokit", recording_id=recording_id(view, [e.episode_id for e in eps]))
-        uri = rec.serve_grpc(grpc_port=grpc_port, default_blueprint=blueprint(eps))
+        # rerun-sdk 0.26.2: serve_grpc(default_blueprint=...) never returns; send the blueprint afterwards
+        uri = rec.serve_grpc(grpc_port=grpc_port)
+        rec.send_blueprint(blueprint(eps), make_active=True, make_default=True)
         rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=uri)
         tl = log_dataset(rec, eps, findings)
         rec.flush()
     finally:
         view.close()
     url = f"http://localhost:{web_port}/?url={uri}"
-    from demokit.cli_util import summary
-
-    summary(f"viz: serving {len(eps)} episodes at {url} (Ctrl-C to stop)")
-    try:
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        pass
     return VizResult(None, len(eps), sum(tl.lengths.values()), _count_entities(eps), len(findings), url)
 
 
