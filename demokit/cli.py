@@ -69,6 +69,19 @@ def cli(ctx: click.Context, debug: bool) -> None:
     ctx.ensure_object(dict)["debug"] = debug
 
 
+def _one_line(text: str) -> str:
+    """An error message on one line (library messages sometimes span several)."""
+    return " ".join(text.split())
+
+
+def _usage_line(e: click.ClickException) -> str:
+    """A click usage error as one line: the command, the problem and where the help is."""
+    ctx = getattr(e, "ctx", None)
+    where = ctx.command_path if ctx is not None else "demokit"
+    hint = f" (see '{where} --help')" if isinstance(e, click.UsageError) and ctx is not None else ""
+    return f"{where}: error: {_one_line(e.format_message())}{hint}"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args
@@ -78,7 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Exit as e:
         return int(e.exit_code)
     except click.ClickException as e:
-        e.show()
+        if debug:
+            raise
+        click.echo(_usage_line(e), err=True)
         return EXIT_BAD_INPUT
     except click.Abort:
         click.echo("demokit: aborted", err=True)
@@ -86,12 +101,12 @@ def main(argv: list[str] | None = None) -> int:
     except DemokitError as e:
         if debug:
             raise
-        click.echo(f"demokit: error: {e}", err=True)
+        click.echo(f"demokit: error: {_one_line(str(e))}", err=True)
         return e.exit_code
     except OSError as e:
         if debug:
             raise
-        click.echo(f"demokit: error: {e.filename or ''}: {e.strerror or e}", err=True)
+        click.echo(f"demokit: error: {e.filename or ''}: {_one_line(str(e.strerror or e))}", err=True)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         click.echo("demokit: interrupted", err=True)

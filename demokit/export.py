@@ -448,6 +448,11 @@ def _export(
         raise BadInput(f"inputs run at different control frequencies {fps_by_env}; export them separately")
     fps = next(iter(fps_by_env.values()))
     tasks = {e: task_text(e, overrides) for e in lay.env_ids}
+    unknown = [e for e in overrides if e != "*" and e not in lay.env_ids]
+    if unknown:
+        raise BadInput(
+            f"--task {unknown[0]}=...: {unknown[0]} is not a task of this export ({', '.join(lay.env_ids)})"
+        )
     stats = stats or ("union" if len(lay.env_ids) > 1 else "own")
     if stats not in STATS_CHOICES:
         raise BadInput(f"unknown --stats {stats!r}: choose one of {', '.join(STATS_CHOICES)}")

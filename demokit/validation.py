@@ -43,7 +43,7 @@ def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Pr
         probs.append(Problem(f, "the .json lists an episode id more than once"))
     groups = {k for k in src.h5.keys() if k.startswith("traj_")}
     names = {src.group_name(i) for i in ids}
-    for g in sorted(groups - names, key=lambda s: int(s.split("_")[1]) if s.split("_")[1].isdigit() else -1):
+    for g in sorted(groups - names, key=_group_order):
         probs.append(Problem(f, f"group {g} is in the .h5 but not in the .json"))
     for rec, raw in zip(src.records, src.meta["episodes"], strict=True):
         eid = rec.episode_id
@@ -92,6 +92,43 @@ def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Pr
     return probs
 
 
+def agreement_problems(src: ManiSkillSource) -> list[Problem]:
+    """Whether the ``.json`` and the ``.h5`` list the same episodes with the same number of actions.
+
+    Reads only the ``.h5``'s group names and ``actions`` shapes (fast: readers that copy or stream episodes
+    call it on open); ``structural_problems`` is the full check.
+    """
+    f = str(src.h5_path)
+    probs: list[Problem] = []
+    ids = src.ids
+    if len(set(ids)) != len(ids):
+        probs.append(Problem(f, "the .json lists an episode id more than once"))
+    try:
+        groups = {k for k in src.h5.keys() if k.startswith("traj_")}
+        names = {src.group_name(i) for i in ids}
+        for g in sorted(groups - names, key=_group_order):
+            probs.append(Problem(f, f"group {g} is in the .h5 but not in the .json"))
+        for rec in src.records:
+            name = src.group_name(rec.episode_id)
+            if name not in groups:
+                probs.append(Problem(f, f"in the .json but the .h5 has no group {name}", rec.episode_id))
+                continue
+            a = src.h5[name].get("actions")
+            if a is None:
+                probs.append(Problem(f, "no 'actions' dataset", rec.episode_id))
+            elif rec.elapsed_steps and int(rec.elapsed_steps) != a.shape[0]:
+                msg = f"the .json says {rec.elapsed_steps} steps, the .h5 has {a.shape[0]} actions"
+                probs.append(Problem(f, msg, rec.episode_id))
+    except (OSError, KeyError, RuntimeError) as e:
+        probs.append(Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})"))
+    return probs
+
+
+def _group_order(name: str) -> int:
+    tail = name.split("_")[1]
+    return int(tail) if tail.isdigit() else -1
+
+
 def data_problems(src: ManiSkillSource) -> list[Problem]:
     """NaN/Inf in any stored array (reads every episode)."""
     f = str(src.h5_path)
@@ -132,9 +169,19 @@ def validate(path: Path | str, check_data: bool = True) -> list[Problem]:
 def open_checked(path: Path | str, check_env: bool = True) -> ManiSkillSource:
     """Open a trajectory file, raising BadInput with the first structural problem."""
     src = ManiSkillSource(path)
-    probs = structural_problems(src, check_env=check_env)
+    _raise_first(src, structural_problems(src, check_env=check_env))
+    return src
+
+
+def open_consistent(path: Path | str) -> ManiSkillSource:
+    """Open a trajectory file whose ``.json`` and ``.h5`` agree (``agreement_problems``), else BadInput."""
+    src = ManiSkillSource(path)
+    _raise_first(src, agreement_problems(src))
+    return src
+
+
+def _raise_first(src: ManiSkillSource, probs: list[Problem]) -> None:
     if probs:
         src.close()
         more = f" (and {len(probs) - 1} more problems; run `demokit validate`)" if len(probs) > 1 else ""
         raise BadInput(probs[0].line() + more)
-    return src

@@ -14,8 +14,20 @@ from demokit.cli_util import force_option, out_file_option, summary
     help="Recording to write (.rrd; default: audits/<dataset>.rrd in a workspace, else ./<dataset>.rrd)."
 )
 @click.option("--serve", is_flag=True, help="Serve to a browser viewer instead of (or besides) a file.")
-@click.option("--web-port", type=int, default=9090, show_default=True, help="Web viewer port with --serve.")
-@click.option("--grpc-port", type=int, default=9876, show_default=True, help="Data server port with --serve.")
+@click.option(
+    "--web-port",
+    type=click.IntRange(1, 65535),
+    default=9090,
+    show_default=True,
+    help="Web viewer port with --serve.",
+)
+@click.option(
+    "--grpc-port",
+    type=click.IntRange(1, 65535),
+    default=9876,
+    show_default=True,
+    help="Data server port with --serve.",
+)
 @force_option
 def command(
     path: str, spec: str | None, out: str | None, serve: bool, web_port: int, grpc_port: int, force: bool

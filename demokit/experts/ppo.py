@@ -376,6 +376,7 @@ def train_ppo(
     check_env_id(env_id, "--env")
     check_writable(out, force)
     check_sim_backend(sim_backend)
+    config = config or PPOConfig()
     for name, v, lo in (
         ("--timesteps", timesteps, 1),
         ("--n-envs", n_envs, 1),
@@ -383,10 +384,13 @@ def train_ppo(
         ("--eval-every", eval_every, 1),
         ("--eval-episodes", eval_episodes, 1),
         ("--final-eval-episodes", final_eval_episodes, 1),
+        ("--n-steps", config.n_steps, 1),
+        ("--batch-size", config.batch_size, 2),  # SB3 asserts on a batch of 1 (normalized advantages)
     ):
         if v < lo:
             raise BadInput(f"{name}: {v} must be at least {lo}")
-    config = config or PPOConfig()
+    if config.n_steps * n_envs < 2:
+        raise BadInput(f"--n-steps {config.n_steps} x --n-envs {n_envs}: a rollout needs at least 2 steps")
     if config.batch_size > config.n_steps * n_envs:
         raise BadInput(f"batch size {config.batch_size} exceeds a rollout ({config.n_steps} x {n_envs} envs)")
     if freeze and init_from is None:

@@ -21,6 +21,19 @@ def _is_maniskill(p: Path) -> bool:
     return p.suffix in (".h5", ".json") or (p.is_dir() and any(p.glob("*.h5")))
 
 
+def check_readable(path: Path | str) -> bool:
+    """Open and close the dataset at ``path`` when a format claims it (BadInput if it is broken);
+    False when no format does (e.g. a folder holding only manifests)."""
+    p = Path(path)
+    for detect, opener in _SOURCES.values():
+        if p.exists() and detect(p):
+            src = opener(p)
+            if hasattr(src, "close"):
+                src.close()
+            return True
+    return False
+
+
 def open_source(path: Path | str) -> Any:
     """Open any supported dataset path as an Episode source."""
     p = Path(path)
@@ -34,7 +47,13 @@ def open_source(path: Path | str) -> Any:
     )
 
 
-register_source("maniskill", _is_maniskill, ManiSkillSource)
+def _open_maniskill(p: Path) -> ManiSkillSource:
+    from demokit.validation import open_consistent
+
+    return open_consistent(p)
+
+
+register_source("maniskill", _is_maniskill, _open_maniskill)
 
 
 def _open_lerobot(p: Path) -> Any:

@@ -8,6 +8,8 @@ flat state. Actions are cut back to the task's own action size.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -18,6 +20,18 @@ from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
 from demokit.sources.export_common import ExportMeta, ExportSourceMixin, make_episode
+
+
+@contextlib.contextmanager
+def _quiet_datasets() -> Iterator[None]:
+    """Silence the ``datasets`` library's own error log (the BadInput raised instead is the one line)."""
+    log = logging.getLogger("datasets")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
 
 
 def is_lerobot(p: Path) -> bool:
@@ -42,7 +56,8 @@ class LeRobotSource(ExportSourceMixin):
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         try:
-            self.dataset = LeRobotDataset(self.repo_id, root=self.root, video_backend="pyav")
+            with _quiet_datasets():  # its loader logs each unreadable file besides raising
+                self.dataset = LeRobotDataset(self.repo_id, root=self.root, video_backend="pyav")
         except Exception as e:  # LeRobot raises many types on a broken folder
             raise BadInput(f"{self.root}: LeRobot cannot load this dataset ({type(e).__name__}: {e})") from e
         for key in (STATE, ENV_STATE, ACTION):

@@ -41,14 +41,15 @@ class ZarrSource(ExportSourceMixin):
             self.group = zarr.open_group(str(self.root), mode="r")
             self.ends = np.asarray(self.group["meta/episode_ends"][:], dtype=np.int64)
             self.data = self.group["data"]
-        except (KeyError, ValueError, OSError) as e:
-            raise BadInput(f"{self.root}: unreadable zarr store ({e})") from e
-        for k in ("state", "action"):
-            if k not in self.data:
-                raise BadInput(f"{self.root}: has no data/{k}")
+            missing = [k for k in ("state", "action") if k not in self.data]
+            arrays = list(self.data.array_keys())
+        except Exception as e:  # zarr and numcodecs raise many types on a damaged store
+            raise BadInput(f"{self.root}: unreadable zarr store ({type(e).__name__}: {e})") from e
+        if missing:
+            raise BadInput(f"{self.root}: has no data/{missing[0]}")
         if self._meta.layout is None:
             raise BadInput(f"{self.root}: has no layout.json (not a demokit export)")
-        self.cameras = [k for k in self.data.array_keys() if k not in _LOW_DIM]
+        self.cameras = [k for k in arrays if k not in _LOW_DIM]
 
     @property
     def ids(self) -> list[int]:
@@ -61,6 +62,14 @@ class ZarrSource(ExportSourceMixin):
         return np.diff(np.concatenate([[0], self.ends]))
 
     def read(self, index: int) -> Episode:
+        try:
+            return self._read(index)
+        except BadInput:
+            raise
+        except Exception as e:  # a damaged chunk: zarr and numcodecs raise many types
+            raise BadInput(f"{self.root}: episode {index} cannot be read ({type(e).__name__}: {e})") from e
+
+    def _read(self, index: int) -> Episode:
         a = int(self.ends[index - 1]) if index > 0 else 0
         b = int(self.ends[index])
         n_state = self.layout.sizes[STATE]

@@ -36,27 +36,14 @@ def copy_episodes(
 
 
 def open_for_copy(path: Path | str) -> ManiSkillSource:
-    """Open a trajectory to copy episodes from, checking what a copy needs without reading every group.
+    """Open a trajectory to copy episodes from, checking what a copy needs without reading any array.
 
-    The ``.json`` must parse with unique ids and a group per record in the ``.h5`` (one ``keys()`` call);
-    ``check_selected`` then checks the episodes actually copied. ``demokit validate`` does the full check.
+    The ``.json`` and ``.h5`` must list the same episodes (unique ids) with the same number of actions
+    (``validation.agreement_problems``: group names and shapes only); ``demokit validate`` does the full check.
     """
-    src = ManiSkillSource(path)
-    try:
-        ids = src.ids
-        if len(set(ids)) != len(ids):
-            raise BadInput(f"{src.json_path}: the .json lists an episode id more than once")
-        names = set(src.h5.keys())
-        missing = [i for i in ids if src.group_name(i) not in names]
-        if missing:
-            raise BadInput(
-                f"{src.h5_path}: {len(missing)} episodes of the .json have no group in the .h5 "
-                f"(first: traj_{missing[0]}); the .h5 is truncated or does not match its .json"
-            )
-    except BadInput:
-        src.close()
-        raise
-    return src
+    from demokit.validation import open_consistent
+
+    return open_consistent(path)
 
 
 def check_selected(src: ManiSkillSource, ids: Iterable[int]) -> None:
