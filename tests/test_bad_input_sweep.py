@@ -68,6 +68,16 @@ def broken_zarr(h5: Path) -> None:
     (z / "data" / "state" / ".zarray").write_text("{junk")
 
 
+def lerobot_without_data(h5: Path) -> None:
+    """Beside the trajectory, a LeRobot folder with its meta/info.json but no episode or data parquet files."""
+    meta = h5.parent / "export.lerobot" / "meta"
+    meta.mkdir(parents=True)
+    feats = {"observation.state": [18], "observation.environment_state": [24], "action": [4]}
+    info = {"codebase_version": "v3.0", "fps": 20, "features": {k: {"shape": v} for k, v in feats.items()}}
+    (meta / "info.json").write_text(json.dumps(info))
+    (meta / "tasks.parquet").write_bytes(b"")
+
+
 # (id, edit of the input copy or None, argv with {h5} and {out}, fragments the one line must hold, out)
 CASES = [
     # click usage errors were three lines (Usage / Try / Error)
@@ -123,6 +133,12 @@ CASES = [
      ["expert", "train", "--env", "PushCube-v1", "--timesteps", "10", "--batch-size", "1", "--out", "{out}"],
      ["--batch-size", "at least 2"], "{out}"),
     ("viz-impossible-port", None, ["viz", "{h5}", "--serve", "--web-port", "-1"], ["--web-port", "-1"], None),
+    # an incomplete LeRobot folder: LeRobot asked the Hub for the missing files ("Cannot reach huggingface.co")
+    ("viz-lerobot-without-data", lerobot_without_data, ["viz", "{dir}/export.lerobot", "--out", "{out}.rrd"],
+     ["export.lerobot", "incomplete LeRobot dataset (no meta/episodes/*.parquet)"], "{out}.rrd"),
+    ("train-lerobot-without-data", lerobot_without_data,
+     ["train", "--dataset", "{dir}/export.lerobot", "--steps", "1", "--out", "{out}"],
+     ["export.lerobot", "incomplete LeRobot dataset"], "{out}"),
 ]  # fmt: skip
 
 

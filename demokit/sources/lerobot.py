@@ -34,6 +34,18 @@ def _quiet_datasets() -> Iterator[None]:
         log.setLevel(level)
 
 
+_NEEDED = ("meta/tasks.parquet", "meta/episodes/**/*.parquet", "data/**/*.parquet")
+
+
+def missing_parts(root: Path) -> str | None:
+    """What a LeRobot v3.0 folder lacks of the files its loader needs, or None. Checked before loading:
+    LeRobot asks the Hub for a missing file, which offline reads as "Cannot reach huggingface.co"."""
+    for pattern in _NEEDED:
+        if not any(root.glob(pattern)):
+            return f"{root}: incomplete LeRobot dataset (no {pattern.replace('**/', '')})"
+    return None
+
+
 def is_lerobot(p: Path) -> bool:
     return p.is_dir() and (p / "meta" / "info.json").is_file()
 
@@ -50,6 +62,9 @@ class LeRobotSource(ExportSourceMixin):
         self.root = Path(path)
         if not is_lerobot(self.root):
             raise BadInput(f"{self.root}: not a LeRobot dataset (no meta/info.json)")
+        problem = missing_parts(self.root)
+        if problem:
+            raise BadInput(problem)
         self._meta = ExportMeta(self.root)
         m = self._meta.manifest
         self.repo_id = repo_id or (m.parameters.get("repo_id") if m else None) or f"local/{self.root.name}"
