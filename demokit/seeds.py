@@ -18,6 +18,7 @@ from pathlib import Path
 
 GENERATION_SEED_BASE = 10_000
 EVAL_SEED_BASE = 1_000_000
+MAX_SEED = 2**32 - 1  # numpy's (and so ManiSkill's) reset seed range
 
 
 def free_seeds(start: int, reserved: Iterable[int] = ()) -> Iterator[int]:
@@ -31,8 +32,16 @@ def free_seeds(start: int, reserved: Iterable[int] = ()) -> Iterator[int]:
 
 
 def take_seeds(start: int, n: int, reserved: Iterable[int] = ()) -> list[int]:
+    """``n`` free seeds from ``start`` (BadInput outside the reset-seed range 0 .. MAX_SEED)."""
+    from demokit.errors import BadInput
+
+    if int(start) < 0:
+        raise BadInput(f"--seed {start}: reset seeds must be between 0 and {MAX_SEED}")
     it = free_seeds(start, reserved)
-    return [next(it) for _ in range(n)]
+    seeds = [next(it) for _ in range(n)]
+    if seeds and seeds[-1] > MAX_SEED:
+        raise BadInput(f"--seed {start}: {n} seeds from it pass {MAX_SEED}, the largest reset seed")
+    return seeds
 
 
 def eval_seeds(n: int, training_seeds: Iterable[int] = (), start: int | None = None) -> list[int]:

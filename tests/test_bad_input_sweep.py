@@ -139,6 +139,9 @@ CASES = [
     ("train-lerobot-without-data", lerobot_without_data,
      ["train", "--dataset", "{dir}/export.lerobot", "--steps", "1", "--out", "{out}"],
      ["export.lerobot", "incomplete LeRobot dataset"], "{out}"),
+    # a negative seed reached LeRobot (ValueError traceback in eval, a failed lerobot-train in train)
+    ("train-negative-seed", None, ["train", "--dataset", "{dir}", "--steps", "1", "--seed", "-1", "--out", "{out}"],
+     ["--seed -1", "between 0 and 4294967295"], "{out}"),
 ]  # fmt: skip
 
 
@@ -159,3 +162,14 @@ def test_bad_input_is_one_line_and_writes_nothing(base, tmp_path, run_cli, edit,
         assert frag.format(**fill) in lines[0], lines[0]
     if out is not None:
         assert not Path(out.format(**fill)).exists()
+
+
+def test_eval_and_generate_seeds_are_checked_where_they_are_drawn():
+    from demokit.errors import BadInput
+    from demokit.seeds import MAX_SEED, eval_seeds, take_seeds
+
+    with pytest.raises(BadInput, match=r"--seed -1: reset seeds must be between 0 and 4294967295"):
+        eval_seeds(3, start=-1)
+    with pytest.raises(BadInput, match="pass 4294967295"):
+        take_seeds(MAX_SEED - 1, 3)
+    assert take_seeds(MAX_SEED - 2, 3) == [MAX_SEED - 2, MAX_SEED - 1, MAX_SEED]

@@ -163,6 +163,10 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     steps = cfg.steps if cfg.steps is not None else p["steps"]
     if steps < 1:
         raise BadInput(f"--steps {steps}: need at least one gradient step")
+    from demokit.seeds import MAX_SEED
+
+    if not 0 <= cfg.seed <= MAX_SEED:
+        raise BadInput(f"--seed {cfg.seed}: a training seed must be between 0 and {MAX_SEED}")
     data = read_dataset(cfg.dataset)
     source = resolve_checkpoint(cfg.init_from) if cfg.init_from else None
     if source is not None:
