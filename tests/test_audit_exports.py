@@ -46,7 +46,8 @@ def check_export(path, fmt, tmp_path):
     assert not r.of("nan") and not r.of("duplicate_data")
     # viz: pads are left out; T frames per episode (an export drops the terminal observation)
     out = tmp_path / f"{fmt}.rrd"
-    write_recording(path, out=out)
+    result = write_recording(path, out=out)
+    assert result.frames == sum(lengths)  # the frame timeline has no gap where the terminal obs would be
     rec = rd.load_recording(out)
     ents = {c.entity_path for c in rec.schema().component_columns()}
     lay = layout_for(BOTH)

@@ -64,6 +64,12 @@ class EpisodeView:
     def num_steps(self) -> int:
         return int(self.actions.values.shape[0])
 
+    @property
+    def num_states(self) -> int:
+        """States held: T+1 from ManiSkill files, T from exports (their terminal observation is dropped)."""
+        held = [len(s.values) for s in self.groups.values()]
+        return min(max(held), self.num_steps + 1) if held else self.num_steps + 1
+
     def motion(self) -> np.ndarray | None:
         """What moves when the robot moves: TCP positions, else joint positions."""
         return self.ee if self.ee is not None else self.robot_qpos

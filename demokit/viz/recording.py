@@ -35,14 +35,14 @@ class Timeline:
 
     ids: list[int]
     offsets: dict[int, int]
-    lengths: dict[int, int]  # states per episode (T + 1)
+    lengths: dict[int, int]  # states per episode (T + 1, or T for exports)
 
     @classmethod
     def of(cls, eps: list[EpisodeView]) -> Timeline:
         offsets, lengths, at = {}, {}, 0
         for e in eps:
-            offsets[e.episode_id], lengths[e.episode_id] = at, e.num_steps + 1
-            at += e.num_steps + 1
+            offsets[e.episode_id], lengths[e.episode_id] = at, e.num_states
+            at += e.num_states
         return cls([e.episode_id for e in eps], offsets, lengths)
 
     def frame(self, episode_id: int, step: int) -> int:
