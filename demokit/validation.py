@@ -108,16 +108,17 @@ def agreement_problems(src: ManiSkillSource) -> list[Problem]:
         names = {src.group_name(i) for i in ids}
         for g in sorted(groups - names, key=_group_order):
             probs.append(Problem(f, f"group {g} is in the .h5 but not in the .json"))
+        counts = src.action_counts()
         for rec in src.records:
             name = src.group_name(rec.episode_id)
             if name not in groups:
                 probs.append(Problem(f, f"in the .json but the .h5 has no group {name}", rec.episode_id))
                 continue
-            a = src.h5[name].get("actions")
-            if a is None:
+            t = counts[rec.episode_id]
+            if t is None:
                 probs.append(Problem(f, "no 'actions' dataset", rec.episode_id))
-            elif rec.elapsed_steps and int(rec.elapsed_steps) != a.shape[0]:
-                msg = f"the .json says {rec.elapsed_steps} steps, the .h5 has {a.shape[0]} actions"
+            elif rec.elapsed_steps and int(rec.elapsed_steps) != t:
+                msg = f"the .json says {rec.elapsed_steps} steps, the .h5 has {t} actions"
                 probs.append(Problem(f, msg, rec.episode_id))
     except (OSError, KeyError, RuntimeError) as e:
         probs.append(Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})"))
