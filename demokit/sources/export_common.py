@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +81,16 @@ class ExportSourceMixin:
     def env_id(self) -> str:
         ids = self.env_ids
         return ids[0] if len(ids) == 1 else ",".join(ids)
+
+    def episodes(self, ids: Iterable[int] | None = None, **_kw) -> Iterator[Episode]:
+        """Episodes in export order (ids are export indexes 0..N-1), read lazily."""
+        for i in self.ids if ids is None else ids:
+            if not 0 <= int(i) < len(self):
+                raise BadInput(f"{self.root}: no episode {i} (export has {len(self)})")
+            yield self.read(int(i))
+
+    def __iter__(self) -> Iterator[Episode]:
+        return self.episodes()
 
 
 def make_episode(

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -134,15 +134,6 @@ class LeRobotSource(ExportSourceMixin):
         path = self.root / self.dataset.meta.get_video_file_path(index, key)
         frames = decode_video_frames(path, ts, self.dataset.tolerance_s, backend="pyav")
         return (frames.permute(0, 2, 3, 1).numpy() * 255.0).round().clip(0, 255).astype(np.uint8)
-
-    def episodes(self, ids: Iterable[int] | None = None, **_kw) -> Iterator[Episode]:
-        for i in self.ids if ids is None else ids:
-            if not 0 <= int(i) < len(self):
-                raise BadInput(f"{self.root}: no episode {i} (export has {len(self)})")
-            yield self.read(int(i))
-
-    def __iter__(self) -> Iterator[Episode]:
-        return self.episodes()
 
     def obs_shapes(self) -> dict[str, tuple[int, ...]]:
         return {

@@ -7,7 +7,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -91,15 +90,6 @@ class ZarrSource(ExportSourceMixin):
             col("success", bool),
             images,
         )
-
-    def episodes(self, ids: Iterable[int] | None = None, **_kw) -> Iterator[Episode]:
-        for i in self.ids if ids is None else ids:
-            if not 0 <= int(i) < len(self):
-                raise BadInput(f"{self.root}: no episode {i} (export has {len(self)})")
-            yield self.read(int(i))
-
-    def __iter__(self) -> Iterator[Episode]:
-        return self.episodes()
 
     def obs_shapes(self) -> dict[str, tuple[int, ...]]:
         out = {STATE: (self.layout.sizes[STATE],), ENV_STATE: (self.layout.sizes[ENV_STATE],)}
