@@ -9,6 +9,7 @@ worker processes joined by LeRobot's ``aggregate_datasets``), writes the statist
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -392,141 +393,104 @@ def export_dataset(
     check_writable(out, force)
     overrides = parse_task_option(task) if not isinstance(task, dict) else dict(task)
     sources = _open_sources(paths)
-    try:
-        return _export(
-            sources,
-            fmt,
-            out,
-            pad_to,
-            layout,
-            align,
-            stats,
-            repo_id,
-            overrides,
-            mix,
-            seed,
-            force,
-            workers,
-            stats_from,
-            union,
-            card,
-        )
-    finally:
-        for s in sources:
-            s.close()
-
-
-def _export(
-    sources,
-    fmt,
-    out,
-    pad_to,
-    layout,
-    align,
-    stats,
-    repo_id,
-    overrides,
-    mix,
-    seed,
-    force,
-    workers,
-    stats_from,
-    union,
-    card,
-) -> ExportResult:
-    env_ids = list(dict.fromkeys(s.env_id for s in sources))
-    modes = {s.control_mode for s in sources}
-    if len(modes) != 1:
-        raise BadInput(
-            f"inputs have different control modes ({', '.join(sorted(modes))}); replay them to one"
-        )
-    control_mode = modes.pop()
-    obs_modes = {s.obs_mode for s in sources}
-    lay = resolve_layout(env_ids, control_mode, pad_to, layout, align)
-    fps_by_env = {e: env_facts(e, control_mode)[1] for e in env_ids}
-    if len(set(fps_by_env.values())) != 1:
-        raise BadInput(f"inputs run at different control frequencies {fps_by_env}; export them separately")
-    fps = next(iter(fps_by_env.values()))
-    tasks = {e: task_text(e, overrides) for e in lay.env_ids}
-    unknown = [e for e in overrides if e != "*" and e not in lay.env_ids]
-    if unknown:
-        raise BadInput(
-            f"--task {unknown[0]}=...: {unknown[0]} is not a task of this export ({', '.join(lay.env_ids)})"
-        )
-    stats = stats or ("union" if len(lay.env_ids) > 1 else "own")
-    if stats not in STATS_CHOICES:
-        raise BadInput(f"unknown --stats {stats!r}: choose one of {', '.join(STATS_CHOICES)}")
-
-    plan, share = plan_episodes(sources, tasks, mix, seed)
-    if not plan:
-        raise BadInput("the inputs hold no episodes")
-    cameras = _cameras(sources)
-
-    acc = None
-    stat_paths: list[str] = []
-    if stats == "union":
-        if union is not None:
-            acc = union
-        else:
-            extra = _open_sources(stats_from or [])
-            try:
-                acc = union_stats(sources + extra, lay, tasks)
-            finally:
-                for s in extra:
-                    s.close()
-            stat_paths = [str(s.h5_path) for s in sources + extra]
-        lacking = [e for e in lay.env_ids if e not in acc.env_ids]
-        if lacking:
+    with contextlib.ExitStack() as stack:
+        for src in sources:
+            stack.callback(src.close)
+        env_ids = list(dict.fromkeys(s.env_id for s in sources))
+        modes = {s.control_mode for s in sources}
+        if len(modes) != 1:
             raise BadInput(
-                f"--stats union needs data of every task in the layout; none for {', '.join(lacking)}: "
-                "export all tasks' inputs together, pass --stats-from PATH, or use --stats own"
+                f"inputs have different control modes ({', '.join(sorted(modes))}); replay them to one"
             )
+        control_mode = modes.pop()
+        obs_modes = {s.obs_mode for s in sources}
+        lay = resolve_layout(env_ids, control_mode, pad_to, layout, align)
+        fps_by_env = {e: env_facts(e, control_mode)[1] for e in env_ids}
+        if len(set(fps_by_env.values())) != 1:
+            raise BadInput(
+                f"inputs run at different control frequencies {fps_by_env}; export them separately"
+            )
+        fps = next(iter(fps_by_env.values()))
+        tasks = {e: task_text(e, overrides) for e in lay.env_ids}
+        unknown = [e for e in overrides if e != "*" and e not in lay.env_ids]
+        if unknown:
+            raise BadInput(
+                f"--task {unknown[0]}=...: {unknown[0]} is not a task of this export ({', '.join(lay.env_ids)})"
+            )
+        stats = stats or ("union" if len(lay.env_ids) > 1 else "own")
+        if stats not in STATS_CHOICES:
+            raise BadInput(f"unknown --stats {stats!r}: choose one of {', '.join(STATS_CHOICES)}")
 
-    repo_id = repo_id or f"{DEFAULT_REPO_PREFIX}/{out.name}"
-    with atomic_dir(out, force=force) as tmp:
-        if fmt == "lerobot":
-            _write_lerobot(tmp, sources, plan, lay, repo_id, fps, cameras, workers)
-        else:
-            own = _write_zarr(tmp, sources, plan, lay)
-        stats_written = None
-        if acc is not None:
-            numeric = acc.stats()
-            stats_written = stats_to_json(numeric)
+        plan, share = plan_episodes(sources, tasks, mix, seed)
+        if not plan:
+            raise BadInput("the inputs hold no episodes")
+        cameras = _cameras(sources)
+
+        acc = None
+        stat_paths: list[str] = []
+        if stats == "union":
+            if union is not None:
+                acc = union
+            else:
+                extra = _open_sources(stats_from or [])
+                try:
+                    acc = union_stats(sources + extra, lay, tasks)
+                finally:
+                    for s in extra:
+                        s.close()
+                stat_paths = [str(s.h5_path) for s in sources + extra]
+            lacking = [e for e in lay.env_ids if e not in acc.env_ids]
+            if lacking:
+                raise BadInput(
+                    f"--stats union needs data of every task in the layout; none for {', '.join(lacking)}: "
+                    "export all tasks' inputs together, pass --stats-from PATH, or use --stats own"
+                )
+
+        repo_id = repo_id or f"{DEFAULT_REPO_PREFIX}/{out.name}"
+        with atomic_dir(out, force=force) as tmp:
             if fmt == "lerobot":
-                from demokit.converters.lerobot import write_stats
+                _write_lerobot(tmp, sources, plan, lay, repo_id, fps, cameras, workers)
+            else:
+                own = _write_zarr(tmp, sources, plan, lay)
+            stats_written = None
+            if acc is not None:
+                numeric = acc.stats()
+                stats_written = stats_to_json(numeric)
+                if fmt == "lerobot":
+                    from demokit.converters.lerobot import write_stats
 
-                write_stats(tmp, numeric)
-        if fmt == "zarr":
-            (tmp / STATS_FILE).write_text(
-                json.dumps(stats_written or stats_to_json(own.stats()), indent=1) + "\n"
+                    write_stats(tmp, numeric)
+            if fmt == "zarr":
+                (tmp / STATS_FILE).write_text(
+                    json.dumps(stats_written or stats_to_json(own.stats()), indent=1) + "\n"
+                )
+            lay.write(tmp / LAYOUT_FILE)
+            manifest = _manifest(
+                sources,
+                fmt,
+                out,
+                plan,
+                lay,
+                stats,
+                stat_paths,
+                acc,
+                fps,
+                tasks,
+                mix,
+                seed,
+                share,
+                repo_id,
+                control_mode,
+                sorted(obs_modes),
+                cameras,
+                workers,
             )
-        lay.write(tmp / LAYOUT_FILE)
-        manifest = _manifest(
-            sources,
-            fmt,
-            out,
-            plan,
-            lay,
-            stats,
-            stat_paths,
-            acc,
-            fps,
-            tasks,
-            mix,
-            seed,
-            share,
-            repo_id,
-            control_mode,
-            sorted(obs_modes),
-            cameras,
-            workers,
-        )
-        manifest.write(tmp / MANIFEST_FILE)
-    frames = sum(p.length for p in plan)
-    result = ExportResult(out, fmt, len(plan), frames, lay.env_ids, fps, stats, lay, manifest, share)
-    if card:
-        result.card = _write_card(out)
-    return result
+            manifest.write(tmp / MANIFEST_FILE)
+        frames = sum(p.length for p in plan)
+        result = ExportResult(out, fmt, len(plan), frames, lay.env_ids, fps, stats, lay, manifest, share)
+        if card:
+            result.card = _write_card(out)
+        return result
 
 
 def _write_card(out: Path) -> Path | None:
