@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
@@ -29,7 +30,26 @@ def single_thread_worker() -> None:
         pass
 
 
+def fork_is_safe() -> bool:
+    """Whether workers may be forked from this process: the platform forks and CUDA is not initialized.
+
+    Forking skips each worker's 4 CPU-second import of torch and ManiSkill. It is safe as long as this
+    process holds no simulator, Vulkan device or CUDA context (the callers that use it build those in the
+    workers only).
+    """
+    if "fork" not in mp.get_all_start_methods():
+        return False
+    import sys
+
+    torch = sys.modules.get("torch")
+    return torch is None or not torch.cuda.is_initialized()
+
+
 def _init(user_init: Callable[..., None] | None, args: tuple[Any, ...]) -> None:
+    # a forked worker inherits the parent's Python signal handlers (generate's clean-stop handler):
+    # workers must die on SIGTERM and leave SIGINT to the parent, as spawned ones do
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     single_thread_worker()
     if user_init is not None:
         user_init(*args)
@@ -41,11 +61,13 @@ def ordered_map(
     workers: int = 1,
     initializer: Callable[..., None] | None = None,
     initargs: tuple[Any, ...] = (),
+    start_method: str = "spawn",
 ) -> Iterator[R]:
     """Apply ``fn`` to each task and yield results in task order.
 
-    ``workers <= 1`` runs in this process (no pickling, easy debugging); otherwise a spawn-context pool
-    (SAPIEN and CUDA do not survive fork) runs them, one task at a time per worker.
+    ``workers <= 1`` runs in this process (no pickling, easy debugging); otherwise a pool runs them, one
+    task at a time per worker. The default ``spawn`` is always safe (SAPIEN and CUDA do not survive fork);
+    ``fork`` (see ``fork_is_safe``) saves the workers' imports where this process built no simulator.
     """
     if workers <= 1:
         if initializer is not None:
@@ -53,6 +75,6 @@ def ordered_map(
         for t in tasks:
             yield fn(t)
         return
-    ctx = mp.get_context("spawn")
+    ctx = mp.get_context(start_method)
     with ctx.Pool(workers, initializer=_init, initargs=(initializer, initargs)) as pool:
         yield from pool.imap(fn, tasks, chunksize=1)

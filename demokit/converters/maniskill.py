@@ -45,12 +45,18 @@ def write_tree(parent: h5py.Group, name: str, tree: ArrayTree | np.ndarray) -> N
         write_array(parent, name, tree)
 
 
-def copy_group(src: h5py.Group, dst_parent: h5py.Group, name: str) -> None:
-    """Copy a group's datasets as stored (same dtype, chunks, filters), without timestamps."""
+def copy_group(src: h5py.Group, dst_parent: h5py.Group, name: str, by_name: bool = False) -> None:
+    """Copy a group's datasets as stored (same dtype, chunks, filters), without timestamps.
+
+    Members are copied in the source's iteration order, or in name order with ``by_name`` (the order of a
+    file without tracked creation order, so a copy from RecordEpisode's creation-ordered file equals a copy
+    from a demokit-written copy of it).
+    """
     g = create_group(dst_parent, name)
-    for k, v in src.items():
+    items = sorted(src.items()) if by_name else src.items()
+    for k, v in items:
         if isinstance(v, h5py.Group):
-            copy_group(v, g, k)
+            copy_group(v, g, k, by_name)
         else:
             kw: dict[str, Any] = {"track_times": False, "dtype": v.dtype}
             if v.chunks is not None:
@@ -100,7 +106,12 @@ class ManiSkillWriter:
         self.records.append(ep.record)
 
     def copy_from(
-        self, src_h5: h5py.File, record: EpisodeRecord, new_id: int | None = None, native: bool = False
+        self,
+        src_h5: h5py.File,
+        record: EpisodeRecord,
+        new_id: int | None = None,
+        native: bool = False,
+        by_name: bool = False,
     ) -> None:
         """Copy an episode group from another ManiSkill file as stored (optionally under a new id).
 
@@ -115,7 +126,7 @@ class ManiSkillWriter:
         if native:
             src_h5.copy(src, self.h5, f"traj_{rec.episode_id}")
         else:
-            copy_group(src, self.h5, f"traj_{rec.episode_id}")
+            copy_group(src, self.h5, f"traj_{rec.episode_id}", by_name)
         self.records.append(rec)
 
     def close(self) -> None:

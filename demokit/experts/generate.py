@@ -217,28 +217,9 @@ def _run_attempt(index: int, seed: int) -> Attempt:
         h5.with_suffix(".json").unlink(missing_ok=True)
         return Attempt(index, seed, False, 0, reason)
     record = episodes[0]
-    canonical = _canonical_copy(h5, record, cfg)
-    return Attempt(index, seed, success, int(record["elapsed_steps"]), reason, str(canonical), record)
-
-
-def _canonical_copy(h5: Path, record: dict[str, Any], cfg: GenConfig) -> Path:
-    """Rewrite RecordEpisode's file with demokit's writer and drop the original.
-
-    RecordEpisode creates groups with tracked creation order, demokit's writer without; copying from a
-    demokit-written file is what ``resume`` does with the finished episodes, so every episode reaches the
-    output through the same kind of copy and the bytes do not depend on whether the run was resumed.
-    """
-    import h5py
-
-    from demokit.converters.maniskill import ManiSkillWriter
-    from demokit.episode import EpisodeRecord
-
-    out = h5.with_name(h5.stem + ".canonical.h5")
-    with h5py.File(h5, "r") as src, ManiSkillWriter(out, env_info_for(cfg)) as w:
-        w.copy_from(src, EpisodeRecord.from_json(record))
-    h5.unlink()
-    h5.with_suffix(".json").unlink()
-    return out
+    # the main process copies the episode from RecordEpisode's file in name order (``by_name``), which is
+    # how a resumed run copies the episodes it keeps from demokit's own file: same bytes either way
+    return Attempt(index, seed, success, int(record["elapsed_steps"]), reason, str(h5), record)
 
 
 # ------------------------------------------------------------------------------------------ main side
@@ -574,7 +555,7 @@ def _assemble(
     from demokit.cli_util import progress
     from demokit.converters.maniskill import ManiSkillWriter
     from demokit.episode import EpisodeRecord
-    from demokit.pool import ordered_map
+    from demokit.pool import fork_is_safe, ordered_map
 
     n = int(p["n"])
     env_info = env_info_for(cfg)
@@ -596,7 +577,7 @@ def _assemble(
             return
         with h5py.File(h5p, "r") as f:
             for raw in json.loads(jsp.read_text())["episodes"]:
-                w.copy_from(f, EpisodeRecord.from_json(raw))
+                w.copy_from(f, EpisodeRecord.from_json(raw), by_name=True)
 
     try:
         if previous is not None:
@@ -610,7 +591,9 @@ def _assemble(
         fn = _iter_block if workers <= 1 else _run_block
         with _Stopper() as stopper:
             try:
-                results = ordered_map(fn, blocks, workers, _init_worker, (cfg,))
+                # this process imported ManiSkill but built no env: forked workers skip the import
+                start = "fork" if fork_is_safe() else "spawn"
+                results = ordered_map(fn, blocks, workers, _init_worker, (cfg,), start)
 
                 def postfix() -> str:
                     tried = counts["ok"] + counts["failed"]
@@ -686,7 +669,7 @@ def _consume(att: Attempt, writer: Any, fwriter: Any, counts: dict[str, int]) ->
     if target is not None and att.record is not None:
         rec = EpisodeRecord.from_json(att.record)
         with h5py.File(att.file, "r") as f:
-            target.copy_from(f, rec, new_id=len(target.records))
+            target.copy_from(f, rec, new_id=len(target.records), by_name=True)
     _drop(att)
 
 
