@@ -1,19 +1,22 @@
-"""SHA-256 of files and trees, as recorded in manifests."""
+"""SHA-256 of files and trees, as recorded in manifests (remembered per unchanged file: demokit.filecache)."""
 
 from __future__ import annotations
 
 import hashlib
 from pathlib import Path
 
-_CHUNK = 1 << 20
-
 
 def sha256_file(path: Path | str) -> str:
-    h = hashlib.sha256()
+    from demokit import filecache
+
+    before = filecache.identities([path])
+    known = filecache.lookup("sha256", [path]) if before is not None else None
+    if known is not None:
+        return known
     with open(path, "rb") as f:
-        while chunk := f.read(_CHUNK):
-            h.update(chunk)
-    return h.hexdigest()
+        digest = hashlib.file_digest(f, "sha256").hexdigest()
+    filecache.remember("sha256", [path], digest, before)
+    return digest
 
 
 def sha256_tree(root: Path | str) -> str:

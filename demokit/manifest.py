@@ -7,6 +7,7 @@ the exact command, the parent manifests (embedded, so a card can be rendered fro
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import platform
@@ -48,6 +49,11 @@ _VERSIONED = (
 
 def stack_versions() -> dict[str, str]:
     """Versions of Python and the packages demokit's outputs depend on (read without importing them)."""
+    return dict(_stack_versions())
+
+
+@functools.cache
+def _stack_versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
     for name in _VERSIONED:
         try:
@@ -117,7 +123,7 @@ class Manifest:
     def write(self, path: Path | str) -> Path:
         path = Path(path)
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # no copy needed to dump
-        path.write_text(json.dumps(fields, indent=2, sort_keys=False, default=_json_default) + "\n")
+        path.write_text(dumps_readable(fields) + "\n")
         return path
 
     @classmethod
@@ -162,6 +168,27 @@ def _copy_containers(x: Any) -> Any:
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         return dataclasses.asdict(x)
     return x
+
+
+def dumps_readable(obj: Any, depth: int = 3, _indent: str = "") -> str:
+    """JSON indented for its first ``depth`` levels, deeper values (and lists of scalars) on one line each.
+
+    Manifests embed their parents' manifests, with id lists and logs; fully indented they were 4x larger and
+    took Python's pure-Python indenting encoder 0.1 s per 1,000-episode split. Values below ``depth`` go
+    through the C encoder.
+    """
+    flat = isinstance(obj, list | tuple) and all(type(v) in _LEAVES for v in obj)  # ids, seeds: one line
+    empty = isinstance(obj, dict | list | tuple) and not obj
+    if depth == 0 or not isinstance(obj, dict | list | tuple) or empty or flat:
+        return json.dumps(obj, default=_json_default)
+    inner = _indent + "  "
+    if isinstance(obj, dict):
+        items = [
+            f"{inner}{json.dumps(str(k))}: {dumps_readable(v, depth - 1, inner)}" for k, v in obj.items()
+        ]
+        return "{\n" + ",\n".join(items) + "\n" + _indent + "}"
+    items = [inner + dumps_readable(v, depth - 1, inner) for v in obj]
+    return "[\n" + ",\n".join(items) + "\n" + _indent + "]"
 
 
 def _json_default(obj: Any) -> Any:

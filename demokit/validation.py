@@ -96,8 +96,22 @@ def agreement_problems(src: ManiSkillSource) -> list[Problem]:
     """Whether the ``.json`` and the ``.h5`` list the same episodes with the same number of actions.
 
     Reads only the ``.h5``'s group names and ``actions`` shapes (fast: readers that copy or stream episodes
-    call it on open); ``structural_problems`` is the full check.
+    call it on open); ``structural_problems`` is the full check. A pair of files that agreed is remembered
+    until either changes (``demokit.filecache``).
     """
+    from demokit import filecache
+
+    pair = [src.h5_path, src.json_path]
+    before = filecache.identities(pair)
+    if before is not None and filecache.lookup("agreement", pair):
+        return []  # these exact files agreed when last checked
+    probs = _agreement_problems(src)
+    if not probs:
+        filecache.remember("agreement", pair, True, before)
+    return probs
+
+
+def _agreement_problems(src: ManiSkillSource) -> list[Problem]:
     f = str(src.h5_path)
     probs: list[Problem] = []
     ids = src.ids

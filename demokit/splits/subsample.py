@@ -18,7 +18,7 @@ from demokit.cli_util import progress
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
 from demokit.manifest import Manifest, manifest_beside, stack_versions
-from demokit.sources.maniskill import ManiSkillSource
+from demokit.sources.maniskill import ManiSkillSource, trajectory_pair
 from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
 from demokit.splits.plan import METHOD, Eligibility, SeedPlan, eligible, plan_seed
 from demokit.workspace import MANIFEST_FILE, split_dirname, val_dirname
@@ -54,6 +54,14 @@ class _Job:
             if p.n_val:
                 t.append((self.out / val_dirname(p.seed), "validation", p.n_val, p))
         return t
+
+
+def _sha256_if_file(path: Path) -> str | None:
+    """SHA-256 of a file, or None where it cannot be read (``open_for_copy`` then names the problem)."""
+    try:
+        return sha256_file(path)
+    except OSError:
+        return None
 
 
 def _as_list(x: int | Sequence[int], what: str) -> list[int]:
@@ -106,6 +114,8 @@ def subsample_many(
         hasher = stack.enter_context(ThreadPoolExecutor(1))
         planned: list[_Job] = []
         for source, out in jobs:
+            # the hash (GIL-free in hashlib) runs while the records are parsed and checked
+            h5_hash = hasher.submit(_sha256_if_file, trajectory_pair(source)[0])
             src = stack.enter_context(open_for_copy(source))
             elig = eligible(src.records, include_failed, keep_duplicate_seeds, _final_success(src))
             try:
@@ -119,7 +129,7 @@ def subsample_many(
                 Path(out).absolute(),
                 elig,
                 plans,
-                hasher.submit(sha256_file, src.h5_path),
+                h5_hash,
                 sha256_file(src.json_path),
                 parent.to_dict() if parent is not None else None,
                 versions,
