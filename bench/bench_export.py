@@ -134,7 +134,20 @@ def case_demokit_zarr(path: Path, out: Path) -> int:
     return export_dataset([path], "zarr", out).frames
 
 
+# what each case imports before its clock starts (both sides of a comparison import the same stack)
+IMPORTS = {
+    "lerobot": ["torch", "lerobot.datasets.lerobot_dataset", "lerobot.datasets.aggregate", "demokit.export",
+                "demokit.converters.lerobot", "demokit.sources.maniskill"],
+    "zarr": ["zarr", "numcodecs", "demokit.export", "demokit.converters.zarr_store", "demokit.sources.maniskill"],
+}  # fmt: skip
+
+
 def run_one(name: str, path: Path, out: Path) -> dict:
+    import importlib
+
+    t_start = time.perf_counter()
+    for mod in IMPORTS["zarr" if "zarr" in name else "lerobot"]:
+        importlib.import_module(mod)
     t0 = time.perf_counter()
     if name == "demokit_lerobot_w2":
         frames = case_demokit_lerobot(path, out, workers=2)
@@ -143,13 +156,13 @@ def run_one(name: str, path: Path, out: Path) -> dict:
     dt = time.perf_counter() - t0
     peak_self = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     peak_kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return {"case": name, "frames": frames, "seconds": dt, "fps": frames / dt,
+    return {"case": name, "frames": frames, "seconds": dt, "imports_s": t0 - t_start, "fps": frames / dt,
             "peak_rss_mib": max(peak_self, peak_kids) / 1024}  # fmt: skip
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--episodes", type=int, nargs="+", default=[100, 1000])
     ap.add_argument("--replay", type=int, default=8)
     ap.add_argument("--one", choices=CASES)
     ap.add_argument("--input", type=Path)
@@ -161,56 +174,80 @@ def main() -> None:
         return
     work = Path(tempfile.mkdtemp(prefix="bench_export_"))
     try:
-        path = make_input(work, args.episodes, args.replay)
-        rows = []
-        for name in CASES:
-            out = work / f"out-{name}"
-            r = subprocess.run([sys.executable, __file__, "--one", name, "--input", str(path), "--out", str(out)],
-                               capture_output=True, text=True)  # fmt: skip
-            if r.returncode != 0:
-                raise SystemExit(f"{name} failed:\n{r.stderr[-3000:]}")
-            rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
-            print(rows[-1], flush=True)
-        write_report(rows, args.episodes)
+        runs = {}
+        for n in args.episodes:
+            path = make_input(work / f"n{n}", n, args.replay)
+            rows = []
+            for name in CASES:
+                out = work / f"n{n}" / f"out-{name}"
+                cmd = [sys.executable, __file__, "--one", name, "--input", str(path), "--out", str(out)]
+                r = subprocess.run(cmd, capture_output=True, text=True)
+                if r.returncode != 0:
+                    raise SystemExit(f"{name} failed:\n{r.stderr[-3000:]}")
+                rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
+                print(n, rows[-1], flush=True)
+                shutil.rmtree(out, ignore_errors=True)
+            runs[n] = rows
+        write_report(runs)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def write_report(rows: list[dict], episodes: int) -> None:
-    by = {r["case"]: r for r in rows}
+def write_report(runs: dict[int, list[dict]]) -> None:
     versions = ", ".join(
-        f"{n} {metadata.version(n)}" for n in ("lerobot", "zarr", "numcodecs", "mani-skill", "numpy")
+        f"{m} {metadata.version(m)}" for m in ("lerobot", "zarr", "numcodecs", "mani-skill", "numpy")
     )
-    base_lr, base_z = by["lerobot_docs_loop"], by["zarr_direct"]
+    first = min(runs)
+    by = {r["case"]: r for r in runs[first]}
     lines = [
         "## Export (`demokit export`)\n",
-        f"State-only PickCube export of {episodes} episodes ({base_lr['frames']} frames), each case in its own "
-        f"process, one run, side by side (machine shared with other jobs: compare ratios). Versions: {versions}.\n",
-        "| case | seconds | frames/s | ratio | peak RSS MiB |",
-        "|---|---:|---:|---:|---:|",
+        f"State-only PickCube export of {first} episodes ({by['demokit_lerobot']['frames']} frames), each case in"
+        f" its own process, side by side in one run. Versions: {versions}.\n",
+        "Write time starts after the case's imports (torch + LeRobot, or zarr: the same for both sides of a"
+        " comparison); the process total adds them. Throughput ratios are on write time.\n",
+        "| case | write s | frames/s | ratio | imports s | process total s | ratio on total | peak RSS MiB |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for name, ref in (("lerobot_docs_loop", base_lr), ("demokit_lerobot", base_lr), ("demokit_lerobot_w2", base_lr),
-                      ("zarr_direct", base_z), ("demokit_zarr", base_z)):  # fmt: skip
-        r = by[name]
-        lines.append(f"| {name} | {r['seconds']:.2f} | {r['fps']:.0f} | {r['fps'] / ref['fps']:.2f}x "
-                     f"| {r['peak_rss_mib']:.0f} |")  # fmt: skip
+    ref_of = {"lerobot": "lerobot_docs_loop", "zarr": "zarr_direct"}
+    for name in CASES:
+        r, ref = by[name], by[ref_of["zarr" if "zarr" in name else "lerobot"]]
+        total, ref_total = r["seconds"] + r["imports_s"], ref["seconds"] + ref["imports_s"]
+        lines.append(f"| {name} | {r['seconds']:.2f} | {r['fps']:.0f} | {r['fps'] / ref['fps']:.2f}x | "
+                     f"{r['imports_s']:.1f} | {total:.2f} | {ref_total / total:.2f}x | {r['peak_rss_mib']:.0f} |")  # fmt: skip
+    if len(runs) > 1:
+        sizes = sorted(runs)
+        lines += ["", f"Growth from {sizes[0]} to {sizes[-1]} episodes (write s; linear growth would be "
+                  f"{sizes[-1] / sizes[0]:.0f}x):", "",
+                  "| case | " + " | ".join(f"{n} episodes" for n in sizes) + " | growth | peak RSS MiB at "
+                  f"{sizes[-1]} | ratio at {sizes[-1]} |",
+                  "|---|" + "---:|" * (len(sizes) + 3)]  # fmt: skip
+        last = {r["case"]: r for r in runs[sizes[-1]]}
+        for name in CASES:
+            t = [{r["case"]: r for r in runs[n]}[name]["seconds"] for n in sizes]
+            ref = last[ref_of["zarr" if "zarr" in name else "lerobot"]]
+            lines.append(f"| {name} | " + " | ".join(f"{x:.2f}" for x in t) + f" | {t[-1] / t[0]:.1f}x | "
+                         f"{last[name]['peak_rss_mib']:.0f} | {last[name]['fps'] / ref['fps']:.2f}x |")  # fmt: skip
     lines += [
         "",
         "- `lerobot_docs_loop`: LeRobot's documented loop (`add_frame` per frame, `save_episode` per episode, "
         "`finalize`) on the same packed frames; ratio column for LeRobot rows is against it.",
         "- `demokit_lerobot`: `export_dataset(..., 'lerobot')` end to end (read .h5, pack to the layout, whole-episode "
         "`save_episode` buffers, stats, manifest with input SHA-256); `_w2`: `--workers 2`, two shards written in "
-        "parallel and joined by `lerobot.datasets.aggregate.aggregate_datasets`.",
+        "parallel (forked after the imports) and joined by `lerobot.datasets.aggregate.aggregate_datasets`.",
         "- `zarr_direct`: the same arrays concatenated and written with `zarr.create_array` (format 2, same Blosc codec "
         "and time chunks); ratio column for zarr rows is against it (>= 0.5x meets 'within 2x').",
         "- Peak RSS includes the interpreter and imports (torch, lerobot); for `_w2` it is the larger of the parent "
         "and one worker.",
         f"- Load average when the report was written: {', '.join(f'{x:.1f}' for x in os.getloadavg())} "
         f"(on {os.cpu_count()} cores).",
-        "- Where the LeRobot time goes: `save_episode` per episode. Most of it was LeRobot's per-row "
-        "`embed_images` map, an identity for datasets without `image` features; demokit skips that pass (same "
-        "parquet columns, values and features metadata; tests/test_export.py checks). What is left is LeRobot's "
-        "`datasets.Dataset.from_dict` (fingerprint hashing) and per-episode stats, paid by both paths.",
+        "- Where the LeRobot time goes: `save_episode` per episode. demokit hands it whole-episode buffers and skips"
+        " three passes whose results never reach the files (`demokit.converters.lerobot.lean_save_episode`: the"
+        " identity `embed_images` map, `datasets`' dill fingerprint of the one-episode buffer, a pandas task"
+        " lookup per frame; tests/test_export.py compares every file with LeRobot's plain save). What is left is"
+        " LeRobot's per-episode stats (quantile histograms, about half), `datasets` encoding and the"
+        " stats/info JSON LeRobot rewrites after every episode, paid by both paths.",
+        "- `--workers 2` pays LeRobot's `aggregate_datasets` (it reloads each shard's metadata through"
+        " `datasets`), so it only helps on large exports.",
         "",
     ]
     out = ROOT / "bench" / "results" / "export.md"

@@ -314,7 +314,7 @@ def _write_lerobot(
     cameras: dict[str, tuple[int, ...]],
     workers: int,
 ) -> None:
-    from demokit.pool import ordered_map
+    from demokit.pool import fork_is_safe, ordered_map
 
     paths = [str(s.h5_path) for s in sources]
     tmp.rmdir()  # LeRobotDataset.create makes the root itself
@@ -333,7 +333,9 @@ def _write_lerobot(
             _ShardJob(paths, part, layout.to_dict(), str(shard_dir / f"shard-{i:03d}"), repo_id, fps, cameras)
             for i, part in enumerate(parts)
         ]
-        list(ordered_map(_write_lerobot_shard, jobs, workers=min(workers, len(jobs))))
+        # this process imported LeRobot and built no simulator: forked shard writers skip the imports
+        start = "fork" if fork_is_safe() else "spawn"
+        list(ordered_map(_write_lerobot_shard, jobs, min(workers, len(jobs)), start_method=start))
         _quiet()
         aggregate_datasets(
             [f"{repo_id}-shard{i}" for i in range(len(jobs))],

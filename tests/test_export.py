@@ -344,8 +344,11 @@ def test_workspace_exports_every_split_with_one_layout_and_union_stats(tmp_path_
         export_workspace(ws, ["zarr"])
 
 
-def test_skipping_lerobots_identity_embed_pass_writes_identical_parquet(tmp_path, monkeypatch):
+def test_lean_save_episode_writes_the_files_lerobots_plain_save_writes(tmp_path, monkeypatch):
+    """Skipping the identity embed pass, the buffer fingerprint and per-frame task lookups changes no file."""
     import contextlib
+
+    import pyarrow.parquet as pq
 
     import demokit.converters.lerobot as lr
     from demokit.converters.frames import Frames
@@ -354,7 +357,7 @@ def test_skipping_lerobots_identity_embed_pass_writes_identical_parquet(tmp_path
     layout = layout_for(["PickCube-v1"], action_dims={"PickCube-v1": 4})
     rng = np.random.default_rng(0)
 
-    def frames(T: int) -> Frames:
+    def frames(T: int, task: str) -> Frames:
         a = {
             STATE: rng.normal(size=(T, 18)).astype(np.float32),
             ENV_STATE: rng.normal(size=(T, 24)).astype(np.float32),
@@ -363,26 +366,33 @@ def test_skipping_lerobots_identity_embed_pass_writes_identical_parquet(tmp_path
             "next.done": np.arange(T) == T - 1,
             "next.success": rng.random(T) > 0.5,
         }
-        return Frames("PickCube-v1", "pick", a, {}, "test")
+        return Frames("PickCube-v1", task, a, {}, "test")
 
-    eps = [frames(7), frames(5)]
-    outs = []
-    for name, skip in (("skip", True), ("plain", False)):
-        if not skip:
-            monkeypatch.setattr(lr, "identity_embed_skipped", lambda _f: contextlib.nullcontext())
+    eps = [frames(7, "pick"), frames(5, "push"), frames(6, "pick")]
+    for name, lean in (("lean", True), ("plain", False)):
+        if not lean:
+            monkeypatch.setattr(lr, "lean_save_episode", lambda _d, _f: contextlib.nullcontext())
         with lr.LeRobotWriter(tmp_path / name, "t/x", 20, layout) as w:
             for f in eps:
                 w.write(f)
-        outs.append(sorted((tmp_path / name / "data").rglob("*.parquet")))
-    assert [p.name for p in outs[0]] == [p.name for p in outs[1]]
-    import pyarrow.parquet as pq
-
-    for a, b in zip(*outs, strict=True):
+            assert "get_task_index" not in vars(w.dataset.meta)  # the memo is gone after each episode
+    lean_root, plain_root = tmp_path / "lean", tmp_path / "plain"
+    files = sorted(p.relative_to(lean_root) for p in lean_root.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(plain_root) for p in plain_root.rglob("*") if p.is_file())
+    assert any(f.parts[0] == "data" for f in files) and Path("meta/tasks.parquet") in files
+    for rel in files:
+        a, b = lean_root / rel, plain_root / rel
+        if rel.suffix != ".parquet":
+            assert a.read_bytes() == b.read_bytes(), rel
+            continue
         ta, tb = pq.read_table(a), pq.read_table(b)
-        assert ta.equals(tb) and ta.schema.equals(tb.schema)  # same columns, types and values
-        meta = [json.loads(t.schema.metadata[b"huggingface"]) for t in (ta, tb)]
-        meta[1].pop("fingerprint")  # the only difference: the id datasets' map() stamps on its output
-        assert meta[0] == meta[1]
+        assert ta.equals(tb) and ta.schema.equals(tb.schema, check_metadata=False), rel
+        if rel.parts[0] == "data":
+            meta = [json.loads(t.schema.metadata[b"huggingface"]) for t in (ta, tb)]
+            meta[1].pop("fingerprint")  # the only difference: the id datasets' map() stamps on its output
+            assert meta[0] == meta[1]
+    tasks = pq.read_table(lean_root / "data" / "chunk-000" / "file-000.parquet").column("task_index")
+    assert tasks.to_pylist() == [0] * 7 + [1] * 5 + [0] * 6
 
 
 @pytest.mark.slow

@@ -54,26 +54,53 @@ def action_names(layout: Layout) -> list[str]:
 
 
 @contextlib.contextmanager
-def identity_embed_skipped(features: dict[str, dict]) -> Iterator[None]:
-    """Skip LeRobot's per-row ``embed_images`` pass while saving an episode of a dataset without ``image``
-    features: there it is an identity (``embed_table_storage`` only rewrites image columns) that costs most
-    of ``save_episode``. The parquet holds the same columns, types, values and features metadata (only the
-    fingerprint ``datasets.map`` stamps is absent; tests/test_export.py checks)."""
+def lean_save_episode(dataset: Any, features: dict[str, dict]) -> Iterator[None]:
+    """Skip three passes of LeRobot's ``save_episode`` whose results never reach the files it writes.
+
+    - The per-row ``embed_images`` map, for a dataset without ``image`` features: there it is an identity
+      (``embed_table_storage`` only rewrites image columns).
+    - ``datasets``' content fingerprint of the temporary one-episode ``Dataset`` (it dill-pickles every
+      row; only ``datasets``' cache uses it, and it is not written to the parquet).
+    - A pandas lookup of the task index for every frame of the episode: memoized for the call (tasks are
+      registered before the lookups).
+
+    The files hold the same columns, types, values, metadata and stats (only the fingerprint that
+    ``datasets.map`` stamps is absent; tests/test_export.py compares every file).
+    """
+    import datasets.arrow_dataset as hf_arrow
     import lerobot.datasets.lerobot_dataset as lrd
 
-    if any(f["dtype"] == "image" for f in features.values()):
-        yield
-        return
-    original = lrd.embed_images
-    lrd.embed_images = _identity
+    saved = {"embed": lrd.embed_images, "fingerprint": hf_arrow.generate_fingerprint}
+    if not any(f["dtype"] == "image" for f in features.values()):
+        lrd.embed_images = _identity
+    hf_arrow.generate_fingerprint = _episode_buffer_fingerprint
+    meta = dataset.meta
+    lookup = meta.get_task_index
+    known: dict[str, int] = {}
+
+    def task_index(task: str) -> int | None:
+        if task not in known:
+            index = lookup(task)
+            if index is None:
+                return None
+            known[task] = index
+        return known[task]
+
+    meta.get_task_index = task_index
     try:
         yield
     finally:
-        lrd.embed_images = original
+        lrd.embed_images = saved["embed"]
+        hf_arrow.generate_fingerprint = saved["fingerprint"]
+        del meta.get_task_index  # the instance attribute; the class's method is back
 
 
 def _identity(dataset):
     return dataset
+
+
+def _episode_buffer_fingerprint(dataset) -> str:
+    return "demokit-episode-buffer"
 
 
 class LeRobotWriter:
@@ -109,7 +136,7 @@ class LeRobotWriter:
     def write(self, frames: Frames) -> None:
         import warnings
 
-        with warnings.catch_warnings(), identity_embed_skipped(self.features):
+        with warnings.catch_warnings(), lean_save_episode(self.dataset, self.features):
             # LeRobot's stats note that bool flags are histogrammed as uint8
             warnings.filterwarnings("ignore", "Converting input from bool", RuntimeWarning)
             if self.has_video:
