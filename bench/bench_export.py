@@ -181,7 +181,10 @@ def main() -> None:
             for name in CASES:
                 out = work / f"n{n}" / f"out-{name}"
                 cmd = [sys.executable, __file__, "--one", name, "--input", str(path), "--out", str(out)]
-                r = subprocess.run(cmd, capture_output=True, text=True)
+                # cold: nothing remembered about the input (demokit.filecache), like a freshly written split
+                r = subprocess.run(
+                    cmd, capture_output=True, text=True, env={**os.environ, "DEMOKIT_FILE_CACHE": "0"}
+                )
                 if r.returncode != 0:
                     raise SystemExit(f"{name} failed:\n{r.stderr[-3000:]}")
                 rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
@@ -236,6 +239,8 @@ def write_report(runs: dict[int, list[dict]]) -> None:
         "parallel (forked after the imports) and joined by `lerobot.datasets.aggregate.aggregate_datasets`.",
         "- `zarr_direct`: the same arrays concatenated and written with `zarr.create_array` (format 2, same Blosc codec "
         "and time chunks); ratio column for zarr rows is against it (>= 0.5x meets 'within 2x').",
+        "- demokit runs cold (`DEMOKIT_FILE_CACHE=0`): it hashes the input and checks its structure, as on a"
+        " split written moments before.",
         "- Peak RSS includes the interpreter and imports (torch, lerobot); for `_w2` it is the larger of the parent "
         "and one worker.",
         f"- Load average when the report was written: {', '.join(f'{x:.1f}' for x in os.getloadavg())} "

@@ -26,10 +26,13 @@ class Problem:
 
 
 def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Problem]:
-    """Problems found from the ``.json`` and the ``.h5`` metadata alone (no arrays read)."""
-    import h5py
+    """Problems found from the ``.json`` and the ``.h5`` metadata alone (no arrays read).
 
-    f = str(src.h5_path)
+    A pair of files found sound is remembered until either changes (``demokit.filecache``); the env id is
+    checked every time (it depends on the installed ManiSkill, not on the files).
+    """
+    from demokit import filecache
+
     probs: list[Problem] = []
     if check_env:
         try:
@@ -37,7 +40,22 @@ def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Pr
 
             check_env_id(src.env_id)
         except BadInput as e:
-            probs.append(Problem(f, str(e)))
+            probs.append(Problem(str(src.h5_path), str(e)))
+    pair = [src.h5_path, src.json_path]
+    before = filecache.identities(pair)
+    if before is not None and filecache.lookup("structure", pair):
+        return probs
+    found = _file_structure_problems(src)
+    if not found:
+        filecache.remember("structure", pair, True, before)
+    return probs + found
+
+
+def _file_structure_problems(src: ManiSkillSource) -> list[Problem]:
+    import h5py
+
+    f = str(src.h5_path)
+    probs: list[Problem] = []
     ids = src.ids
     if len(set(ids)) != len(ids):
         probs.append(Problem(f, "the .json lists an episode id more than once"))

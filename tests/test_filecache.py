@@ -9,7 +9,7 @@ import shutil
 import time
 
 import pytest
-from conftest import PICK
+from conftest import PICK, write_subset
 
 from demokit import filecache
 from demokit.hashing import sha256_file
@@ -90,3 +90,21 @@ def test_agreement_is_remembered_until_the_json_changes(tmp_path, cache):
     with ManiSkillSource(h5) as src:
         probs = agreement_problems(src)
     assert probs and "the .json says" in probs[0].line()
+
+
+def test_structure_is_remembered_until_the_h5_changes(tmp_path, cache):
+    import h5py
+
+    from demokit.validation import structural_problems
+
+    h5 = write_subset(PICK, tmp_path / "t.h5", [0, 1, 2])
+    with ManiSkillSource(h5) as src:
+        assert structural_problems(src, check_env=False) == []
+    assert filecache.lookup("structure", [h5, h5.with_suffix(".json")]) is True
+    st = os.stat(h5)
+    with h5py.File(h5, "a") as f:
+        del f["traj_1/actions"]
+    os.utime(h5, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    with ManiSkillSource(h5) as src:
+        probs = structural_problems(src, check_env=False)
+    assert [p.line() for p in probs] == [f"{h5}: episode 1: no 'actions' dataset"]

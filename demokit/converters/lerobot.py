@@ -63,6 +63,8 @@ def lean_save_episode(dataset: Any, features: dict[str, dict]) -> Iterator[None]
       row; only ``datasets``' cache uses it, and it is not written to the parquet).
     - A pandas lookup of the task index for every frame of the episode: memoized for the call (tasks are
       registered before the lookups).
+    - Rewriting ``meta/info.json`` and ``meta/stats.json`` after every episode: deferred to
+      ``write_deferred_meta``, which writes the same in-memory ``info`` and ``stats`` once at the end.
 
     The files hold the same columns, types, values, metadata and stats (only the fingerprint that
     ``datasets.map`` stamps is absent; tests/test_export.py compares every file).
@@ -70,10 +72,16 @@ def lean_save_episode(dataset: Any, features: dict[str, dict]) -> Iterator[None]
     import datasets.arrow_dataset as hf_arrow
     import lerobot.datasets.lerobot_dataset as lrd
 
-    saved = {"embed": lrd.embed_images, "fingerprint": hf_arrow.generate_fingerprint}
+    saved = {
+        "embed": lrd.embed_images,
+        "fingerprint": hf_arrow.generate_fingerprint,
+        "info": lrd.write_info,
+        "stats": lrd.write_stats,
+    }
     if not any(f["dtype"] == "image" for f in features.values()):
         lrd.embed_images = _identity
     hf_arrow.generate_fingerprint = _episode_buffer_fingerprint
+    lrd.write_info = lrd.write_stats = _deferred
     meta = dataset.meta
     lookup = meta.get_task_index
     known: dict[str, int] = {}
@@ -92,11 +100,28 @@ def lean_save_episode(dataset: Any, features: dict[str, dict]) -> Iterator[None]
     finally:
         lrd.embed_images = saved["embed"]
         hf_arrow.generate_fingerprint = saved["fingerprint"]
+        lrd.write_info, lrd.write_stats = saved["info"], saved["stats"]
         del meta.get_task_index  # the instance attribute; the class's method is back
 
 
 def _identity(dataset):
     return dataset
+
+
+def _deferred(*_args: Any) -> None:
+    """Stands in for LeRobot's per-episode ``write_info`` / ``write_stats`` (see ``write_deferred_meta``)."""
+
+
+def write_deferred_meta(dataset: Any) -> None:
+    """Write the ``info.json`` and ``stats.json`` that ``lean_save_episode`` deferred, from LeRobot's own
+    in-memory metadata, with LeRobot's own writers."""
+    from lerobot.datasets.utils import write_info
+    from lerobot.datasets.utils import write_stats as lr_write_stats
+
+    meta = dataset.meta
+    write_info(meta.info, meta.root)
+    if meta.stats is not None:
+        lr_write_stats(meta.stats, meta.root)
 
 
 def _episode_buffer_fingerprint(dataset) -> str:
@@ -179,7 +204,11 @@ class LeRobotWriter:
         ds.save_episode()
 
     def close(self) -> None:
-        self.dataset.finalize()
+        try:
+            if self.episodes:
+                write_deferred_meta(self.dataset)
+        finally:
+            self.dataset.finalize()
 
     def __enter__(self) -> LeRobotWriter:
         return self

@@ -1,0 +1,144 @@
+"""Camera export: `demokit export --format lerobot` vs ManiSkill's own converter, on the same rgb file.
+
+Input: PickCube fixture episodes replayed by ManiSkill's replay tool to pd_ee_delta_pos with `rgb+state`
+observations (128x128 base camera). Each case runs in its own process, side by side in one run:
+
+- ManiSkill 3.0.1's `mani_skill/trajectory/convert_to_lerobot.py` (OpenCV `mp4v`, one video file per
+  episode, qpos as the only state, fps 30 by default): at the camera's own size (`--image-size 128x128`, the
+  fair comparison) and at its default (letterboxed to 640x480);
+- `demokit export --format lerobot` (LeRobot's own writer, h264 through pyav, padded layout state and
+  environment state, stats, manifest).
+
+    .venv/bin/python bench/bench_export_camera.py [--episodes 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from importlib import metadata
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+FIXTURE = (
+    ROOT.parent / "shared" / "fixtures" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
+)
+OBS = "rgb+state"
+# runs a command; prints its wall time and the peak RSS (KiB) of its largest process
+_TIMED = (
+    "import resource, subprocess, sys, time; t = time.perf_counter(); "
+    "p = subprocess.run(sys.argv[1:], capture_output=True, text=True); dt = time.perf_counter() - t; "
+    "sys.stderr.write(p.stdout[-2000:] + p.stderr[-2000:]); "
+    "print(p.returncode, dt, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+)
+
+
+def make_input(work: Path, n: int) -> Path:
+    from demokit.converters.maniskill import ManiSkillWriter
+    from demokit.sources.maniskill import ManiSkillSource
+
+    small = work / "trajectory.h5"
+    with ManiSkillSource(FIXTURE) as src, ManiSkillWriter(small, src.env_info, "bench", "subset") as w:
+        for ep in src.episodes(src.ids[:n]):
+            w.write(ep)
+    cmd = [sys.executable, "-m", "mani_skill.trajectory.replay_trajectory", "--traj-path", str(small),
+           "--save-traj", "--obs-mode", OBS, "-c", "pd_ee_delta_pos", "-b", "physx_cpu", "--count", str(n)]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True, cwd=work)
+    return work / f"trajectory.{OBS}.pd_ee_delta_pos.physx_cpu.h5"
+
+
+def timed(cmd: list[str]) -> dict:
+    p = subprocess.run([sys.executable, "-c", _TIMED, *cmd], capture_output=True, text=True)
+    rc, dt, rss = p.stdout.split()
+    if int(rc) != 0:
+        raise SystemExit(f"failed: {' '.join(cmd)}\n{p.stderr[-3000:]}")
+    return {"seconds": float(dt), "peak_rss_mib": int(rss) / 1024}
+
+
+def frames_and_size(path: Path) -> tuple[int, float]:
+    info = json.loads((path / "meta" / "info.json").read_text())
+    size = sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 2**20
+    return int(info["total_frames"]), size
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "export_camera.md"))
+    a = ap.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="bench_camera_"))
+    try:
+        src = make_input(work, a.episodes)
+        demokit = str(Path(sys.executable).with_name("demokit"))
+        converter = [
+            sys.executable,
+            "-m",
+            "mani_skill.trajectory.convert_to_lerobot",
+            "--traj-path",
+            str(src),
+        ]
+        cases = {
+            "ManiSkill convert_to_lerobot.py, --image-size 128x128": converter
+            + ["--output-dir", str(work / "ms128"), "--image-size", "128x128"],
+            "ManiSkill convert_to_lerobot.py, default (640x480)": converter
+            + ["--output-dir", str(work / "ms640")],
+            "demokit export --format lerobot": [
+                demokit,
+                "export",
+                str(src),
+                "--format",
+                "lerobot",
+                "--out",
+                str(work / "dk"),
+            ],  # fmt: skip
+        }
+        outs = dict(zip(cases, ("ms128", "ms640", "dk"), strict=True))
+        rows = []
+        for name, cmd in cases.items():
+            r = timed(cmd)
+            frames, size = frames_and_size(work / outs[name])
+            rows.append({"case": name, **r, "frames": frames, "size_mib": size})
+            print(rows[-1], flush=True)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    ref = rows[0]
+    versions = ", ".join(
+        f"{m} {metadata.version(m)}" for m in ("mani-skill", "lerobot", "av", "opencv-python")
+    )
+    lines = [
+        "## Camera export: demokit vs ManiSkill's converter\n",
+        f"{a.episodes} PickCube episodes replayed to pd_ee_delta_pos with `{OBS}` observations (one 128x128 rgb"
+        f" camera), each case one process (imports included), side by side in one run on {os.cpu_count()} cores"
+        f" (load {os.getloadavg()[0]:.1f}). Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}."
+        f" Versions: {versions}.\n",
+        "| case | seconds | frames | frames/s | vs converter at 128x128 | output MiB | peak RSS MiB |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['case']} | {r['seconds']:.2f} | {r['frames']} | {r['frames'] / r['seconds']:.0f} | "
+            f"{ref['seconds'] / r['seconds']:.2f}x | {r['size_mib']:.1f} | {r['peak_rss_mib']:.0f} |"
+        )
+    lines += [
+        "",
+        "- What each writes: ManiSkill's converter keeps the actions and `qpos` only, writes fps 30 whatever the"
+        " env's control frequency (20 Hz here), encodes with OpenCV's `mp4v` and writes its own parquet and"
+        " metadata files. demokit writes through LeRobot's own `LeRobotDataset` (h264 via pyav, decodable with"
+        ' `video_backend="pyav"`), with the padded layout\'s state and environment state, reward/done/success,'
+        " fps 20, LeRobot stats and a manifest.",
+        "- Frame counts differ by design: demokit keeps T frames per episode (one per action).",
+        "",
+    ]
+    Path(a.out).write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
