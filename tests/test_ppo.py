@@ -265,3 +265,33 @@ def test_generate_rolls_out_ppo_expert(push_cli_expert, run_cli, tmp_path):
     assert sum(counts.values()) == (1 if rc == 0 and counts.get("failed", 0) == 0 else 2)
     m = json.loads((out / "manifest.json").read_text())
     assert "ppo" in json.dumps(m["parameters"])
+
+
+def test_keep_best_writes_and_evaluates_the_best_curve_points_weights(tmp_path, monkeypatch):
+    """Curve success is made 100% at the first point only: that point's weights are written and evaluated."""
+    import demokit.experts.ppo as ppo
+
+    real = ppo.evaluate_policy
+    seen: list[dict[str, torch.Tensor]] = []
+
+    def first_point_succeeds(model, env_id, layout, control_mode, seeds, deterministic=True, env=None):
+        rows = real(model, env_id, layout, control_mode, seeds[:1], deterministic, env)
+        seen.append({k: v.detach().clone() for k, v in model.policy.state_dict().items()})
+        return [dict(r, success=len(seen) == 1, success_at_end=len(seen) == 1) for r in rows]
+
+    monkeypatch.setattr(ppo, "evaluate_policy", first_point_succeeds)
+    res = _tiny(PUSH_ID, tmp_path / "e", timesteps=192, eval_every=64)
+    assert len(seen) == 4  # curve points at 64, 128 and 192 timesteps, then the final evaluation
+    assert (res["kept"], res["kept_timesteps"], res["kept_curve_success"]) == ("best", 64, 1.0)
+    assert res["timesteps"] == 192
+    saved = load_model(tmp_path / "e" / ppo.MODEL_FILE).policy.state_dict()
+    assert all(torch.equal(saved[k], seen[0][k]) for k in saved)
+    assert any(not torch.equal(seen[2][k], seen[0][k]) for k in saved)  # training did move the weights
+    assert all(torch.equal(seen[3][k], seen[0][k]) for k in saved)  # the final evaluation used them
+    manifest = json.loads((tmp_path / "e" / "manifest.json").read_text())
+    assert manifest["parameters"]["keep"] == "best" and manifest["results"]["kept_timesteps"] == 64
+
+
+def test_keep_refuses_unknown_choice(tmp_path):
+    with pytest.raises(BadInput, match="--keep: 'middle'"):
+        _tiny(PUSH_ID, tmp_path / "e", keep="middle")

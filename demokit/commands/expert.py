@@ -51,6 +51,13 @@ def command() -> None:
 @click.option(
     "--snapshot", type=click.Path(dir_okay=False), help="Also save the model here at every curve point."
 )
+@click.option(
+    "--keep",
+    type=click.Choice(["best", "final"]),
+    default="best",
+    show_default=True,
+    help="Write the weights of the best curve point, or those at the end of training.",
+)
 @out_dir_option(required=True, help="Expert folder to write (model.zip, curve, manifest).")
 @force_option
 @json_option
@@ -70,6 +77,7 @@ def train(
     batch_size: int,
     max_episode_steps: int | None,
     snapshot: str | None,
+    keep: str,
     out: str,
     force: bool,
     as_json: bool,
@@ -93,6 +101,7 @@ def train(
         max_episode_steps=max_episode_steps,
         config=PPOConfig(n_steps=n_steps, batch_size=batch_size),
         snapshot=snapshot,
+        keep=keep,
         force=force,
         log=lambda s: click.echo(s, err=True),
     )
@@ -100,6 +109,7 @@ def train(
         print_json(res)
     summary(
         f"expert {env_id}: {res['timesteps']} timesteps in {res['train_wall_s']:.0f}s "
+        f"(kept {res['kept']}: {res['kept_timesteps']} timesteps) "
         f"({res['env_steps_per_s']:.0f} steps/s); success {res['final_success']:.0%} over "
         f"{res['final_eval_episodes']} eval seeds -> {out}"
     )

@@ -192,7 +192,10 @@ def _make_callback(
     total_updates: int,
     log: Callable[[str], None],
     snapshot: Path | None = None,
+    best: dict[str, Any] | None = None,
 ):
+    """The curve callback; with ``best`` (a dict), it also keeps there the policy weights of the best curve
+    point so far (highest eval success, then return; the earliest wins ties) and that point's row."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from demokit.cli_util import progress
@@ -227,6 +230,9 @@ def _make_callback(
                 "eval_success_at_end": round(ev["success_at_end"], 4),
             }
             curve.append(row)
+            if best is not None and _better(row, best.get("row")):
+                state = self.model.policy.state_dict()
+                best.update(row=row, state={k: v.detach().clone() for k, v in state.items()})
             if snapshot is not None:
                 self.model.save(str(snapshot))
             log(
@@ -235,6 +241,15 @@ def _make_callback(
             )
 
     return Curve()
+
+
+def _better(row: dict[str, Any], incumbent: dict[str, Any] | None) -> bool:
+    if incumbent is None:
+        return True
+    return (row["eval_success"], row["eval_return"]) > (incumbent["eval_success"], incumbent["eval_return"])
+
+
+KEEP_CHOICES = ("best", "final")
 
 
 def write_curve(curve: list[dict[str, Any]], csv_path: Path, png_path: Path, title: str) -> None:
@@ -357,11 +372,15 @@ def train_ppo(
     max_episode_steps: int | None = None,
     config: PPOConfig | None = None,
     snapshot: Path | str | None = None,
+    keep: str = "best",
     force: bool = False,
     log: Callable[[str], None] = lambda s: None,
 ) -> dict[str, Any]:
     """Train a PPO expert on ``env_id`` and write the expert folder ``out``; returns the manifest's results.
 
+    ``keep``: ``best`` writes the weights of the best curve point (highest success on the fixed curve seeds,
+    then return; PPO's success often dips late in a run), ``final`` those at the end of training. The final
+    evaluation, on seeds that include and extend the curve's, is of the kept weights.
     ``snapshot``: also save the model there at every curve point (for long runs that may be cut short).
     """
     import torch
@@ -393,6 +412,8 @@ def train_ppo(
         raise BadInput(f"--n-steps {config.n_steps} x --n-envs {n_envs}: a rollout needs at least 2 steps")
     if config.batch_size > config.n_steps * n_envs:
         raise BadInput(f"batch size {config.batch_size} exceeds a rollout ({config.n_steps} x {n_envs} envs)")
+    if keep not in KEEP_CHOICES:
+        raise BadInput(f"--keep: {keep!r} is not one of {', '.join(KEEP_CHOICES)}")
     if freeze and init_from is None:
         raise BadInput("--freeze-layers needs --init-from (freezing random weights transfers nothing)")
     if not 0 <= freeze <= len(config.net_arch) + 1:
@@ -423,13 +444,21 @@ def train_ppo(
         def curve_eval() -> dict[str, float]:
             return _summarize(evaluate_policy(model, env_id, layout, control_mode, curve_seeds, env=eval_env))
 
+        best: dict[str, Any] | None = {} if keep == "best" else None
         cb = _make_callback(
-            curve_eval, eval_every, curve, start, updates, log, Path(snapshot) if snapshot else None
+            curve_eval, eval_every, curve, start, updates, log, Path(snapshot) if snapshot else None, best
         )
         model.learn(total_timesteps=timesteps, callback=cb)
         train_wall = time.time() - start
         if not curve or curve[-1]["timesteps"] != model.num_timesteps:
             cb.record()
+        kept = curve[-1]
+        if best is not None and best["row"] is not curve[-1]:
+            model.policy.load_state_dict(best["state"])
+            kept = best["row"]
+            log(
+                f"[ppo] keeping the best curve point: {kept['timesteps']} timesteps ({kept['eval_success']:.0%})"
+            )
         log(f"[ppo] final evaluation over {len(final_seeds)} seeds")
         final_rows = evaluate_policy(model, env_id, layout, control_mode, final_seeds, env=eval_env)
     finally:
@@ -446,6 +475,9 @@ def train_ppo(
         "train_wall_s": round(train_wall, 1),
         "wall_s": round(wall, 1),
         "env_steps_per_s": round(model.num_timesteps / train_wall, 1),
+        "kept": keep,
+        "kept_timesteps": int(kept["timesteps"]),
+        "kept_curve_success": kept["eval_success"],
         "final_success": final["success"],
         "final_success_at_end": final["success_at_end"],
         "final_return": round(final["return"], 4),
@@ -473,6 +505,7 @@ def train_ppo(
             "frozen_parameters": frozen,
             "transferred_parameters": loaded,
             "eval_every": eval_every,
+            "keep": keep,
             "ppo": dataclasses.asdict(config),
         },
         seeds={
