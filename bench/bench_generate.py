@@ -116,6 +116,9 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=120)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "generate.md"))
+    ap.add_argument(
+        "--scale", type=int, default=1000, help="also generate this many for the first task (0: skip)"
+    )
     args = ap.parse_args()
 
     from demokit.manifest import stack_versions
@@ -133,6 +136,11 @@ def main() -> None:
                 flush=True,
             )
 
+    big = None
+    if args.scale:
+        with tempfile.TemporaryDirectory(prefix="bench-generate-scale-") as tmp:
+            big = run_task(args.tasks[0], args.scale, args.workers, Path(tmp))
+        print(f"{big['env']}: {big['successes']} successes in {big['wall_s']:.1f} s", flush=True)
     lines = [
         "# demokit generate (scripted experts): success and throughput",
         "",
@@ -165,6 +173,15 @@ def main() -> None:
             f"{r['eps_per_s_idle']:.2f} | {mp or '-'} | {speed} | {r['mean_len']} | {r['load']:.1f} | "
             f"{r['peak_rss_mib']:.0f} | {reasons} |"
         )
+    if big is not None:
+        small = rows[0]
+        lines += [
+            "",
+            f"Growth: {big['env']} with {big['successes']} successes took {big['wall_s']:.1f} s "
+            f"({big['successes'] / small['successes']:.1f}x the episodes of the {small['successes']}-success run, "
+            f"{big['wall_s'] / small['wall_s']:.1f}x its time; start-up is paid once), peak RSS "
+            f"{big['peak_rss_mib']:.0f} MiB (largest process).",
+        ]
     lines += ["", "Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()), ""]
     lines += reading(rows)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

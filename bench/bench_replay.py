@@ -26,13 +26,26 @@ CONTROL, OBS = "pd_ee_delta_pos", "state"
 DROPPED: dict[int, list[int]] = {}  # ManiSkill -n -> episode ids it reported as not replayed successfully
 
 
-def _run(cmd: list[str], cwd: Path) -> tuple[float, str]:
+PEAK_RSS: dict[str, float] = {}  # command label -> peak RSS (MiB) of its largest process
+# runs a command and appends the peak RSS (KiB) of its largest process (itself or a worker) to its stderr
+_LAUNCHER = (
+    "import resource, subprocess, sys; p = subprocess.run(sys.argv[1:], capture_output=True, text=True); "
+    "sys.stdout.write(p.stdout); sys.stderr.write(p.stderr); "
+    "sys.stderr.write(f'\\n@@rss {resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}\\n'); "
+    "sys.exit(p.returncode)"
+)
+
+
+def _run(cmd: list[str], cwd: Path, label: str = "") -> tuple[float, str]:
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
+    p = subprocess.run([PY, "-c", _LAUNCHER, *cmd], cwd=cwd, env=env, capture_output=True, text=True)
     dt = time.perf_counter() - t0
     if p.returncode != 0:
         raise SystemExit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr[-2000:]}")
+    m = re.search(r"@@rss (\d+)", p.stderr)
+    if m and label:
+        PEAK_RSS[label] = int(m.group(1)) / 1024
     return dt, p.stdout + p.stderr
 
 
@@ -51,7 +64,7 @@ def _subset(src: Path, dst: Path, count: int) -> Path:
 def _maniskill(traj: Path, procs: int, work: Path) -> tuple[float, int]:
     cmd = [PY, "-m", "mani_skill.trajectory.replay_trajectory", "--traj-path", str(traj)]
     cmd += ["-c", CONTROL, "-o", OBS, "--save-traj", "-n", str(procs)]
-    dt, log = _run(cmd, work)
+    dt, log = _run(cmd, work, f"ManiSkill replay_trajectory -n {procs}")
     m = re.search(r"Replayed (\d+) episodes, (\d+)/(\d+)", log)
     kept = int(m.group(2)) if m else -1
     DROPPED[procs] = sorted(int(x) for x in re.findall(r"Episode (\d+) is not replayed successfully", log))
@@ -60,11 +73,11 @@ def _maniskill(traj: Path, procs: int, work: Path) -> tuple[float, int]:
     return dt, kept
 
 
-def _demokit(traj: Path, workers: int, work: Path) -> tuple[float, int, dict]:
-    out = work / f"demokit-w{workers}"
+def _demokit(traj: Path, workers: int, work: Path, tag: str = "") -> tuple[float, int, dict]:
+    out = work / f"demokit-w{workers}{tag}"
     cmd = [PY, "-m", "demokit", "replay", str(traj), "--control-mode", CONTROL, "--obs-mode", OBS]
     cmd += ["--workers", str(workers), "--out", str(out), "--force"]
-    dt, _ = _run(cmd, REPO)
+    dt, _ = _run(cmd, REPO, f"demokit replay --workers {workers}{tag}")
     m = json.loads((out / "manifest.json").read_text())
     return dt, m["results"]["converted"], m
 
@@ -74,6 +87,7 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=120)
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "replay.md"))
     ap.add_argument("--skip-demokit-w1", action="store_true")
+    ap.add_argument("--small", type=int, default=30, help="episodes of the growth comparison (0: skip)")
     a = ap.parse_args()
     sys.path.insert(0, str(REPO))
     from demokit.hashing import sha256_file
@@ -97,6 +111,10 @@ def main() -> None:
             h1 = sha256_file(work / "demokit-w1" / "trajectory.h5")
             h2 = sha256_file(work / "demokit-w2" / "trajectory.h5")
             same = h1 == h2
+        small = None
+        if a.small:
+            t_small, kept_small, _ = _demokit(_subset(PUSH, work / "small", a.small), 2, work, f"-{a.small}")
+            small = (t_small, kept_small)
     load1 = os.getloadavg()
     v = stack_versions()
     dropped = man["results"]["dropped"]
@@ -107,14 +125,18 @@ def main() -> None:
         f"obs {OBS}, CPU sim. Wall-clock seconds per process, imports and worker start-up included, "
         "run one after the other on the same file.",
         "",
-        f"Machine: {os.cpu_count()} CPU cores, shared with other jobs: load average "
+        f"Machine: {os.cpu_count()} CPU cores: load average "
         f"{load0[0]:.1f} before, {load1[0]:.1f} after (1-min).",
         "",
-        "| tool | seconds | episodes kept | episodes/s | vs ManiSkill -n 1 |",
-        "|---|---:|---:|---:|---:|",
+        "| tool | seconds | episodes kept | episodes/s | vs ManiSkill -n 1 | peak RSS MiB (largest process) |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     for name, t, kept in rows:
-        lines.append(f"| {name} | {t:.1f} | {kept}/{a.count} | {a.count / t:.2f} | {t_ms1 / t:.2f}x |")
+        rss = PEAK_RSS.get(name)
+        lines.append(
+            f"| {name} | {t:.1f} | {kept}/{a.count} | {a.count / t:.2f} | {t_ms1 / t:.2f}x | "
+            f"{f'{rss:.0f}' if rss else '-'} |"
+        )
     lines += [
         "",
         f"- demokit --workers 2 vs ManiSkill -n 1: **{t_ms1 / t_dk2:.2f}x** (target >= 1.5x); "
@@ -122,6 +144,14 @@ def main() -> None:
     ]
     if same is not None:
         lines.append(f"- demokit output SHA-256 equal for --workers 1 and 2: **{same}**.")
+    if small is not None:
+        t_small = small[0]
+        lines.append(
+            f"- growth: demokit --workers 2 took {t_small:.1f} s for the first {a.small} episodes and {t_dk2:.1f} s"
+            f" for {a.count} ({t_dk2 / t_small:.1f}x the time for {a.count / a.small:.0f}x the episodes; start-up"
+            " is paid once). A 1,000-episode replay takes about 11 minutes a tool here, so growth is measured on"
+            " this smaller range."
+        )
     lines.append(
         "- dropped by demokit (ManiSkill's rule: the converted replay must end in success): "
         + (

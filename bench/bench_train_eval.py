@@ -73,10 +73,14 @@ def main() -> None:
         rates[workers] = EPISODES * MAX_STEPS / rep_["seconds"]
     random_rate = EPISODES * MAX_STEPS / t_random
     versions = ", ".join(f"{n} {metadata.version(n)}" for n in ("lerobot", "torch", "mani-skill"))
+    import resource
+
+    rss_self = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss_child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     load = os.getloadavg()[0]
     text = f"""## Train and eval
 
-`bench/bench_train_eval.py` ({versions}; load average {load:.1f} on this shared machine during the run).
+`bench/bench_train_eval.py` ({versions}; load average {load:.1f} during the run).
 
 | what | demokit | reference | ratio |
 |---|---|---|---|
@@ -88,6 +92,9 @@ Training time is LeRobot's own trainer both times; the difference is threads: de
 thread (DEMOKIT_TORCH_THREADS), `lerobot-train` as a user would run it uses torch's default, and on 2 shared cores
 the threads contend. Eval rates include loading the policy and making the env in each worker (spawned workers
 import torch, LeRobot and ManiSkill each, so 2 workers pay off only for evaluations much longer than this one).
+
+Peak RSS: {rss_self:.0f} MiB for this process (export, in-process training and evaluation), {rss_child:.0f} MiB
+for the largest child (the direct `lerobot-train`, or an eval worker).
 """
     out = ROOT / "bench" / "results" / "train_eval.md"
     out.write_text(text)

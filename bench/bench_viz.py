@@ -15,6 +15,7 @@ is timed separately. Usage: ``.venv/bin/python bench/bench_viz.py [--episodes 10
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -29,10 +30,16 @@ FIXTURE = (
 
 
 def load(n: int):
+    """The first ``n`` fixture episodes (tiled with fresh ids beyond the fixture's 120)."""
+    import dataclasses
+
     from demokit.audit.view import ENV_STATES, DatasetView, Series
 
     with DatasetView(FIXTURE) as view:
-        eps = list(view.episodes(view.ids[:n]))
+        base = list(view.episodes(view.ids[: min(n, len(view.ids))]))
+    eps = [
+        base[i] if i < len(base) else dataclasses.replace(base[i % len(base)], episode_id=i) for i in range(n)
+    ]
     names = eps[0].groups[ENV_STATES].names
     keep = [i for i, s in enumerate(names) if "panda/qpos" in s or "panda/qvel" in s or "/cube/" in s]
     for e in eps:
@@ -90,62 +97,124 @@ def real_lerobot_viz(root: Path, out: Path) -> tuple[float, int]:
     return time.perf_counter() - t0, frames
 
 
+def one(method: str, n: int, work: Path) -> dict:
+    """One measurement in this (fresh) process: seconds, frames and the process's peak RSS."""
+    import resource
+
+    if method == "e2e":
+        from demokit.viz import write_recording
+
+        src, sel = (FIXTURE, f"0-{n - 1}") if n <= 120 else (tiled_file(work, n), None)
+        t0 = time.perf_counter()
+        r = write_recording(src, out=work / f"e2e-{n}.rrd", episodes=sel)
+        seconds, frames, extra = (
+            time.perf_counter() - t0,
+            None,
+            {"entities": r.entities, "episodes": r.episodes},
+        )
+    else:
+        eps, scalars = load(n)
+        frames = sum(e.num_steps for e in eps)
+        seconds = (columnar if method == "columnar" else per_frame)(eps, work)
+        extra = {"scalars": scalars}
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return {"method": method, "n": n, "seconds": seconds, "frames": frames, "peak_rss_mib": rss, **extra}
+
+
+def tiled_file(work: Path, n: int) -> Path:
+    """A ManiSkill file of the first ``n`` episodes of the fixture tiled by ``demokit merge``."""
+    from demokit.splits import merge, subsample
+
+    copies = -(-n // 120)
+    merged = merge([FIXTURE] * copies, work / f"tiled-{n}") if copies > 1 else None
+    src = merged.h5 if merged else FIXTURE
+    return (
+        subsample(src, n, 0, work / f"n{n}", keep_duplicate_seeds=True, include_failed=True)[0].dir
+        / "trajectory.h5"
+    )
+
+
+def run_child(method: str, n: int, work: Path) -> dict:
+    import json
+    import subprocess
+
+    cmd = [sys.executable, __file__, "--one", method, "--episodes", str(n), "--work", str(work)]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise SystemExit(f"{method} {n} failed:\n{p.stderr[-3000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
+    import json
+
     ap = argparse.ArgumentParser()
     ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--scale", type=int, default=1000, help="episodes for the growth measurement")
     ap.add_argument(
         "--lerobot", type=Path, default=None, help="a LeRobot export to run lerobot-dataset-viz on"
     )
+    ap.add_argument("--one", choices=("columnar", "per_frame", "e2e"), help=argparse.SUPPRESS)
+    ap.add_argument("--work", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--write", type=Path, default=ROOT / "bench" / "results" / "viz.md")
     args = ap.parse_args()
-    eps, scalars = load(args.episodes)
-    frames = sum(e.num_steps for e in eps)
-    versions = {n: metadata.version(n) for n in ("rerun-sdk", "lerobot", "numpy")}
+    if args.one:
+        print(json.dumps(one(args.one, args.episodes, args.work)))
+        return
+    n, big = args.episodes, args.scale
+    versions = {k: metadata.version(k) for k in ("rerun-sdk", "lerobot", "numpy")}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        t_col = columnar(eps, tmp)
-        t_base = per_frame(eps, tmp)
-        t_col2 = columnar(eps, tmp)  # again, after the baseline, to even out machine noise
-        t_col = min(t_col, t_col2)
-        rows = [
-            ("per-frame rr.set_time + rr.log per scalar (lerobot-dataset-viz loop)", t_base),
-            ("demokit send_columns (log_dataset)", t_col),
-        ]
-        real = None
-        if args.lerobot is not None:
-            real = real_lerobot_viz(args.lerobot, tmp)
-        from demokit.viz import write_recording
-
-        t0 = time.perf_counter()
-        r = write_recording(FIXTURE, out=tmp / "e2e.rrd", episodes=f"0-{args.episodes - 1}")
-        t_e2e = time.perf_counter() - t0
-    ratio = t_base / t_col
-    e2e_fps = frames / t_e2e  # actions, as for the rows above
+        col = min((run_child("columnar", n, tmp) for _ in range(2)), key=lambda r: r["seconds"])
+        base = run_child("per_frame", n, tmp)
+        col_big = run_child("columnar", big, tmp)
+        e2e = run_child("e2e", n, tmp)
+        e2e_big = run_child("e2e", big, tmp)
+        real = real_lerobot_viz(args.lerobot, tmp) if args.lerobot is not None else None
+    frames, scalars = col["frames"], col["scalars"]
+    ratio = base["seconds"] / col["seconds"]
+    e2e_fps = frames / e2e["seconds"]
     lines = [
         "## viz: Rerun recordings\n",
-        f"`bench/bench_viz.py`: {len(eps)} PickCube fixture episodes, {frames} frames, {scalars} scalars a frame, "
-        f"logged to .rrd files ({', '.join(f'{k} {v}' for k, v in versions.items())}).\n",
-        "| method | seconds | frames/s | scalars/s |",
-        "|---|---|---|---|",
+        f"`bench/bench_viz.py`: {n} PickCube fixture episodes, {frames} frames, {scalars} scalars a frame, "
+        f"logged to .rrd files ({', '.join(f'{k} {v}' for k, v in versions.items())}). Each measurement in its"
+        " own process (peak RSS is that process's, data loading included; reading is not timed).\n",
+        "| method | seconds | frames/s | scalars/s | peak RSS MiB |",
+        "|---|---|---|---|---|",
     ]
-    for name, t in rows:
-        lines.append(f"| {name} | {t:.2f} | {frames / t:,.0f} | {frames * scalars / t:,.0f} |")
-    if real is not None:
-        t, n = real
+    for name, r in (
+        ("per-frame rr.set_time + rr.log per scalar (lerobot-dataset-viz loop)", base),
+        ("demokit send_columns (log_dataset)", col),
+    ):
+        t = r["seconds"]
         lines.append(
-            f"| lerobot-dataset-viz `visualize_dataset` itself ({args.lerobot.name}, {n} frames) | "
-            f"{t:.2f} | {n / t:,.0f} | |"
+            f"| {name} | {t:.2f} | {frames / t:,.0f} | {frames * scalars / t:,.0f} | {r['peak_rss_mib']:.0f} |"
+        )
+    if real is not None:
+        t, k = real
+        lines.append(
+            f"| lerobot-dataset-viz `visualize_dataset` itself ({args.lerobot.name}, {k} frames) | {t:.2f} | {k / t:,.0f} | | |"
         )
     lines += [
         "",
         f"**demokit is {ratio:.0f}x faster** than per-frame logging (target >= 20x).",
         "",
-        f"`demokit viz` end to end on the same {r.episodes} episodes (read the .h5, audit, forward kinematics for "
-        f"the TCP path, {r.entities} series, findings, write): {t_e2e:.2f} s ({e2e_fps:,.0f} frames/s), "
-        f"{e2e_fps / (frames / t_base):.0f}x the per-frame loop's frames/s (which excludes reading)"
+        f"`demokit viz` end to end on the same {e2e['episodes']} episodes (read the .h5, audit, forward kinematics"
+        f" for the TCP path, {e2e['entities']} series, findings, write): {e2e['seconds']:.2f} s ({e2e_fps:,.0f}"
+        f" frames/s, peak RSS {e2e['peak_rss_mib']:.0f} MiB), {e2e_fps / (frames / base['seconds']):.0f}x the"
+        " per-frame loop's frames/s (which excludes reading)"
         + (f" and {e2e_fps / (real[1] / real[0]):.0f}x lerobot-dataset-viz's own." if real else "."),
         "",
-        "The machine is shared (2 cores, load average above 10 during these runs): compare ratios, not times.",
+        f"Growth from {n} to {big} episodes ({big / n:.0f}x the episodes; the fixture's episodes tiled):",
+        "",
+        f"| what | {n} episodes (s) | {big} episodes (s) | growth | peak RSS MiB at {n} / {big} |",
+        "|---|---:|---:|---:|---:|",
+        f"| demokit send_columns | {col['seconds']:.3f} | {col_big['seconds']:.3f} | "
+        f"{col_big['seconds'] / col['seconds']:.1f}x | {col['peak_rss_mib']:.0f} / {col_big['peak_rss_mib']:.0f} |",
+        f"| `demokit viz` end to end | {e2e['seconds']:.2f} | {e2e_big['seconds']:.2f} | "
+        f"{e2e_big['seconds'] / e2e['seconds']:.1f}x | {e2e['peak_rss_mib']:.0f} / {e2e_big['peak_rss_mib']:.0f} |",
+        "",
+        f"Machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} when written.",
         "",
     ]
     text = "\n".join(lines)
