@@ -98,8 +98,19 @@ def main() -> None:
                 "--out",
                 str(work / "dk"),
             ],  # fmt: skip
+            "demokit export --format lerobot --workers 2": [
+                demokit,
+                "export",
+                str(src),
+                "--format",
+                "lerobot",
+                "--workers",
+                "2",
+                "--out",
+                str(work / "dk2"),
+            ],  # fmt: skip
         }
-        outs = dict(zip(cases, ("ms128", "ms640", "dk"), strict=True))
+        outs = dict(zip(cases, ("ms128", "ms640", "dk", "dk2"), strict=True))
         rows = []
         for name, cmd in cases.items():
             r = timed(cmd)
@@ -134,6 +145,11 @@ def main() -> None:
         ' `video_backend="pyav"`), with the padded layout\'s state and environment state, reward/done/success,'
         " fps 20, LeRobot stats and a manifest.",
         "- Frame counts differ by design: demokit keeps T frames per episode (one per action).",
+        "- Where demokit's time goes: frames stream to LeRobot's encoder thread (`streaming_encoding`: no PNG per"
+        " frame), which also updates LeRobot's per-channel quantile statistics over every pixel of every frame"
+        " (about 4.3 ms a 128x128 frame here, against 1.8 ms for the h264 encode); ManiSkill's converter takes"
+        " the mean, std, min and max of all frames in one numpy call each (no quantiles). `--workers 2` writes two shards in parallel (forked after the imports) and joins"
+        " them with LeRobot's `aggregate_datasets`.",
         "",
     ]
     Path(a.out).write_text("\n".join(lines))

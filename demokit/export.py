@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import io
 import json
 import math
 import os
@@ -287,6 +288,12 @@ def _quiet() -> None:
     except ImportError:  # pragma: no cover
         pass
     logging.getLogger("lerobot").setLevel(logging.WARNING)
+    try:  # libav's informational lines ("Starting second pass: moving the moov atom ...") are not actionable
+        import av
+
+        av.logging.set_libav_level(av.logging.ERROR)  # LeRobot hands logging back to libav's own printer
+    except ImportError:  # pragma: no cover
+        pass
 
 
 def _shards(plan: list[PlannedEpisode], n: int) -> list[list[PlannedEpisode]]:
@@ -337,12 +344,13 @@ def _write_lerobot(
         start = "fork" if fork_is_safe() else "spawn"
         list(ordered_map(_write_lerobot_shard, jobs, min(workers, len(jobs)), start_method=start))
         _quiet()
-        aggregate_datasets(
-            [f"{repo_id}-shard{i}" for i in range(len(jobs))],
-            repo_id,
-            roots=[Path(j.root) for j in jobs],
-            aggr_root=tmp,
-        )
+        with contextlib.redirect_stderr(io.StringIO()):  # aggregate_datasets' own progress bars
+            aggregate_datasets(
+                [f"{repo_id}-shard{i}" for i in range(len(jobs))],
+                repo_id,
+                roots=[Path(j.root) for j in jobs],
+                aggr_root=tmp,
+            )
     finally:
         shutil.rmtree(shard_dir, ignore_errors=True)
 

@@ -154,6 +154,8 @@ class LeRobotWriter:
             features=self.features,
             use_videos=self.has_video,
             vcodec=VIDEO_CODEC,
+            # frames go straight to LeRobot's encoder thread (no PNG per frame; video stats from the encoder)
+            streaming_encoding=self.has_video,
         )
         self.episodes = 0
         self.frames = 0
