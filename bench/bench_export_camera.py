@@ -148,7 +148,7 @@ def main() -> None:
         "- Where demokit's time goes: frames stream to LeRobot's encoder thread (`streaming_encoding`: no PNG per"
         " frame), which also updates LeRobot's per-channel quantile statistics over every pixel of every frame"
         " (about 4.3 ms a 128x128 frame here, against 1.8 ms for the h264 encode); ManiSkill's converter takes"
-        " the mean, std, min and max of all frames in one numpy call each (no quantiles). `--workers 2` writes two shards in parallel (forked after the imports) and joins"
+        " mean, std, min and max over at most 50,000 sampled pixels an episode (no quantiles). `--workers 2` writes two shards in parallel (forked after the imports) and joins"
         " them with LeRobot's `aggregate_datasets`.",
         "",
     ]

@@ -115,10 +115,21 @@ def one(method: str, n: int, work: Path) -> dict:
     else:
         eps, scalars = load(n)
         frames = sum(e.num_steps for e in eps)
+        warm_up_rerun(work)
         seconds = (columnar if method == "columnar" else per_frame)(eps, work)
         extra = {"scalars": scalars}
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return {"method": method, "n": n, "seconds": seconds, "frames": frames, "peak_rss_mib": rss, **extra}
+
+
+def warm_up_rerun(work: Path) -> None:
+    """Rerun's one-time start-up (SDK init, file sink thread) outside the timed part, for both methods."""
+    import rerun as rr
+
+    rec = rr.RecordingStream("warm-up")
+    rec.save(work / "warm-up.rrd")
+    rr.log("x", rr.Scalars(0.0), recording=rec)
+    rec.flush()
 
 
 def tiled_file(work: Path, n: int) -> Path:
@@ -178,7 +189,8 @@ def main() -> None:
         "## viz: Rerun recordings\n",
         f"`bench/bench_viz.py`: {n} PickCube fixture episodes, {frames} frames, {scalars} scalars a frame, "
         f"logged to .rrd files ({', '.join(f'{k} {v}' for k, v in versions.items())}). Each measurement in its"
-        " own process (peak RSS is that process's, data loading included; reading is not timed).\n",
+        " own process, after one throwaway Rerun recording (Rerun's start-up is not timed for either method;"
+        " neither is reading); peak RSS is that process's, data loading included.\n",
         "| method | seconds | frames/s | scalars/s | peak RSS MiB |",
         "|---|---|---|---|---|",
     ]

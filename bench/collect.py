@@ -8,7 +8,7 @@ from importlib import metadata
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-ORDER = ["summary", "generate", "ppo", "replay", "subsample", "export", "viz"]
+ORDER = ["summary", "generate", "ppo", "replay", "subsample", "export", "export_camera", "viz", "train_eval"]
 
 
 def machine() -> str:

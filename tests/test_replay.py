@@ -104,7 +104,7 @@ def test_replay_manifest_records_the_drop_and_the_id_map(converted):
 
 
 def test_shard_plan_depends_on_the_episode_count_only():
-    assert [len(r) for r in shard_plan(120)] == [15] * 8
+    assert [len(r) for r in shard_plan(120)] == [30] * 4
     assert [len(r) for r in shard_plan(4)] == [1, 1, 1, 1]
     assert shard_size_for(1000) == 32
     assert [list(r) for r in shard_plan(5, 2)] == [[0, 1], [2, 3], [4]]
@@ -155,7 +155,7 @@ def test_state_dict_and_rgb_obs(tmp_path):
 def test_full_pushcube_conversion(tmp_path):
     r = replay_file(PUSH, tmp_path / "all", TARGET, "state", workers=2)
     # ManiSkill's single-process replay keeps 119 of 120 here (simulator state carries over between the
-    # episodes of one env, so which episodes fail depends on the split); demokit's fixed shards of 15 keep all
+    # episodes of one env, so which episodes fail depends on the split); demokit's fixed shards of 30 keep all
     # 120, whatever --workers is.
     # measured (bench/results/replay.md): ManiSkill -n 1 keeps 119/120, -n 2 and demokit keep 120/120
     assert r.episodes_in == 120 and r.converted == 120 and r.dropped == []

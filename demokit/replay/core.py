@@ -35,7 +35,7 @@ from demokit.splits.files import copy_episodes, output_entries
 from demokit.validation import open_checked
 from demokit.workspace import MANIFEST_FILE, trajectory_paths
 
-SHARD_TARGET = 8  # shards per file (so 2-8 workers stay busy) ...
+SHARD_TARGET = 4  # shards per file (2 or 4 workers stay busy; each shard pays two env set-ups) ...
 SHARD_MAX = 32  # ... but never more episodes than this in one shard (load balance on long files)
 REPLAY_ENTRY = "mani_skill.trajectory.replay_trajectory.main"
 ID_MAP_KEYS = ("episode_id", "source_id", "episode_seed", "steps_before", "steps_after")
