@@ -87,7 +87,7 @@ def _longest_episode(m: Manifest | None) -> int | None:
 
 def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
     """Run the evaluation and return its report (also written with --record)."""
-    from demokit.pool import ordered_map
+    from demokit.pool import fork_is_safe, ordered_map
 
     ckpt = resolve_checkpoint(cfg.policy)
     plan = eval_plan(ckpt, cfg)
@@ -118,11 +118,10 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
         if workers == 1:
             results = run_chunk(specs[0], chunks[0], on_episode)
         else:
-            results = [
-                r
-                for rs in ordered_map(chunk_task, list(zip(specs, chunks, strict=True)), workers)
-                for r in rs
-            ]
+            # this process builds no env (the workers do): forked workers skip the torch/LeRobot/ManiSkill imports
+            start = "fork" if fork_is_safe() else "spawn"
+            tasks = list(zip(specs, chunks, strict=True))
+            results = [r for rs in ordered_map(chunk_task, tasks, workers, start_method=start) for r in rs]
         results.sort(key=lambda r: seeds.index(r["seed"]))
         report = _report(ckpt, cfg, plan, results, time.perf_counter() - t0)
         if rec_tmp is not None:
