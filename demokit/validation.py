@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -63,24 +64,27 @@ def _file_structure_problems(src: ManiSkillSource) -> list[Problem]:
     names = {src.group_name(i) for i in ids}
     for g in sorted(groups - names, key=_group_order):
         probs.append(Problem(f, f"group {g} is in the .h5 but not in the .json"))
+    fid = src.h5.id
     for rec, raw in zip(src.records, src.meta["episodes"], strict=True):
         eid = rec.episode_id
         missing = [k for k in _REQUIRED_RECORD_KEYS if k not in raw]
         if missing:
             probs.append(Problem(f, f"record lacks {', '.join(missing)}", eid))
-        g = src.h5.get(src.group_name(eid))
-        if g is None:
+        try:
+            g = _tree(h5py.h5g.open(fid, src.group_name(eid).encode()))
+        except (KeyError, ValueError):  # h5py's low level reports a missing object as ValueError
             probs.append(Problem(f, f"in the .json but the .h5 has no group traj_{eid}", eid))
             continue
-        if "actions" not in g:
+        a = g.get("actions")
+        if not isinstance(a, tuple):
             probs.append(Problem(f, "no 'actions' dataset", eid))
             continue
-        a = g["actions"]
-        t = a.shape[0]
-        if a.ndim != 2:
-            probs.append(Problem(f, f"actions have shape {a.shape}, expected (T, A)", eid))
-        if not np.issubdtype(a.dtype, np.floating):
-            probs.append(Problem(f, f"actions have dtype {a.dtype}, expected float", eid))
+        shape, dtype = a
+        t = shape[0] if shape else 0
+        if len(shape) != 2:
+            probs.append(Problem(f, f"actions have shape {shape}, expected (T, A)", eid))
+        if not np.issubdtype(dtype, np.floating):
+            probs.append(Problem(f, f"actions have dtype {dtype}, expected float", eid))
         if "elapsed_steps" in raw and int(raw["elapsed_steps"]) != t:
             probs.append(
                 Problem(f, f"the .json says {raw['elapsed_steps']} steps, the .h5 has {t} actions", eid)
@@ -90,24 +94,49 @@ def _file_structure_problems(src: ManiSkillSource) -> list[Problem]:
                 Problem(f, f"control mode {rec.control_mode} differs from the file's {src.control_mode}", eid)
             )
         for key in ("success", "terminated", "truncated", "fail", "rewards"):
-            if key in g and g[key].shape[:1] != (t,):
-                probs.append(Problem(f, f"{key} has {g[key].shape[0]} steps for {t} actions", eid))
+            v = g.get(key)
+            if isinstance(v, tuple) and v[0][:1] != (t,):
+                probs.append(Problem(f, f"{key} has {v[0][0] if v[0] else 0} steps for {t} actions", eid))
         for key in ("env_states", "obs"):
             if key not in g:
                 if key == "env_states":
                     probs.append(Problem(f, "no 'env_states' (needed for replay)", eid))
                 continue
-            obj = g[key]
-            leaves = [("", obj)] if isinstance(obj, h5py.Dataset) else []
-            if isinstance(obj, h5py.Group):
-                obj.visititems(
-                    lambda n, o, acc=leaves: acc.append((n, o)) if isinstance(o, h5py.Dataset) else None
-                )
-            for name, d in leaves:
-                if d.shape[0] != t + 1:
+            for name, (lshape, _) in _leaves(g[key]):
+                n = lshape[0] if lshape else 0
+                if n != t + 1:
                     label = f"{key}/{name}".rstrip("/")
-                    probs.append(Problem(f, f"{label} has {d.shape[0]} steps, expected T+1 = {t + 1}", eid))
+                    probs.append(Problem(f, f"{label} has {n} steps, expected T+1 = {t + 1}", eid))
     return probs
+
+
+def _tree(gid) -> dict[str, Any]:
+    """{member: (shape, dtype) for a dataset, the same dict for a group} of a low-level h5py group id.
+
+    Low-level ids skip h5py's high-level object wrappers, which cost more than HDF5 itself here (the check
+    runs on every episode of every file a command opens).
+    """
+    import h5py
+
+    out: dict[str, Any] = {}
+    for raw in gid:
+        obj = h5py.h5o.open(gid, raw)
+        name = raw.decode()
+        if isinstance(obj, h5py.h5d.DatasetID):
+            out[name] = (obj.shape, obj.dtype)
+        elif isinstance(obj, h5py.h5g.GroupID):
+            out[name] = _tree(obj)
+    return out
+
+
+def _leaves(node: Any, prefix: str = "") -> list[tuple[str, tuple[tuple[int, ...], Any]]]:
+    """(path below the node, (shape, dtype)) for every dataset of a ``_tree`` node, in name order."""
+    if isinstance(node, tuple):
+        return [(prefix, node)]
+    found = []
+    for k in sorted(node):
+        found += _leaves(node[k], f"{prefix}/{k}" if prefix else k)
+    return found
 
 
 def agreement_problems(src: ManiSkillSource) -> list[Problem]:
