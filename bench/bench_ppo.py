@@ -86,9 +86,10 @@ NOTES = [
     "5.8 ms CPU per env step in pd_ee_delta_pos (its IK/pose maths dominate) vs 2.3 ms in pd_joint_delta_pos, "
     "so 2.5x more samples per CPU second; ManiSkill's own PPO baseline uses pd_joint_delta_pos for PushCube. "
     "A first pd_ee_delta_pos run was stopped after ~25 min (~60k steps) for this reason.",
-    "- The 2-core machine was shared with other engineers' jobs (load average 8-14): the run got ~15-35% of a "
-    "core per env process, so env steps/s here are far below the ~320/s of an idle machine.",
+    "- `--keep best` (the default): the expert folder holds the weights of the best curve point (highest "
+    "success on the 20 curve seeds, then return), and the final evaluation over 100 other seeds is of those.",
 ]
+BENCH_FILE = "bench.json"  # written beside the expert by this script: bare-env rate, peak memory, load
 
 
 def curve_from_log(log: Path) -> list[dict]:
@@ -143,8 +144,18 @@ def report(folder: Path, log: Path | None) -> Path:
             f"- **final success {r['final_success']:.0%} over {r['final_eval_episodes']} evaluation seeds** "
             f"({manifest['seeds']['final_eval'][0]}..., disjoint from training), success at episode end "
             f"{r['final_success_at_end']:.0%}, mean return {r['final_return']:.2f}",
+            f"- kept: the {r.get('kept', 'final')} curve point, {r.get('kept_timesteps', r['timesteps'])} timesteps",
             f"- versions: {json.dumps(manifest['versions'])}",
         ]
+        bench = folder / BENCH_FILE
+        if bench.is_file():
+            b = json.loads(bench.read_text())
+            lines += [
+                f"- bare ManiSkill env, one process, random actions: {b['bare_env_steps_per_s']:.0f} steps/s; training"
+                f" ran at {b['training_rate_vs_bare_env']:.2f}x that with {p['n_envs']} env processes",
+                f"- peak RSS: {b['peak_rss_mib_main']} MiB (trainer process), {b['peak_rss_mib_env_worker']} MiB (an env"
+                f" worker); load average at the end {b['load_average_at_end']}",
+            ]
     else:
         last = rows[-1] if rows else None
         lines += [
@@ -216,8 +227,15 @@ def main() -> None:
         force=args.force,
         log=print,
     )
+    import os
+    import resource
+
     res["bare_env_steps_per_s"] = round(rate, 1)
     res["training_rate_vs_bare_env"] = round(res["env_steps_per_s"] / rate, 2)
+    res["peak_rss_mib_main"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    res["peak_rss_mib_env_worker"] = round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)
+    res["load_average_at_end"] = round(os.getloadavg()[0], 2)
+    (args.out / BENCH_FILE).write_text(json.dumps(res, indent=2) + "\n")
     print(json.dumps(res, indent=2))
 
 

@@ -82,17 +82,46 @@ def _demokit(traj: Path, workers: int, work: Path, tag: str = "") -> tuple[float
     return dt, m["results"]["converted"], m
 
 
+def big_growth(a: argparse.Namespace) -> None:
+    """demokit --workers 2 on ``a.big`` episodes (the fixture tiled by `demokit merge`); appends to ``a.out``."""
+    from demokit.splits import merge, subsample
+
+    with tempfile.TemporaryDirectory(prefix="bench-replay-big-") as d:
+        work = Path(d)
+        merged = merge([PUSH] * -(-a.big // 120), work / "tiled")
+        big = subsample(merged.h5, a.big, 0, work / "big", keep_duplicate_seeds=True, include_failed=True)
+        src = big[0].dir / "trajectory.h5"
+        t, kept, _ = _demokit(src, 2, work, "-big")
+    rss = PEAK_RSS.get("demokit replay --workers 2-big")
+    out = Path(a.out)
+    text = out.read_text().rstrip("\n") if out.exists() else ""
+    m = re.search(r"\| demokit replay --workers 2 \| ([0-9.]+) \|", text)
+    base = f", {t / float(m.group(1)):.1f}x the time of the {a.count}-episode run" if m else ""
+    out.write_text(
+        text + f"\n\nGrowth to {a.big} episodes (the fixture tiled; demokit --workers 2 only): {t:.1f} s, "
+        f"{kept}/{a.big} kept{base} for {a.big / a.count:.1f}x the episodes; peak RSS {rss:.0f} MiB.\n"
+    )
+    print(out.read_text())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--count", type=int, default=120)
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "replay.md"))
     ap.add_argument("--skip-demokit-w1", action="store_true")
     ap.add_argument("--small", type=int, default=30, help="episodes of the growth comparison (0: skip)")
+    ap.add_argument(
+        "--big", type=int, default=0, help="also replay this many (the fixture tiled) with demokit"
+    )
+    ap.add_argument("--only-big", action="store_true", help="run only the --big replay, append to --out")
     a = ap.parse_args()
     sys.path.insert(0, str(REPO))
     from demokit.hashing import sha256_file
     from demokit.manifest import stack_versions
 
+    if a.only_big:
+        big_growth(a)
+        return
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bench-replay-") as d:
         work = Path(d)
@@ -149,8 +178,8 @@ def main() -> None:
         lines.append(
             f"- growth: demokit --workers 2 took {t_small:.1f} s for the first {a.small} episodes and {t_dk2:.1f} s"
             f" for {a.count} ({t_dk2 / t_small:.1f}x the time for {a.count / a.small:.0f}x the episodes; start-up"
-            " is paid once). A 1,000-episode replay takes about 11 minutes a tool here, so growth is measured on"
-            " this smaller range."
+            " is paid once). `--big 1000 --only-big` adds the 1,000-episode point (demokit only: about 6"
+            " minutes)."
         )
     lines.append(
         "- dropped by demokit (ManiSkill's rule: the converted replay must end in success): "
