@@ -145,6 +145,10 @@ IMPORTS = {
 def run_one(name: str, path: Path, out: Path) -> dict:
     import importlib
 
+    from demokit.pool import allow_fork
+
+    allow_fork(True)  # one export per fresh process, as `demokit export` runs (its CLI allows fork)
+
     t_start = time.perf_counter()
     for mod in IMPORTS["zarr" if "zarr" in name else "lerobot"]:
         importlib.import_module(mod)

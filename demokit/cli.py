@@ -16,6 +16,8 @@ from demokit.errors import EXIT_BAD_INPUT, DemokitError
 from demokit.manifest import set_cli_argv
 
 # name -> (module, short help). Each module defines ``command``, a click command.
+# one-command processes whose own process builds no simulator before its pool: workers are forked
+FORKING_COMMANDS = frozenset({"generate", "export", "eval"})
 COMMANDS: dict[str, tuple[str, str]] = {
     "init": ("demokit.commands.init", "Create a workspace (demokit.toml and its folders)."),
     "info": ("demokit.commands.info", "Summarize a trajectory file."),
@@ -86,6 +88,9 @@ def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args
     set_cli_argv(list(args))
+    from demokit.pool import allow_fork
+
+    allow_fork(next((a for a in args if not a.startswith("-")), "") in FORKING_COMMANDS)
     try:
         rv = cli.main(args=args, prog_name="demokit", standalone_mode=False)
     except click.exceptions.Exit as e:
@@ -113,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     finally:
         set_cli_argv(None)
+        allow_fork(False)
     return int(rv or 0)
 
 

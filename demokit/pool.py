@@ -30,17 +30,31 @@ def single_thread_worker() -> None:
         pass
 
 
-def fork_is_safe() -> bool:
-    """Whether workers may be forked from this process: the platform forks and CUDA is not initialized.
+_FORK_ALLOWED = False
 
-    Forking skips each worker's 4 CPU-second import of torch and ManiSkill. It is safe as long as this
-    process holds no simulator, Vulkan device or CUDA context (the callers that use it build those in the
-    workers only).
+
+def allow_fork(allowed: bool = True) -> None:
+    """Let ``fork_is_safe`` say yes in this process: the CLI allows it for the one-command processes of
+    ``generate``, ``export`` and ``eval``; library callers (tests, the pipeline, notebooks) keep spawn unless
+    they call this."""
+    global _FORK_ALLOWED
+    _FORK_ALLOWED = allowed
+
+
+def fork_is_safe() -> bool:
+    """Whether workers may be forked from this process.
+
+    Forking skips each worker's 4 CPU-second import of torch and ManiSkill. It is safe only while this
+    process holds no simulator (``demokit.sim.make_env`` was never called here: forked SAPIEN state hangs
+    the workers), no CUDA context, and has been allowed to (``allow_fork``).
     """
-    if "fork" not in mp.get_all_start_methods():
-        return False
     import sys
 
+    if not _FORK_ALLOWED or "fork" not in mp.get_all_start_methods():
+        return False
+    sim = sys.modules.get("demokit.sim")
+    if sim is not None and sim.ENV_BUILT:
+        return False
     torch = sys.modules.get("torch")
     return torch is None or not torch.cuda.is_initialized()
 

@@ -8,6 +8,8 @@ from typing import Any
 
 from demokit.errors import BadInput
 
+ENV_BUILT = False  # set by make_env: a process holding a simulator must not be forked
+
 
 def quiet_imports() -> None:
     """Silence ManiSkill/SAPIEN start-up chatter that is not actionable for users."""
@@ -69,6 +71,8 @@ def make_env(
         kw["control_mode"] = control_mode
     if max_episode_steps is not None:
         kw["max_episode_steps"] = max_episode_steps
+    global ENV_BUILT
+    ENV_BUILT = True  # this process now holds SAPIEN state: demokit.pool will not fork it
     try:
         return gym.make(env_id, **kw)
     except (AssertionError, KeyError, ValueError) as e:
