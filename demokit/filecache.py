@@ -14,8 +14,11 @@ import hashlib
 import json
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 RACY_S = 2.0
 
@@ -55,8 +58,10 @@ def identities(paths: list[Path | str]) -> list[list[Any]] | None:
 def lookup(kind: str, paths: list[Path | str]) -> Any | None:
     """The fact of ``kind`` remembered for these exact files, or None."""
     ids = identities(paths)
-    if ids is None:
-        return None
+    return None if ids is None else _lookup_ids(kind, ids)
+
+
+def _lookup_ids(kind: str, ids: list[list[Any]]) -> Any | None:
     try:
         data = json.loads(_entry(kind, ids).read_text())
     except (OSError, ValueError):
@@ -79,3 +84,22 @@ def remember(kind: str, paths: list[Path | str], value: Any, before: list[list[A
         tmp.replace(entry)
     except OSError:
         pass
+
+
+def cached(
+    kind: str,
+    paths: list[Path | str],
+    compute: Callable[[], T],
+    keep: Callable[[T], bool] = lambda _value: True,
+) -> T:
+    """The value of ``kind`` remembered for these unchanged files, else ``compute()`` (stored when ``keep``
+    says it is worth remembering, and the files did not change while it ran)."""
+    before = identities(paths)
+    if before is not None:
+        known = _lookup_ids(kind, before)
+        if known is not None:
+            return known
+    value = compute()
+    if before is not None and keep(value):
+        remember(kind, paths, value, before)
+    return value

@@ -9,14 +9,11 @@ from pathlib import Path
 def sha256_file(path: Path | str) -> str:
     from demokit import filecache
 
-    before = filecache.identities([path])
-    known = filecache.lookup("sha256", [path]) if before is not None else None
-    if known is not None:
-        return known
-    with open(path, "rb") as f:
-        digest = hashlib.file_digest(f, "sha256").hexdigest()
-    filecache.remember("sha256", [path], digest, before)
-    return digest
+    def compute() -> str:
+        with open(path, "rb") as f:
+            return hashlib.file_digest(f, "sha256").hexdigest()
+
+    return filecache.cached("sha256", [path], compute)
 
 
 def sha256_tree(root: Path | str) -> str:

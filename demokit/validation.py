@@ -32,8 +32,6 @@ def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Pr
     A pair of files found sound is remembered until either changes (``demokit.filecache``); the env id is
     checked every time (it depends on the installed ManiSkill, not on the files).
     """
-    from demokit import filecache
-
     probs: list[Problem] = []
     if check_env:
         try:
@@ -42,14 +40,7 @@ def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Pr
             check_env_id(src.env_id)
         except BadInput as e:
             probs.append(Problem(str(src.h5_path), str(e)))
-    pair = [src.h5_path, src.json_path]
-    before = filecache.identities(pair)
-    if before is not None and filecache.lookup("structure", pair):
-        return probs
-    found = _file_structure_problems(src)
-    if not found:
-        filecache.remember("structure", pair, True, before)
-    return probs + found
+    return probs + _remembered_if_sound("structure-problems", src, _file_structure_problems)
 
 
 def _file_structure_problems(src: ManiSkillSource) -> list[Problem]:
@@ -146,16 +137,15 @@ def agreement_problems(src: ManiSkillSource) -> list[Problem]:
     call it on open); ``structural_problems`` is the full check. A pair of files that agreed is remembered
     until either changes (``demokit.filecache``).
     """
+    return _remembered_if_sound("agreement-problems", src, _agreement_problems)
+
+
+def _remembered_if_sound(kind: str, src: ManiSkillSource, check) -> list[Problem]:
+    """``check(src)``, skipped for a ``.h5``/``.json`` pair that passed it unchanged before (an empty list
+    is remembered; problems never are)."""
     from demokit import filecache
 
-    pair = [src.h5_path, src.json_path]
-    before = filecache.identities(pair)
-    if before is not None and filecache.lookup("agreement", pair):
-        return []  # these exact files agreed when last checked
-    probs = _agreement_problems(src)
-    if not probs:
-        filecache.remember("agreement", pair, True, before)
-    return probs
+    return filecache.cached(kind, [src.h5_path, src.json_path], lambda: check(src), keep=lambda p: not p)
 
 
 def _agreement_problems(src: ManiSkillSource) -> list[Problem]:

@@ -80,7 +80,7 @@ def test_agreement_is_remembered_until_the_json_changes(tmp_path, cache):
     shutil.copy(PICK.with_suffix(".json"), h5.with_suffix(".json"))
     with ManiSkillSource(h5) as src:
         assert agreement_problems(src) == []
-    assert filecache.lookup("agreement", [h5, h5.with_suffix(".json")]) is True
+    assert filecache.lookup("agreement-problems", [h5, h5.with_suffix(".json")]) == []
     meta = json.loads(h5.with_suffix(".json").read_text())
     meta["episodes"][1]["elapsed_steps"] += 5
     js = h5.with_suffix(".json")
@@ -100,7 +100,7 @@ def test_structure_is_remembered_until_the_h5_changes(tmp_path, cache):
     h5 = write_subset(PICK, tmp_path / "t.h5", [0, 1, 2])
     with ManiSkillSource(h5) as src:
         assert structural_problems(src, check_env=False) == []
-    assert filecache.lookup("structure", [h5, h5.with_suffix(".json")]) is True
+    assert filecache.lookup("structure-problems", [h5, h5.with_suffix(".json")]) == []
     st = os.stat(h5)
     with h5py.File(h5, "a") as f:
         del f["traj_1/actions"]
