@@ -45,18 +45,12 @@ def write_tree(parent: h5py.Group, name: str, tree: ArrayTree | np.ndarray) -> N
         write_array(parent, name, tree)
 
 
-def copy_group(src: h5py.Group, dst_parent: h5py.Group, name: str, by_name: bool = False) -> None:
-    """Copy a group's datasets as stored (same dtype, chunks, filters), without timestamps.
-
-    Members are copied in the source's iteration order, or in name order with ``by_name`` (the order of a
-    file without tracked creation order, so a copy from RecordEpisode's creation-ordered file equals a copy
-    from a demokit-written copy of it).
-    """
+def copy_group(src: h5py.Group, dst_parent: h5py.Group, name: str) -> None:
+    """Copy a group's datasets as stored (same dtype, chunks, filters), without timestamps."""
     g = create_group(dst_parent, name)
-    items = sorted(src.items()) if by_name else src.items()
-    for k, v in items:
+    for k, v in src.items():
         if isinstance(v, h5py.Group):
-            copy_group(v, g, k, by_name)
+            copy_group(v, g, k)
         else:
             kw: dict[str, Any] = {"track_times": False, "dtype": v.dtype}
             if v.chunks is not None:
@@ -111,13 +105,13 @@ class ManiSkillWriter:
         record: EpisodeRecord,
         new_id: int | None = None,
         native: bool = False,
-        by_name: bool = False,
     ) -> None:
         """Copy an episode group from another ManiSkill file as stored (optionally under a new id).
 
         ``native=True`` copies with HDF5's own object copy (``H5Ocopy``, several times faster): the group's
-        bytes, timestamps included, come from the source, so the output is deterministic for a given source
-        file. Leave it False when the source is freshly written (its timestamps would leak into the output).
+        bytes come from the source, so the output is deterministic for a given source. Files written by
+        h5py >= 3 (demokit's, RecordEpisode's) store no object timestamps; a source written with tracked
+        times would carry them into the output, so copy such files with ``native=False``.
         """
         import dataclasses
 
@@ -126,7 +120,7 @@ class ManiSkillWriter:
         if native:
             src_h5.copy(src, self.h5, f"traj_{rec.episode_id}")
         else:
-            copy_group(src, self.h5, f"traj_{rec.episode_id}", by_name)
+            copy_group(src, self.h5, f"traj_{rec.episode_id}")
         self.records.append(rec)
 
     def close(self) -> None:

@@ -217,8 +217,8 @@ def _run_attempt(index: int, seed: int) -> Attempt:
         h5.with_suffix(".json").unlink(missing_ok=True)
         return Attempt(index, seed, False, 0, reason)
     record = episodes[0]
-    # the main process copies the episode from RecordEpisode's file in name order (``by_name``), which is
-    # how a resumed run copies the episodes it keeps from demokit's own file: same bytes either way
+    # the main process copies the episode with HDF5's object copy, as a resumed run copies the episodes it
+    # keeps from demokit's own file: same bytes either way (h5py writes no object timestamps)
     return Attempt(index, seed, success, int(record["elapsed_steps"]), reason, str(h5), record)
 
 
@@ -577,7 +577,7 @@ def _assemble(
             return
         with h5py.File(h5p, "r") as f:
             for raw in json.loads(jsp.read_text())["episodes"]:
-                w.copy_from(f, EpisodeRecord.from_json(raw), by_name=True)
+                w.copy_from(f, EpisodeRecord.from_json(raw), native=True)
 
     try:
         if previous is not None:
@@ -669,7 +669,7 @@ def _consume(att: Attempt, writer: Any, fwriter: Any, counts: dict[str, int]) ->
     if target is not None and att.record is not None:
         rec = EpisodeRecord.from_json(att.record)
         with h5py.File(att.file, "r") as f:
-            target.copy_from(f, rec, new_id=len(target.records), by_name=True)
+            target.copy_from(f, rec, new_id=len(target.records), native=True)
     _drop(att)
 
 
