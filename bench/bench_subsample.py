@@ -187,9 +187,10 @@ def main() -> None:
         f"same 25 episodes. In-process: best of {a.repeat}; processes: best of {reps} "
         "(ManiSkill: one run), start-up and imports included.",
         "",
-        "demokit hashes the source (SHA-256, for the manifest) and checks that its `.json` and `.h5` agree on",
-        "every episode. Both are remembered per unchanged file (`demokit.filecache`: keyed by device, inode,",
-        "size and ns timestamps, like git's index), so the first command on a file pays them and later ones",
+        "demokit hashes the source (SHA-256, for the manifest; in a thread, over a memory map), checks that its",
+        "`.json` and `.h5` list the same episodes and that each copied episode's length matches its record. The",
+        "hash is remembered per unchanged file (`demokit.filecache`: keyed by device, inode, size and ns",
+        "timestamps, like git's index), so the first command on a file pays it and later ones",
         "(the rest of a grid, the pipeline's other steps) do not: **cold** is with that cache off",
         "(`DEMOKIT_FILE_CACHE=0`, as on a file never seen), **warm** with it on, after one earlier command.",
         "",

@@ -120,6 +120,12 @@ class Manifest:
         # manifests (merges, replays) that are embedded as parents.
         return {f.name: _copy_containers(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
+    def as_parent(self) -> dict[str, Any]:
+        """The fields as a dict that shares this manifest's containers, to embed a manifest just read from
+        its file as a parent without copying it (a 1,000-episode merge manifest: ~10 ms less per embed).
+        Neither side may be mutated afterwards; ``add_parent`` copies."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
     def write(self, path: Path | str) -> Path:
         path = Path(path)
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # no copy needed to dump

@@ -148,7 +148,16 @@ def _remembered_if_sound(kind: str, src: ManiSkillSource, check) -> list[Problem
     return filecache.cached(kind, [src.h5_path, src.json_path], lambda: check(src), keep=lambda p: not p)
 
 
-def _agreement_problems(src: ManiSkillSource) -> list[Problem]:
+def listing_problems(src: ManiSkillSource) -> list[Problem]:
+    """Whether the ``.json`` and the ``.h5`` list the same episodes (unique ids, one group each).
+
+    Reads only the ``.h5``'s root group names (about 1 ms for 1,000 episodes); readers that copy episodes
+    check the length of each one they copy (``splits.files.check_selected``).
+    """
+    return _agreement_problems(src, lengths=False)
+
+
+def _agreement_problems(src: ManiSkillSource, lengths: bool = True) -> list[Problem]:
     f = str(src.h5_path)
     probs: list[Problem] = []
     ids = src.ids
@@ -159,11 +168,13 @@ def _agreement_problems(src: ManiSkillSource) -> list[Problem]:
         names = {src.group_name(i) for i in ids}
         for g in sorted(groups - names, key=_group_order):
             probs.append(Problem(f, f"group {g} is in the .h5 but not in the .json"))
-        counts = src.action_counts()
+        counts = src.action_counts() if lengths else {}
         for rec in src.records:
             name = src.group_name(rec.episode_id)
             if name not in groups:
                 probs.append(Problem(f, f"in the .json but the .h5 has no group {name}", rec.episode_id))
+                continue
+            if not lengths:
                 continue
             t = counts[rec.episode_id]
             if t is None:
@@ -229,6 +240,13 @@ def open_consistent(path: Path | str) -> ManiSkillSource:
     """Open a trajectory file whose ``.json`` and ``.h5`` agree (``agreement_problems``), else BadInput."""
     src = ManiSkillSource(path)
     _raise_first(src, agreement_problems(src))
+    return src
+
+
+def open_listed(path: Path | str) -> ManiSkillSource:
+    """Open a trajectory file whose ``.json`` and ``.h5`` list the same episodes (``listing_problems``)."""
+    src = ManiSkillSource(path)
+    _raise_first(src, listing_problems(src))
     return src
 
 

@@ -88,8 +88,8 @@ CASES = [
     ("replay-workers-0", None, ["replay", "{h5}", "-c", "pd_ee_delta_pos", "--workers", "0", "--out", "{out}"],
      ["--workers", "0"], "{out}"),
     ("expert-missing-subcommand", None, ["expert", "frobnicate"], ["No such command", "frobnicate"], None),
-    # subsample / merge copied from a .json that disagrees with its .h5
-    ("subsample-json-length", json_length_changed, ["subsample", "{h5}", "--n", "1", "--seed", "0", "--out", "{out}"],
+    # subsample / merge copied from a .json that disagrees with its .h5 (--n 3 copies every episode)
+    ("subsample-json-length", json_length_changed, ["subsample", "{h5}", "--n", "3", "--seed", "0", "--out", "{out}"],
      ["{h5}", "episode 1", "the .json says"], "{out}"),
     ("subsample-json-misses-episode", json_misses_episode,
      ["subsample", "{h5}", "--n", "1", "--seed", "0", "--out", "{out}"],

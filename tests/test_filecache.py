@@ -108,3 +108,11 @@ def test_structure_is_remembered_until_the_h5_changes(tmp_path, cache):
     with ManiSkillSource(h5) as src:
         probs = structural_problems(src, check_env=False)
     assert [p.line() for p in probs] == [f"{h5}: episode 1: no 'actions' dataset"]
+
+
+@pytest.mark.parametrize("size", [0, 1, 2**18 + 7])
+def test_sha256_of_empty_small_and_multi_chunk_files(tmp_path, monkeypatch, size):
+    monkeypatch.setenv("DEMOKIT_FILE_CACHE", "0")
+    f = tmp_path / "blob"
+    f.write_bytes(os.urandom(size))
+    assert sha256_file(f) == _sha(f)

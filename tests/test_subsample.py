@@ -192,3 +192,25 @@ def test_parse_int_list():
     assert parse_int_list("0-2,7,1", "seeds") == [0, 1, 2, 7]
     with pytest.raises(BadInput, match="backwards"):
         parse_int_list("4-0", "seeds")
+
+
+def test_a_bad_record_is_refused_only_where_its_episode_is_copied(tmp_path):
+    """subsample checks the length of each episode it copies (``demokit validate`` checks all): a .json
+    record that disagrees with its .h5 blocks every subset holding it and no other."""
+    from demokit.validation import validate
+
+    src = write_subset(PUSH, tmp_path / "src" / "trajectory.h5", list(range(6)))
+    order = subsample(src, 6, 0, tmp_path / "probe")[0].ids
+    bad, first = order[-1], order[0]
+    js = src.with_suffix(".json")
+    meta = json.loads(js.read_text())
+    rec = next(e for e in meta["episodes"] if e["episode_id"] == bad)
+    rec["elapsed_steps"] += 5
+    js.write_text(json.dumps(meta))
+
+    (res,) = subsample(src, 1, 0, tmp_path / "ok")
+    assert res.ids == [first] and validate(res.dir / "trajectory.h5") == []
+    with pytest.raises(BadInput, match=rf"episode {bad}: the .json says"):
+        subsample(src, 6, 0, tmp_path / "bad")
+    assert not (tmp_path / "bad").exists()
+    assert any(p.episode_id == bad and "the .json says" in p.message for p in validate(src))

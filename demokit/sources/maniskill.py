@@ -213,17 +213,18 @@ class ManiSkillSource:
         )
         return out
 
-    def action_counts(self) -> dict[int, int | None]:
-        """{episode id: number of stored actions, or None where the group or its actions are missing}.
+    def action_counts(self, ids: Iterable[int] | None = None) -> dict[int, int | None]:
+        """{episode id: number of stored actions, or None where the group or its actions are missing}, for
+        ``ids`` (default: every episode).
 
-        Uses HDF5's low-level dataset open (about 100x cheaper per episode than h5py's group lookups), so
-        readers can check a 1,000-episode file on open without noticeable cost.
+        Uses HDF5's low-level dataset open (about 100x cheaper per episode than h5py's group lookups; still
+        ~30 us per episode, HDF5's own object-header reads).
         """
         import h5py
 
         fid = self.h5.id
         out: dict[int, int | None] = {}
-        for i in self.ids:
+        for i in self.ids if ids is None else ids:
             try:
                 out[i] = int(h5py.h5d.open(fid, f"{self.group_name(i)}/actions".encode()).shape[0])
             except KeyError:

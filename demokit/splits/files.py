@@ -38,23 +38,24 @@ def copy_episodes(
 def open_for_copy(path: Path | str) -> ManiSkillSource:
     """Open a trajectory to copy episodes from, checking what a copy needs without reading any array.
 
-    The ``.json`` and ``.h5`` must list the same episodes (unique ids) with the same number of actions
-    (``validation.agreement_problems``: group names and shapes only); ``demokit validate`` does the full check.
+    The ``.json`` and ``.h5`` must list the same episodes with unique ids (``validation.listing_problems``:
+    group names only); ``check_selected`` then checks each episode that is copied, and ``demokit validate``
+    checks them all. Episodes that are not copied cost nothing, so cutting 25 episodes from a 1,000-episode
+    file reads 25 object headers, not 1,000.
     """
-    from demokit.validation import open_consistent
+    from demokit.validation import open_listed
 
-    return open_consistent(path)
+    return open_listed(path)
 
 
 def check_selected(src: ManiSkillSource, ids: Iterable[int]) -> None:
     """Each episode to copy has readable ``actions`` whose length matches its record."""
     by_id = {r.episode_id: r for r in src.records}
-    for i in ids:
-        try:
-            a = src.h5[src.group_name(i)].get("actions")
-            t = None if a is None else a.shape[0]
-        except (OSError, KeyError, RuntimeError) as e:
-            raise BadInput(f"{src.h5_path}: episode {i} cannot be read ({e})") from e
+    try:
+        counts = src.action_counts(ids)
+    except (OSError, RuntimeError) as e:
+        raise BadInput(f"{src.h5_path}: the .h5 cannot be read, truncated or corrupt ({e})") from e
+    for i, t in counts.items():
         if t is None:
             raise BadInput(f"{src.h5_path}: traj_{i} has no 'actions'")
         steps = by_id[i].elapsed_steps

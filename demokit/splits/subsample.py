@@ -131,7 +131,7 @@ def subsample_many(
                 plans,
                 h5_hash,
                 sha256_file(src.json_path),
-                parent.to_dict() if parent is not None else None,
+                parent.as_parent() if parent is not None else None,
                 versions,
             )
             planned.append(job)
