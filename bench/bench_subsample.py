@@ -11,7 +11,7 @@ The 1,000-episode file is the PickCube fixture tiled with `demokit merge` (9 cop
 In-process timings are the best of --repeat runs (the machine is shared); process timings include Python
 start-up and imports. Peak memory is each process's max RSS. Scaling: the same n=25 from 100 vs 1,000 episodes.
 
-    .venv/bin/python bench/bench_subsample.py [--repeat 5] [--out bench/results/subsample.md]
+    .venv/bin/python bench/bench_subsample.py [--repeat 10] [--out bench/results/subsample.md]
 """
 
 from __future__ import annotations
@@ -129,7 +129,7 @@ def file_cache(on: bool):
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=10)
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "subsample.md"))
     a = ap.parse_args()
     from demokit.manifest import stack_versions

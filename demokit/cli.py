@@ -123,7 +123,26 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:
-    sys.exit(main())
+    """The ``demokit`` console command: ``main``, then a fast exit."""
+    exit_now(main())
+
+
+def exit_now(code: int) -> None:
+    """Exit with ``code`` after running the atexit handlers (multiprocessing, logging, Rerun, h5py and
+    ``weakref.finalize`` clean-ups) and flushing stdio, but without tearing down every module: with torch
+    and ManiSkill imported, that teardown alone took 0.9 s at the end of each command."""
+    import atexit
+    import os
+
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe: nothing more can be said
+                pass
+        os._exit(code)
 
 
 if __name__ == "__main__":

@@ -26,14 +26,8 @@ class EpisodeRecord:
         default_factory=dict
     )  # other keys ManiSkill wrote ("info", ...)
 
-    _KNOWN = (
-        "episode_id",
-        "episode_seed",
-        "reset_kwargs",
-        "control_mode",
-        "elapsed_steps",
-        "success",
-        "origin",
+    _KNOWN = frozenset(
+        ("episode_id", "episode_seed", "reset_kwargs", "control_mode", "elapsed_steps", "success", "origin")
     )
 
     @classmethod

@@ -22,7 +22,7 @@ from demokit.experts.base import Expert
 OPEN, CLOSED = 1.0, -1.0
 POS_SCALE = 0.1  # metres per unit action in the Panda's pd_ee_delta_pos / pd_ee_delta_pose
 GAIN = 1.0  # fraction of the TCP error commanded per step
-MAX_STEP = 0.6  # largest action norm (larger deltas make the controller's IK fail)
+MAX_STEP = 0.6  # default largest action norm (larger deltas make the IK fail while grasping and carrying)
 
 
 def _np(x: Any) -> np.ndarray:
@@ -77,23 +77,30 @@ def _carry(obj_fn: Callable[[Any], Any], goal_fn: Target) -> Target:
 
 
 def pick_cube_phases() -> list[Phase]:
+    """Tuned on seeds 0-99 (checked on 100-199): full-size steps on the free approach and the carry, a 1.3
+    gain against the controller's lag, a 2-step grasp. Mean length 17 steps (was 23), 100% success."""
     cube = lambda b: b.cube  # noqa: E731
     goal = lambda b: pos(b.goal_site)  # noqa: E731
     return [
-        Phase("reach", _above(cube, 0.04), OPEN, tol=0.015),
-        Phase("descend", _above(cube, 0.0), OPEN, tol=0.006),
-        Phase("grasp", _above(cube, 0.0), CLOSED, steps=3),
-        Phase("carry", _carry(cube, goal), CLOSED, tol=0.004),
+        Phase("reach", _above(cube, 0.04), OPEN, tol=0.02, gain=1.3, max_step=1.0),
+        Phase("descend", _above(cube, 0.0), OPEN, tol=0.008, gain=1.3),
+        Phase("grasp", _above(cube, 0.0), CLOSED, steps=2),
+        Phase("carry", _carry(cube, goal), CLOSED, tol=0.006, gain=1.3, max_step=1.0),
         Phase("hold", _carry(cube, goal), CLOSED, gain=0.5),
     ]
 
 
 def _push_phases(direction: float) -> list[Phase]:
-    """PushCube (direction +1: push towards +x) and PullCube (-1: pull towards -x) share one plan."""
+    """PushCube (direction +1: push towards +x) and PullCube (-1: pull towards -x) share one plan.
+
+    Tuned on seeds 0-99 (checked on 100-199) for short episodes: full-size steps, a 1.3 gain that offsets
+    the PD controller's lag on the approach, and loose approach tolerances (the push corrects the rest).
+    Mean length 9-10 steps (it was 15.5 with 0.6-size steps and tight tolerances), 100% success.
+    """
 
     def behind(b: Any, dz: float) -> np.ndarray:
         half = float(b.cube_half_size)
-        return pos(b.obj) + np.array([-direction * (half + 0.025), 0.0, dz + 0.003])
+        return pos(b.obj) + np.array([-direction * (half + 0.03), 0.0, dz + 0.003])
 
     def push_target(b: Any) -> np.ndarray:
         half = float(b.cube_half_size)
@@ -103,9 +110,9 @@ def _push_phases(direction: float) -> list[Phase]:
         return np.array([goal[0] - direction * (half + 0.005), obj[1] + lateral, tcp_pos(b)[2]])
 
     return [
-        Phase("reach", lambda b: behind(b, 0.05), CLOSED, tol=0.015),
-        Phase("descend", lambda b: behind(b, 0.0), CLOSED, tol=0.008),
-        Phase("push", push_target, CLOSED),
+        Phase("reach", lambda b: behind(b, 0.05), CLOSED, tol=0.03, gain=1.3, max_step=1.0),
+        Phase("descend", lambda b: behind(b, 0.0), CLOSED, tol=0.015, gain=1.3, max_step=1.0),
+        Phase("push", push_target, CLOSED, max_step=1.0),
     ]
 
 
