@@ -93,10 +93,12 @@ def pick_cube_phases() -> list[Phase]:
 def _push_phases(direction: float) -> list[Phase]:
     """PushCube (direction +1: push towards +x) and PullCube (-1: pull towards -x) share one plan.
 
-    Tuned on seeds 0-99 (checked on 100-199) for short episodes: full-size steps, a 1.3 gain that offsets
+    Tuned on seeds 0-99 (checked on 100-199) for short episodes: full-size steps, a gain above 1 that offsets
     the PD controller's lag on the approach, and loose approach tolerances (the push corrects the rest).
-    Mean length 9-10 steps (it was 15.5 with 0.6-size steps and tight tolerances), 100% success.
+    Mean length 9-9.5 steps (it was 15.5 with 0.6-size steps and tight tolerances), 100% success. Pulling
+    takes a faster approach (gain 1.5, 4 cm); pushing with it drops to 98.5%.
     """
+    gain, reach_tol, descend_tol = (1.5, 0.04, 0.02) if direction < 0 else (1.3, 0.03, 0.015)
 
     def behind(b: Any, dz: float) -> np.ndarray:
         half = float(b.cube_half_size)
@@ -110,8 +112,8 @@ def _push_phases(direction: float) -> list[Phase]:
         return np.array([goal[0] - direction * (half + 0.005), obj[1] + lateral, tcp_pos(b)[2]])
 
     return [
-        Phase("reach", lambda b: behind(b, 0.05), CLOSED, tol=0.03, gain=1.3, max_step=1.0),
-        Phase("descend", lambda b: behind(b, 0.0), CLOSED, tol=0.015, gain=1.3, max_step=1.0),
+        Phase("reach", lambda b: behind(b, 0.05), CLOSED, tol=reach_tol, gain=gain, max_step=1.0),
+        Phase("descend", lambda b: behind(b, 0.0), CLOSED, tol=descend_tol, gain=gain, max_step=1.0),
         Phase("push", push_target, CLOSED, max_step=1.0),
     ]
 
