@@ -1,7 +1,7 @@
 """Benchmark `demokit generate --expert scripted`: success over 100 unseen seeds and throughput, 2 workers.
 
 For each task, one `generate` run asks for 120 successes with 2 worker processes from seed 500000 (a range
-the controllers were never tuned on: tuning used seeds 0-99). The success rate is read from the first 100
+the controllers were never tuned on: tuning used seeds 0-199). The success rate is read from the first 100
 attempts of its manifest's attempt log; throughput is 120 successes / the run's wall time (pool start-up,
 worker imports and scene builds included). ManiSkill's motion planner cannot run on this stack (mplib needs
 numpy<2), so its figures are the ones measured on this machine with 2 processes and quoted in issue 3.
@@ -97,12 +97,20 @@ def reading(rows: list[dict]) -> list[str]:
         "  out of the env's own 50-step limit, named by the controller's phase.",
         f"- Throughput against the planner (target 3x, 2 workers): met for {', '.join(met) or 'none'}; "
         f"short for {', '.join(short) or 'none'}.",
-        "- Where the time goes: about 4.3 s of every run is importing torch and ManiSkill, once (the workers are",
-        "  forked from the CLI process after it imported them; spawned workers paid it twice more). The rest is",
-        "  ManiSkill's step: its pd_ee_delta_pos controller (pose algebra and IK in torch on CPU, about half of",
-        "  the ~6 ms step) plus dense reward and state observations; RecordEpisode's per-step state capture adds",
-        "  ~0.8 ms. The planner drives pd_joint_pos, which skips the IK; the issue asks for an end-effector mode.",
-        "- Determinism costs a scene rebuild (`reconfigure`) per block of 8 seeds (~0.15 s each), the price of",
+        "- Where the time goes (profiled separately on this machine): a run is start-up plus stepping.",
+        "  Start-up is about 4 s: Python with torch and ManiSkill imported takes ~3.3 s, paid once (the workers",
+        "  are forked after the imports), then each worker builds its scene (~0.5 s) and warms up. Each",
+        "  ManiSkill step in pd_ee_delta_pos costs ~3.8 ms on one core (~4.5 ms with both cores busy), more than",
+        "  half of it the controller's pose algebra and IK in torch on CPU; RecordEpisode's state capture and",
+        "  the expert add ~0.9 ms; each attempt adds ~14 ms (RecordEpisode's reset and flush, and its block's",
+        "  share of a scene rebuild). The planner drives pd_joint_pos, which skips the IK; the issue asks for an",
+        "  end-effector mode.",
+        "- The controllers were re-tuned for short episodes (full-size steps, a gain over 1 against the PD lag,",
+        "  loose approach tolerances): PushCube/PullCube 15.5 -> 9-10 steps, PickCube 24 -> 17.",
+        "- PullCube is the tightest: 3x its planner figure is 7.0 s. 120 episodes of ~9 steps are ~1,100 steps,",
+        "  about 2.5 s on 2 busy cores at ManiSkill's own step cost, after ~4 s of start-up, so even with nothing",
+        "  of demokit's own a run cannot end much before 6.5 s.",
+        "- Determinism costs a scene rebuild (`reconfigure`) per block of 8 seeds (~45 ms each), the price of",
         "  byte-identical files for any worker count and across --resume.",
         "- The planner figures were measured at another time (quoted in issue 3); the planner cannot run on this",
         "  stack (mplib needs numpy<2), so no side-by-side run is possible.",
@@ -147,7 +155,7 @@ def main() -> None:
         f"Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `bench/bench_generate.py` on "
         f"{platform.machine()} with {os.cpu_count()} cores (1-min load average at the",
         "start of each task in the table). "
-        f"{args.n} successes per task from seed {SEED} upward (controllers were tuned on seeds 0-99),",
+        f"{args.n} successes per task from seed {SEED} upward (controllers were tuned on seeds 0-99, checked on 100-199),",
         "each task one `demokit generate` process, as a user runs it (like the planner figures),",
         f"{args.workers} worker processes, pd_ee_delta_pos, obs state, env step limit (50), env states recorded.",
         "Success = successes among the first 100 attempted seeds. Wall time includes pool start-up and imports.",
