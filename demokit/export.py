@@ -475,26 +475,24 @@ def export_dataset(
                     json.dumps(stats_written or stats_to_json(own.stats()), indent=1) + "\n"
                 )
             lay.write(tmp / LAYOUT_FILE)
-            manifest = _manifest(
-                sources,
-                fmt,
-                out,
-                plan,
-                lay,
-                stats,
-                stat_paths,
-                acc,
-                fps,
-                tasks,
-                mix,
-                seed,
-                share,
-                repo_id,
-                control_mode,
-                sorted(obs_modes),
-                cameras,
-                workers,
+            spec = _ExportSpec(
+                fmt=fmt,
+                out=out,
+                repo_id=repo_id,
+                layout=lay,
+                fps=fps,
+                tasks=tasks,
+                control_mode=control_mode,
+                obs_modes=sorted(obs_modes),
+                cameras=cameras,
+                stats=stats,
+                stat_paths=stat_paths,
+                mix=mix,
+                seed=seed,
+                share=share,
+                workers=workers,
             )
+            manifest = _manifest(spec, sources, plan, acc)
             manifest.write(tmp / MANIFEST_FILE)
         frames = sum(p.length for p in plan)
         result = ExportResult(out, fmt, len(plan), frames, lay.env_ids, fps, stats, lay, manifest, share)
@@ -511,43 +509,48 @@ def _write_card(out: Path) -> Path | None:
     return write_card(out, force=True)
 
 
+@dataclasses.dataclass(frozen=True)
+class _ExportSpec:
+    """What an export was asked for and resolved to, as its manifest records it."""
+
+    fmt: str
+    out: Path
+    repo_id: str
+    layout: Layout
+    fps: int
+    tasks: dict[str, str]
+    control_mode: str
+    obs_modes: list[str]
+    cameras: dict[str, tuple[int, ...]]
+    stats: str
+    stat_paths: list[str]
+    mix: float | None
+    seed: int
+    share: float | None
+    workers: int
+
+
 def _manifest(
-    sources,
-    fmt,
-    out,
-    plan,
-    lay,
-    stats,
-    stat_paths,
-    acc,
-    fps,
-    tasks,
-    mix,
-    seed,
-    share,
-    repo_id,
-    control_mode,
-    obs_modes,
-    cameras,
-    workers,
+    spec: _ExportSpec, sources: list, plan: list[PlannedEpisode], acc: StatsAccumulator | None
 ) -> Manifest:
+    lay = spec.layout
     m = Manifest(
         kind="export",
         parameters={
-            "format": fmt,
-            "out": str(out),
-            "repo_id": repo_id,
+            "format": spec.fmt,
+            "out": str(spec.out),
+            "repo_id": spec.repo_id,
             "pad_to": lay.env_ids,
             "align": lay.align,
-            "stats": stats,
+            "stats": spec.stats,
             "stats_over": {"episodes": acc.episodes, "frames": acc.frames, "per_task": acc.env_ids}
             if acc is not None
             else "this export's frames",
-            "stats_inputs": stat_paths,
-            "mix": mix,
-            "workers": workers,
+            "stats_inputs": spec.stat_paths,
+            "mix": spec.mix,
+            "workers": spec.workers,
         },
-        seeds={"mix_seed": seed} if mix is not None else {},
+        seeds={"mix_seed": spec.seed} if spec.mix is not None else {},
     )
     for s in sources:
         m.add_input(s.h5_path, "trajectory")
@@ -567,7 +570,7 @@ def _manifest(
                 "episode_id": p.episode_id,
                 "episode_seed": rec.episode_seed,
                 "reset_kwargs": rec.reset_kwargs,
-                "control_mode": rec.control_mode or control_mode,
+                "control_mode": rec.control_mode or spec.control_mode,
                 "elapsed_steps": rec.elapsed_steps,
                 "success": rec.success,
                 "length": p.length,
@@ -581,21 +584,21 @@ def _manifest(
         "episodes": len(plan),
         "frames": sum(p.length for p in plan),
         "distinct_episodes": sum(1 for p in plan if p.copy == 0),
-        "fps": fps,
+        "fps": spec.fps,
         "fps_source": "env control frequency (demokit.sim.control_freq)",
-        "control_mode": control_mode,
-        "obs_modes": obs_modes,
-        "cameras": {k: list(v) for k, v in cameras.items()},
-        "tasks": tasks,
+        "control_mode": spec.control_mode,
+        "obs_modes": spec.obs_modes,
+        "cameras": {k: list(v) for k, v in spec.cameras.items()},
+        "tasks": spec.tasks,
         "time_padding": TIME_PADDING,
         "layout": lay.to_dict(),
-        "target_share": share,
+        "target_share": spec.share,
         "episode_table": episodes,
         "reward": "source rewards"
         if _has_rewards(sources)
         else "sparse: 1.0 where success (source has none)",
         "store": "the export folder is the LeRobot dataset root"
-        if fmt == "lerobot"
+        if spec.fmt == "lerobot"
         else "the export folder is the zarr (format 2) replay buffer",
     }
     return m
