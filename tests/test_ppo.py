@@ -295,3 +295,36 @@ def test_keep_best_writes_and_evaluates_the_best_curve_points_weights(tmp_path, 
 def test_keep_refuses_unknown_choice(tmp_path):
     with pytest.raises(BadInput, match="--keep: 'middle'"):
         _tiny(PUSH_ID, tmp_path / "e", keep="middle")
+
+
+def test_unseeded_resets_do_not_depend_on_the_global_torch_rng():
+    """SB3 auto-resets without a seed, and seeds torch only in its own process: the start of each episode
+    after the first must come from the env's seeded RNG, not from whatever torch's global RNG holds."""
+    from demokit.experts.ppo_env import make_cpu_env
+
+    env = make_cpu_env(PUSH_ID, layout_for([PUSH_ID], "tail"), "pd_ee_delta_pos", max_episode_steps=16)
+    starts = []
+    for global_seed in (1, 2):
+        env.reset(seed=0)
+        torch.manual_seed(global_seed)
+        starts.append([env.reset()[0] for _ in range(2)])
+    env.close()
+    assert not np.array_equal(starts[0][0], starts[0][1])  # still a fresh start per episode
+    np.testing.assert_array_equal(np.stack(starts[0]), np.stack(starts[1]))
+
+
+@pytest.mark.slow
+def test_same_seed_trains_the_same_expert_with_subprocess_envs(tmp_path):
+    config = PPOConfig(n_steps=32, batch_size=32, n_epochs=2)
+    for name in "ab":  # 16-step episodes: each env auto-resets three times before the last update
+        _tiny(PUSH_ID, tmp_path / name, timesteps=128, n_envs=2, config=config)
+
+    def curve(name: str) -> list[list[str]]:
+        rows = list(csv.reader((tmp_path / name / "curve.csv").open()))
+        wall = rows[0].index("wall_s")
+        return [r[:wall] + r[wall + 1 :] for r in rows]
+
+    assert curve("a") == curve("b")
+    pa = load_model(tmp_path / "a" / "model.zip").policy.state_dict()
+    pb = load_model(tmp_path / "b" / "model.zip").policy.state_dict()
+    assert all(torch.equal(pa[k], pb[k]) for k in pa)

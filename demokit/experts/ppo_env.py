@@ -104,6 +104,11 @@ def make_cpu_env(
         control_mode=control_mode,
         max_episode_steps=max_episode_steps,
         reward_mode=REWARD_MODE,
+        # Without it, ManiSkill draws the start of every auto-reset episode (reset without a seed) from the
+        # process's global torch RNG, which SB3 seeds only in the main process: the same --seed trained
+        # different experts with SubprocVecEnv workers. With it, each episode seed comes from the env's own
+        # RNG, fixed by SB3's seeded first reset.
+        enhanced_determinism=True,
     )
     # Training reads episode statistics from SB3's Monitor; evaluation from ManiSkill's own metrics.
     env = CPUGymWrapper(env, ignore_terminations=True, record_metrics=not monitor)
