@@ -194,9 +194,24 @@ def main() -> None:
         + ", ".join(f"{k} {v[k]}" for k in ("python", "mani-skill", "sapien", "torch", "numpy", "h5py")),
         "",
     ]
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text("\n".join(lines))
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lines += _earlier_growth(out)
+    out.write_text("\n".join(lines))
     print("\n".join(lines))
+
+
+def _earlier_growth(out: Path) -> list[str]:
+    """The previous file's ``--big`` paragraph, kept (and labelled as earlier) when the main run rewrites it."""
+    if not out.exists():
+        return []
+    found = re.search(r"^Growth to \d+ episodes \(.*$", out.read_text(), flags=re.M)
+    if found is None:
+        return []
+    line = found.group(0)
+    if "an earlier run" not in line:
+        line = line.replace("demokit --workers 2 only", "demokit --workers 2 only; from an earlier run", 1)
+    return ["", line, ""]
 
 
 if __name__ == "__main__":
