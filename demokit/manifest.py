@@ -128,8 +128,7 @@ class Manifest:
 
     def write(self, path: Path | str) -> Path:
         path = Path(path)
-        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # no copy needed to dump
-        path.write_text(dumps_readable(fields) + "\n")
+        path.write_text(dumps_readable(self.as_parent()) + "\n")  # dumping needs no copy
         return path
 
     @classmethod

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from demokit.episode import iter_leaves
+from demokit.episode import EpisodeRecord, iter_leaves
 from demokit.errors import BadInput
 from demokit.sources.maniskill import ManiSkillSource
 
@@ -174,16 +175,32 @@ def _agreement_problems(src: ManiSkillSource, lengths: bool = True) -> list[Prob
             if name not in groups:
                 probs.append(Problem(f, f"in the .json but the .h5 has no group {name}", rec.episode_id))
                 continue
-            if not lengths:
-                continue
-            t = counts[rec.episode_id]
-            if t is None:
-                probs.append(Problem(f, "no 'actions' dataset", rec.episode_id))
-            elif rec.elapsed_steps and int(rec.elapsed_steps) != t:
-                msg = f"the .json says {rec.elapsed_steps} steps, the .h5 has {t} actions"
-                probs.append(Problem(f, msg, rec.episode_id))
+            if lengths:
+                probs += length_problems(src, [rec], counts)
     except (OSError, KeyError, RuntimeError) as e:
         probs.append(Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})"))
+    return probs
+
+
+def length_problems(
+    src: ManiSkillSource, records: Iterable[EpisodeRecord], counts: dict[int, int | None] | None = None
+) -> list[Problem]:
+    """Each record's episode has an ``actions`` dataset with as many actions as the record says.
+
+    ``counts`` are ``src.action_counts`` already read for these records (read here when not given).
+    """
+    records = list(records)
+    if counts is None:
+        counts = src.action_counts(r.episode_id for r in records)
+    f = str(src.h5_path)
+    probs: list[Problem] = []
+    for rec in records:
+        t = counts[rec.episode_id]
+        if t is None:
+            probs.append(Problem(f, "no 'actions' dataset", rec.episode_id))
+        elif rec.elapsed_steps and int(rec.elapsed_steps) != t:
+            msg = f"the .json says {rec.elapsed_steps} steps, the .h5 has {t} actions"
+            probs.append(Problem(f, msg, rec.episode_id))
     return probs
 
 

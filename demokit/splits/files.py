@@ -49,20 +49,17 @@ def open_for_copy(path: Path | str) -> ManiSkillSource:
 
 
 def check_selected(src: ManiSkillSource, ids: Iterable[int]) -> None:
-    """Each episode to copy has readable ``actions`` whose length matches its record."""
+    """Each episode to copy has readable ``actions`` whose length matches its record
+    (``validation.length_problems``); the first problem is raised as BadInput."""
+    from demokit.validation import length_problems
+
     by_id = {r.episode_id: r for r in src.records}
     try:
-        counts = src.action_counts(ids)
+        probs = length_problems(src, [by_id[i] for i in ids])
     except (OSError, RuntimeError) as e:
         raise BadInput(f"{src.h5_path}: the .h5 cannot be read, truncated or corrupt ({e})") from e
-    for i, t in counts.items():
-        if t is None:
-            raise BadInput(f"{src.h5_path}: traj_{i} has no 'actions'")
-        steps = by_id[i].elapsed_steps
-        if steps and steps != t:
-            raise BadInput(
-                f"{src.h5_path}: episode {i}: the .json says {steps} steps, the .h5 has {t} actions"
-            )
+    if probs:
+        raise BadInput(probs[0].line())
 
 
 def output_entries(folder: Path, final: Path) -> list[dict[str, str]]:
