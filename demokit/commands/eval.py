@@ -4,7 +4,8 @@ from pathlib import Path
 
 import click
 
-from demokit.cli_util import force_option, json_option, print_json, print_table, summary, workers_option
+from demokit.cli_util import force_option, json_option, print_json, print_table, summary
+from demokit.evaluation.evaluate import DEFAULT_ENVS, DEFAULT_INFERENCE_STEPS
 
 
 @click.command("eval")
@@ -14,7 +15,28 @@ from demokit.cli_util import force_option, json_option, print_json, print_table,
 @click.option("--env", "env_id", required=True, help="ManiSkill env id to evaluate in.")
 @click.option("--episodes", type=int, default=10, show_default=True)
 @click.option("--seed", type=int, help="First eval seed (default 1000000); training seeds are skipped.")
-@workers_option
+@click.option(
+    "--envs",
+    type=click.IntRange(min=1),
+    default=DEFAULT_ENVS,
+    show_default=True,
+    help="Envs stepping in lockstep (one process each); one batched policy call per step.",
+)
+@click.option("--workers", type=click.IntRange(min=1), hidden=True, help="Old name of --envs.")
+@click.option(
+    "--inference-steps",
+    type=click.IntRange(min=1),
+    default=DEFAULT_INFERENCE_STEPS,
+    show_default=True,
+    help="Denoising steps per action chunk (diffusion policies).",
+)
+@click.option(
+    "--sampler",
+    type=click.Choice(["ddim", "ddpm"]),
+    default="ddim",
+    show_default=True,
+    help="DDIM on the model's own noise schedule, or the DDPM it was trained with.",
+)
 @click.option("--max-episode-steps", type=int, help="Default: the longest training demo.")
 @click.option(
     "--record", type=click.Path(file_okay=False), help="Write the rollouts as ManiSkill demos here."
@@ -30,7 +52,10 @@ def command(
     env_id: str,
     episodes: int,
     seed: int | None,
-    workers: int,
+    envs: int,
+    workers: int | None,
+    inference_steps: int,
+    sampler: str,
     max_episode_steps: int | None,
     record: str | None,
     video: bool,
@@ -53,7 +78,9 @@ def command(
         env_id=env_id,
         episodes=episodes,
         seed=seed,
-        workers=workers,
+        envs=workers or envs,
+        inference_steps=inference_steps,
+        sampler=sampler,
         max_episode_steps=max_episode_steps,
         record=Path(record) if record else None,
         video=video,

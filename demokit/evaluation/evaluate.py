@@ -14,7 +14,7 @@ from demokit.atomic import atomic_dir, atomic_file, check_writable
 from demokit.errors import BadInput
 from demokit.evaluation.observation import layout_for_env
 from demokit.evaluation.record import merge_chunks, write_rrd
-from demokit.evaluation.rollout import EvalSpec, chunk_task, run_chunk
+from demokit.evaluation.rollout import EvalSpec, run_episodes
 from demokit.evaluation.stats import rate
 from demokit.manifest import Manifest
 from demokit.seeds import EVAL_SEED_BASE, eval_seeds
@@ -24,6 +24,10 @@ from demokit.training.dataset import CONTROL_MODE_KEYS, find_value, manifest_see
 from demokit.workspace import MANIFEST_FILE
 
 REPORT_FILE = "report.json"
+# Measured on the cpu-preset PushCube policy (BENCHMARKS.md, "Evaluation"): DDIM with 16 steps scores what
+# DDPM with 100 does within the interval, at 6x less policy time; 8 envs in lockstep are the fastest on 2 cores.
+DEFAULT_INFERENCE_STEPS = 16
+DEFAULT_ENVS = 8
 
 
 @dataclasses.dataclass
@@ -32,12 +36,14 @@ class EvalConfig:
     env_id: str
     episodes: int = 10
     seed: int | None = None  # first eval seed (default EVAL_SEED_BASE); training seeds are always skipped
-    workers: int = 1
+    envs: int = 1  # envs stepping in lockstep, one worker process each (DEFAULT_ENVS from the CLI)
     max_episode_steps: int | None = None
     record: Path | None = None
     video: bool = False
     rrd: Path | None = None
     device: str = "cpu"
+    sampler: str = "ddim"
+    inference_steps: int | None = DEFAULT_INFERENCE_STEPS
     force: bool = False
 
 
@@ -87,46 +93,38 @@ def _longest_episode(m: Manifest | None) -> int | None:
 
 def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
     """Run the evaluation and return its report (also written with --record)."""
-    from demokit.pool import fork_is_safe, ordered_map
-
     ckpt = resolve_checkpoint(cfg.policy)
     plan = eval_plan(ckpt, cfg)
     if cfg.video and cfg.record is None:
         raise BadInput("--video saves the videos beside the recorded rollouts: add --record DIR")
+    if cfg.envs < 1:
+        raise BadInput(f"--envs {cfg.envs}: need at least one env")
     for out in (cfg.record, cfg.rrd):
         if out is not None:
             check_writable(Path(out), cfg.force)
     seeds: list[int] = plan["seeds"]
     t0 = time.perf_counter()
-    workers = max(1, min(cfg.workers, len(seeds)))
-    chunks = [seeds[i::workers] for i in range(workers)]
+    k = max(1, min(cfg.envs, len(seeds)))
     with _record_area(cfg) as rec_tmp:
-        specs = [
-            EvalSpec(
-                pretrained=str(ckpt.pretrained),
-                layout=plan["layout"].to_dict(),
-                env_id=cfg.env_id,
-                control_mode=plan["control_mode"],
-                max_steps=plan["max_steps"],
-                device=cfg.device,
-                record_dir=str(rec_tmp / f"chunk-{i}") if rec_tmp else None,
-                video=cfg.video,
-                keep_arrays=cfg.rrd is not None,
-            )
-            for i in range(workers)
-        ]
-        if workers == 1:
-            results = run_chunk(specs[0], chunks[0], on_episode)
-        else:
-            # this process builds no env (the workers do): forked workers skip the torch/LeRobot/ManiSkill imports
-            start = "fork" if fork_is_safe() else "spawn"
-            tasks = list(zip(specs, chunks, strict=True))
-            results = [r for rs in ordered_map(chunk_task, tasks, workers, start_method=start) for r in rs]
-        results.sort(key=lambda r: seeds.index(r["seed"]))
-        report = _report(ckpt, cfg, plan, results, time.perf_counter() - t0)
+        spec = EvalSpec(
+            pretrained=str(ckpt.pretrained),
+            layout=plan["layout"].to_dict(),
+            env_id=cfg.env_id,
+            control_mode=plan["control_mode"],
+            max_steps=plan["max_steps"],
+            envs=k,
+            sampler=cfg.sampler,
+            inference_steps=cfg.inference_steps,
+            device=cfg.device,
+            record_dir=str(rec_tmp) if rec_tmp else None,
+            video=cfg.video,
+            keep_arrays=cfg.rrd is not None,
+        )
+        results = run_episodes(spec, seeds, on_episode)
+        report = _report(ckpt, cfg, plan, results, time.perf_counter() - t0, k)
         if rec_tmp is not None:
-            chunk_dirs = [Path(s.record_dir) for s in specs if s.record_dir]
-            merge_chunks(chunk_dirs, seeds, rec_tmp, chunks)
+            chunk_dirs = [rec_tmp / f"chunk-{i}" for i in range(k)]
+            merge_chunks(chunk_dirs, seeds, rec_tmp, [seeds[i::k] for i in range(k)])
             for d in chunk_dirs:
                 shutil.rmtree(d)
             _manifest(ckpt, cfg, plan, report).write(rec_tmp / MANIFEST_FILE)
@@ -137,6 +135,13 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
     for r in results:
         r.pop("arrays", None)
     return report
+
+
+def _sampler_text(ckpt: Checkpoint, cfg: EvalConfig) -> str:
+    if ckpt.config.get("type") != "diffusion":
+        return "the policy's own"
+    steps = cfg.inference_steps or ckpt.config.get("num_inference_steps")
+    return f"{cfg.sampler.upper()}, {steps} denoising steps, noise seeded per episode from its seed"
 
 
 class _NoRecord:
@@ -151,7 +156,7 @@ def _record_area(cfg: EvalConfig):
     return atomic_dir(cfg.record, force=cfg.force) if cfg.record is not None else _NoRecord()
 
 
-def _report(ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any]], seconds: float):
+def _report(ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any]], seconds: float, envs: int):
     n = len(results)
     lengths = [r["episode_length"] for r in results]
     return {
@@ -168,6 +173,8 @@ def _report(ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any
         f"{plan['reserved_seeds']} seeds recorded in the training manifests",
         "max_episode_steps": plan["max_steps"],
         "max_episode_steps_source": plan["max_steps_source"],
+        "sampler": _sampler_text(ckpt, cfg),
+        "envs": envs,
         "success_once": rate(sum(r["success_once"] for r in results), n),
         "success_at_end": rate(sum(r["success_at_end"] for r in results), n),
         "episode_length": {
@@ -193,6 +200,8 @@ def _manifest(ckpt: Checkpoint, cfg: EvalConfig, plan, report: dict[str, Any]) -
             "max_episode_steps_source": plan["max_steps_source"],
             "episodes": cfg.episodes,
             "device": cfg.device,
+            "sampler": report["sampler"],
+            "envs": report["envs"],
             "policy": str(ckpt.pretrained),
             "recorded": "every rollout, failures included (ManiSkill RecordEpisode)",
         },

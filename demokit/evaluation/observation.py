@@ -54,11 +54,10 @@ class ObservationBuilder:
                     f"({self.layout.sizes[g]},): the checkpoint and its run's layout.json disagree"
                 )
 
-    def build(self, flat_state) -> dict[str, np.ndarray]:
-        """(D_task,) or (1, D_task) flat state (numpy or torch) -> {group: (size,)} float32."""
-        arr = flat_state.cpu().numpy() if hasattr(flat_state, "cpu") else np.asarray(flat_state)
-        arr = arr.reshape(-1)
-        return self.layout.pack(self.env_id, arr[None])  # type: ignore[return-value]
+    def build(self, flat_states) -> dict[str, np.ndarray]:
+        """(B, D_task) flat states of B envs (numpy or torch; (D_task,) for one) -> {group: (B, size)}."""
+        arr = flat_states.cpu().numpy() if hasattr(flat_states, "cpu") else np.asarray(flat_states)
+        return self.layout.pack(self.env_id, arr.reshape(-1, arr.shape[-1]))  # type: ignore[return-value]
 
     def build_one(self, flat_state) -> dict[str, np.ndarray]:
         return {g: v[0] for g, v in self.build(flat_state).items()}

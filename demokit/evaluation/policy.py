@@ -1,4 +1,5 @@
-"""A trained LeRobot policy with its saved pre- and post-processors, driven one env step at a time."""
+"""A trained LeRobot policy with its saved pre- and post-processors, driven one step at a time for a batch of
+episodes (one per env), each with its own seeded sampling noise."""
 
 from __future__ import annotations
 
@@ -40,18 +41,75 @@ class LoadedPolicy:
         self.action_dim = int(cfg.output_features["action"].shape[0])
         self.input_shapes = {k: tuple(v.shape) for k, v in cfg.input_features.items()}
 
-    def reset(self) -> None:
-        """Clear the observation and action queues (call at every episode start)."""
+        self.sampler: SeededSampler | None = None
+
+    def use_sampler(self, sampler: str, steps: int | None) -> None:
+        """Sample action chunks with ``sampler`` ("ddim" or "ddpm") in ``steps`` denoising steps, each
+        episode's noise drawn from its own generator (diffusion policies only)."""
+        self.sampler = SeededSampler(self.policy.diffusion, sampler, steps)
+
+    def reset(self, seeds: list[int] | None = None) -> None:
+        """Clear the observation and action queues (call at every episode start); ``seeds`` reseed each
+        episode's sampling noise."""
         self.policy.reset()
+        if self.sampler is not None and seeds is not None:
+            self.sampler.seed(seeds)
 
     def act(self, groups: dict[str, np.ndarray]) -> np.ndarray:
+        """{group: (B, size)} observations of B episodes -> (B, action_dim) actions."""
         import torch
 
-        batch = {
-            k: torch.as_tensor(np.asarray(v, dtype=np.float32)).reshape(1, -1) for k, v in groups.items()
-        }
+        batch = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in groups.items()}
         batch = self.preprocessor(batch)
         with torch.inference_mode():
             action = self.policy.select_action(batch)
         action = self.postprocessor(action)
-        return action.reshape(-1).to("cpu").numpy()
+        return action.to("cpu").numpy().reshape(len(next(iter(groups.values()))), -1)
+
+
+SAMPLERS = ("ddim", "ddpm")
+
+
+class SeededSampler:
+    """Replaces a LeRobot ``DiffusionModel``'s ``conditional_sample``: the same denoising loop, with one
+    ``torch.Generator`` per batch row (seeded from that episode's evaluation seed), so an episode's actions
+    do not depend on which env ran it or how many ran together. ``ddim`` builds diffusers' DDIM scheduler on
+    the model's own noise schedule (a DDPM-trained model admits it; eta 0: no noise between steps)."""
+
+    def __init__(self, model, sampler: str, steps: int | None):
+        from diffusers import DDIMScheduler
+
+        if sampler not in SAMPLERS:
+            raise BadInput(f"sampler {sampler!r}: choose one of {', '.join(SAMPLERS)}")
+        base = model.noise_scheduler
+        self.scheduler = DDIMScheduler.from_config(base.config) if sampler == "ddim" else base
+        self.steps = int(steps or model.num_inference_steps)
+        if not 1 <= self.steps <= base.config.num_train_timesteps:
+            raise BadInput(
+                f"inference_steps {self.steps}: must be between 1 and the model's "
+                f"{base.config.num_train_timesteps} training timesteps"
+            )
+        self.model = model
+        self.generators: list = []
+        model.conditional_sample = self.sample
+
+    def seed(self, seeds: list[int]) -> None:
+        import torch
+
+        self.generators = [torch.Generator().manual_seed(int(s)) for s in seeds]
+
+    def sample(self, batch_size: int, global_cond=None, generator=None, noise=None):
+        import torch
+
+        if len(self.generators) != batch_size:
+            raise RuntimeError(f"{len(self.generators)} episode seeds for a batch of {batch_size}")
+        cfg, unet = self.model.config, self.model.unet
+        shape = (1, cfg.horizon, cfg.action_feature.shape[0])
+        sample = torch.cat([torch.randn(shape, generator=g) for g in self.generators])
+        sample = sample.to(global_cond.device if global_cond is not None else "cpu")
+        self.scheduler.set_timesteps(self.steps)
+        for t in self.scheduler.timesteps:
+            ts = torch.full((batch_size,), int(t), dtype=torch.long, device=sample.device)
+            out = unet(sample, ts, global_cond=global_cond)
+            sample = self.scheduler.step(out, t, sample, generator=self.generators).prev_sample
+        return sample

@@ -1,7 +1,9 @@
-"""Rollouts of a policy in a ManiSkill env: one worker runs a chunk of seeds in one env.
+"""Rollouts of a policy in ManiSkill: K envs in lockstep worker processes, one batched policy call per step.
 
 Like ManiSkill's baselines, an episode runs for ``max_steps`` steps whatever happens (terminations are not
-acted on); ``success_once`` = success at any step, ``success_at_end`` = success at the last step.
+acted on); ``success_once`` = success at any step, ``success_at_end`` = success at the last step. Seeds are
+taken K at a time: env i runs seeds i, K+i, 2K+i, ... Each episode's sampling noise comes from its own seed,
+so its result does not depend on K or on which env ran it (up to the last bits of batched CPU kernels).
 """
 
 from __future__ import annotations
@@ -14,124 +16,113 @@ from typing import Any
 import numpy as np
 
 from demokit.errors import BadInput
+from demokit.evaluation.envpool import EnvSpec, LockstepEnvs
 from demokit.layout import Layout
+
+EpisodeResult = dict[str, Any]
 
 
 @dataclasses.dataclass
 class EvalSpec:
-    """Everything a worker needs (picklable)."""
+    """Everything a rollout needs."""
 
     pretrained: str
     layout: dict[str, Any]
     env_id: str
     control_mode: str
     max_steps: int
+    envs: int = 1
+    sampler: str = "ddim"
+    inference_steps: int | None = None
     device: str = "cpu"
-    record_dir: str | None = None
+    record_dir: str | None = None  # per-env folders record_dir/chunk-<i> (ManiSkill RecordEpisode)
     video: bool = False
     keep_arrays: bool = False  # per-step arrays in the results (for Rerun)
 
 
-def _flag(info: dict[str, Any], key: str) -> bool:
-    v = info.get(key, False)
-    return bool(v.reshape(-1)[0]) if hasattr(v, "reshape") else bool(v)
+def record_dirs(spec: EvalSpec, k: int) -> list[str | None]:
+    return [str(Path(spec.record_dir) / f"chunk-{i}") if spec.record_dir else None for i in range(k)]
 
 
-def run_chunk(
-    spec: EvalSpec, seeds: list[int], on_episode: Callable[[dict[str, Any]], None] | None = None
-) -> list[dict[str, Any]]:
-    """Run one episode per seed in one env (optionally recorded with ManiSkill's RecordEpisode), with one
-    torch thread (the simulator and a small policy step in lockstep; more threads only contend)."""
+def run_episodes(
+    spec: EvalSpec, seeds: list[int], on_episode: Callable[[EpisodeResult], None] | None = None
+) -> list[EpisodeResult]:
+    """One episode per seed, K at a time; results in seed order. The envs are started (forked where safe)
+    before the policy is loaded, and the policy runs with one torch thread beside them."""
     import torch
 
+    k = max(1, min(spec.envs, len(seeds)))
+    env_spec = EnvSpec(
+        spec.env_id, spec.control_mode, spec.max_steps, video=spec.video,
+        source_desc=f"rollouts of {spec.pretrained} (demokit eval)",
+    )  # fmt: skip
     threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # measured: a small policy in the loop runs ~70x faster than with 2 threads here
+    torch.set_num_threads(1)  # measured: the policy and K simulators share 2 cores; more threads contend
     try:
-        return _run_chunk(spec, seeds, on_episode)
+        with LockstepEnvs(env_spec, k, record_dirs(spec, k)) as envs:
+            policy, builder = _load(spec, envs.action_dim)
+            results: list[EpisodeResult] = []
+            for b in range(0, len(seeds), k):
+                for r in _batch(envs, policy, builder, [int(s) for s in seeds[b : b + k]], spec):
+                    results.append(r)
+                    if on_episode is not None:
+                        on_episode(r)
     finally:
         torch.set_num_threads(threads)
-
-
-def _run_chunk(
-    spec: EvalSpec, seeds: list[int], on_episode: Callable[[dict[str, Any]], None] | None
-) -> list[dict[str, Any]]:
-    from demokit.evaluation.observation import ObservationBuilder
-    from demokit.evaluation.policy import LoadedPolicy
-    from demokit.sim import make_env
-
-    policy = LoadedPolicy(Path(spec.pretrained), spec.device)
-    builder = ObservationBuilder(Layout.from_dict(spec.layout), spec.env_id, policy.input_shapes)
-    env = make_env(
-        spec.env_id,
-        obs_mode="state",
-        control_mode=spec.control_mode,
-        max_episode_steps=spec.max_steps,
-        render_mode="rgb_array" if spec.video else None,
-    )
-    try:
-        act_dim = int(env.action_space.shape[-1])
-        if policy.action_dim < act_dim:
-            raise BadInput(
-                f"the policy outputs {policy.action_dim}-d actions but {spec.env_id} in {spec.control_mode} "
-                f"takes {act_dim}-d actions"
-            )
-        if spec.record_dir is not None:
-            from mani_skill.utils.wrappers.record import RecordEpisode
-
-            env = RecordEpisode(
-                env,
-                output_dir=spec.record_dir,
-                trajectory_name="trajectory",
-                save_video=spec.video,
-                save_on_reset=True,
-                record_reward=True,
-                record_env_state=True,
-                video_fps=int(env.unwrapped.control_freq),
-                source_type="policy",
-                source_desc=f"rollouts of {spec.pretrained} (demokit eval)",
-            )
-        results = []
-        for seed in seeds:
-            r = _episode(env, policy, builder, int(seed), spec.max_steps, act_dim, spec.keep_arrays)
-            results.append(r)
-            if on_episode is not None:
-                on_episode(r)
-    finally:
-        env.close()  # RecordEpisode writes the last episode here
     return results
 
 
-def _episode(env, policy, builder, seed: int, max_steps: int, act_dim: int, keep: bool) -> dict[str, Any]:
-    import torch
+def _load(spec: EvalSpec, env_action_dim: int):
+    from demokit.evaluation.observation import ObservationBuilder
+    from demokit.evaluation.policy import LoadedPolicy
 
-    torch.manual_seed(seed)  # diffusion sampling noise: the same episode whatever the worker or order
-    policy.reset()
-    obs, _ = env.reset(seed=seed)
-    success = np.zeros(max_steps, dtype=bool)
-    rewards = np.zeros(max_steps, dtype=np.float32)
-    actions = np.zeros((max_steps, act_dim), dtype=np.float32)
-    for t in range(max_steps):
-        a = policy.act(builder.build_one(obs))[:act_dim]
-        actions[t] = a
-        obs, reward, _, _, info = env.step(a)
-        rewards[t] = float(np.asarray(reward.cpu() if hasattr(reward, "cpu") else reward).reshape(-1)[0])
-        success[t] = _flag(info, "success")
+    policy = LoadedPolicy(Path(spec.pretrained), spec.device)
+    if policy.action_dim < env_action_dim:
+        raise BadInput(
+            f"the policy outputs {policy.action_dim}-d actions but {spec.env_id} in {spec.control_mode} "
+            f"takes {env_action_dim}-d actions"
+        )
+    if policy.config.type == "diffusion":
+        policy.use_sampler(spec.sampler, spec.inference_steps)
+    builder = ObservationBuilder(Layout.from_dict(spec.layout), spec.env_id, policy.input_shapes)
+    return policy, builder
+
+
+def _batch(envs: LockstepEnvs, policy, builder, seeds: list[int], spec: EvalSpec) -> list[EpisodeResult]:
+    """Run len(seeds) episodes side by side for spec.max_steps steps."""
+    n, steps, act_dim = len(seeds), spec.max_steps, envs.action_dim
+    policy.reset(seeds)
+    obs = envs.reset(seeds)
+    success = np.zeros((steps, n), dtype=bool)
+    rewards = np.zeros((steps, n), dtype=np.float32)
+    actions = np.zeros((steps, n, act_dim), dtype=np.float32)
+    for t in range(steps):
+        actions[t] = policy.act(builder.build(obs))[:, :act_dim]
+        if not np.isfinite(actions[t]).all():
+            raise BadInput(
+                f"{spec.pretrained}: the policy produced non-finite actions (NaN/Inf) at step {t} of seed "
+                f"{seeds[int(np.argwhere(~np.isfinite(actions[t]))[0][0])]}: its weights or stats are broken"
+            )
+        r = envs.step(actions[t])
+        obs, rewards[t], success[t] = r.obs, r.reward, r.success
+    return [
+        _result(seed, success[:, i], rewards[:, i], actions[:, i], spec.keep_arrays)
+        for i, seed in enumerate(seeds)
+    ]
+
+
+def _result(seed: int, success, rewards, actions, keep: bool) -> EpisodeResult:
+    steps = len(success)
     first = int(np.argmax(success)) + 1 if success.any() else None
-    out: dict[str, Any] = {
+    out: EpisodeResult = {
         "seed": seed,
         "success_once": bool(success.any()),
         "success_at_end": bool(success[-1]),
         "first_success_step": first,
-        "episode_length": first if first is not None else max_steps,
-        "steps": max_steps,
+        "episode_length": first if first is not None else steps,
+        "steps": steps,
         "return": float(rewards.sum()),
     }
     if keep:
-        out["arrays"] = {"action": actions, "reward": rewards, "success": success}
+        out["arrays"] = {"action": actions.copy(), "reward": rewards.copy(), "success": success.copy()}
     return out
-
-
-def chunk_task(args: tuple[EvalSpec, list[int]]) -> list[dict[str, Any]]:
-    """Pool task: one chunk of seeds (module-level, picklable)."""
-    spec, seeds = args
-    return run_chunk(spec, seeds)

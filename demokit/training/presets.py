@@ -1,7 +1,9 @@
-"""Training presets: the LeRobot diffusion-policy settings behind ``--preset small|paper``.
+"""Training presets: the LeRobot diffusion-policy settings behind ``--preset cpu|small|paper``.
 
 Values are LeRobot ``lerobot-train`` options (``--policy.X`` and top-level ones), so a run folder's
-command is exactly what a user could retype without demokit.
+command is exactly what a user could retype without demokit; two keys are demokit's own: ``ema_power`` (the
+EMA of weights kept around LeRobot's trainer, 0 = none) and ``warmup_fraction`` (learning-rate warm-up as a
+share of the run's own step count, replacing ``scheduler_warmup_steps``).
 """
 
 from __future__ import annotations
@@ -20,8 +22,36 @@ EMA_NOTE = (
     "not applied: LeRobot 0.4.4's diffusion policy has no EMA of weights (the reference setup uses one); "
     "checkpoints hold the raw trained weights"
 )
+EMA_APPLIED = (
+    "applied around LeRobot's trainer (demokit.training.lerobot_entry): diffusers' EMAModel with warm-up "
+    "power {power}, max decay 0.9999, updated every step; checkpoints hold the EMA weights"
+)
 
 PRESETS: dict[str, dict[str, Any]] = {
+    # The CPU preset (the default without CUDA): Diffusion Policy's U-Net widths with a smaller step
+    # embedding, batch 64, cosine schedule with a warm-up of 10% of the run, EMA of weights. Chosen by the
+    # sweep in BENCHMARKS.md ("cpu preset").
+    "cpu": {
+        "policy": {
+            "down_dims": [64, 128, 256],
+            "horizon": 16,
+            "n_obs_steps": 2,
+            "n_action_steps": 8,
+            "kernel_size": 5,
+            "n_groups": 8,
+            "diffusion_step_embed_dim": 64,
+            "noise_scheduler_type": "DDPM",
+            "num_train_timesteps": 100,
+            "num_inference_steps": 100,
+            "optimizer_lr": 1e-4,
+            "scheduler_name": "cosine",
+        },
+        "warmup_fraction": 0.1,
+        "ema_power": 0.75,
+        "batch_size": 64,
+        "num_workers": 0,
+        "steps": 2000,
+    },
     # Reference setup: conditional U-Net [64,128,256], horizon 16, 2 obs steps, 8 action steps,
     # DDPM with 100 train steps, AdamW-style Adam (LeRobot's preset: weight decay 1e-6) at 1e-4, cosine.
     "paper": {
@@ -81,6 +111,23 @@ def preset(name: str) -> dict[str, Any]:
     if name not in PRESETS:
         raise BadInput(f"unknown preset {name!r}: choose one of {', '.join(PRESETS)}")
     return json.loads(json.dumps(PRESETS[name]))
+
+
+def default_preset() -> str:
+    """``cpu`` on a machine without a CUDA GPU, ``paper`` with one."""
+    import torch
+
+    return "paper" if torch.cuda.is_available() else "cpu"
+
+
+def ema_power(values: dict[str, Any]) -> float:
+    return float(values.get("ema_power", 0.0))
+
+
+def warmup_steps(values: dict[str, Any], steps: int) -> int | None:
+    """The warm-up fitted to a run of ``steps`` steps (None: the preset's fixed scheduler_warmup_steps)."""
+    frac = values.get("warmup_fraction")
+    return None if frac is None else int(round(float(frac) * steps))
 
 
 def cli_value(v: Any) -> str:

@@ -29,8 +29,19 @@ from demokit.training.checkpoint import (
     resolve_checkpoint,
 )
 from demokit.training.compat import check_init_compatible
-from demokit.training.dataset import DatasetFacts, read_dataset
-from demokit.training.presets import ARCHITECTURE_KEYS, EMA_NOTE, NORMALIZATION_MAPPING, cli_value, preset
+from demokit.training.dataset import DatasetFacts, check_finite_dataset, read_dataset
+from demokit.training.lerobot_entry import NONFINITE_EXIT, NONFINITE_MARK
+from demokit.training.presets import (
+    ARCHITECTURE_KEYS,
+    EMA_APPLIED,
+    EMA_NOTE,
+    NORMALIZATION_MAPPING,
+    cli_value,
+    default_preset,
+    ema_power,
+    preset,
+    warmup_steps,
+)
 from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
 
 POLICIES = ("diffusion",)
@@ -42,7 +53,7 @@ class TrainConfig:
     dataset: Path
     out: Path
     policy: str = "diffusion"
-    preset: str = "small"
+    preset: str | None = None  # default: cpu without CUDA, paper with it
     steps: int | None = None
     batch_size: int | None = None
     device: str = "cpu"
@@ -50,7 +61,12 @@ class TrainConfig:
     seed: int = 0
     save_every: int | None = None  # checkpoint every N steps (periodic eval); default: only the last
     num_workers: int | None = None
+    extra_args: tuple[str, ...] = ()  # more lerobot-train options, appended last (they win)
     force: bool = False
+
+    @property
+    def preset_name(self) -> str:
+        return self.preset or default_preset()
 
 
 @dataclasses.dataclass
@@ -67,7 +83,7 @@ def lerobot_args(
 ) -> list[str]:
     """The lerobot-train options for this run (everything explicit, nothing left to LeRobot's defaults
     that matters for a ManiSkill export)."""
-    p = preset(cfg.preset)
+    p = preset(cfg.preset_name)
     steps = cfg.steps if cfg.steps is not None else p["steps"]
     args = [
         f"--dataset.repo_id={data.repo_id}",
@@ -86,6 +102,9 @@ def lerobot_args(
         "--policy.push_to_hub=false",
     ]
     policy_opts = dict(p["policy"])
+    warmup = warmup_steps(p, steps)
+    if warmup is not None:
+        policy_opts["scheduler_warmup_steps"] = warmup
     if pretrained is None:
         args.insert(0, f"--policy.type={cfg.policy}")
         policy_opts["normalization_mapping"] = NORMALIZATION_MAPPING
@@ -95,7 +114,16 @@ def lerobot_args(
         policy_opts.pop("n_action_steps", None)
         policy_opts.pop("num_inference_steps", None)
     args += [f"--policy.{k}={cli_value(v)}" for k, v in policy_opts.items()]
-    return args
+    return _override(args, list(cfg.extra_args))
+
+
+def _override(args: list[str], extra: list[str]) -> list[str]:
+    """``args`` with ``extra`` appended; an option given in both keeps only the extra value."""
+    bad = [a for a in extra if not a.startswith("--")]
+    if bad:
+        raise BadInput(f"extra LeRobot option {bad[0]!r}: give options as --name=value")
+    given = {a.split("=", 1)[0] for a in extra}
+    return [a for a in args if a.split("=", 1)[0] not in given] + extra
 
 
 def _check_device(device: str) -> None:
@@ -111,24 +139,30 @@ def _check_device(device: str) -> None:
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 
+DEFAULT_THREADS = 2  # measured side by side with lerobot-train (BENCHMARKS.md, "Training speed")
+
+
 def cpu_threads() -> int:
-    """Torch CPU threads for LeRobot's trainer: DEMOKIT_TORCH_THREADS, default 1. Measured on the 2-core
-    machine under load: 30 small-preset steps took 13 s with 1 thread and 71 s with 2 (threads contend)."""
+    """Torch CPU threads for LeRobot's trainer: DEMOKIT_TORCH_THREADS, default DEFAULT_THREADS."""
     try:
-        return max(1, int(os.environ.get("DEMOKIT_TORCH_THREADS", "1")))
+        return max(1, int(os.environ.get("DEMOKIT_TORCH_THREADS", str(DEFAULT_THREADS))))
     except ValueError:
-        return 1
+        return DEFAULT_THREADS
 
 
-def _run_lerobot(args: list[str], log_path: Path, total: int) -> tuple[int, deque[str], float | None, float]:
-    """Run LeRobot's trainer; its output goes to the log, a progress bar follows its step counter."""
+def _run_lerobot(
+    args: list[str], log_path: Path, total: int, ema: float
+) -> tuple[int, deque[str], float | None, float]:
+    """Run LeRobot's trainer (with demokit's EMA and finiteness guard around it); its output goes to the log,
+    a progress bar follows its step counter."""
     import time
 
     from tqdm import tqdm
 
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled"}
     env.update(dict.fromkeys(THREAD_VARS, str(cpu_threads())))
-    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", *args]
+    env.update(DEMOKIT_TORCH_THREADS=str(cpu_threads()), DEMOKIT_EMA_POWER=str(ema))
+    cmd = [sys.executable, "-m", "demokit.training.lerobot_entry", *args]
     tail: deque[str] = deque(maxlen=30)
     loss, done = None, 0
     disable = not (sys.stderr.isatty() or os.environ.get("DEMOKIT_PROGRESS"))
@@ -159,7 +193,7 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     if cfg.policy not in POLICIES:
         raise BadInput(f"--policy {cfg.policy}: demokit trains {', '.join(POLICIES)}")
     _check_device(cfg.device)
-    p = preset(cfg.preset)
+    p = preset(cfg.preset_name)
     steps = cfg.steps if cfg.steps is not None else p["steps"]
     if steps < 1:
         raise BadInput(f"--steps {steps}: need at least one gradient step")
@@ -168,13 +202,17 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     if not 0 <= cfg.seed <= MAX_SEED:
         raise BadInput(f"--seed {cfg.seed}: a training seed must be between 0 and {MAX_SEED}")
     data = read_dataset(cfg.dataset)
+    check_finite_dataset(data.root)
     source = resolve_checkpoint(cfg.init_from) if cfg.init_from else None
     if source is not None:
         check_init_compatible(source, data)
     out = Path(cfg.out)
     with atomic_dir(out, force=cfg.force) as tmp:
         args = lerobot_args(cfg, data, tmp / LEROBOT_DIR, source.pretrained if source else None)
-        rc, tail, loss, seconds = _run_lerobot(args, tmp / LOG_FILE, steps)
+        rc, tail, loss, seconds = _run_lerobot(args, tmp / LOG_FILE, steps, ema_power(p))
+        if rc == NONFINITE_EXIT:
+            line = next((ln for ln in reversed(tail) if NONFINITE_MARK in ln), "non-finite loss")
+            raise BadInput(f"{cfg.dataset}: training stopped: {line.removeprefix('demokit: ')}")
         if rc != 0:
             errors = [ln for ln in tail if "Error" in ln or "error" in ln] or list(tail)[-3:]
             kept = out.parent / f"{out.name}.failed-{LOG_FILE}"  # the temp run folder is removed
@@ -209,10 +247,11 @@ def _write_run_files(
         shutil.copyfile(data.root / LAYOUT_FILE, run / LAYOUT_FILE)
     params: dict[str, Any] = {
         "policy": cfg.policy,
-        "preset": cfg.preset,
-        "preset_values": preset(cfg.preset),
+        "preset": cfg.preset_name,
+        "preset_values": preset(cfg.preset_name),
         "steps": steps,
-        "batch_size": cfg.batch_size or preset(cfg.preset)["batch_size"],
+        "batch_size": cfg.batch_size or preset(cfg.preset_name)["batch_size"],
+        "extra_lerobot_options": list(cfg.extra_args),
         "device": cfg.device,
         "torch_cpu_threads": cpu_threads(),
         "save_every": cfg.save_every or steps,
@@ -224,7 +263,9 @@ def _write_run_files(
             "normalizer stats with the new dataset's)",
             "export_stats_choice": data.stats_choice,
         },
-        "ema": EMA_NOTE,
+        "ema": EMA_APPLIED.format(power=ema_power(preset(cfg.preset_name)))
+        if ema_power(preset(cfg.preset_name)) > 0
+        else EMA_NOTE,
         "init_from": str(source.pretrained) if source else None,
         "lerobot_command": lerobot_cmd,
         "env_ids": data.env_ids,

@@ -1,0 +1,181 @@
+"""K ManiSkill envs stepping in lockstep, one per worker process, started once and reused across episodes.
+
+The main process keeps the policy and sends each env its action; a worker only steps its simulator and
+answers with the flat state observation, the reward and the success flag. ManiSkill's CPU simulation runs one
+env per process, and gymnasium's vector envs reset an env when its episode terminates, which an evaluation
+that runs every episode to its step limit must not do: hence this small pool of pipes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+import signal
+import traceback
+from typing import Any
+
+import numpy as np
+
+from demokit.errors import BadInput, DemokitError
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvSpec:
+    """What every worker builds (picklable)."""
+
+    env_id: str
+    control_mode: str
+    max_steps: int
+    record_dir: str | None = None  # one folder per worker: ManiSkill RecordEpisode of its episodes
+    video: bool = False
+    source_desc: str = ""
+
+
+@dataclasses.dataclass
+class StepResult:
+    obs: np.ndarray  # (K, D) flat state observations
+    reward: np.ndarray  # (K,) float32
+    success: np.ndarray  # (K,) bool
+
+
+def _make(spec: EnvSpec):
+    from demokit.sim import make_env
+
+    env = make_env(
+        spec.env_id,
+        obs_mode="state",
+        control_mode=spec.control_mode,
+        max_episode_steps=spec.max_steps,
+        render_mode="rgb_array" if spec.video else None,
+    )
+    if spec.record_dir is not None:
+        from mani_skill.utils.wrappers.record import RecordEpisode
+
+        env = RecordEpisode(
+            env,
+            output_dir=spec.record_dir,
+            trajectory_name="trajectory",
+            save_video=spec.video,
+            save_on_reset=True,
+            record_reward=True,
+            record_env_state=True,
+            video_fps=int(env.unwrapped.control_freq),
+            source_type="policy",
+            source_desc=spec.source_desc,
+        )
+    return env
+
+
+def _flat(x) -> np.ndarray:
+    x = x.cpu().numpy() if hasattr(x, "cpu") else np.asarray(x)
+    return np.asarray(x, dtype=np.float32).reshape(-1)
+
+
+def _flag(info: dict[str, Any], key: str) -> bool:
+    v = info.get(key, False)
+    return bool(_flat(v)[0]) if hasattr(v, "reshape") or hasattr(v, "cpu") else bool(v)
+
+
+def _serve(conn, spec: EnvSpec) -> None:
+    """Worker loop: ("reset", seed) -> obs; ("step", action) -> (obs, reward, success); ("close", None)."""
+    from demokit.pool import single_thread_worker
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    single_thread_worker()
+    try:
+        env = _make(spec)
+        conn.send(("ready", int(env.action_space.shape[-1])))
+    except BaseException as e:  # the parent turns this into one line
+        conn.send(("error", _describe(e)))
+        return
+    try:
+        while True:
+            cmd, arg = conn.recv()
+            if cmd == "reset":
+                obs, _ = env.reset(seed=int(arg))
+                conn.send(("ok", _flat(obs)))
+            elif cmd == "step":
+                obs, reward, _, _, info = env.step(arg)
+                conn.send(("ok", (_flat(obs), float(_flat(reward)[0]), _flag(info, "success"))))
+            else:
+                break
+    except BaseException as e:
+        conn.send(("error", _describe(e)))
+    finally:
+        env.close()  # RecordEpisode writes its last episode here
+        conn.send(("closed", None))
+
+
+def _describe(e: BaseException) -> str:
+    if isinstance(e, DemokitError):
+        return str(e)
+    return f"{type(e).__name__}: {e} ({traceback.format_exc(limit=-1).strip().splitlines()[-2].strip()})"
+
+
+class LockstepEnvs:
+    """``reset(seeds)`` and ``step(actions)`` over the first ``len(seeds)`` of K worker envs."""
+
+    def __init__(self, spec: EnvSpec, k: int, record_dirs: list[str | None] | None = None):
+        from demokit.pool import fork_is_safe
+
+        ctx = mp.get_context("fork" if fork_is_safe() else "spawn")
+        self.k, self.active = k, 0
+        self.conns, self.procs = [], []
+        for i in range(k):
+            wspec = dataclasses.replace(spec, record_dir=(record_dirs or [None] * k)[i])
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=_serve, args=(child, wspec), daemon=True)
+            p.start()
+            child.close()
+            self.conns.append(parent)
+            self.procs.append(p)
+        dims = [self._answer(c) for c in self.conns]
+        self.action_dim = int(dims[0])
+
+    def _answer(self, conn):
+        try:
+            kind, value = conn.recv()
+        except EOFError:
+            self.close()
+            raise DemokitError("an evaluation env worker died (see its output above)") from None
+        if kind == "error":
+            self.close()
+            raise BadInput(value) if "cannot make env" in value else DemokitError(f"env worker: {value}")
+        return value
+
+    def reset(self, seeds: list[int]) -> np.ndarray:
+        self.active = len(seeds)
+        for c, s in zip(self.conns, seeds, strict=False):
+            c.send(("reset", int(s)))
+        return np.stack([self._answer(c) for c in self.conns[: self.active]])
+
+    def step(self, actions: np.ndarray) -> StepResult:
+        for c, a in zip(self.conns[: self.active], actions, strict=True):
+            c.send(("step", np.asarray(a, dtype=np.float32)))
+        out = [self._answer(c) for c in self.conns[: self.active]]
+        return StepResult(
+            obs=np.stack([o for o, _, _ in out]),
+            reward=np.array([r for _, r, _ in out], dtype=np.float32),
+            success=np.array([s for _, _, s in out], dtype=bool),
+        )
+
+    def close(self) -> None:
+        for c in self.conns:
+            try:
+                c.send(("close", None))
+                while c.poll(30) and c.recv()[0] != "closed":
+                    pass
+            except (BrokenPipeError, EOFError, OSError):
+                pass
+        for p in self.procs:
+            p.join(timeout=30)
+            if p.is_alive():
+                p.kill()
+        self.conns, self.procs = [], []
+
+    def __enter__(self) -> LockstepEnvs:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
