@@ -17,7 +17,7 @@ from demokit.manifest import set_cli_argv
 
 # name -> (module, short help). Each module defines ``command``, a click command.
 # one-command processes whose own process builds no simulator before its pool: workers are forked
-FORKING_COMMANDS = frozenset({"generate", "export", "eval"})
+FORKING_COMMANDS = frozenset({"generate", "export", "eval", "study"})
 COMMANDS: dict[str, tuple[str, str]] = {
     "init": ("demokit.commands.init", "Create a workspace (demokit.toml and its folders)."),
     "info": ("demokit.commands.info", "Summarize a trajectory file."),

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from trainkit_data import CONTROL_MODE, lerobot_export, trained_run
 
+from demokit.errors import BadInput
 from demokit.evaluation import EvalConfig, ObservationBuilder, eval_plan, layout_for_env, wilson_interval
 from demokit.layout import ENV_STATE, STATE, Layout, layout_for
 from demokit.manifest import Manifest
@@ -137,17 +138,54 @@ def test_wilson_interval():
 
 
 @pytest.mark.slow
-def test_recorded_rollouts_do_not_depend_on_worker_count(run, tmp_path):
+def test_recorded_rollouts_do_not_depend_on_env_count(run, tmp_path):
     from demokit.evaluation import evaluate_policy
     from demokit.hashing import sha256_file
 
     reports = []
-    for workers in (1, 2):
-        cfg = EvalConfig(run, "PickCube-v1", episodes=2, max_episode_steps=4, workers=workers)
-        cfg.record = tmp_path / f"w{workers}"
+    for envs in (1, 2):
+        cfg = EvalConfig(run, "PickCube-v1", episodes=2, max_episode_steps=4, envs=envs)
+        cfg.record = tmp_path / f"w{envs}"
         reports.append(evaluate_policy(cfg))
     assert reports[0]["per_seed"] == reports[1]["per_seed"]
     assert sha256_file(tmp_path / "w1" / "trajectory.h5") == sha256_file(tmp_path / "w2" / "trajectory.h5")
+
+
+def test_batched_eval_matches_one_env_per_seed(run):
+    """K envs in lockstep with one batched policy call give each seed the episode one env gives it: the
+    sampling noise is seeded per episode, so neither K nor the env slot matters (up to the last bits of
+    batched CPU kernels, hence a tolerance on the return)."""
+    from demokit.evaluation import evaluate_policy
+
+    def per_seed(envs: int, seed: int) -> dict[int, dict]:
+        cfg = EvalConfig(run, "PickCube-v1", episodes=6, seed=seed, max_episode_steps=12, envs=envs)
+        return {r["seed"]: r for r in evaluate_policy(cfg)["per_seed"]}
+
+    one, four = per_seed(1, 100), per_seed(4, 100)
+    shifted = per_seed(4, 102)  # seeds 102-105 sit in other env slots than in the run from 100
+    assert sorted(one) == sorted(four) == list(range(100, 106))
+    for seed in range(102, 106):
+        for other in (four, shifted):
+            assert other[seed]["success_once"] == one[seed]["success_once"]
+            assert other[seed]["return"] == pytest.approx(one[seed]["return"], rel=1e-3, abs=1e-3)
+    assert len({round(r["return"], 3) for r in one.values()}) > 1  # seeds differ: the test can fail
+
+
+def test_ddim_and_ddpm_samplers(run):
+    from demokit.evaluation import evaluate_policy
+
+    reps = {
+        (s, n): evaluate_policy(
+            EvalConfig(run, "PickCube-v1", episodes=2, seed=0, max_episode_steps=8, sampler=s, inference_steps=n)
+        )
+        for s, n in (("ddim", 2), ("ddpm", 4), ("ddim", 4))
+    }
+    assert reps[("ddim", 2)]["sampler"].startswith("DDIM, 2 denoising steps")
+    assert reps[("ddpm", 4)]["sampler"].startswith("DDPM, 4 denoising steps")
+    returns = {k: [r["return"] for r in v["per_seed"]] for k, v in reps.items()}
+    assert returns[("ddim", 4)] != returns[("ddpm", 4)]  # the sampler is really switched
+    with pytest.raises(BadInput, match="inference_steps 101"):
+        evaluate_policy(EvalConfig(run, "PickCube-v1", episodes=1, inference_steps=101))
 
 
 def test_plain_lerobot_checkpoint_uses_its_exports_manifest(run, pick_export, tmp_path):

@@ -8,6 +8,7 @@ import shlex
 import pytest
 from trainkit_data import TRAIN_STEPS, UNION, lerobot_export, trained_run
 
+from demokit.errors import BadInput
 from demokit.layout import Layout
 from demokit.manifest import Manifest
 from demokit.training.checkpoint import checkpoint_dirs, resolve_checkpoint
@@ -119,3 +120,63 @@ def test_finetune_on_other_task(run, tmp_path_factory, tmp_path):
     m = Manifest.read(r.run_dir / "manifest.json")
     assert m.parameters["init_from"] == str(resolve_checkpoint(run).pretrained)
     assert [p["kind"] for p in m.parents] == ["training", "export"]
+
+
+def test_cpu_preset_args_fit_the_run_and_extra_options_win(pick_export):
+    data = read_dataset(pick_export)
+    cfg = TrainConfig(pick_export, pick_export.parent / "x", preset="cpu", steps=1000,
+                      extra_args=("--policy.down_dims=[32,64,128]", "--num_workers=1"))  # fmt: skip
+    args = lerobot_args(cfg, data, pick_export, None)
+    assert "--policy.scheduler_warmup_steps=100" in args  # 10% of this run's 1,000 steps
+    assert args[-2:] == ["--policy.down_dims=[32,64,128]", "--num_workers=1"]
+    assert not any(a.startswith("--policy.down_dims=[64") or a == "--num_workers=0" for a in args)
+    with pytest.raises(BadInput, match="--name=value"):
+        lerobot_args(
+            TrainConfig(pick_export, pick_export.parent / "y", extra_args=("oops",)), data, pick_export, None
+        )
+
+
+def test_extra_options_reach_lerobot_and_the_command_file(run_cli, pick_export, tmp_path):
+    out = tmp_path / "run"
+    rc, _, err = run_cli(
+        "train", "--dataset", pick_export, "--preset", "small", "--steps", "1", "--out", out,
+        "--", "--policy.diffusion_step_embed_dim=8",
+    )  # fmt: skip
+    assert rc == 0, err
+    assert "--policy.diffusion_step_embed_dim=8" in (out / "command.txt").read_text().splitlines()[-1]
+    assert resolve_checkpoint(out).config["diffusion_step_embed_dim"] == 8
+    m = Manifest.read(out / "manifest.json")
+    assert m.parameters["extra_lerobot_options"] == ["--policy.diffusion_step_embed_dim=8"]
+
+
+def test_non_finite_data_is_refused_before_training(run_cli, pick_export, tmp_path):
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    bad = tmp_path / "nan-export"
+    shutil.copytree(pick_export, bad)
+    f = next((bad / "data").rglob("*.parquet"))
+    t = pq.read_table(f)
+    actions = t.column("action").to_pylist()
+    actions[5] = [float("nan")] * len(actions[5])
+    t = t.set_column(
+        t.column_names.index("action"), "action", pa.array(actions, type=t.schema.field("action").type)
+    )
+    pq.write_table(t, f)
+    rc, out, err = run_cli("train", "--dataset", bad, "--steps", "1", "--out", tmp_path / "o")
+    assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert "non-finite action in row 5" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_non_finite_loss_stops_training(run_cli, pick_export, tmp_path):
+    """A learning rate that blows the weights up: LeRobot would go on with loss nan; demokit stops."""
+    rc, out, err = run_cli(
+        "train", "--dataset", pick_export, "--preset", "small", "--steps", "30", "--out", tmp_path / "o",
+        "--", "--policy.optimizer_lr=1e30",
+    )  # fmt: skip
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "non-finite loss" in err and "at step" in err
+    assert not (tmp_path / "o").exists()

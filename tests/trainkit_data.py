@@ -62,6 +62,7 @@ def trained_run(factory: pytest.TempPathFactory) -> Path:
             TrainConfig(
                 dataset=lerobot_export(factory, "PickCube-v1"),
                 out=out,
+                preset="small",
                 steps=TRAIN_STEPS,
                 save_every=1,
                 seed=0,

@@ -14,10 +14,17 @@ from demokit.cli_util import force_option, json_option, print_json, print_table,
     type=click.Path(file_okay=False),
     help="Study folder (default: runs/study-<name> of the config's workspace, else runs/ beside the config).",
 )
+@click.option(
+    "--results",
+    type=click.Path(file_okay=False),
+    help="Also copy the small results (metrics, curves, plot, study.json; no checkpoints) here.",
+)
 @click.option("--dry-run", is_flag=True, help="List the runs and what is already done; train nothing.")
 @force_option
 @json_option
-def command(config: str, out: str | None, dry_run: bool, force: bool, as_json: bool) -> None:
+def command(
+    config: str, out: str | None, results: str | None, dry_run: bool, force: bool, as_json: bool
+) -> None:
     """Run a grid of train/eval runs (resumable): per-run CSVs, metrics table and plot."""
     from demokit.study import load_study, plan_study, run_study
     from demokit.study.runner import default_out
@@ -37,6 +44,10 @@ def command(config: str, out: str | None, dry_run: bool, force: bool, as_json: b
         )
         return
     r = run_study(config, out, force=force, log=lambda m: click.echo(m, err=True))
+    if results:
+        from demokit.study.runner import copy_results
+
+        copy_results(r.out, Path(results))
     if as_json:
         print_json(
             {"out": str(r.out), "metrics": r.metrics, "files": {k: str(v) for k, v in r.files.items()}}

@@ -14,17 +14,20 @@ max_episode_steps = 50    # optional; default: the longest training demo
 success_threshold = 0.5   # for "steps to threshold"
 metric = "success_once"   # or success_at_end
 seeds = [0, 1]            # training seeds; {seed} in the dataset template too
-workers = 1               # eval workers
+eval_envs = 8             # eval envs in lockstep (demokit eval --envs)
+inference_steps = 16      # DDIM denoising steps at evaluation (demokit eval --inference-steps)
+jobs = 2                  # runs trained/evaluated at once (each in its own processes)
 
 [datasets]
 template = "exports/lerobot/{task}/n{size}-seed{seed}"   # relative to this file (or to `root`)
+mix_template = "exports/lerobot-mix50/{task}/n{size}-seed{seed}"   # transfer_mix: source data + target
 
 [grid]
 targets = ["PushCube-v1"]
 target_sizes = [25, 50, 100]
 sources = ["PickCube-v1"]
 source_sizes = [100]
-modes = ["scratch", "transfer"]
+modes = ["scratch", "transfer", "transfer_mix"]   # transfer_mix: fine-tune on [datasets] mix_template
 source_checkpoint = ""    # optional: a trained source checkpoint to fine-tune instead of a source stage
 
 [[chains]]                # optional: A then B then C, each stage from the previous checkpoint
@@ -42,7 +45,7 @@ from typing import Any
 
 from demokit.errors import BadInput
 
-MODES = ("scratch", "transfer")
+MODES = ("scratch", "transfer", "transfer_mix")
 METRICS = ("success_once", "success_at_end")
 
 
@@ -51,6 +54,7 @@ class Stage:
     task: str
     size: int
     steps: int
+    mix: bool = False  # trained on the mixture export (mix_template) instead of the task's own split
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,16 +84,22 @@ class StudyConfig:
     success_threshold: float
     metric: str
     seeds: list[int]
-    workers: int
+    eval_envs: int
+    inference_steps: int | None
+    jobs: int
     batch_size: int | None
     template: str
+    mix_template: str | None
     root: Path
     conditions: list[Condition]
     raw: dict[str, Any]
 
-    def dataset(self, task: str, size: int, seed: int) -> Path:
+    def dataset(self, task: str, size: int, seed: int, mix: bool = False) -> Path:
+        template = self.mix_template if mix else self.template
+        if template is None:
+            raise BadInput(f"{self.path}: mode transfer_mix needs [datasets] mix_template")
         try:
-            rel = self.template.format(task=task, size=size, seed=seed)
+            rel = template.format(task=task, size=size, seed=seed)
         except (KeyError, IndexError) as e:
             raise BadInput(
                 f"{self.path}: [datasets] template has an unknown field {e} (use task, size, seed)"
@@ -130,16 +140,17 @@ def _conditions(
             last = Stage(t, int(ts), steps)
             if "scratch" in modes:
                 out.append(Condition(f"scratch {t} {_size_tag(ts)}", (last,)))
-            if "transfer" in modes:
+            for mode in [m for m in modes if m != "scratch"]:
+                mixed = dataclasses.replace(last, mix=mode == "transfer_mix")
+                label = "transfer+mix50" if mixed.mix else "transfer"
                 if init:
-                    out.append(Condition(f"transfer ckpt->{t} {_size_tag(ts)}", (last,), init=str(init)))
+                    out.append(Condition(f"{label} ckpt->{t} {_size_tag(ts)}", (mixed,), init=str(init)))
                     continue
                 for s in grid.get("sources", []):
                     for ss in grid.get("source_sizes", []):
                         first = Stage(s, int(ss), source_steps)
-                        out.append(
-                            Condition(f"transfer {s} {_size_tag(ss)}->{t} {_size_tag(ts)}", (first, last))
-                        )
+                        name = f"{label} {s} {_size_tag(ss)}->{t} {_size_tag(ts)}"
+                        out.append(Condition(name, (first, mixed)))
     for i, ch in enumerate(chains):
         tasks, sizes = list(ch.get("tasks", [])), [int(x) for x in ch.get("sizes", [])]
         if len(tasks) < 2 or len(tasks) != len(sizes):
@@ -195,9 +206,12 @@ def load_study(path: Path | str) -> StudyConfig:
         success_threshold=_get(st, "success_threshold", float, 0.5, w),
         metric=metric,
         seeds=[int(s) for s in st.get("seeds", [0])],
-        workers=_get(st, "workers", int, 1, w),
+        eval_envs=_get(st, "eval_envs", int, _get(st, "workers", int, 1, w), w),
+        inference_steps=_get(st, "inference_steps", int, None, w),
+        jobs=_get(st, "jobs", int, 1, w),
         batch_size=_get(st, "batch_size", int, None, w),
         template=str(ds["template"]),
+        mix_template=_get(ds, "mix_template", str, None, "[datasets]"),
         root=root,
         conditions=_conditions(raw.get("grid", {}), raw.get("chains", []), steps, source_steps, path),
         raw=raw,

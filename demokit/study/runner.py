@@ -21,12 +21,16 @@ import io
 import json
 import re
 import shutil
+import subprocess
+import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_file
-from demokit.errors import BadInput, OutputExists
+from demokit.errors import BadInput, DemokitError, OutputExists
 from demokit.hashing import sha256_file
 from demokit.manifest import current_command, stack_versions
 from demokit.study.config import Condition, StudyConfig, load_study
@@ -74,7 +78,7 @@ def stage_keys(cond: Condition, seed: int, eval_every: int) -> list[str]:
         prefix = f"init-{sha256_file(resolve_checkpoint(cond.init).pretrained / 'model.safetensors')[:8]}"
     keys = []
     for j, st in enumerate(cond.stages):
-        part = f"{st.task}-n{st.size}-{st.steps}st" + (
+        part = f"{st.task}-n{st.size}{'-mix50' if st.mix else ''}-{st.steps}st" + (
             f"-ev{eval_every}" if j == len(cond.stages) - 1 else ""
         )
         prefix = f"{prefix}__{part}" if prefix else part
@@ -111,7 +115,7 @@ def _check_config(cfg: StudyConfig, out: Path, force: bool) -> None:
 
 def _missing_datasets(cfg: StudyConfig) -> list[str]:
     need = {
-        cfg.dataset(st.task, st.size, seed)
+        cfg.dataset(st.task, st.size, seed, st.mix)
         for cond in cfg.conditions
         for seed in cfg.seeds
         for st in cond.stages
@@ -140,9 +144,7 @@ def plan_study(cfg: StudyConfig, out: Path) -> list[dict[str, Any]]:
 def run_study(
     config: Path | str, out: Path | str | None = None, force: bool = False, log=lambda msg: None
 ) -> StudyResult:
-    """Run (or resume) the study described by ``config``."""
-    from demokit.training import TrainConfig, train_policy
-
+    """Run (or resume) the study described by ``config``: ``jobs`` runs at a time, then curves and metrics."""
     t0 = time.perf_counter()
     cfg = load_study(config)
     out = Path(out) if out else default_out(cfg)
@@ -156,84 +158,150 @@ def run_study(
     partial = _remove_partials(out)
     for p in partial:
         log(f"partial run removed, will redo: {p}")
-    trained = skipped = evaluated = 0
+    work = _StudyWork(cfg, out, log)
+    runs = _interleaved(plan_study(cfg, out))
+    if cfg.jobs > 1:
+        with ThreadPoolExecutor(cfg.jobs) as pool:
+            list(pool.map(work.run, runs))
+    else:
+        for run in runs:
+            work.run(run)
     curves: dict[str, dict[int, list[tuple[int, float]]]] = {}
     files: dict[str, Path] = {}
     for run in plan_study(cfg, out):
-        cond = next(c for c in cfg.conditions if c.name == run["condition"])
-        seed, keys = run["seed"], run["stages"]
-        init: Path | None = Path(cond.init) if cond.init else None
-        for j, (st, key) in enumerate(zip(cond.stages, keys, strict=True)):
-            d = out / "stages" / key
-            final = j == len(keys) - 1
-            if (d / MANIFEST_FILE).is_file():
-                skipped += 1
-            else:
-                log(f"train {key}")
-                train_policy(
-                    TrainConfig(
-                        dataset=cfg.dataset(st.task, st.size, seed),
-                        out=d,
-                        preset=cfg.preset,
-                        steps=st.steps,
-                        batch_size=cfg.batch_size,
-                        device=cfg.device,
-                        init_from=init,
-                        seed=seed,
-                        save_every=cfg.eval_every if final else None,
-                    )
-                )
-                trained += 1
-            init = d
-        rows, n = _evaluate_stage(cfg, out, keys[-1], cond.target.task, log)
-        evaluated += n
-        files[keys[-1]] = _write_curve(out / "curves" / f"{keys[-1]}.csv", rows)
-        curves.setdefault(cond.name, {})[seed] = [(r["step"], r[cfg.metric]) for r in rows]
+        key = run["stages"][-1]
+        rows = _curve_rows(out, key)
+        files[key] = _write_curve(out / "curves" / f"{key}.csv", rows)
+        curves.setdefault(run["condition"], {})[run["seed"]] = [(r["step"], r[cfg.metric]) for r in rows]
     metrics = [
         {"condition": name, **condition_metrics(by_seed, cfg.success_threshold)}
         for name, by_seed in curves.items()
     ]
     files.update(_write_summary(cfg, out, metrics, curves))
+    runs_n = sum(len(c) for c in curves.values())
     return StudyResult(
-        out,
-        sum(len(c) for c in curves.values()),
-        trained,
-        skipped,
-        evaluated,
-        partial,
-        metrics,
-        files,
-        time.perf_counter() - t0,
+        out, runs_n, work.trained, work.skipped, work.evaluated, partial, metrics, files, time.perf_counter() - t0
     )
 
 
-def _evaluate_stage(cfg: StudyConfig, out: Path, key: str, env_id: str, log) -> tuple[list[dict], int]:
-    from demokit.evaluation import EvalConfig, evaluate_policy
-    from demokit.training import checkpoint_dirs
+def _interleaved(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Runs ordered round-robin over seeds, so jobs running side by side seldom wait on one shared source
+    stage (each seed's source is trained by the first run that needs it)."""
+    by_seed: dict[int, list[dict[str, Any]]] = {}
+    for r in runs:
+        by_seed.setdefault(r["seed"], []).append(r)
+    order = []
+    for i in range(max((len(v) for v in by_seed.values()), default=0)):
+        order += [v[i] for v in by_seed.values() if i < len(v)]
+    return order
 
-    rows, n = [], 0
-    for step, ck in checkpoint_dirs(out / "stages" / key):
-        f = out / "evals" / key / f"step_{step:06d}.json"
-        if not f.is_file():
-            log(f"eval {key} step {step}")
-            rep = evaluate_policy(
-                EvalConfig(
-                    policy=ck,
-                    env_id=env_id,
-                    episodes=cfg.eval_episodes,
-                    max_episode_steps=cfg.max_episode_steps,
-                    workers=cfg.workers,
-                    device=cfg.device,
-                )
+
+class _StudyWork:
+    """Trains and evaluates one run (condition x seed) at a time per calling thread; a stage shared by runs
+    is trained once (a lock per stage folder), every checkpoint of a final stage is evaluated once."""
+
+    def __init__(self, cfg: StudyConfig, out: Path, log):
+        self.cfg, self.out, self.log = cfg, out, log
+        self.trained = self.skipped = self.evaluated = 0
+        self._locks: dict[str, threading.Lock] = {}
+        self._guard = threading.Lock()
+
+    def _lock(self, key: str) -> threading.Lock:
+        with self._guard:
+            return self._locks.setdefault(key, threading.Lock())
+
+    def run(self, run: dict[str, Any]) -> None:
+        cond = next(c for c in self.cfg.conditions if c.name == run["condition"])
+        seed, keys = run["seed"], run["stages"]
+        init: Path | None = Path(cond.init) if cond.init else None
+        for j, (st, key) in enumerate(zip(cond.stages, keys, strict=True)):
+            with self._lock(key):
+                self._train(st, key, seed, init, final=j == len(keys) - 1)
+            init = self.out / "stages" / key
+        self._evaluate(keys[-1], cond.target.task)
+
+    def _train(self, st, key: str, seed: int, init: Path | None, final: bool) -> None:
+        from demokit.training import TrainConfig, train_policy
+
+        d = self.out / "stages" / key
+        if (d / MANIFEST_FILE).is_file():
+            self.skipped += 1
+            return
+        self.log(f"train {key}")
+        cfg = self.cfg
+        train_policy(
+            TrainConfig(
+                dataset=cfg.dataset(st.task, st.size, seed, st.mix),
+                out=d,
+                preset=cfg.preset,
+                steps=st.steps,
+                batch_size=cfg.batch_size,
+                device=cfg.device,
+                init_from=init,
+                seed=seed,
+                save_every=cfg.eval_every if final else None,
             )
+        )
+        self.trained += 1
+
+    def _evaluate(self, key: str, env_id: str) -> None:
+        from demokit.training import checkpoint_dirs
+
+        for step, ck in checkpoint_dirs(self.out / "stages" / key):
+            f = self.out / "evals" / key / f"step_{step:06d}.json"
+            if f.is_file():
+                continue
+            self.log(f"eval {key} step {step}")
             f.parent.mkdir(parents=True, exist_ok=True)
-            with atomic_file(f) as tmp:
-                tmp.write_text(json.dumps(rep, indent=2) + "\n")
-            n += 1
+            if self.cfg.jobs > 1:
+                _eval_in_child(self.cfg, ck, env_id, f)
+            else:
+                _eval_here(self.cfg, ck, env_id, f)
+            self.evaluated += 1
+
+
+def _eval_args(cfg: StudyConfig, env_id: str) -> dict[str, Any]:
+    from demokit.evaluation.evaluate import DEFAULT_INFERENCE_STEPS
+
+    return {
+        "env_id": env_id,
+        "episodes": cfg.eval_episodes,
+        "max_episode_steps": cfg.max_episode_steps,
+        "envs": cfg.eval_envs,
+        "inference_steps": cfg.inference_steps or DEFAULT_INFERENCE_STEPS,
+        "device": cfg.device,
+    }
+
+
+def _eval_here(cfg: StudyConfig, ck: Path, env_id: str, f: Path) -> None:
+    from demokit.evaluation import EvalConfig, evaluate_policy
+
+    rep = evaluate_policy(EvalConfig(policy=ck, **_eval_args(cfg, env_id)))
+    with atomic_file(f) as tmp:
+        tmp.write_text(json.dumps(rep, indent=2) + "\n")
+
+
+def _eval_in_child(cfg: StudyConfig, ck: Path, env_id: str, f: Path) -> None:
+    """``demokit eval`` in its own process: a study thread must not fork env workers itself."""
+    a = _eval_args(cfg, env_id)
+    cmd = [sys.executable, "-m", "demokit", "eval", "--policy", str(ck), "--env", env_id]
+    cmd += ["--episodes", str(a["episodes"]), "--envs", str(a["envs"]), "--device", a["device"]]
+    cmd += ["--inference-steps", str(a["inference_steps"]), "--out", str(f)]
+    if a["max_episode_steps"] is not None:
+        cmd += ["--max-episode-steps", str(a["max_episode_steps"])]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        last = (p.stderr.strip().splitlines() or ["no output"])[-1]
+        raise DemokitError(f"evaluation of {ck} failed (exit {p.returncode}): {last}")
+
+
+def _curve_rows(out: Path, key: str) -> list[dict[str, Any]]:
+    rows = []
+    for f in sorted((out / "evals" / key).glob("step_*.json")):
         rep = json.loads(f.read_text())
         rows.append(
             {
-                "step": step,
+                "step": int(f.stem.removeprefix("step_")),
                 "success_once": rep["success_once"]["rate"],
                 "success_once_lo": rep["success_once"]["ci95"][0],
                 "success_once_hi": rep["success_once"]["ci95"][1],
@@ -245,7 +313,7 @@ def _evaluate_stage(cfg: StudyConfig, out: Path, key: str, env_id: str, log) -> 
                 "max_episode_steps": rep["max_episode_steps"],
             }
         )
-    return rows, n
+    return rows
 
 
 def _csv_text(rows: list[dict[str, Any]], columns) -> str:
@@ -305,7 +373,7 @@ def _write_summary(cfg: StudyConfig, out: Path, metrics, curves) -> dict[str, Pa
             json.dumps(
                 {
                     "name": cfg.name,
-                    "config": str(cfg.path),
+                    "config": cfg.path.name,
                     "config_sha256": sha256_file(cfg.path),
                     "command": current_command(),
                     "versions": stack_versions(),
@@ -319,3 +387,21 @@ def _write_summary(cfg: StudyConfig, out: Path, metrics, curves) -> dict[str, Pa
             + "\n"
         )
     return paths
+
+
+RESULT_FILES = ("metrics.csv", "metrics.md", "curves.png", "study.json")
+
+
+def copy_results(out: Path, dest: Path) -> list[Path]:
+    """The small results of a study folder (no checkpoints) copied to ``dest``, e.g. to commit them."""
+    dest.mkdir(parents=True, exist_ok=True)
+    (dest / "curves").mkdir(exist_ok=True)
+    copied = []
+    for name in RESULT_FILES:
+        if (out / name).is_file():
+            shutil.copyfile(out / name, dest / name)
+            copied.append(dest / name)
+    for f in sorted((out / "curves").glob("*.csv")):
+        shutil.copyfile(f, dest / "curves" / f.name)
+        copied.append(dest / "curves" / f.name)
+    return copied

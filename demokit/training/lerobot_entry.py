@@ -4,7 +4,10 @@ things LeRobot 0.4.4 lacks kept around it, not inside it:
 - an exponential moving average of the weights (Diffusion Policy's: diffusers' ``EMAModel``, warm-up power
   0.75), updated after every optimizer step; every checkpoint LeRobot saves holds the EMA weights;
 - a guard on each step's loss and gradient norm: a NaN or Inf stops training with exit code 3 and one line
-  ``demokit: non-finite loss ... at step N`` (LeRobot itself trains on and saves NaN weights).
+  ``demokit: non-finite loss ... at step N`` (LeRobot itself trains on and saves NaN weights);
+- a memo of ``LeRobotDataset.__getitem__`` for datasets without cameras: an item (a frame with its
+  observation and action windows) is the same every epoch, and LeRobot's per-item Arrow queries cost as much
+  as the gradient step itself on a CPU (measured: 0.19 s of 0.35 s per batch of 64).
 
 Run as ``python -m demokit.training.lerobot_entry <lerobot-train options>``; the EMA is set by the environment
 variable ``DEMOKIT_EMA_POWER`` (``0`` turns it off) and torch's threads by ``DEMOKIT_TORCH_THREADS``.
@@ -67,11 +70,30 @@ class TrainingGuard:
         return save
 
 
+def memoize_items(dataset_cls) -> None:
+    """Keep each item of a camera-free, transform-free dataset after its first read (same values)."""
+    read = dataset_cls.__getitem__
+
+    def getitem(self, idx):
+        if self.meta.camera_keys or self.image_transforms is not None:
+            return read(self, idx)
+        memo = self.__dict__.setdefault("_demokit_items", {})
+        key = int(idx)
+        if key not in memo:
+            memo[key] = read(self, key)
+        return memo[key]
+
+    dataset_cls.__getitem__ = getitem
+
+
 def main(argv: list[str]) -> None:
     import torch
 
     torch.set_num_threads(max(1, int(os.environ.get("DEMOKIT_TORCH_THREADS", "1"))))
     import lerobot.scripts.lerobot_train as lerobot_train
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    memoize_items(LeRobotDataset)
 
     guard = TrainingGuard(float(os.environ.get("DEMOKIT_EMA_POWER", "0")))
     lerobot_train.update_policy = guard.wrap_update(lerobot_train.update_policy)

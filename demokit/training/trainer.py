@@ -139,7 +139,7 @@ def _check_device(device: str) -> None:
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 
-DEFAULT_THREADS = 2  # measured side by side with lerobot-train (BENCHMARKS.md, "Training speed")
+DEFAULT_THREADS = 1  # measured side by side with lerobot-train (BENCHMARKS.md, "Training speed")
 
 
 def cpu_threads() -> int:
