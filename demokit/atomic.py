@@ -1,61 +1,98 @@
-"""Write outputs to a temporary sibling and rename them into place when complete."""
+"""Write outputs to a temporary sibling and rename them into place, as the last act, when complete.
+
+Every writing command goes through here and demokit.outguard: the output is locked for the whole command,
+checked against the inputs, and the final rename never replaces what another process put there; ``force``
+replaces only what ``out`` was when the command claimed it.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
-import shutil
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from demokit.errors import OutputExists
+from demokit.outguard import (
+    Claim,
+    PathLike,
+    check_disjoint,
+    claim_output,
+    held,
+    release,
+    remove_path,
+    shown,
+    state,
+)
+from demokit.rename import rename_noreplace
 
 
-def check_writable(out: Path, force: bool) -> None:
-    """Refuse an existing output unless ``force``."""
-    if out.exists() and not force:
-        raise OutputExists(f"{out}: already exists; pass --force to replace it")
+def check_writable(
+    out: PathLike, force: bool, inputs: Iterable[PathLike | None] = (), allow: Iterable[PathLike] = ()
+) -> None:
+    """Claim ``out`` now (lock, input and existence checks), before any work; see demokit.outguard."""
+    claim_output(out, force, inputs, allow)
 
 
-def _remove(path: Path) -> None:
-    if path.is_dir() and not path.is_symlink():
-        shutil.rmtree(path)
-    elif path.exists() or path.is_symlink():
-        path.unlink()
+def _replace(tmp: Path, claim: Claim) -> None:
+    """Rename ``tmp`` to the claimed output, replacing only what was there at the claim."""
+    out = claim.out
+    now = state(out)
+    if now is not None and claim.start is None:
+        raise OutputExists(f"{shown(out)}: another process created it during this run; it was left as it is")
+    if now is not None and now != claim.start:
+        raise OutputExists(f"{shown(out)}: another process changed it during this run; it was left as it is")
+    if now is None:
+        try:
+            rename_noreplace(tmp, out)
+        except FileExistsError:
+            raise OutputExists(f"{shown(out)}: another process created it during this run") from None
+        return
+    old = out.parent / f".{out.name}.old-{os.getpid()}"
+    remove_path(old)
+    rename_noreplace(out, old)
+    try:
+        rename_noreplace(tmp, out)
+    except BaseException:
+        rename_noreplace(old, out)
+        raise
+    remove_path(old)
 
 
 @contextlib.contextmanager
-def atomic_path(out: Path | str, force: bool = False, directory: bool = True) -> Iterator[Path]:
-    """Yield a temporary sibling of ``out``; on success it replaces ``out``, on error it is removed.
+def atomic_path(
+    out: PathLike, force: bool = False, directory: bool = True, inputs: Iterable[PathLike | None] = ()
+) -> Iterator[Path]:
+    """Yield a temporary sibling of ``out``; on success it is renamed to ``out``, on error removed.
 
-    A killed process leaves only a hidden ``.<name>.tmp-<pid>`` sibling, never a half-written ``out``.
+    A killed process leaves only a hidden ``.<name>.tmp-<pid>`` sibling (removed by the next run), never a
+    half-written ``out``. The claim taken by ``check_writable`` at the command's start is used if held.
     """
-    out = Path(out)
-    check_writable(out, force)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
-    _remove(tmp)
-    if directory:
-        tmp.mkdir()
-    try:
-        yield tmp
-    except BaseException:
-        _remove(tmp)
-        raise
-    if out.exists():
-        old = out.parent / f".{out.name}.old-{os.getpid()}"
-        os.replace(out, old)
-        os.replace(tmp, out)
-        _remove(old)
+    out, inputs = Path(out), list(inputs)
+    claim = held(out)
+    if claim is None:
+        claim = claim_output(out, force, inputs)
     else:
-        os.replace(tmp, out)
+        check_disjoint([out], inputs)
+    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
+    try:
+        remove_path(tmp)
+        if directory:
+            tmp.mkdir()
+        try:
+            yield tmp
+            _replace(tmp, claim)
+        finally:
+            remove_path(tmp)
+    finally:
+        release(claim)
 
 
-def atomic_dir(out: Path | str, force: bool = False):
+def atomic_dir(out: PathLike, force: bool = False, inputs: Iterable[PathLike | None] = ()):
     """Atomic output directory (datasets)."""
-    return atomic_path(out, force=force, directory=True)
+    return atomic_path(out, force=force, directory=True, inputs=inputs)
 
 
-def atomic_file(out: Path | str, force: bool = False):
+def atomic_file(out: PathLike, force: bool = False, inputs: Iterable[PathLike | None] = ()):
     """Atomic output file (cards, recordings, reports)."""
-    return atomic_path(out, force=force, directory=False)
+    return atomic_path(out, force=force, directory=False, inputs=inputs)

@@ -72,8 +72,12 @@ def cli(ctx: click.Context, debug: bool) -> None:
 
 
 def _one_line(text: str) -> str:
-    """An error message on one line (library messages sometimes span several)."""
-    return " ".join(text.split())
+    """An error message on one line (library messages sometimes span several), printable in UTF-8."""
+    try:
+        raw = text.encode("utf-8", "surrogateescape")
+    except UnicodeEncodeError:
+        raw = text.encode("utf-8", "backslashreplace")
+    return " ".join(raw.decode("utf-8", "backslashreplace").split())
 
 
 def _usage_line(e: click.ClickException) -> str:
@@ -111,12 +115,17 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as e:
         if debug:
             raise
-        click.echo(f"demokit: error: {e.filename or ''}: {_one_line(str(e.strerror or e))}", err=True)
+        click.echo(
+            f"demokit: error: {_one_line(str(e.filename or ''))}: {_one_line(str(e.strerror or e))}", err=True
+        )
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         click.echo("demokit: interrupted", err=True)
         return 130
     finally:
+        from demokit.outguard import release_all
+
+        release_all()  # the outputs this command locked, also when it stopped before writing them
         set_cli_argv(None)
         allow_fork(False)
     return int(rv or 0)

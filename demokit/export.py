@@ -400,7 +400,7 @@ def export_dataset(
     if not paths:
         raise BadInput("export needs at least one input trajectory")
     out = Path(out)
-    check_writable(out, force)
+    check_writable(out, force, [*paths, *(stats_from or [])])
     overrides = parse_task_option(task) if not isinstance(task, dict) else dict(task)
     sources = _open_sources(paths)
     with contextlib.ExitStack() as stack:
@@ -494,16 +494,24 @@ def export_dataset(
             )
             manifest = _manifest(spec, sources, plan, acc)
             manifest.write(tmp / MANIFEST_FILE)
+            inside = _card_inside(tmp, out) if card else None
         frames = sum(p.length for p in plan)
         result = ExportResult(out, fmt, len(plan), frames, lay.env_ids, fps, stats, lay, manifest, share)
         if card:
-            result.card = _write_card(out)
+            result.card = inside or _write_card(out)
         return result
 
 
+def _card_inside(tmp: Path, out: Path) -> Path | None:
+    """Outside a workspace the card is the export's ``README.md``, written before the rename."""
+    from demokit.cards import card_inside
+
+    return card_inside(tmp, out)
+
+
 def _write_card(out: Path) -> Path | None:
-    """The data card rendered from the export's manifests (demokit.cards): in a workspace
-    ``data_cards/<dataset>.md``, elsewhere ``README.md`` in the export folder."""
+    """Inside a workspace the data card is ``data_cards/<dataset>.md`` (demokit.cards), a file of its own
+    written after the export is in place."""
     from demokit.cards import write_card
 
     return write_card(out, force=True)
@@ -646,7 +654,7 @@ def export_workspace(
         (fmt, env, name, h5, ws.export_dir(fmt, env, name)) for fmt in formats for env, name, h5 in splits
     ]
     for *_, out in jobs:
-        check_writable(out, force)
+        check_writable(out, force, [h5 for _, _, h5 in splits])
     sources = _open_sources([h5 for _, _, h5 in splits])
     try:
         control_mode = sources[0].control_mode

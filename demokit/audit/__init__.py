@@ -47,7 +47,7 @@ def write_report(report: AuditReport, out: Path | str, force: bool = False) -> P
     from demokit.manifest import _json_default
 
     out = Path(out)
-    with atomic_file(out, force=force) as tmp:
+    with atomic_file(out, force=force, inputs=[report.path]) as tmp:
         tmp.write_text(json.dumps(report.to_dict(), indent=2, default=_json_default) + "\n")
     return out
 

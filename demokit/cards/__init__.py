@@ -55,18 +55,31 @@ def default_card_path(dataset_path: Path | str) -> Path:
 
 
 def card_text(
-    dataset_path: Path | str, audit: dict[str, Any] | None = None, license: str = DEFAULT_LICENSE
+    dataset_path: Path | str,
+    audit: dict[str, Any] | None = None,
+    license: str = DEFAULT_LICENSE,
+    named: Path | str | None = None,
 ) -> str:
+    """The card of ``dataset_path``; ``named``: the folder it will be renamed to (an export being written)."""
     from demokit.audit import dataset_name
     from demokit.workspace import find_workspace
 
     m = dataset_manifest(dataset_path)
-    p = Path(dataset_path).resolve()
-    ws = find_workspace(p if p.is_dir() else p.parent)
+    p = Path(named or dataset_path).resolve()
+    ws = find_workspace(p if named is not None or p.is_dir() else p.parent)
     name = dataset_name(p, ws.root if ws else None)
-    return render_card(
-        m, audit if audit is not None else find_audit(dataset_path), name=name, license=license
-    )
+    return render_card(m, audit if audit is not None else find_audit(p), name=name, license=license)
+
+
+def card_inside(tmp: Path, folder: Path) -> Path | None:
+    """Write the card of the dataset being written in ``tmp`` (to be renamed to ``folder``) as
+    ``tmp/README.md``, before the rename; None inside a workspace, whose cards live in data_cards/."""
+    from demokit.workspace import find_workspace
+
+    if find_workspace(folder.parent) is not None:
+        return None
+    (tmp / CARD_FILE).write_bytes(card_text(tmp, named=folder).encode())
+    return folder / CARD_FILE
 
 
 def write_card(
@@ -77,9 +90,11 @@ def write_card(
     license: str = DEFAULT_LICENSE,
 ) -> Path:
     """Render the card of ``dataset_path`` and write it atomically; returns its path."""
-    from demokit.atomic import atomic_file
+    from demokit.atomic import atomic_file, check_writable
 
     target = Path(out) if out is not None else default_card_path(dataset_path)
+    folder = Path(dataset_path) if Path(dataset_path).is_dir() else Path(dataset_path).parent
+    check_writable(target, force, [dataset_path], allow=[folder / CARD_FILE])  # its own card may be inside
     text = card_text(dataset_path, audit, license)
     with atomic_file(target, force=force) as tmp:
         tmp.write_bytes(text.encode())

@@ -41,18 +41,19 @@ def command(
     path: str, as_json: bool, strict: bool, replay: bool, spec: str | None, out: str | None, force: bool
 ) -> int:
     """Check the dataset PATH (ManiSkill .h5, LeRobot or zarr export) for common defects."""
+    from demokit.atomic import check_writable
     from demokit.audit import audit_dataset, workspace_report_path, write_report
     from demokit.viz.episodes import parse_episodes
 
     ids = parse_episodes(spec) if spec else None
-    report = audit_dataset(path, replay=replay, ids=ids)
     target = Path(out) if out else workspace_report_path(path)
-    written = None
-    if target is not None:
-        if out or force or not target.exists():
-            written = write_report(report, target, force=force)
-        else:
-            click.echo(f"demokit: note: {target} exists; pass --force to replace it", err=True)
+    write = target is not None and bool(out or force or not target.exists())
+    if write:
+        check_writable(target, force, [path])  # before the audit: a refused output costs no work
+    report = audit_dataset(path, replay=replay, ids=ids)
+    written = write_report(report, target, force=force) if write else None
+    if target is not None and not write:
+        click.echo(f"demokit: note: {target} exists; pass --force to replace it", err=True)
     if as_json:
         print_json(report.to_dict())
     else:

@@ -43,11 +43,11 @@ def command(
     """Evaluate a trained policy in the ManiSkill simulator: success_once and success_at_end with 95% CIs."""
     import json
 
-    from demokit.atomic import atomic_file, check_writable
+    from demokit.atomic import atomic_file
     from demokit.evaluation import EvalConfig, evaluate_policy, report_rows
+    from demokit.outguard import guard_outputs
 
-    if out:
-        check_writable(Path(out), force)
+    guard_outputs([out, record, rrd], [policy], force)  # apart, not over the policy, locked
     cfg = EvalConfig(
         policy=Path(policy),
         env_id=env_id,

@@ -10,13 +10,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from demokit.atomic import atomic_dir, atomic_file, check_writable
+from demokit.atomic import atomic_dir, atomic_file
 from demokit.errors import BadInput
 from demokit.evaluation.observation import layout_for_env
 from demokit.evaluation.record import merge_chunks, write_rrd
 from demokit.evaluation.rollout import EvalSpec, chunk_task, run_chunk
 from demokit.evaluation.stats import rate
 from demokit.manifest import Manifest
+from demokit.outguard import guard_outputs
 from demokit.seeds import EVAL_SEED_BASE, eval_seeds
 from demokit.sim import check_env_id, env_spec
 from demokit.training.checkpoint import Checkpoint, resolve_checkpoint
@@ -93,9 +94,7 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
     plan = eval_plan(ckpt, cfg)
     if cfg.video and cfg.record is None:
         raise BadInput("--video saves the videos beside the recorded rollouts: add --record DIR")
-    for out in (cfg.record, cfg.rrd):
-        if out is not None:
-            check_writable(Path(out), cfg.force)
+    guard_outputs([cfg.record, cfg.rrd], [cfg.policy], cfg.force)
     seeds: list[int] = plan["seeds"]
     t0 = time.perf_counter()
     workers = max(1, min(cfg.workers, len(seeds)))

@@ -25,7 +25,6 @@ import json
 import shutil
 import signal
 import statistics
-import tempfile
 import time
 from collections import Counter
 from collections.abc import Iterator
@@ -39,6 +38,7 @@ import numpy as np
 from demokit.errors import BadInput
 from demokit.workspace import MANIFEST_FILE, TRAJECTORY_STEM, find_workspace, trajectory_paths
 
+SCRATCH_DIR = ".scratch"  # per-attempt recordings, inside the temporary sibling, removed before the rename
 FAILED_SUBDIR = "failed"  # DIR/failed/trajectory.{h5,json}: the failures, with keep_failed
 SIM_BACKEND = "physx_cpu"
 BLOCK = 8  # seeds per freshly built scene (see _iter_block); changing it changes the output bytes
@@ -465,9 +465,9 @@ def generate(
             raise BadInput("--out is required (or give --env and --expert inside a workspace)")
         out = _default_out(env_id, parse_spec(expert)[0])
     out = Path(out)
+    expert_arg = parse_spec(expert)[1] if expert else None
+    check_writable(out, force or resume, [expert_arg])  # resume replaces the earlier run it continues
     previous = _read_previous(out) if resume else None
-    if not resume:
-        check_writable(out, force)
     p = _resolve(
         env_id,
         expert,
@@ -504,24 +504,25 @@ def generate(
     last_seed = new_seeds[-1] if new_seeds else done_log[-1]["seed"]
     skipped = sorted(s for s in reserved if first_seed <= s <= last_seed)
 
-    scratch = Path(tempfile.mkdtemp(prefix="demokit-generate-"))
     source_type = "rl" if p["expert"].startswith("ppo") else p["expert"].split(":")[0]
-    cfg = GenConfig(
-        env_id=p["env_id"],
-        expert=p["expert"],
-        control_mode=p["control_mode"],
-        obs_mode=p["obs_mode"],
-        max_episode_steps=int(p["max_episode_steps"]),
-        scratch=str(scratch),
-        source_type=source_type,
-    )
     try:
         with atomic_dir(out, force=True) as tmp:
+            scratch = tmp / SCRATCH_DIR  # inside the temporary sibling: a killed run leaves nothing elsewhere
+            scratch.mkdir()
+            cfg = GenConfig(
+                env_id=p["env_id"],
+                expert=p["expert"],
+                control_mode=p["control_mode"],
+                obs_mode=p["obs_mode"],
+                max_episode_steps=int(p["max_episode_steps"]),
+                scratch=str(scratch),
+                source_type=source_type,
+            )
             state = _assemble(cfg, p, ex, tmp, out, previous, done_log, new_seeds, workers, progress)
+            shutil.rmtree(scratch)
             wall = prev_wall + (time.perf_counter() - t0)
             _write_manifest(tmp, p, ex, state, skipped, wall, previous)
     finally:
-        shutil.rmtree(scratch, ignore_errors=True)
         gc.unfreeze()  # workers=1 froze this process's objects in _init_worker
     ok = sum(1 for a in state["log"] if a["success"])
     stopped = state["stopped"]

@@ -393,7 +393,7 @@ def train_ppo(
 
     out = Path(out)
     check_env_id(env_id, "--env")
-    check_writable(out, force)
+    check_writable(out, force, [init_from])
     check_sim_backend(sim_backend)
     config = config or PPOConfig()
     for name, v, lo in (
@@ -520,7 +520,7 @@ def train_ppo(
         manifest.add_input(src[0], "init_from")
         manifest.add_parent(manifest_beside(src[0]))
 
-    with atomic_dir(out, force=force) as tmp:
+    with atomic_dir(out, force=force, inputs=[init_from]) as tmp:
         model.save(str(tmp / MODEL_FILE))
         layout.write(tmp / LAYOUT_FILE)
         write_curve(curve, tmp / CURVE_CSV, tmp / CURVE_PNG, f"PPO {env_id} ({control_mode})")

@@ -158,7 +158,7 @@ def replay_file(
     """
     t0 = time.perf_counter()
     out = Path(out)
-    check_writable(out, force)
+    check_writable(out, force, [src])
     if count is not None and count < 1:
         raise BadInput(f"--count {count}: give a positive number of episodes to replay")
     if workers < 1:

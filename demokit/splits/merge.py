@@ -80,7 +80,7 @@ def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> 
     if len(paths) < 2:
         raise BadInput("demokit merge: give at least two trajectory files")
     out = Path(out).absolute()
-    check_writable(out, force)
+    check_writable(out, force, paths)
     with contextlib.ExitStack() as stack:
         sources = [stack.enter_context(open_for_copy(p)) for p in paths]
         check_compatible(sources)

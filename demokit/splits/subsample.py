@@ -13,11 +13,12 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from demokit.atomic import atomic_dir, check_writable
+from demokit.atomic import atomic_dir
 from demokit.cli_util import progress
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
 from demokit.manifest import Manifest, manifest_beside, stack_versions
+from demokit.outguard import guard_outputs
 from demokit.sources.maniskill import ManiSkillSource, trajectory_pair
 from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
 from demokit.splits.plan import METHOD, Eligibility, SeedPlan, eligible, plan_seed
@@ -141,7 +142,7 @@ def subsample_many(
             if folder.resolve() in seen:
                 raise BadInput(f"{folder}: two sources would write the same split; give --out per source")
             seen.add(folder.resolve())
-            check_writable(folder, force)
+        guard_outputs([t[1] for t in targets], [job.src.h5_path for job in planned], force)
         results = []
         for job, folder, role, n, plan in progress(
             targets, total=len(targets), desc="subsample", unit="split"

@@ -29,6 +29,7 @@ from demokit.atomic import atomic_file
 from demokit.errors import BadInput, OutputExists
 from demokit.hashing import sha256_file
 from demokit.manifest import current_command, stack_versions
+from demokit.outguard import output_lock
 from demokit.study.config import Condition, StudyConfig, load_study
 from demokit.study.metrics import condition_metrics, fmt
 from demokit.study.plot import plot_curves
@@ -109,14 +110,17 @@ def _check_config(cfg: StudyConfig, out: Path, force: bool) -> None:
     copy.write_text(text)
 
 
-def _missing_datasets(cfg: StudyConfig) -> list[str]:
-    need = {
+def _datasets(cfg: StudyConfig) -> set[Path]:
+    return {
         cfg.dataset(st.task, st.size, seed)
         for cond in cfg.conditions
         for seed in cfg.seeds
         for st in cond.stages
     }
-    return sorted(str(p) for p in need if not (p / "meta" / "info.json").is_file())
+
+
+def _missing_datasets(cfg: StudyConfig) -> list[str]:
+    return sorted(str(p) for p in _datasets(cfg) if not (p / "meta" / "info.json").is_file())
 
 
 def plan_study(cfg: StudyConfig, out: Path) -> list[dict[str, Any]]:
@@ -141,8 +145,6 @@ def run_study(
     config: Path | str, out: Path | str | None = None, force: bool = False, log=lambda msg: None
 ) -> StudyResult:
     """Run (or resume) the study described by ``config``."""
-    from demokit.training import TrainConfig, train_policy
-
     t0 = time.perf_counter()
     cfg = load_study(config)
     out = Path(out) if out else default_out(cfg)
@@ -152,6 +154,13 @@ def run_study(
             f"{len(missing)} dataset(s) of the study are missing, first {missing[0]}: export the splits "
             "(demokit export --format lerobot, with one --pad-to layout for transfer) or fix [datasets] template"
         )
+    with output_lock(out, [cfg.path, *_datasets(cfg)]):  # one study process per run folder
+        return _run(cfg, out, force, log, t0)
+
+
+def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResult:
+    from demokit.training import TrainConfig, train_policy
+
     _check_config(cfg, out, force)
     partial = _remove_partials(out)
     for p in partial:

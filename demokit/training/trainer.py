@@ -172,7 +172,7 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     if source is not None:
         check_init_compatible(source, data)
     out = Path(cfg.out)
-    with atomic_dir(out, force=cfg.force) as tmp:
+    with atomic_dir(out, force=cfg.force, inputs=[cfg.dataset, cfg.init_from]) as tmp:
         args = lerobot_args(cfg, data, tmp / LEROBOT_DIR, source.pretrained if source else None)
         rc, tail, loss, seconds = _run_lerobot(args, tmp / LOG_FILE, steps)
         if rc != 0:

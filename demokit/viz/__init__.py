@@ -38,7 +38,7 @@ def write_recording(
     out = Path(out)
     if out.suffix != ".rrd":
         raise BadInput(f"--out {out}: a Rerun recording must end in .rrd")
-    check_writable(out, force)
+    check_writable(out, force, [path])
     view, eps, findings = _open(path, episodes, with_findings, load)
     try:
         with atomic_file(out, force=force) as tmp:

@@ -1,0 +1,286 @@
+"""The output guard every writing command passes before any work.
+
+``claim_output(out, force, inputs)``:
+
+- refuses an ``out`` whose name is not UTF-8 (manifests record it) or whose folder cannot be written;
+- refuses an ``out`` that equals, contains or lies inside an input (symlinks resolved), even with --force;
+- takes an exclusive lock (``flock`` on the hidden sibling ``.<name>.lock``) held until the output is renamed
+  into place (or the command ends), so a second writer of ``out`` is refused at once;
+- then checks existence (--force) and remembers what ``out`` was, so that the final rename
+  (demokit.atomic) replaces only that;
+- removes this output's stale ``.<name>.tmp-PID`` siblings whose process is gone.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import fcntl
+import glob
+import os
+import shutil
+from collections.abc import Iterable, Iterator
+from itertools import combinations
+from pathlib import Path
+
+from demokit.errors import BadInput, DemokitError, OutputExists
+
+PathLike = Path | str
+
+
+class OutputBusy(DemokitError):
+    """Another process holds the lock of this output."""
+
+
+def shown(path: PathLike) -> str:
+    """``path`` as printable text (bytes that are not UTF-8 as ``\\xff`` escapes)."""
+    return os.fsencode(path).decode("utf-8", "backslashreplace")
+
+
+def check_path_text(out: PathLike) -> None:
+    """Refuse an output path that is not valid UTF-8 (it could not be recorded in a manifest)."""
+    try:
+        str(out).encode("utf-8")
+    except UnicodeEncodeError:
+        raise BadInput(f"--out {shown(out)}: the path is not valid UTF-8; choose a UTF-8 name") from None
+
+
+def _real(p: PathLike) -> Path:
+    return Path(os.path.realpath(os.fspath(p)))
+
+
+def _with_companions(inputs: Iterable[PathLike | None]) -> list[Path]:
+    """The inputs, with a ManiSkill ``.h5``'s ``.json`` (and the reverse)."""
+    found: list[Path] = []
+    for i in inputs:
+        if i is None or str(i) == "":
+            continue
+        p = Path(i)
+        found.append(p)
+        if p.suffix in (".h5", ".json"):
+            found.append(p.with_suffix(".json" if p.suffix == ".h5" else ".h5"))
+    return found
+
+
+def _overlap(a: Path, b: Path) -> str | None:
+    if a == b:
+        return "is"
+    if b in a.parents:
+        return "lies inside"
+    if a in b.parents:
+        return "contains"
+    return None
+
+
+def check_disjoint(
+    outputs: Iterable[PathLike | None], inputs: Iterable[PathLike | None], allow: Iterable[PathLike] = ()
+) -> None:
+    """Refuse an output that is, contains or lies inside an input, or overlaps another output.
+
+    ``allow``: outputs that may lie inside an input folder by design (a dataset's own README.md card).
+    """
+    outs = [Path(o) for o in outputs if o is not None and str(o) != ""]
+    allowed = {_real(a) for a in allow}
+    ins = [(i, _real(i)) for i in _with_companions(inputs)]
+    for o in outs:
+        ro = _real(o)
+        for i, ri in ins:
+            how = _overlap(ro, ri)
+            if how and not (how == "lies inside" and ro in allowed):
+                raise BadInput(
+                    f"--out {shown(o)}: {how} the input {shown(i)}; choose another output "
+                    "(demokit never writes into or over an input, even with --force)"
+                )
+    for a, b in combinations(outs, 2):
+        how = _overlap(_real(a), _real(b))
+        if how:
+            raise BadInput(f"{shown(a)} {how} {shown(b)}: two outputs of one command must be apart")
+
+
+@dataclasses.dataclass
+class Claim:
+    """A locked output: where it is and what it was when the command started."""
+
+    out: Path
+    key: str
+    fd: int
+    made: list[Path]
+    force: bool = False
+    start: tuple | None = None
+
+
+_HELD: dict[str, Claim] = {}
+
+
+def state(path: Path) -> tuple | None:
+    """What ``path`` is now (None: nothing there); a change of content or identity changes it."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    return (st.st_dev, st.st_ino, st.st_mode, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
+def _key(out: Path) -> str:
+    return str(_real(out.parent) / out.name)
+
+
+def lock_path(out: Path) -> Path:
+    return out.parent / f".{out.name}.lock"
+
+
+def _make_parents(folder: Path, out: Path) -> list[Path]:
+    """Create ``folder`` and its missing parents; returns those created (outermost first)."""
+    missing = [p for p in [folder, *folder.parents] if not p.exists()][::-1]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise BadInput(
+            f"--out {shown(out)}: cannot create its folder {shown(folder)} ({e.strerror})"
+        ) from None
+    return missing
+
+
+def _lock(out: Path) -> int:
+    """An exclusive lock on ``out``'s lock file, or OutputBusy."""
+    path = lock_path(out)
+    for _ in range(20):
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except OSError as e:
+            raise BadInput(
+                f"--out {shown(out)}: cannot write in {shown(out.parent)} ({e.strerror})"
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise OutputBusy(
+                f"{shown(out)}: another process is writing it; wait for it or choose another --out"
+            ) from None
+        mine = os.fstat(fd)
+        now = os.stat(path) if os.path.exists(path) else None
+        if now is not None and (now.st_dev, now.st_ino) == (mine.st_dev, mine.st_ino):
+            return fd
+        os.close(fd)  # the holder before us removed that file as it finished: lock the new one
+    raise OutputBusy(f"{shown(out)}: another process is writing it; wait for it or choose another --out")
+
+
+def claim_output(
+    out: PathLike,
+    force: bool = False,
+    inputs: Iterable[PathLike | None] = (),
+    allow: Iterable[PathLike] = (),
+) -> Claim:
+    """Check and lock ``out`` (see the module doc; ``allow`` as in check_disjoint); ``release`` frees it."""
+    out = Path(out)
+    check_path_text(out)
+    check_disjoint([out], inputs, allow)
+    key = _key(out)
+    claim = _HELD.get(key)
+    if claim is None:
+        made = _make_parents(out.parent, out)
+        try:
+            fd = _lock(out)
+        except DemokitError:
+            _remove_folders(made)
+            raise
+        claim = _HELD[key] = Claim(out, key, fd, made)
+    claim.force, claim.start = force, state(out)
+    if claim.start is not None and not force:
+        release(claim)
+        raise OutputExists(f"{shown(out)}: already exists; pass --force to replace it")
+    clean_stale(out)
+    return claim
+
+
+def held(out: PathLike) -> Claim | None:
+    return _HELD.get(_key(Path(out)))
+
+
+def _remove_folders(made: list[Path]) -> None:
+    for d in reversed(made):
+        try:
+            d.rmdir()
+        except OSError:
+            return
+
+
+def release(claim: Claim) -> None:
+    """Unlock (and remove the lock file, and the empty folders the claim made)."""
+    if _HELD.get(claim.key) is claim:
+        del _HELD[claim.key]
+    if claim.fd < 0:
+        return
+    try:
+        os.unlink(lock_path(claim.out))
+    except FileNotFoundError:
+        pass
+    os.close(claim.fd)
+    claim.fd = -1
+    _remove_folders(claim.made)
+
+
+def release_all() -> None:
+    """Release every claim of this process (the CLI does this as a command ends)."""
+    for claim in list(_HELD.values()):
+        release(claim)
+
+
+def guard_outputs(
+    outputs: Iterable[PathLike | None], inputs: Iterable[PathLike | None] = (), force: bool = False
+) -> list[Claim]:
+    """``check_disjoint`` over all outputs together, then ``claim_output`` of each."""
+    outs = [Path(o) for o in outputs if o is not None and str(o) != ""]
+    inputs = list(inputs)
+    for o in outs:
+        check_path_text(o)
+    check_disjoint(outs, inputs)
+    return [claim_output(o, force, inputs) for o in outs]
+
+
+@contextlib.contextmanager
+def output_lock(out: PathLike, inputs: Iterable[PathLike | None] = ()) -> Iterator[Claim]:
+    """Hold ``out`` (a folder a command adds to in place, e.g. a study run) for a block; checks as claim."""
+    claim = claim_output(out, True, inputs)
+    try:
+        yield claim
+    finally:
+        release(claim)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_path(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    elif os.path.lexists(path):
+        path.unlink()
+
+
+def clean_stale(out: Path) -> list[Path]:
+    """Remove ``.<name>.tmp-PID`` / ``.<name>.old-PID`` siblings of dead processes (call under the lock).
+
+    An ``.old`` sibling with no ``out`` is the previous output of a run killed mid-swap: it is put back.
+    """
+    removed = []
+    pattern = glob.escape(str(out.parent / f".{out.name}."))
+    for kind in ("tmp", "old"):
+        for p in map(Path, glob.glob(f"{pattern}{kind}-*")):
+            pid = p.name.rpartition("-")[2]
+            if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+                continue
+            if kind == "old" and not os.path.lexists(out):
+                os.rename(p, out)
+                continue
+            remove_path(p)
+            removed.append(p)
+    return removed
