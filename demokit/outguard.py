@@ -186,11 +186,11 @@ def claim_output(
             _remove_folders(made)
             raise
         claim = _HELD[key] = Claim(out, key, fd, made)
+    clean_stale(out)
     claim.force, claim.start = force, state(out)
     if claim.start is not None and not force:
         release(claim)
         raise OutputExists(f"{shown(out)}: already exists; pass --force to replace it")
-    clean_stale(out)
     return claim
 
 

@@ -18,7 +18,7 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from demokit.atomic import atomic_dir
+from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput, DemokitError, Unavailable
 from demokit.manifest import Manifest, stack_versions
 from demokit.training.checkpoint import (
@@ -156,6 +156,7 @@ def _run_lerobot(args: list[str], log_path: Path, total: int) -> tuple[int, dequ
 
 def train_policy(cfg: TrainConfig) -> TrainResult:
     """Train a policy on a LeRobot export with LeRobot's trainer and write the run folder atomically."""
+    check_writable(cfg.out, cfg.force, [cfg.dataset, cfg.init_from])  # demokit.outguard, before any work
     if cfg.policy not in POLICIES:
         raise BadInput(f"--policy {cfg.policy}: demokit trains {', '.join(POLICIES)}")
     _check_device(cfg.device)
@@ -172,7 +173,7 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     if source is not None:
         check_init_compatible(source, data)
     out = Path(cfg.out)
-    with atomic_dir(out, force=cfg.force, inputs=[cfg.dataset, cfg.init_from]) as tmp:
+    with atomic_dir(out, force=cfg.force) as tmp:
         args = lerobot_args(cfg, data, tmp / LEROBOT_DIR, source.pretrained if source else None)
         rc, tail, loss, seconds = _run_lerobot(args, tmp / LOG_FILE, steps)
         if rc != 0:
