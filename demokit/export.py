@@ -29,6 +29,7 @@ from demokit.converters.stats import STATS_CHOICES, StatsAccumulator, stats_to_j
 from demokit.errors import BadInput
 from demokit.layout import ALIGNMENTS, Layout, layout_for
 from demokit.manifest import Manifest, manifest_beside
+from demokit.outguard import releases_claims
 from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
 
 FORMATS = ("lerobot", "zarr")
@@ -369,6 +370,7 @@ def _write_zarr(tmp: Path, sources: list, plan: list[PlannedEpisode], layout: La
 
 
 # --- the export -----------------------------------------------------------------------------------------
+@releases_claims
 def export_dataset(
     paths: Sequence[Path | str],
     fmt: str,
@@ -639,6 +641,7 @@ def workspace_splits(ws) -> list[tuple[str, str, Path]]:
     return found
 
 
+@releases_claims
 def export_workspace(
     ws, formats: Sequence[str] | None = None, force: bool = False, workers: int = 1, **kw: Any
 ) -> list[ExportResult]:

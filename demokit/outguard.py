@@ -16,16 +16,19 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import fcntl
+import functools
 import glob
 import os
 import shutil
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from itertools import combinations
 from pathlib import Path
+from typing import Any, TypeVar
 
 from demokit.errors import BadInput, DemokitError, OutputExists
 
 PathLike = Path | str
+T = TypeVar("T")
 
 
 class OutputBusy(DemokitError):
@@ -247,6 +250,22 @@ def output_lock(out: PathLike, inputs: Iterable[PathLike | None] = ()) -> Iterat
         yield claim
     finally:
         release(claim)
+
+
+def releases_claims(fn: Callable[..., T]) -> Callable[..., T]:
+    """Decorate a library entry point: claims it took and still holds when it returns or raises are released
+    (an error between the claim and the rename; the CLI releases every claim as a command ends anyway)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> T:
+        before = set(_HELD)
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            for key in set(_HELD) - before:
+                release(_HELD[key])
+
+    return wrapper
 
 
 def _alive(pid: int) -> bool:

@@ -338,3 +338,13 @@ def test_lock_file_is_removed_and_reusable(tmp_path):
     check_writable(out, True)
     release_all()
     assert time.perf_counter() - t0 < 1.0
+
+
+def test_a_failed_library_call_releases_its_claim(data, tmp_path):
+    from demokit.errors import BadInput
+    from demokit.export import export_dataset
+    from demokit.outguard import held
+
+    with pytest.raises(BadInput, match="no observations"):  # refused after the output was claimed
+        export_dataset([data["A"]], "zarr", tmp_path / "o")
+    assert held(tmp_path / "o") is None and list(tmp_path.iterdir()) == []

@@ -102,7 +102,8 @@ def test_init_from_other_layout_is_refused(run_cli, run, tmp_path_factory, tmp_p
 
 
 def test_bad_inputs(run_cli, tmp_path, pick_export, run):
-    rc, _, err = run_cli("train", "--dataset", tmp_path, "--out", tmp_path / "o")
+    (tmp_path / "empty").mkdir()  # not tmp_path itself: an --out inside the dataset is refused first
+    rc, _, err = run_cli("train", "--dataset", tmp_path / "empty", "--out", tmp_path / "o")
     assert rc == 2 and "not a LeRobot dataset root" in err
     rc, _, err = run_cli("train", "--dataset", pick_export, "--steps", "0", "--out", tmp_path / "o")
     assert rc == 2 and "at least one" in err

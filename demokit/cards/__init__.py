@@ -14,6 +14,7 @@ from demokit.cards.context import card_context
 from demokit.cards.render import DEFAULT_LICENSE, render_card
 from demokit.errors import BadInput
 from demokit.manifest import Manifest, manifest_beside
+from demokit.outguard import releases_claims
 
 CARD_FILE = "README.md"
 
@@ -82,6 +83,7 @@ def card_inside(tmp: Path, folder: Path) -> Path | None:
     return folder / CARD_FILE
 
 
+@releases_claims
 def write_card(
     dataset_path: Path | str,
     out: Path | str | None = None,

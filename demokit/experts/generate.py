@@ -36,6 +36,7 @@ import gymnasium as gym
 import numpy as np
 
 from demokit.errors import BadInput
+from demokit.outguard import releases_claims
 from demokit.workspace import MANIFEST_FILE, TRAJECTORY_STEM, find_workspace, trajectory_paths
 
 SCRATCH_DIR = ".scratch"  # per-attempt recordings, inside the temporary sibling, removed before the rename
@@ -436,6 +437,7 @@ def _expert_inputs(ex: Any, spec: str) -> list[tuple[Path, str]]:
     return found
 
 
+@releases_claims
 def generate(
     env_id: str | None,
     expert: str | None,

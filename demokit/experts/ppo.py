@@ -28,6 +28,7 @@ from demokit.experts.ppo_env import (
     padded_size,
 )
 from demokit.layout import Layout, layout_for
+from demokit.outguard import releases_claims
 from demokit.sim import flat_state
 from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
 
@@ -356,6 +357,7 @@ def make_model(
     return model, loaded, frozen
 
 
+@releases_claims
 def train_ppo(
     env_id: str,
     out: Path | str,

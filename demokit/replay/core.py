@@ -28,6 +28,7 @@ from demokit.converters.maniskill import ManiSkillWriter
 from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
 from demokit.manifest import Manifest, manifest_beside
+from demokit.outguard import releases_claims
 from demokit.pool import ordered_map
 from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
 from demokit.sources.maniskill import ManiSkillSource
@@ -136,6 +137,7 @@ def _stats(lengths: list[int]) -> dict[str, Any]:
     }
 
 
+@releases_claims
 def replay_file(
     src: Path | str,
     out: Path | str,

@@ -18,6 +18,7 @@ from demokit.cli_util import progress
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
 from demokit.manifest import Manifest, manifest_beside
+from demokit.outguard import releases_claims
 from demokit.seeds import duplicate_seeds
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
@@ -75,6 +76,7 @@ def _kwargs_differences(sources: Sequence[ManiSkillSource]) -> dict[str, list[An
     }
 
 
+@releases_claims
 def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> MergeResult:
     """Write ``out/trajectory.{h5,json}`` + ``out/manifest.json`` holding every episode of ``paths``."""
     if len(paths) < 2:

@@ -18,7 +18,7 @@ from demokit.cli_util import progress
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
 from demokit.manifest import Manifest, manifest_beside, stack_versions
-from demokit.outguard import guard_outputs
+from demokit.outguard import guard_outputs, releases_claims
 from demokit.sources.maniskill import ManiSkillSource, trajectory_pair
 from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
 from demokit.splits.plan import METHOD, Eligibility, SeedPlan, eligible, plan_seed
@@ -99,6 +99,7 @@ def subsample(
     return subsample_many([(source, out)], sizes, seeds, val, include_failed, keep_duplicate_seeds, force)
 
 
+@releases_claims
 def subsample_many(
     jobs: Sequence[tuple[Path | str, Path | str]],
     sizes: int | Sequence[int],

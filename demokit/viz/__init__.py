@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from demokit.outguard import releases_claims
 from demokit.viz.episodes import parse_episodes, select
 
 
@@ -18,6 +19,7 @@ class VizResult:
     url: str | None = None
 
 
+@releases_claims
 def write_recording(
     path: Path | str,
     out: Path | str | None = None,
