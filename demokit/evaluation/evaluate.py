@@ -10,13 +10,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from demokit.atomic import atomic_dir, atomic_file, check_writable
+from demokit.atomic import atomic_dir, atomic_file
 from demokit.errors import BadInput
 from demokit.evaluation.observation import layout_for_env
 from demokit.evaluation.record import merge_chunks, write_rrd
 from demokit.evaluation.rollout import EvalSpec, run_episodes
 from demokit.evaluation.stats import rate
 from demokit.manifest import Manifest
+from demokit.outguard import guard_outputs
 from demokit.seeds import EVAL_SEED_BASE, eval_seeds
 from demokit.sim import check_env_id, env_spec
 from demokit.training.checkpoint import Checkpoint, resolve_checkpoint
@@ -99,9 +100,7 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
         raise BadInput("--video saves the videos beside the recorded rollouts: add --record DIR")
     if cfg.envs < 1:
         raise BadInput(f"--envs {cfg.envs}: need at least one env")
-    for out in (cfg.record, cfg.rrd):
-        if out is not None:
-            check_writable(Path(out), cfg.force)
+    guard_outputs([cfg.record, cfg.rrd], [cfg.policy], cfg.force)
     seeds: list[int] = plan["seeds"]
     t0 = time.perf_counter()
     k = max(1, min(cfg.envs, len(seeds)))

@@ -28,6 +28,7 @@ from demokit.experts.ppo_env import (
     padded_size,
 )
 from demokit.layout import Layout, layout_for
+from demokit.outguard import releases_claims
 from demokit.sim import flat_state
 from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
 
@@ -356,6 +357,7 @@ def make_model(
     return model, loaded, frozen
 
 
+@releases_claims
 def train_ppo(
     env_id: str,
     out: Path | str,
@@ -393,7 +395,7 @@ def train_ppo(
 
     out = Path(out)
     check_env_id(env_id, "--env")
-    check_writable(out, force)
+    check_writable(out, force, [init_from])
     check_sim_backend(sim_backend)
     config = config or PPOConfig()
     for name, v, lo in (
@@ -520,7 +522,7 @@ def train_ppo(
         manifest.add_input(src[0], "init_from")
         manifest.add_parent(manifest_beside(src[0]))
 
-    with atomic_dir(out, force=force) as tmp:
+    with atomic_dir(out, force=force, inputs=[init_from]) as tmp:
         model.save(str(tmp / MODEL_FILE))
         layout.write(tmp / LAYOUT_FILE)
         write_curve(curve, tmp / CURVE_CSV, tmp / CURVE_PNG, f"PPO {env_id} ({control_mode})")

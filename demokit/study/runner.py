@@ -33,6 +33,7 @@ from demokit.atomic import atomic_file
 from demokit.errors import BadInput, DemokitError, OutputExists
 from demokit.hashing import sha256_file
 from demokit.manifest import current_command, stack_versions
+from demokit.outguard import output_lock
 from demokit.study.config import Condition, StudyConfig, load_study
 from demokit.study.metrics import condition_metrics, fmt
 from demokit.study.plot import plot_curves
@@ -113,14 +114,17 @@ def _check_config(cfg: StudyConfig, out: Path, force: bool) -> None:
     copy.write_text(text)
 
 
-def _missing_datasets(cfg: StudyConfig) -> list[str]:
-    need = {
+def _datasets(cfg: StudyConfig) -> set[Path]:
+    return {
         cfg.dataset(st.task, st.size, seed, st.mix)
         for cond in cfg.conditions
         for seed in cfg.seeds
         for st in cond.stages
     }
-    return sorted(str(p) for p in need if not (p / "meta" / "info.json").is_file())
+
+
+def _missing_datasets(cfg: StudyConfig) -> list[str]:
+    return sorted(str(p) for p in _datasets(cfg) if not (p / "meta" / "info.json").is_file())
 
 
 def plan_study(cfg: StudyConfig, out: Path) -> list[dict[str, Any]]:
@@ -154,6 +158,11 @@ def run_study(
             f"{len(missing)} dataset(s) of the study are missing, first {missing[0]}: export the splits "
             "(demokit export --format lerobot, with one --pad-to layout for transfer) or fix [datasets] template"
         )
+    with output_lock(out, [cfg.path, *_datasets(cfg)]):  # one study process per run folder
+        return _run(cfg, out, force, log, t0)
+
+
+def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResult:
     _check_config(cfg, out, force)
     partial = _remove_partials(out)
     for p in partial:

@@ -18,7 +18,7 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from demokit.atomic import atomic_dir
+from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput, DemokitError, Unavailable
 from demokit.manifest import Manifest, stack_versions
 from demokit.training.checkpoint import (
@@ -190,6 +190,7 @@ def _run_lerobot(
 
 def train_policy(cfg: TrainConfig) -> TrainResult:
     """Train a policy on a LeRobot export with LeRobot's trainer and write the run folder atomically."""
+    check_writable(cfg.out, cfg.force, [cfg.dataset, cfg.init_from])  # demokit.outguard, before any work
     if cfg.policy not in POLICIES:
         raise BadInput(f"--policy {cfg.policy}: demokit trains {', '.join(POLICIES)}")
     _check_device(cfg.device)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from demokit.outguard import releases_claims
 from demokit.viz.episodes import parse_episodes, select
 
 
@@ -18,6 +19,7 @@ class VizResult:
     url: str | None = None
 
 
+@releases_claims
 def write_recording(
     path: Path | str,
     out: Path | str | None = None,
@@ -38,7 +40,7 @@ def write_recording(
     out = Path(out)
     if out.suffix != ".rrd":
         raise BadInput(f"--out {out}: a Rerun recording must end in .rrd")
-    check_writable(out, force)
+    check_writable(out, force, [path])
     view, eps, findings = _open(path, episodes, with_findings, load)
     try:
         with atomic_file(out, force=force) as tmp:
