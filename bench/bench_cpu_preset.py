@@ -25,7 +25,7 @@ RESULTS = ROOT / "bench" / "results"
 DEMOKIT = str(Path(sys.executable).parent / "demokit")
 EPISODES, MAX_STEPS = 100, 100
 PLAN = {"PushCube-v1": (2000, 500), "PickCube-v1": (4000, 500)}  # steps, checkpoint every
-SAMPLERS = [("ddpm", 100), ("ddim", 100), ("ddim", 16), ("ddim", 8)]
+SAMPLERS = [("ddpm", 100), ("ddim", 100), ("ddim", 16), ("ddpm", 50), ("ddpm", 25), ("ddpm", 16)]
 
 
 def sh(cmd: list[str]) -> float:

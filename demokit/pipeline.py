@@ -3,7 +3,8 @@
 For PickCube-v1 and PushCube-v1: the shared fixtures plus freshly generated scripted demos (seeds disjoint
 from the fixtures'), replayed to ``pd_ee_delta_pos`` with state observations, merged, cut into nested splits,
 exported to LeRobot and zarr padded to one union layout with union stats, audited, carded and recorded for
-Rerun, then a few steps of diffusion training and a short evaluation in the simulator.
+Rerun, then a diffusion policy per task (the cpu preset; a few steps of the small one in the tiny profile)
+and its evaluation in the simulator on unseen seeds.
 
 A step whose outputs exist is skipped ("up to date"); ``--force`` redoes every step. Sizes come from a
 profile (``tiny`` for tests, ``small`` by default, ``full`` for the reference grid), overridable per flag or in
@@ -38,22 +39,36 @@ MERGED = "merged"  # demos/<env>/merged: replayed fixtures + generated demos
 
 PROFILES: dict[str, dict[str, Any]] = {
     # replay: fixture episodes replayed per task (None: all); generate: scripted demos per task
-    "tiny": {"replay": 4, "generate": 2, "sizes": [3], "seeds": [0], "train_steps": 2, "eval_episodes": 1},
+    # train_steps None: the preset's own (cpu: 2,000); eval_max_steps: the peer baselines' 100-step limit
+    "tiny": {
+        "replay": 4,
+        "generate": 2,
+        "sizes": [3],
+        "seeds": [0],
+        "preset": "small",
+        "train_steps": 2,
+        "eval_episodes": 1,
+        "eval_max_steps": None,
+    },
     "small": {
-        "replay": 40,
+        "replay": 100,
         "generate": 10,
-        "sizes": [10, 25],
-        "seeds": [0, 1],
-        "train_steps": 20,
-        "eval_episodes": 2,
+        "sizes": [25, 100],
+        "seeds": [0],
+        "preset": "cpu",
+        "train_steps": None,
+        "eval_episodes": 50,
+        "eval_max_steps": 100,
     },
     "full": {
         "replay": None,
         "generate": 40,
         "sizes": [25, 50, 100],
         "seeds": [0, 1, 2, 3, 4],
-        "train_steps": 200,
-        "eval_episodes": 10,
+        "preset": "cpu",
+        "train_steps": None,
+        "eval_episodes": 100,
+        "eval_max_steps": 100,
     },
 }
 
@@ -282,50 +297,80 @@ def step_viz(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     return StepResult("viz", 0.0, made, f"{len(made)} Rerun recordings")
 
 
-def _train_dataset(ws: Workspace, cfg: PipelineConfig) -> Path:
+def _train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
     sizes, seeds = list(cfg.value("sizes", ws)), list(cfg.value("seeds", ws))
     from demokit.workspace import split_dirname
 
     name = f"{MERGED}/{split_dirname(max(sizes), seeds[0])}"
-    return ws.export_dir("lerobot", TASKS[0], name)
+    return ws.export_dir("lerobot", env_id, name)
 
 
 def step_train(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    """A diffusion policy per task on its largest split (the profile's preset)."""
     from demokit.training.trainer import TrainConfig, train_policy
 
-    run = ws.dir("runs") / f"train-{TASKS[0]}"
-    if (run / "manifest.json").is_file() and not cfg.force:
-        return StepResult("train", 0.0, [str(run)], "up to date")
-    steps = int(cfg.value("train_steps", ws))
-    r = train_policy(
-        TrainConfig(
-            dataset=_train_dataset(ws, cfg),
-            out=run,
-            preset="small",
-            steps=steps,
-            batch_size=4,
-            device="cpu",
-            force=True,
+    made, notes = [], []
+    for env_id in TASKS:
+        run = ws.dir("runs") / f"train-{env_id}"
+        made.append(str(run))
+        if (run / "manifest.json").is_file() and not cfg.force:
+            notes.append(f"{env_id}: up to date")
+            continue
+        steps = cfg.value("train_steps", ws)
+        r = train_policy(
+            TrainConfig(
+                dataset=_train_dataset(ws, cfg, env_id),
+                out=run,
+                preset=str(cfg.value("preset", ws)),
+                steps=int(steps) if steps is not None else None,
+                device="cpu",
+                force=True,
+            )
         )
-    )
-    loss = f", final loss {r.final_loss:.3f}" if r.final_loss is not None else ""
-    return StepResult(
-        "train", 0.0, [str(r.run_dir)], f"{r.steps} diffusion steps on {_train_dataset(ws, cfg).name}{loss}"
-    )
+        loss = f", loss {r.final_loss:.3f}" if r.final_loss is not None else ""
+        notes.append(f"{env_id}: {r.steps} steps in {r.seconds / 60:.1f} min{loss}")
+    return StepResult("train", 0.0, made, "; ".join(notes))
 
 
 def step_eval(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    """Each task's policy in the simulator on unseen seeds: success rates with 95% intervals."""
     from demokit.evaluation.evaluate import EvalConfig, evaluate_policy
 
-    run = ws.dir("runs") / f"train-{TASKS[0]}"
-    out = ws.dir("runs") / f"eval-{TASKS[0]}"
-    if out.is_dir() and not cfg.force:
-        return StepResult("eval", 0.0, [str(out)], "up to date")
+    made, notes = [], []
     n = int(cfg.value("eval_episodes", ws))
-    report = evaluate_policy(EvalConfig(policy=run, env_id=TASKS[0], episodes=n, record=out, force=True))
-    so = report.get("success_once", {})
-    rate = so.get("rate") if isinstance(so, dict) else so
-    return StepResult("eval", 0.0, [str(out)], f"{n} episodes, success_once {rate}")
+    limit = cfg.value("eval_max_steps", ws)
+    for env_id in TASKS:
+        out = ws.dir("runs") / f"eval-{env_id}"
+        made.append(str(out))
+        if not (out / "report.json").is_file() or cfg.force:
+            evaluate_policy(
+                EvalConfig(
+                    policy=ws.dir("runs") / f"train-{env_id}",
+                    env_id=env_id,
+                    episodes=n,
+                    max_episode_steps=int(limit) if limit is not None else None,
+                    envs=8,
+                    record=out,
+                    force=True,
+                )
+            )
+        notes.append(success_text(env_id, out / "report.json"))
+    return StepResult("eval", 0.0, made, "\n".join(notes))
+
+
+def success_text(env_id: str, report_file: Path) -> str:
+    """``PushCube-v1: success_once 84% [76, 90], at end 70% [..] (100 episodes)`` from an eval report."""
+    import json
+
+    rep = json.loads(report_file.read_text())
+
+    def pct(r: dict[str, Any]) -> str:
+        return f"{100 * r['rate']:.0f}% [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]"
+
+    return (
+        f"{env_id}: success_once {pct(rep['success_once'])}, at end {pct(rep['success_at_end'])} "
+        f"({rep['episodes']} episodes)"
+    )
 
 
 STEPS: list[tuple[str, Callable[[Workspace, PipelineConfig], StepResult]]] = [

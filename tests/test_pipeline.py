@@ -30,9 +30,11 @@ def test_main_job_tiny(tmp_path, run_cli):
             assert (ws / "data_cards" / f"{fmt}-{env}-merged-n3-seed0.md").is_file()
         assert (ws / "audits" / f"lerobot-{env}-merged-n3-seed0.json").is_file()
         assert (ws / "audits" / f"{env}-merged.rrd").stat().st_size > 0
-    report = json.loads((ws / "runs" / "eval-PickCube-v1" / "report.json").read_text())
-    assert report["episodes"] == 1
-    assert validate(ws / "runs" / "eval-PickCube-v1" / "trajectory.h5") == []
+    for env in ("PickCube-v1", "PushCube-v1"):  # a policy per task, each evaluated; rates in the table
+        report = json.loads((ws / "runs" / f"eval-{env}" / "report.json").read_text())
+        assert report["episodes"] == 1 and report["env_id"] == env
+        assert validate(ws / "runs" / f"eval-{env}" / "trajectory.h5") == []
+        assert f"{env}: success_once " in err  # the final summary line
 
     rc, _, err = run_cli(
         "pipeline", "--workspace", ws, "--fixtures", FIXTURES, "--tiny", "--only", "subsample"

@@ -85,4 +85,7 @@ def command(
     ]
     print_table(rows, ["step", "time", "made", "note"], title=f"demokit pipeline ({cfg.profile}): {root}")
     total = sum(r.seconds for r in results)
-    summary(f"main job finished: {len(results)} steps in {total:.1f}s; workspace {Path(workspace).resolve()}")
+    rates = "".join(f"; {line}" for r in results if r.name == "eval" for line in r.note.splitlines())
+    summary(
+        f"main job finished: {len(results)} steps in {total:.1f}s; workspace {Path(workspace).resolve()}{rates}"
+    )

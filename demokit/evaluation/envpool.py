@@ -151,9 +151,16 @@ class LockstepEnvs:
         return np.stack([self._answer(c) for c in self.conns[: self.active]])
 
     def step(self, actions: np.ndarray) -> StepResult:
-        for c, a in zip(self.conns[: self.active], actions, strict=True):
+        self.send_actions(0, self.active, actions)
+        return self.receive(0, self.active)
+
+    def send_actions(self, lo: int, hi: int, actions: np.ndarray) -> None:
+        """Start envs lo..hi-1 on their next step (answers come with ``receive``)."""
+        for c, a in zip(self.conns[lo:hi], actions, strict=True):
             c.send(("step", np.asarray(a, dtype=np.float32)))
-        out = [self._answer(c) for c in self.conns[: self.active]]
+
+    def receive(self, lo: int, hi: int) -> StepResult:
+        out = [self._answer(c) for c in self.conns[lo:hi]]
         return StepResult(
             obs=np.stack([o for o, _, _ in out]),
             reward=np.array([r for _, r, _ in out], dtype=np.float32),

@@ -55,6 +55,16 @@ class LoadedPolicy:
         if self.sampler is not None and seeds is not None:
             self.sampler.seed(seeds)
 
+    def state(self) -> tuple:
+        """The rollout state of the episodes in flight (observation/action queues, noise generators), to run
+        two groups of episodes in turn with one policy (``set_state``)."""
+        return (self.policy._queues, self.sampler.generators if self.sampler else None)
+
+    def set_state(self, state: tuple) -> None:
+        self.policy._queues = state[0]
+        if self.sampler is not None:
+            self.sampler.generators = state[1]
+
     def act(self, groups: dict[str, np.ndarray]) -> np.ndarray:
         """{group: (B, size)} observations of B episodes -> (B, action_dim) actions."""
         import torch
@@ -74,7 +84,8 @@ class SeededSampler:
     """Replaces a LeRobot ``DiffusionModel``'s ``conditional_sample``: the same denoising loop, with one
     ``torch.Generator`` per batch row (seeded from that episode's evaluation seed), so an episode's actions
     do not depend on which env ran it or how many ran together. ``ddim`` builds diffusers' DDIM scheduler on
-    the model's own noise schedule (a DDPM-trained model admits it; eta 0: no noise between steps)."""
+    the model's own noise schedule (a DDPM-trained model admits it; eta 0: no noise between steps); ``ddpm``
+    keeps the model's DDPM scheduler, strided when ``steps`` is below its training timesteps."""
 
     def __init__(self, model, sampler: str, steps: int | None):
         from diffusers import DDIMScheduler
@@ -82,7 +93,10 @@ class SeededSampler:
         if sampler not in SAMPLERS:
             raise BadInput(f"sampler {sampler!r}: choose one of {', '.join(SAMPLERS)}")
         base = model.noise_scheduler
-        self.scheduler = DDIMScheduler.from_config(base.config) if sampler == "ddim" else base
+        # "trailing" spacing: the first of few DDIM steps starts at the last training timestep (pure noise);
+        # diffusers' default "leading" starts 100 // S - 1 steps short of it
+        ddim = DDIMScheduler.from_config(base.config, timestep_spacing="trailing") if sampler == "ddim" else None
+        self.scheduler = ddim or base
         self.steps = int(steps or model.num_inference_steps)
         if not 1 <= self.steps <= base.config.num_train_timesteps:
             raise BadInput(

@@ -89,26 +89,43 @@ def _load(spec: EvalSpec, env_action_dim: int):
 
 
 def _batch(envs: LockstepEnvs, policy, builder, seeds: list[int], spec: EvalSpec) -> list[EpisodeResult]:
-    """Run len(seeds) episodes side by side for spec.max_steps steps."""
+    """Run len(seeds) episodes side by side for spec.max_steps steps, in two groups taking turns: while one
+    group's envs step, the policy computes the other group's actions (the simulators and the policy overlap
+    on two cores instead of waiting for each other)."""
     n, steps, act_dim = len(seeds), spec.max_steps, envs.action_dim
-    policy.reset(seeds)
+    groups = [(0, (n + 1) // 2), ((n + 1) // 2, n)] if n > 1 else [(0, n)]
+    states = []
+    for lo, hi in groups:
+        policy.reset(seeds[lo:hi])
+        states.append(policy.state())
     obs = envs.reset(seeds)
     success = np.zeros((steps, n), dtype=bool)
     rewards = np.zeros((steps, n), dtype=np.float32)
     actions = np.zeros((steps, n, act_dim), dtype=np.float32)
-    for t in range(steps):
-        actions[t] = policy.act(builder.build(obs))[:, :act_dim]
-        if not np.isfinite(actions[t]).all():
-            raise BadInput(
-                f"{spec.pretrained}: the policy produced non-finite actions (NaN/Inf) at step {t} of seed "
-                f"{seeds[int(np.argwhere(~np.isfinite(actions[t]))[0][0])]}: its weights or stats are broken"
-            )
-        r = envs.step(actions[t])
-        obs, rewards[t], success[t] = r.obs, r.reward, r.success
+    for t in range(steps + 1):
+        for (lo, hi), state in zip(groups, states, strict=True):
+            if t > 0:
+                r = envs.receive(lo, hi)
+                obs[lo:hi], rewards[t - 1, lo:hi], success[t - 1, lo:hi] = r.obs, r.reward, r.success
+            if t == steps:
+                continue
+            policy.set_state(state)
+            actions[t, lo:hi] = policy.act(builder.build(obs[lo:hi]))[:, :act_dim]
+            _check_finite(actions[t, lo:hi], seeds[lo:hi], t, spec)
+            envs.send_actions(lo, hi, actions[t, lo:hi])
     return [
         _result(seed, success[:, i], rewards[:, i], actions[:, i], spec.keep_arrays)
         for i, seed in enumerate(seeds)
     ]
+
+
+def _check_finite(actions: np.ndarray, seeds: list[int], t: int, spec: EvalSpec) -> None:
+    if not np.isfinite(actions).all():
+        seed = seeds[int(np.argwhere(~np.isfinite(actions))[0][0])]
+        raise BadInput(
+            f"{spec.pretrained}: the policy produced non-finite actions (NaN/Inf) at step {t} of seed {seed}: "
+            "its weights or normalization stats are broken"
+        )
 
 
 def _result(seed: int, success, rewards, actions, keep: bool) -> EpisodeResult:
