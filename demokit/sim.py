@@ -23,13 +23,41 @@ def quiet_imports() -> None:
     logger.setLevel(logging.ERROR)
 
 
-@lru_cache(maxsize=1)
-def registered_envs() -> frozenset[str]:
+def _cached(name: str, derive) -> Any:
+    """``derive()``, remembered on disk per installed ManiSkill version (``$DEMOKIT_CACHE/sim/``)."""
+    import json
+    from importlib.metadata import version
+
+    from demokit.layout import _cache_dir
+
+    cache = _cache_dir().parent / "sim" / f"{name}-mani_skill-{version('mani-skill')}.json"
+    try:
+        return json.loads(cache.read_text())
+    except (OSError, ValueError):
+        pass
+    value = derive()
+    try:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cache.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(json.dumps(value))
+        tmp.replace(cache)
+    except OSError:  # a read-only cache only costs the derivation next time
+        pass
+    return value
+
+
+def _import_registry() -> list[str]:
     quiet_imports()
     import mani_skill.envs  # noqa: F401  (registers the envs)
     from mani_skill.utils.registration import REGISTERED_ENVS
 
-    return frozenset(REGISTERED_ENVS)
+    return sorted(REGISTERED_ENVS)
+
+
+@lru_cache(maxsize=1)
+def registered_envs() -> frozenset[str]:
+    """ManiSkill's env ids (importing ManiSkill takes seconds: the list is remembered per version)."""
+    return frozenset(_cached("registered_envs", _import_registry))
 
 
 def check_env_id(env_id: str, where: str = "") -> None:
@@ -39,13 +67,42 @@ def check_env_id(env_id: str, where: str = "") -> None:
         raise BadInput(f"{where + ': ' if where else ''}unknown ManiSkill env id {env_id!r}{hint}")
 
 
+def _derive_control_modes(env_id: str) -> list[str]:
+    env = make_env(env_id, obs_mode="none")
+    try:
+        return sorted(env.unwrapped.agent._controller_configs)
+    finally:
+        env.close()
+
+
+@lru_cache(maxsize=32)
+def control_modes(env_id: str) -> frozenset[str]:
+    """The control modes ``env_id``'s robot has, read from the env once per ManiSkill version."""
+    check_env_id(env_id)
+    return frozenset(_cached(f"control_modes-{env_id}", lambda: _derive_control_modes(env_id)))
+
+
+def check_control_mode(env_id: str, mode: str, where: str = "") -> None:
+    """BadInput unless ManiSkill's ``env_id`` has the control mode ``mode``."""
+    modes = control_modes(env_id)
+    if mode not in modes:
+        raise BadInput(
+            f"{where + ': ' if where else ''}control mode {mode!r} is not one of {env_id}'s "
+            f"({', '.join(sorted(modes))})"
+        )
+
+
 def env_spec(env_id: str) -> dict[str, Any]:
     """max_episode_steps and control frequency of a registered env (no sim created)."""
     check_env_id(env_id)
-    from mani_skill.utils.registration import REGISTERED_ENVS
 
-    spec = REGISTERED_ENVS[env_id]
-    return {"max_episode_steps": spec.max_episode_steps}
+    def derive() -> dict[str, Any]:
+        _import_registry()
+        from mani_skill.utils.registration import REGISTERED_ENVS
+
+        return {"max_episode_steps": REGISTERED_ENVS[env_id].max_episode_steps}
+
+    return _cached(f"env_spec-{env_id}", derive)
 
 
 def make_env(
@@ -59,6 +116,7 @@ def make_env(
 ):
     """A single CPU ManiSkill env (gymnasium API), raising BadInput on an unknown id or mode."""
     check_env_id(env_id)
+    _import_registry()  # registers ManiSkill's envs with gymnasium
     import gymnasium as gym
 
     kw: dict[str, Any] = {

@@ -1,16 +1,15 @@
-"""Validate a ManiSkill trajectory file: the ``.json`` and ``.h5`` agree, shapes, dtypes, NaN/Inf, keys."""
+"""Validate a ManiSkill trajectory file: the ``.json`` and ``.h5`` agree, and every episode passes the one
+schema check (``demokit.schema``: dtypes, shapes, lengths, widths, NaN/Inf)."""
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
 
-import numpy as np
-
-from demokit.episode import EpisodeRecord, iter_leaves
+from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
+from demokit.schema import episode_problems
 from demokit.sources.maniskill import ManiSkillSource
 
 _REQUIRED_RECORD_KEYS = ("episode_id", "reset_kwargs", "control_mode", "elapsed_steps")
@@ -28,115 +27,108 @@ class Problem:
 
 
 def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Problem]:
-    """Problems found from the ``.json`` and the ``.h5`` metadata alone (no arrays read).
+    """Problems found from the ``.json`` and the ``.h5`` metadata alone (no arrays read): the file's listing
+    and every episode's schema (``demokit.schema``) from its dataset headers.
 
-    A pair of files found sound is remembered until either changes (``demokit.filecache``); the env id is
-    checked every time (it depends on the installed ManiSkill, not on the files).
+    A pair of files found sound is remembered until either changes (``demokit.filecache``); the env id and
+    control mode are checked every time (they depend on the installed ManiSkill, not on the files).
     """
+    probs = env_problems(src) if check_env else []
+    return probs + _remembered_if_sound("structure-problems", src, lambda s: _file_problems(s, data=False))
+
+
+def env_problems(src: ManiSkillSource) -> list[Problem]:
+    """The env id is ManiSkill's, and its robot has the file's control mode (remembered per version)."""
+    from demokit.sim import check_control_mode, check_env_id
+
+    try:
+        check_env_id(src.env_id)
+        if src.control_mode:
+            check_control_mode(src.env_id, src.control_mode)
+        return []
+    except BadInput as e:
+        return [Problem(str(src.json_path), str(e))]
+
+
+def _file_problems(src: ManiSkillSource, data: bool) -> list[Problem]:
+    """The listing (``_listing``) and every episode's schema, from headers or (``data``) from the arrays."""
+    probs = _listing(src, records=True)
+    if any(p.episode_id is None for p in probs):
+        return probs
+    return probs + episode_check(src, src.records, data)
+
+
+def episode_check(src: ManiSkillSource, records: Iterable[EpisodeRecord], data: bool) -> list[Problem]:
+    """``schema.episode_problems`` of each record's episode, arrays read where ``data`` (for NaN/Inf)."""
+    f = str(src.h5_path)
     probs: list[Problem] = []
-    if check_env:
-        try:
-            from demokit.sim import check_env_id
+    try:
+        schema = src.schema
+        for rec in records:
+            tree = src.read_group(rec.episode_id, data)
+            if tree is None:
+                probs.append(
+                    Problem(f, f"in the .json but the .h5 has no group traj_{rec.episode_id}", rec.episode_id)
+                )
+                continue
+            probs += [Problem(f, m, rec.episode_id) for m in episode_problems(schema, rec, tree)]
+    except (OSError, RuntimeError) as e:  # HDF5 errors on a damaged file
+        probs.append(Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})"))
+    return probs
 
-            check_env_id(src.env_id)
-        except BadInput as e:
-            probs.append(Problem(str(src.h5_path), str(e)))
-    return probs + _remembered_if_sound("structure-problems", src, _file_structure_problems)
+
+def sound_episodes_check(src: ManiSkillSource, records: list[EpisodeRecord]) -> list[Problem]:
+    """``episode_check`` with the arrays read, skipping episodes of this unchanged file found sound before
+    (``demokit.filecache``: the ids checked sound are remembered with the file's identity)."""
+    from demokit import filecache
+
+    paths: list[Path | str] = [src.h5_path, src.json_path]
+    before = filecache.identities(paths)
+    known = set(filecache.lookup("sound-episodes", paths) or []) if before is not None else set()
+    todo = [r for r in records if r.episode_id not in known]
+    probs = episode_check(src, todo, data=True)
+    if not probs and todo and before is not None:
+        ids = sorted(known | {r.episode_id for r in todo})
+        filecache.remember("sound-episodes", paths, ids, before)
+    return probs
 
 
-def _file_structure_problems(src: ManiSkillSource) -> list[Problem]:
-    import h5py
-
+def _listing(src: ManiSkillSource, records: bool) -> list[Problem]:
+    """Unique ids in the ``.json``, each with a group in the ``.h5`` and no ``.h5`` group the ``.json`` lacks;
+    with ``records`` also the keys every record needs and one control mode."""
     f = str(src.h5_path)
     probs: list[Problem] = []
     ids = src.ids
     if len(set(ids)) != len(ids):
         probs.append(Problem(f, "the .json lists an episode id more than once"))
-    groups = {k for k in src.h5.keys() if k.startswith("traj_")}
+    try:
+        groups = {k for k in src.h5.keys() if k.startswith("traj_")}
+    except (OSError, KeyError, RuntimeError) as e:
+        return [Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})")]
     names = {src.group_name(i) for i in ids}
     for g in sorted(groups - names, key=_group_order):
         probs.append(Problem(f, f"group {g} is in the .h5 but not in the .json"))
-    fid = src.h5.id
     for rec, raw in zip(src.records, src.meta["episodes"], strict=True):
-        eid = rec.episode_id
+        name = src.group_name(rec.episode_id)
+        if name not in groups:
+            probs.append(Problem(f, f"in the .json but the .h5 has no group {name}", rec.episode_id))
+        if not records:
+            continue
         missing = [k for k in _REQUIRED_RECORD_KEYS if k not in raw]
         if missing:
-            probs.append(Problem(f, f"record lacks {', '.join(missing)}", eid))
-        try:
-            g = _tree(h5py.h5g.open(fid, src.group_name(eid).encode()))
-        except (KeyError, ValueError):  # h5py's low level reports a missing object as ValueError
-            probs.append(Problem(f, f"in the .json but the .h5 has no group traj_{eid}", eid))
-            continue
-        a = g.get("actions")
-        if not isinstance(a, tuple):
-            probs.append(Problem(f, "no 'actions' dataset", eid))
-            continue
-        shape, dtype = a
-        t = shape[0] if shape else 0
-        if len(shape) != 2:
-            probs.append(Problem(f, f"actions have shape {shape}, expected (T, A)", eid))
-        if not np.issubdtype(dtype, np.floating):
-            probs.append(Problem(f, f"actions have dtype {dtype}, expected float", eid))
-        if "elapsed_steps" in raw and int(raw["elapsed_steps"]) != t:
-            probs.append(
-                Problem(f, f"the .json says {raw['elapsed_steps']} steps, the .h5 has {t} actions", eid)
-            )
+            probs.append(Problem(f, f"record lacks {', '.join(missing)}", rec.episode_id))
         if rec.control_mode and src.control_mode and rec.control_mode != src.control_mode:
-            probs.append(
-                Problem(f, f"control mode {rec.control_mode} differs from the file's {src.control_mode}", eid)
-            )
-        for key in ("success", "terminated", "truncated", "fail", "rewards"):
-            v = g.get(key)
-            if isinstance(v, tuple) and v[0][:1] != (t,):
-                probs.append(Problem(f, f"{key} has {v[0][0] if v[0] else 0} steps for {t} actions", eid))
-        for key in ("env_states", "obs"):
-            if key not in g:
-                if key == "env_states":
-                    probs.append(Problem(f, "no 'env_states' (needed for replay)", eid))
-                continue
-            for name, (lshape, _) in _leaves(g[key]):
-                n = lshape[0] if lshape else 0
-                if n != t + 1:
-                    label = f"{key}/{name}".rstrip("/")
-                    probs.append(Problem(f, f"{label} has {n} steps, expected T+1 = {t + 1}", eid))
+            msg = f"control mode {rec.control_mode} differs from the file's {src.control_mode}"
+            probs.append(Problem(f, msg, rec.episode_id))
     return probs
-
-
-def _tree(gid) -> dict[str, Any]:
-    """{member: (shape, dtype) for a dataset, the same dict for a group} of a low-level h5py group id.
-
-    Low-level ids skip h5py's high-level object wrappers, which cost more than HDF5 itself here (the check
-    runs on every episode of every file a command opens).
-    """
-    import h5py
-
-    out: dict[str, Any] = {}
-    for raw in gid:
-        obj = h5py.h5o.open(gid, raw)
-        name = raw.decode()
-        if isinstance(obj, h5py.h5d.DatasetID):
-            out[name] = (obj.shape, obj.dtype)
-        elif isinstance(obj, h5py.h5g.GroupID):
-            out[name] = _tree(obj)
-    return out
-
-
-def _leaves(node: Any, prefix: str = "") -> list[tuple[str, tuple[tuple[int, ...], Any]]]:
-    """(path below the node, (shape, dtype)) for every dataset of a ``_tree`` node, in name order."""
-    if isinstance(node, tuple):
-        return [(prefix, node)]
-    found = []
-    for k in sorted(node):
-        found += _leaves(node[k], f"{prefix}/{k}" if prefix else k)
-    return found
 
 
 def agreement_problems(src: ManiSkillSource) -> list[Problem]:
     """Whether the ``.json`` and the ``.h5`` list the same episodes with the same number of actions.
 
-    Reads only the ``.h5``'s group names and ``actions`` shapes (fast: readers that copy or stream episodes
-    call it on open); ``structural_problems`` is the full check. A pair of files that agreed is remembered
-    until either changes (``demokit.filecache``).
+    Reads only the ``.h5``'s group names and ``actions`` shapes (fast: readers that stream episodes call it
+    on open, and check each episode they read with the full schema check). A pair of files that agreed is
+    remembered until either changes (``demokit.filecache``).
     """
     return _remembered_if_sound("agreement-problems", src, _agreement_problems)
 
@@ -153,33 +145,19 @@ def listing_problems(src: ManiSkillSource) -> list[Problem]:
     """Whether the ``.json`` and the ``.h5`` list the same episodes (unique ids, one group each).
 
     Reads only the ``.h5``'s root group names (about 1 ms for 1,000 episodes); readers that copy episodes
-    check the length of each one they copy (``splits.files.check_selected``).
+    check each one they copy (``splits.files.check_selected``).
     """
-    return _agreement_problems(src, lengths=False)
+    return _listing(src, records=False)
 
 
-def _agreement_problems(src: ManiSkillSource, lengths: bool = True) -> list[Problem]:
-    f = str(src.h5_path)
-    probs: list[Problem] = []
-    ids = src.ids
-    if len(set(ids)) != len(ids):
-        probs.append(Problem(f, "the .json lists an episode id more than once"))
+def _agreement_problems(src: ManiSkillSource) -> list[Problem]:
+    probs = _listing(src, records=False)
+    if probs:
+        return probs
     try:
-        groups = {k for k in src.h5.keys() if k.startswith("traj_")}
-        names = {src.group_name(i) for i in ids}
-        for g in sorted(groups - names, key=_group_order):
-            probs.append(Problem(f, f"group {g} is in the .h5 but not in the .json"))
-        counts = src.action_counts() if lengths else {}
-        for rec in src.records:
-            name = src.group_name(rec.episode_id)
-            if name not in groups:
-                probs.append(Problem(f, f"in the .json but the .h5 has no group {name}", rec.episode_id))
-                continue
-            if lengths:
-                probs += length_problems(src, [rec], counts)
+        return length_problems(src, src.records)
     except (OSError, KeyError, RuntimeError) as e:
-        probs.append(Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})"))
-    return probs
+        return [Problem(str(src.h5_path), f"the .h5 cannot be read, truncated or corrupt ({e})")]
 
 
 def length_problems(
@@ -198,7 +176,7 @@ def length_problems(
         t = counts[rec.episode_id]
         if t is None:
             probs.append(Problem(f, "no 'actions' dataset", rec.episode_id))
-        elif rec.elapsed_steps and int(rec.elapsed_steps) != t:
+        elif rec.elapsed_steps != t:
             msg = f"the .json says {rec.elapsed_steps} steps, the .h5 has {t} actions"
             probs.append(Problem(f, msg, rec.episode_id))
     return probs
@@ -210,40 +188,15 @@ def _group_order(name: str) -> int:
 
 
 def data_problems(src: ManiSkillSource) -> list[Problem]:
-    """NaN/Inf in any stored array (reads every episode)."""
-    f = str(src.h5_path)
-    probs: list[Problem] = []
-    for rec in src.records:
-        if src.group_name(rec.episode_id) not in src.h5:
-            continue
-        ep = src.read(rec)
-        arrays = [("actions", ep.actions), ("rewards", ep.rewards)]
-        for tree_name, tree in (("env_states", ep.env_states), ("obs", ep.obs)):
-            if isinstance(tree, dict):
-                arrays += [(f"{tree_name}/{n}", v) for n, v in iter_leaves(tree)]
-            elif tree is not None:
-                arrays.append((tree_name, tree))
-        for name, arr in arrays:
-            if arr is None or not np.issubdtype(np.asarray(arr).dtype, np.floating):
-                continue
-            bad = ~np.isfinite(arr)
-            if bad.any():
-                steps = np.unique(np.nonzero(bad)[0])
-                probs.append(Problem(f, f"{name} has NaN/Inf at steps {_ranges(steps)}", rec.episode_id))
-    return probs
-
-
-def _ranges(steps: np.ndarray, most: int = 5) -> str:
-    s = [int(x) for x in steps[:most]]
-    return ", ".join(map(str, s)) + (f" (+{len(steps) - most} more)" if len(steps) > most else "")
+    """Every episode's schema check with its arrays read (NaN/Inf included); remembered while sound."""
+    return _remembered_if_sound("schema-data", src, lambda s: _file_problems(s, data=True))
 
 
 def validate(path: Path | str, check_data: bool = True) -> list[Problem]:
+    """Everything ``demokit validate`` reports: the env, the listing, every episode's schema check."""
     with ManiSkillSource(path) as src:
-        probs = structural_problems(src)
-        if check_data:
-            probs += data_problems(src)
-        return probs
+        probs = env_problems(src)
+        return probs + (data_problems(src) if check_data else structural_problems(src, check_env=False))
 
 
 def open_checked(path: Path | str, check_env: bool = True) -> ManiSkillSource:

@@ -360,8 +360,13 @@ def _resolve(
         "max_attempts": max_attempts,
         "keep_failed": keep_failed,
     }
+    default_steps = max_episode_steps is None
     if previous is not None:
         prev = previous["parameters"]
+        # the earlier run's own answer: its step limit is filled in below, but it was the env's default
+        default_steps = bool(prev.get("max_episode_steps_is_env_default", default_steps)) and (
+            max_episode_steps is None or max_episode_steps == prev["max_episode_steps"]
+        )
         for k in _RESUME_FIXED:
             if given[k] is not None and given[k] != prev[k]:
                 raise BadInput(
@@ -394,7 +399,7 @@ def _resolve(
     if int(p["max_attempts"]) < int(p["n"]):
         raise BadInput(f"--max-attempts {p['max_attempts']} is below --n {p['n']}: --n can never be reached")
     env_steps = env_default_steps(p["env_id"])
-    p["max_episode_steps_default"] = p["max_episode_steps"] is None
+    p["max_episode_steps_default"] = default_steps
     if p["max_episode_steps"] is None:
         if env_steps is None:
             raise BadInput(f"{p['env_id']} has no registered step limit: give --max-episode-steps")
@@ -466,6 +471,11 @@ def generate(
         out = _default_out(env_id, parse_spec(expert)[0])
     out = Path(out)
     previous = _read_previous(out) if resume else None
+    if resume and previous is None and not (env_id and expert):
+        raise BadInput(
+            f"{out}: nothing to resume (no earlier run was written there); "
+            "run without --resume, giving --env and --expert"
+        )
     if not resume:
         check_writable(out, force)
     p = _resolve(

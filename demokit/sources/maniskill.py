@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Iterable, Iterator
 from functools import cached_property
@@ -13,6 +14,8 @@ import numpy as np
 from demokit.episode import ArrayTree, Episode, EpisodeRecord
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
+from demokit.schema import FileSchema, Leaf, episode_problems, file_schema
+from demokit.sources.header import TrajectoryHeader, parse_header
 
 _STEP_FLAGS = ("success", "terminated", "truncated", "fail")
 
@@ -44,21 +47,16 @@ def read_env_info(path: Path | str) -> dict[str, Any]:
 
 
 def _load_json(js: Path) -> dict[str, Any]:
+    """The ``.json`` as loaded, once its shape and JSON types are checked (``header.parse_header``)."""
+    return _load(js)[0]
+
+
+def _load(js: Path) -> tuple[dict[str, Any], TrajectoryHeader]:
     try:
-        data = json.loads(js.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        data = json.loads(js.read_bytes())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
         raise BadInput(f"{js}: not valid JSON ({e.__class__.__name__}: {e})") from e
-    if not isinstance(data, dict) or "env_info" not in data or "episodes" not in data:
-        raise BadInput(f"{js}: not a ManiSkill trajectory .json (needs 'env_info' and 'episodes')")
-    env_info = data["env_info"]
-    if not isinstance(env_info, dict) or "env_id" not in env_info:
-        raise BadInput(f"{js}: 'env_info' has no 'env_id'")
-    if not isinstance(data["episodes"], list):
-        raise BadInput(f"{js}: 'episodes' is not a list")
-    for i, ep in enumerate(data["episodes"]):
-        if not isinstance(ep, dict) or "episode_id" not in ep:
-            raise BadInput(f"{js}: episode record {i} has no 'episode_id'")
-    return data
+    return data, parse_header(js, data)
 
 
 def _open_h5(h5: Path):
@@ -69,6 +67,53 @@ def _open_h5(h5: Path):
     except OSError as e:
         msg = str(e).split("(")[0].strip() or "unreadable"
         raise BadInput(f"{h5}: not a readable HDF5 file, truncated or corrupt ({msg})") from e
+
+
+def _h5py():
+    import h5py
+
+    return h5py
+
+
+def _node(obj: Any, data: bool) -> Any:
+    """A low-level HDF5 object as a tree: groups as dicts, datasets as arrays (``data``) or ``Leaf``.
+
+    One ``H5Ovisit`` lists a group's members (cheaper than opening each member to ask what it is).
+    """
+    import h5py
+
+    if isinstance(obj, h5py.h5d.DatasetID):
+        return _dataset(obj, data)
+    if not isinstance(obj, h5py.h5g.GroupID):
+        return Leaf((), np.dtype("V1"))
+    found: list[tuple[bytes, int]] = []
+    h5py.h5o.visit(obj, lambda name, info: found.append((name, info.type)), info=True)
+    root: dict[str, Any] = {}
+    for name, kind in found:
+        if name == b".":
+            continue
+        *parents, last = name.decode().split("/")
+        node = root
+        for p in parents:
+            node = node.setdefault(p, {})
+        if kind == h5py.h5o.TYPE_GROUP:
+            node.setdefault(last, {})
+        elif kind == h5py.h5o.TYPE_DATASET:
+            node[last] = _dataset(h5py.h5d.open(obj, name), data)
+        else:
+            node[last] = Leaf((), np.dtype("V1"))
+    return root
+
+
+def _dataset(d: Any, data: bool) -> Any:
+    import h5py
+
+    leaf = Leaf(tuple(d.shape), d.dtype)
+    if not data or leaf.dtype.kind != "f":  # only float data can hold NaN/Inf
+        return leaf
+    arr = np.empty(leaf.shape, dtype=leaf.dtype)
+    d.read(h5py.h5s.ALL, h5py.h5s.ALL, arr)
+    return arr
 
 
 def read_tree(group) -> ArrayTree:
@@ -88,7 +133,7 @@ class ManiSkillSource:
 
     def __init__(self, path: Path | str):
         self.h5_path, self.json_path = trajectory_pair(path)
-        self.meta = _load_json(self.json_path)
+        self.meta, self.header = _load(self.json_path)
         self._h5 = None
 
     # --- metadata -------------------------------------------------------------------------
@@ -98,32 +143,31 @@ class ManiSkillSource:
 
     @property
     def env_id(self) -> str:
-        return self.env_info["env_id"]
+        return self.header.env_id
 
     @property
     def env_kwargs(self) -> dict[str, Any]:
-        return self.env_info.get("env_kwargs", {})
+        return self.header.env_kwargs
 
     @property
     def control_mode(self) -> str:
-        eps = self.meta["episodes"]
-        return self.env_kwargs.get("control_mode") or (eps[0].get("control_mode", "") if eps else "")
+        return self.header.control_mode
 
     @property
     def obs_mode(self) -> str:
-        return self.env_kwargs.get("obs_mode", "none")
+        return self.header.obs_mode
 
     @property
     def sim_backend(self) -> str:
-        return self.env_kwargs.get("sim_backend", "auto")
+        return self.header.sim_backend
 
     @property
     def max_episode_steps(self) -> int | None:
-        return self.env_info.get("max_episode_steps")
+        return self.header.max_episode_steps
 
     @cached_property
     def records(self) -> list[EpisodeRecord]:
-        return [EpisodeRecord.from_json(ep) for ep in self.meta["episodes"]]
+        return list(self.header.records)
 
     @cached_property
     def sha256(self) -> str:
@@ -157,6 +201,45 @@ class ManiSkillSource:
     def group_name(self, episode_id: int) -> str:
         return f"traj_{episode_id}"
 
+    @cached_property
+    def schema(self) -> FileSchema:
+        """What every episode must look like (``demokit.schema``): the header's obs mode, the first
+        episode's action size, dtypes and per-step shapes."""
+        first = self.records[0].episode_id if self.records else None
+        tree = self.read_group(first, data=False) if first is not None else None
+        return file_schema(self.obs_mode, tree if isinstance(tree, dict) else None, first)
+
+    def expect_action_dim(self, dim: int, what: str) -> None:
+        """Pin the schema's action size to the env's own (``what`` names it), BadInput if the file differs."""
+        have = self.schema.action_dim
+        if have is not None and have != dim:
+            first = self.schema.first_id
+            raise BadInput(
+                f"{self.h5_path}: episode {first}: actions have {have} columns, {what} takes {dim}"
+            )
+        self.schema = dataclasses.replace(self.schema, action_dim=dim)
+
+    def read_group(self, episode_id: int, data: bool) -> Any:
+        """An episode group as a tree of arrays (``data``) or of ``schema.Leaf`` headers; None when absent.
+
+        HDF5's low-level calls: h5py's high-level wrappers cost more than HDF5 itself here (the schema check
+        runs on every episode a command copies or reads).
+        """
+        import h5py
+
+        try:
+            obj = h5py.h5o.open(self.h5.id, self.group_name(episode_id).encode())
+        except (KeyError, ValueError):  # h5py's low level reports a missing object as ValueError
+            return None
+        return _node(obj, data)
+
+    def check(self, record: EpisodeRecord, tree: Any) -> None:
+        """BadInput with the first schema problem of one episode's tree (``demokit.schema``)."""
+        probs = episode_problems(self.schema, record, tree)
+        if probs:
+            more = f" (and {len(probs) - 1} more; run `demokit validate`)" if len(probs) > 1 else ""
+            raise BadInput(f"{self.h5_path}: episode {record.episode_id}: {probs[0]}{more}")
+
     def read(self, record: EpisodeRecord, with_obs: bool = True, with_states: bool = True) -> Episode:
         name = self.group_name(record.episode_id)
         if name not in self.h5:
@@ -165,11 +248,10 @@ class ManiSkillSource:
             )
         g = self.h5[name]
         try:
-            data = read_tree(g)
+            data = read_tree(g) if isinstance(g, _h5py().Group) else g
         except (OSError, KeyError, RuntimeError) as e:
             raise BadInput(f"{self.h5_path}: episode {record.episode_id} cannot be read ({e})") from e
-        if "actions" not in data:
-            raise BadInput(f"{self.h5_path}: {name} has no 'actions'")
+        self.check(record, data)
         ep = Episode(
             record=record,
             actions=data.pop("actions"),
