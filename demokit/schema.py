@@ -43,6 +43,7 @@ class FileSchema:
     """What every episode of one file must look like: from its header and its first episode."""
 
     obs_mode: str
+    control_mode: str
     action_dim: int | None  # None: the first episode has no usable actions (it reports that itself)
     reference: dict[str, tuple[str, tuple[int, ...]]]  # leaf path -> (dtype, per-step shape), first episode
     first_id: int | None
@@ -72,13 +73,17 @@ def signature(tree: dict[str, Any]) -> dict[str, tuple[str, tuple[int, ...]]]:
 
 
 def file_schema(
-    obs_mode: str, first: dict[str, Any] | None, first_id: int | None, action_dim: int | None = None
-):
+    obs_mode: str,
+    control_mode: str,
+    first: dict[str, Any] | None,
+    first_id: int | None,
+    action_dim: int | None = None,
+) -> FileSchema:
     """The schema of a file: ``action_dim`` where the env's is known, else the first episode's width."""
     ref = signature(first) if first is not None else {}
     if action_dim is None and "actions" in ref and len(ref["actions"][1]) == 1:
         action_dim = ref["actions"][1][0]
-    return FileSchema(obs_mode, action_dim, ref, first_id)
+    return FileSchema(obs_mode, control_mode, action_dim, ref, first_id)
 
 
 def _kind(leaf: Any) -> str:
@@ -139,6 +144,8 @@ def _action_problems(schema: FileSchema, rec: EpisodeRecord, a: Any) -> tuple[li
     t = _shape(a)[0]
     if schema.action_dim is not None and _shape(a)[1] != schema.action_dim:
         probs.append(f"actions have {_shape(a)[1]} columns, the file's action size is {schema.action_dim}")
+    if rec.control_mode and schema.control_mode and rec.control_mode != schema.control_mode:
+        probs.append(f"control mode {rec.control_mode} differs from the file's {schema.control_mode}")
     if rec.elapsed_steps != t:
         probs.append(f"the .json says {rec.elapsed_steps} steps, the .h5 has {t} actions")
     return probs, t

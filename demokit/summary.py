@@ -8,11 +8,11 @@ from typing import Any
 import numpy as np
 
 from demokit.seeds import duplicate_seeds
-from demokit.validation import open_checked
+from demokit.validation import open_validated
 
 
 def trajectory_info(path: Path | str) -> dict[str, Any]:
-    with open_checked(path) as src:
+    with open_validated(path) as src:
         lengths = src.lengths()
         limit = src.max_episode_steps
         if limit is None:

@@ -3,6 +3,7 @@ schema check (``demokit.schema``: dtypes, shapes, lengths, widths, NaN/Inf)."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Iterable
 from pathlib import Path
@@ -21,7 +22,18 @@ class Problem:
     message: str
     episode_id: int | None = None
 
+    @classmethod
+    def of(cls, path: Path, e: BadInput) -> Problem:
+        """A reader's BadInput as a problem of ``path`` (its message names the file already)."""
+        msg = str(e)
+        for prefix in (f"{path}: ", f"{path.resolve()}: "):
+            if msg.startswith(prefix):
+                return cls(str(path), msg[len(prefix) :])
+        return cls("", msg)
+
     def line(self) -> str:
+        if not self.file:
+            return self.message
         where = f" episode {self.episode_id}:" if self.episode_id is not None else ""
         return f"{self.file}:{where} {self.message}"
 
@@ -117,9 +129,6 @@ def _listing(src: ManiSkillSource, records: bool) -> list[Problem]:
         missing = [k for k in _REQUIRED_RECORD_KEYS if k not in raw]
         if missing:
             probs.append(Problem(f, f"record lacks {', '.join(missing)}", rec.episode_id))
-        if rec.control_mode and src.control_mode and rec.control_mode != src.control_mode:
-            msg = f"control mode {rec.control_mode} differs from the file's {src.control_mode}"
-            probs.append(Problem(f, msg, rec.episode_id))
     return probs
 
 
@@ -199,6 +208,52 @@ def validate(path: Path | str, check_data: bool = True) -> list[Problem]:
         return probs + (data_problems(src) if check_data else structural_problems(src, check_env=False))
 
 
+def validate_dataset(path: Path | str, check_data: bool = True) -> list[Problem]:
+    """``validate`` for any dataset demokit reads: a ManiSkill file, or a zarr or LeRobot export (opened by
+    its reader, which checks the store, then every episode read through the export's schema check)."""
+    from demokit.sources import export_format, open_source
+
+    p = Path(path)
+    if export_format(p) is None:
+        try:
+            return validate(p, check_data)
+        except BadInput as e:
+            return [Problem.of(p, e)]
+    try:
+        src = open_source(p)
+    except BadInput as e:
+        return [Problem.of(p, e)]
+    probs: list[Problem] = []
+    with contextlib.closing(src):
+        for i in src.ids if check_data else []:
+            try:
+                src.read(i)
+            except BadInput as e:
+                probs.append(Problem.of(p, e))
+    return probs
+
+
+def check_dataset(path: Path | str) -> bool:
+    """BadInput with the first problem ``validate_dataset`` finds; False where no format claims ``path``
+    (e.g. a folder holding only manifests), True for a sound dataset."""
+    from demokit.sources import claimed
+
+    if not claimed(path):
+        return False
+    probs = validate_dataset(path)
+    if probs:
+        more = f" (and {len(probs) - 1} more problems; run `demokit validate`)" if len(probs) > 1 else ""
+        raise BadInput(probs[0].line() + more)
+    return True
+
+
+def open_validated(path: Path | str) -> ManiSkillSource:
+    """``open_checked`` plus every episode's schema check with its arrays read (remembered while sound)."""
+    src = open_checked(path)
+    _raise_first(src, data_problems(src))
+    return src
+
+
 def open_checked(path: Path | str, check_env: bool = True) -> ManiSkillSource:
     """Open a trajectory file, raising BadInput with the first structural problem."""
     src = ManiSkillSource(path)
@@ -209,7 +264,7 @@ def open_checked(path: Path | str, check_env: bool = True) -> ManiSkillSource:
 def open_consistent(path: Path | str) -> ManiSkillSource:
     """Open a trajectory file whose ``.json`` and ``.h5`` agree (``agreement_problems``), else BadInput."""
     src = ManiSkillSource(path)
-    _raise_first(src, agreement_problems(src))
+    _raise_first(src, env_problems(src) or agreement_problems(src))
     return src
 
 

@@ -10,6 +10,7 @@ from conftest import PICK, PUSH
 from vizaudit_data import CLEAN_IDS, CLEAN_LIMIT, clean_copy, splice
 
 from demokit.audit import audit_dataset
+from demokit.errors import BadInput
 
 E = 2  # the episode (index into CLEAN_IDS) a defect is planted in
 EID = CLEAN_IDS[E]  # its id
@@ -40,8 +41,9 @@ def test_nan(tmp_path):
     def edit(eps):
         eps[E].actions[13, 0] = np.nan
 
-    (f,) = only(audit_dataset(planted(tmp_path, edit)), "nan")
-    assert (f.episodes, f.start, f.severity) == ((EID,), 13, "error") and "actions" in f.message
+    # NaN is bad input (the schema check every reader runs), not a finding: one line, exit 2
+    with pytest.raises(BadInput, match=rf"episode {EID}: actions has NaN/Inf at steps 13"):
+        audit_dataset(planted(tmp_path, edit))
 
 
 def test_step_limit(tmp_path):
@@ -133,7 +135,8 @@ def test_duplicates(tmp_path):
     def edit(eps):
         eps[5].record.episode_seed = eps[3].record.episode_seed
         eps[5].record.reset_kwargs = dict(eps[3].record.reset_kwargs)
-        eps[6].actions, eps[6].env_states, eps[6].success = eps[1].actions, eps[1].env_states, eps[1].success
+        for key in ("actions", "env_states", "success", "terminated", "truncated"):
+            setattr(eps[6], key, getattr(eps[1], key))
 
     r = audit_dataset(planted(tmp_path, edit))
     (s,) = only(r, "duplicate_seed")

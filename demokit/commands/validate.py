@@ -4,7 +4,7 @@ import click
 
 from demokit.cli_util import json_option, print_json, summary
 from demokit.errors import EXIT_BAD_INPUT
-from demokit.validation import validate
+from demokit.validation import validate_dataset
 
 
 @click.command("validate")
@@ -12,14 +12,17 @@ from demokit.validation import validate
 @click.option("--no-data", is_flag=True, help="Check structure only (skip the NaN/Inf scan).")
 @json_option
 def command(path: str, no_data: bool, as_json: bool) -> int:
-    """Check that PATH's .json and .h5 agree (episodes, T actions vs T+1 states), dtypes, NaN/Inf, keys."""
-    problems = validate(path, check_data=not no_data)
+    """Check every episode of PATH (a ManiSkill .h5 + .json, a zarr or a LeRobot export): the .json and .h5
+    agree, dtypes, shapes, lengths, widths, NaN/Inf; exports: every chunk present, counts agree."""
+    problems = validate_dataset(path, check_data=not no_data)
     if as_json:
         print_json([p.__dict__ for p in problems])
     else:
-        for p in problems:
-            click.echo(p.line(), err=True)
-    if problems:
+        for p in problems:  # the report: every problem, on stdout
+            click.echo(p.line())
+    if problems:  # and the one line of the bad-input standard on stderr
+        more = f" (and {len(problems) - 1} more problems, listed on stdout)" if len(problems) > 1 else ""
+        click.echo(problems[0].line() + more, err=True)
         return EXIT_BAD_INPUT
     summary(f"{path}: valid")
     return 0

@@ -84,6 +84,7 @@ class ZarrWriter:
                     dtype=v.dtype,
                     chunks=time_chunks(v.shape[1:], v.dtype),
                     compressors=compressor(image=v.ndim == 4),
+                    config={"write_empty_chunks": True},  # every chunk on disk: readers check that they are
                 )
             self._buf.setdefault(k, []).append(v)
             self._buf_bytes += v.nbytes
@@ -109,6 +110,7 @@ class ZarrWriter:
             dtype=np.int64,
             chunks=(max(1, len(ends)),),
             compressors=compressor(),
+            config={"write_empty_chunks": True},
         )[:] = ends
 
     def __enter__(self) -> ZarrWriter:

@@ -31,7 +31,7 @@ from demokit.manifest import Manifest, manifest_beside
 from demokit.pool import ordered_map
 from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
 from demokit.sources.maniskill import ManiSkillSource
-from demokit.splits.files import copy_episodes, output_entries
+from demokit.splits.files import check_selected, copy_episodes, output_entries
 from demokit.validation import open_checked
 from demokit.workspace import MANIFEST_FILE, trajectory_paths
 
@@ -179,6 +179,7 @@ def replay_file(
                 todo.append(r)
         if not todo:
             raise BadInput(f"{source.h5_path}: none of the {len(records)} episodes has actions to replay")
+        check_selected(source, [r.episode_id for r in todo])  # the schema check, before any simulator
         plan = shard_plan(len(todo), shard_size)
         args = maniskill_args(control_mode, obs_mode, sim_backend, use_env_states, record_rewards)
 

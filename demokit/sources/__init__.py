@@ -34,6 +34,18 @@ def check_readable(path: Path | str) -> bool:
     return False
 
 
+def export_format(path: Path | str) -> str | None:
+    """ "lerobot" or "zarr" for an export folder, else None."""
+    p = Path(path)
+    return "lerobot" if _is_lerobot(p) else "zarr" if _is_zarr(p) else None
+
+
+def claimed(path: Path | str) -> bool:
+    """Whether a format reads ``path`` (it exists and a detector claims it)."""
+    p = Path(path)
+    return p.exists() and any(detect(p) for detect, _ in _SOURCES.values())
+
+
 def open_source(path: Path | str) -> Any:
     """Open any supported dataset path as an Episode source."""
     p = Path(path)
@@ -73,7 +85,7 @@ def _is_lerobot(p: Path) -> bool:
 
 
 def _is_zarr(p: Path) -> bool:
-    return p.is_dir() and (p / ".zgroup").is_file() and (p / "meta" / "episode_ends").exists()
+    return p.is_dir() and (p / ".zgroup").is_file() and ((p / "meta").is_dir() or (p / "data").is_dir())
 
 
 register_source("lerobot", _is_lerobot, _open_lerobot)

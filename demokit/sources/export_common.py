@@ -107,8 +107,10 @@ def make_episode(
     """An export episode as an Episode: obs = padded groups (+ cameras), T frames (no terminal obs);
     actions cut back to the task's own action size."""
     T = int(actions.shape[0])
-    rec = meta.record(index, T)
     env_id = meta.env_of(index)
+    check_frames(meta, index, env_id, {"action": actions, STATE: state, ENV_STATE: env_state},
+                 {"reward": reward}, {"done": done, "success": success})  # fmt: skip
+    rec = meta.record(index, T)
     if meta.layout is not None and env_id in meta.layout.action_dims:
         actions = actions[:, : meta.layout.action_dims[env_id]]
     obs: dict[str, np.ndarray] = {STATE: state, ENV_STATE: env_state, **images}
@@ -122,6 +124,46 @@ def make_episode(
         truncated=None,
         extra={"done": done.reshape(T).astype(bool)},
     )
+
+
+def check_frames(
+    meta: ExportMeta,
+    index: int,
+    env_id: str | None,
+    floats: dict[str, np.ndarray],
+    steps: dict[str, np.ndarray],
+    flags: dict[str, np.ndarray],
+) -> None:
+    """The schema check of one export episode (the export counterpart of ``demokit.schema``): 2-D float
+    state/action columns of T frames and the layout's widths, float rewards and bool flags of T frames, no
+    NaN or Inf. BadInput naming the export, the episode and the column."""
+    where = f"{meta.root}: episode {index}"
+    T = int(floats["action"].shape[0]) if floats["action"].ndim else 0
+    lay = meta.layout
+    want = {STATE: lay.sizes[STATE], ENV_STATE: lay.sizes[ENV_STATE]} if lay is not None else {}
+    if lay is not None and env_id in lay.action_dims:
+        want["action"] = lay.action_dim or lay.action_dims[env_id]
+    for name, a in {**floats, **steps, **flags}.items():
+        kinds = "b" if name in flags else "f"
+        if a.dtype.kind not in kinds:
+            raise BadInput(
+                f"{where}: {name} has dtype {a.dtype}, expected {'bool' if kinds == 'b' else 'float'}"
+            )
+        per_frame = a.shape[1:] if name in floats else tuple(n for n in a.shape[1:] if n != 1)
+        if (
+            a.ndim == 0
+            or a.shape[0] != T
+            or (name in floats and a.ndim != 2)
+            or (name not in floats and per_frame)
+        ):
+            raise BadInput(
+                f"{where}: {name} has shape {a.shape}, expected {T} frames of {'a row' if name in floats else 'one value'}"
+            )
+        if name in want and a.shape[1] != want[name]:
+            raise BadInput(f"{where}: {name} has {a.shape[1]} columns, the layout says {want[name]}")
+        if kinds == "f" and not np.isfinite(a).all():
+            rows = np.unique(np.nonzero(~np.isfinite(a))[0])[:5]
+            raise BadInput(f"{where}: {name} has NaN/Inf at frames {', '.join(map(str, rows))}")
 
 
 def require(cond: bool, msg: str) -> None:

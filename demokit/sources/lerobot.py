@@ -46,6 +46,41 @@ def missing_parts(root: Path) -> str | None:
     return None
 
 
+def info_problem(root: Path) -> str | None:
+    """What is wrong with ``meta/info.json`` against the parquet files beside it, or None: the counts LeRobot
+    trusts (a wrong ``total_frames`` makes its loader ask the Hub, which offline reads as "Cannot reach
+    huggingface.co"), of their JSON types. Reads parquet footers only."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    where = f"{root}: meta/info.json"
+    try:
+        info = json.loads((root / "meta" / "info.json").read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        return f"{where} is not valid JSON ({type(e).__name__}: {e})"
+    if not isinstance(info, dict):
+        return f"{where} is not a JSON object"
+    for key in ("total_frames", "total_episodes", "fps"):
+        v = info.get(key)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            return f"{where}: '{key}' is {v!r}, expected a whole number"
+    if not isinstance(info.get("features"), dict):
+        return f"{where}: 'features' is missing or not an object"
+    try:
+        frames = sum(pq.ParquetFile(p).metadata.num_rows for p in sorted(root.glob("data/**/*.parquet")))
+        episodes = sum(
+            pq.ParquetFile(p).metadata.num_rows for p in sorted(root.glob("meta/episodes/**/*.parquet"))
+        )
+    except (OSError, ValueError) as e:  # pyarrow's ArrowInvalid is a ValueError
+        return f"{root}: a parquet file is unreadable, truncated or corrupt ({e})"
+    if frames != info["total_frames"]:
+        return f"{where} says total_frames {info['total_frames']}, the data files hold {frames} frames"
+    if episodes != info["total_episodes"]:
+        return f"{where} says total_episodes {info['total_episodes']}, meta/episodes lists {episodes}"
+    return None
+
+
 def is_lerobot(p: Path) -> bool:
     return p.is_dir() and (p / "meta" / "info.json").is_file()
 
@@ -62,7 +97,7 @@ class LeRobotSource(ExportSourceMixin):
         self.root = Path(path)
         if not is_lerobot(self.root):
             raise BadInput(f"{self.root}: not a LeRobot dataset (no meta/info.json)")
-        problem = missing_parts(self.root)
+        problem = missing_parts(self.root) or info_problem(self.root)
         if problem:
             raise BadInput(problem)
         self._meta = ExportMeta(self.root)
@@ -112,16 +147,16 @@ class LeRobotSource(ExportSourceMixin):
         images = {}
         for key in self.dataset.meta.video_keys:
             images[key] = self._decode(index, key, T)
-        zeros = np.zeros(T, dtype=np.float32)
+        zeros, no = np.zeros(b, dtype=np.float32), np.zeros(b, dtype=bool)
         return make_episode(
             self._meta,
             index,
-            c[STATE][a:b].astype(np.float32),
-            c[ENV_STATE][a:b].astype(np.float32),
-            c[ACTION][a:b].astype(np.float32),
+            c[STATE][a:b],
+            c[ENV_STATE][a:b],
+            c[ACTION][a:b],
             c.get(REWARD, zeros)[a:b],
-            c.get(DONE, zeros)[a:b],
-            c.get(SUCCESS, zeros)[a:b],
+            c.get(DONE, no)[a:b],
+            c.get(SUCCESS, no)[a:b],
             images,
         )
 

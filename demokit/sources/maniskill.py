@@ -207,7 +207,7 @@ class ManiSkillSource:
         episode's action size, dtypes and per-step shapes."""
         first = self.records[0].episode_id if self.records else None
         tree = self.read_group(first, data=False) if first is not None else None
-        return file_schema(self.obs_mode, tree if isinstance(tree, dict) else None, first)
+        return file_schema(self.obs_mode, self.control_mode, tree if isinstance(tree, dict) else None, first)
 
     def expect_action_dim(self, dim: int, what: str) -> None:
         """Pin the schema's action size to the env's own (``what`` names it), BadInput if the file differs."""
@@ -308,9 +308,11 @@ class ManiSkillSource:
         out: dict[int, int | None] = {}
         for i in self.ids if ids is None else ids:
             try:
-                out[i] = int(h5py.h5d.open(fid, f"{self.group_name(i)}/actions".encode()).shape[0])
-            except KeyError:
+                shape = h5py.h5d.open(fid, f"{self.group_name(i)}/actions".encode()).shape
+            except (KeyError, ValueError, TypeError):  # no such dataset, or the group is not a group
                 out[i] = None
+                continue
+            out[i] = int(shape[0]) if shape else None
         return out
 
     def lengths(self) -> np.ndarray:

@@ -21,7 +21,28 @@ _LOW_DIM = ("state", "action", "reward", "done", "success")
 
 
 def is_zarr(p: Path) -> bool:
-    return p.is_dir() and (p / ".zgroup").is_file() and (p / "meta" / "episode_ends").exists()
+    return p.is_dir() and (p / ".zgroup").is_file() and ((p / "meta").is_dir() or (p / "data").is_dir())
+
+
+def missing_chunk(array_dir: Path) -> str | None:
+    """The key of the first chunk a zarr v2 array's shape implies that is not on disk, or None."""
+    import itertools
+    import json
+    import math
+
+    try:
+        meta = json.loads((array_dir / ".zarray").read_text())
+        shape, chunks = [int(n) for n in meta["shape"]], [int(n) for n in meta["chunks"]]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        return f"metadata ({type(e).__name__}: {e})"
+    sep = meta.get("dimension_separator") or "."
+    have = {str(p.relative_to(array_dir)).replace("/", sep) for p in array_dir.rglob("*") if p.is_file()}
+    counts = [math.ceil(s / c) if c else 0 for s, c in zip(shape, chunks, strict=True)]
+    for index in itertools.product(*(range(n) for n in counts)):
+        key = sep.join(map(str, index)) or "0"
+        if key not in have:
+            return key
+    return None
 
 
 class ZarrSource(ExportSourceMixin):
@@ -34,7 +55,9 @@ class ZarrSource(ExportSourceMixin):
 
         self.root = Path(path)
         if not is_zarr(self.root):
-            raise BadInput(f"{self.root}: not a zarr replay buffer (no .zgroup with meta/episode_ends)")
+            raise BadInput(f"{self.root}: not a zarr replay buffer (no .zgroup with meta/ or data/)")
+        if not (self.root / "meta" / "episode_ends" / ".zarray").is_file():
+            raise BadInput(f"{self.root}: has no meta/episode_ends (cannot tell where episodes end)")
         self._meta = ExportMeta(self.root)
         try:
             self.group = zarr.open_group(str(self.root), mode="r")
@@ -49,6 +72,32 @@ class ZarrSource(ExportSourceMixin):
         if self._meta.layout is None:
             raise BadInput(f"{self.root}: has no layout.json (not a demokit export)")
         self.cameras = [k for k in arrays if k not in _LOW_DIM]
+        self._check_store(arrays)
+
+    def _check_store(self, arrays: list[str]) -> None:
+        """Episode ends that cut the data into episodes, and every chunk the arrays' shapes imply on disk
+        (a missing chunk reads as the fill value, zeros, without any error)."""
+        ends, where = self.ends, f"{self.root}: meta/episode_ends"
+        if self.group["meta/episode_ends"].dtype.kind not in "iu":
+            raise BadInput(f"{where} has dtype {self.group['meta/episode_ends'].dtype}, expected integers")
+        if ends.ndim != 1 or ends.size == 0:
+            raise BadInput(f"{where} is empty or not 1-D (shape {ends.shape}): the store holds no episodes")
+        steps = np.diff(np.concatenate([[0], ends]))
+        if (steps <= 0).any():
+            i = int(np.flatnonzero(steps <= 0)[0])
+            raise BadInput(
+                f"{where} does not increase at episode {i} ({int(ends[i])} after {int(ends[i] - steps[i])})"
+            )
+        for name in arrays:
+            n = int(self.data[name].shape[0])
+            if n != int(ends[-1]):
+                raise BadInput(
+                    f"{self.root}: data/{name} has {n} rows, meta/episode_ends says {int(ends[-1])} frames"
+                )
+        for name in [f"data/{k}" for k in arrays] + ["meta/episode_ends"]:
+            gap = missing_chunk(self.root / name)
+            if gap is not None:
+                raise BadInput(f"{self.root}: {name} lacks chunk {gap} (deleted or never written)")
 
     @property
     def ids(self) -> list[int]:
