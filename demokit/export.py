@@ -72,8 +72,8 @@ def _open_sources(paths: Sequence[Path | str]):
 
     out = []
     for p in paths:
-        # the env id is checked when its layout and env facts are resolved (cached, no ManiSkill import)
-        src = open_checked(p, check_env=False)
+        # the env id and control mode are ManiSkill's (remembered per version, no ManiSkill import)
+        src = open_checked(p)
         if not isinstance(src, ManiSkillSource):
             raise BadInput(f"{p}: export reads ManiSkill trajectory files (.h5 + .json)")
         if src.obs_mode in ("none", "", None):
@@ -351,6 +351,9 @@ def _write_lerobot(
                 roots=[Path(j.root) for j in jobs],
                 aggr_root=tmp,
             )
+        from demokit.converters.lerobot import fix_index_stats
+
+        fix_index_stats(tmp)  # the shards' own numbering, as one writer would have written it
     finally:
         shutil.rmtree(shard_dir, ignore_errors=True)
 
@@ -415,6 +418,9 @@ def export_dataset(
         control_mode = modes.pop()
         obs_modes = {s.obs_mode for s in sources}
         lay = resolve_layout(env_ids, control_mode, pad_to, layout, align)
+        for src in sources:  # the env's own action size: the schema check's reference (EnvFacts)
+            if src.env_id in lay.action_dims:
+                src.expect_action_dim(lay.action_dims[src.env_id], f"{src.env_id} under {control_mode}")
         fps_by_env = {e: env_facts(e, control_mode)[1] for e in env_ids}
         if len(set(fps_by_env.values())) != 1:
             raise BadInput(
@@ -470,6 +476,10 @@ def export_dataset(
                     from demokit.converters.lerobot import write_stats
 
                     write_stats(tmp, numeric)
+            if fmt == "lerobot":
+                from demokit.converters.lerobot import sort_stats
+
+                sort_stats(tmp)
             if fmt == "zarr":
                 (tmp / STATS_FILE).write_text(
                     json.dumps(stats_written or stats_to_json(own.stats()), indent=1) + "\n"

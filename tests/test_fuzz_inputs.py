@@ -41,10 +41,22 @@ def variant(name: str, fmt: str = "maniskill"):
 def inputs(tmp_path_factory) -> dict[str, Path]:
     """A sound 5-episode PushCube file with flat state observations (obs_mode state) and its two exports."""
     from demokit.export import export_dataset
-    from demokit.layout import layout_for
 
     root = tmp_path_factory.mktemp("fuzz")
-    h5 = write_subset(PUSH, root / "traj" / "trajectory.h5", IDS)
+    h5 = state_obs_file(root / "traj" / "trajectory.h5")
+    out = {"maniskill": h5}
+    for fmt in ("zarr", "lerobot"):
+        export_dataset([h5], fmt, root / f"export.{fmt}", card=False)
+        out[fmt] = root / f"export.{fmt}"
+    return out
+
+
+def state_obs_file(h5: Path) -> Path:
+    """Five PushCube fixture episodes with stand-in flat state observations of the task's width and
+    rewards (obs_mode state): exportable without a simulator."""
+    from demokit.layout import layout_for
+
+    write_subset(PUSH, h5, IDS)
     width = layout_for(["PushCube-v1"]).tasks["PushCube-v1"].size
     rng = np.random.default_rng(0)
     with h5py.File(h5, "r+") as f:
@@ -54,11 +66,7 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
             g["obs"] = rng.normal(size=(g["actions"].shape[0] + 1, width)).astype(np.float32)
             g["rewards"] = rng.normal(size=g["actions"].shape[0]).astype(np.float32)
     _edit_json(h5, lambda m: m["env_info"]["env_kwargs"].update(obs_mode="state"))
-    out = {"maniskill": h5}
-    for fmt in ("zarr", "lerobot"):
-        export_dataset([h5], fmt, root / f"export.{fmt}", card=False)
-        out[fmt] = root / f"export.{fmt}"
-    return out
+    return h5
 
 
 def _edit_json(h5: Path, fn: Callable[[dict], None]) -> None:

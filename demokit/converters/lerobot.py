@@ -227,3 +227,58 @@ def write_stats(root: Path, stats: dict[str, dict[str, np.ndarray]]) -> None:
     current = load_stats(root) or {}
     current.update(stats)
     lr_write_stats(current, root)
+
+
+def sort_stats(root: Path) -> None:
+    """Rewrite ``meta/stats.json`` with its keys sorted at every level, as LeRobot's writer formats it
+    (indent 4): LeRobot's own key order follows set iteration, which varies with ``PYTHONHASHSEED``."""
+    import json
+
+    path = Path(root) / "meta" / "stats.json"
+    if not path.is_file():
+        return
+    data = json.loads(path.read_text())
+    path.write_text(json.dumps(data, indent=4, ensure_ascii=False, sort_keys=True))
+
+
+_INDEX_FEATURES = {
+    "index": {"dtype": "int64", "shape": (1,)},
+    "episode_index": {"dtype": "int64", "shape": (1,)},
+}
+
+
+def fix_index_stats(root: Path) -> None:
+    """After ``aggregate_datasets``: ``meta/episodes``' ``stats/index/*`` and ``stats/episode_index/*`` as
+    one writer computes them (each shard kept its own numbering), and their totals in ``meta/stats.json``
+    aggregated episode by episode, as ``save_episode`` does."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from lerobot.datasets.compute_stats import aggregate_stats, compute_episode_stats
+    from lerobot.datasets.utils import load_stats, write_stats
+
+    total = None
+    for path in sorted(Path(root).glob("meta/episodes/**/*.parquet")):
+        table = pq.read_table(path)
+        rows = table.to_pydict()
+        per_episode = []
+        for a, b, e in zip(
+            rows["dataset_from_index"], rows["dataset_to_index"], rows["episode_index"], strict=True
+        ):
+            data = {
+                "index": np.arange(a, b, dtype=np.int64),
+                "episode_index": np.full(b - a, e, dtype=np.int64),
+            }
+            ep = compute_episode_stats(data, _INDEX_FEATURES)
+            per_episode.append(ep)
+            total = ep if total is None else aggregate_stats([total, ep])
+        for i, name in enumerate(table.column_names):
+            key, _, stat = name.removeprefix("stats/").partition("/")
+            if not name.startswith("stats/") or key not in _INDEX_FEATURES:
+                continue
+            values = [np.asarray(ep[key][stat]).tolist() for ep in per_episode]
+            table = table.set_column(i, name, pa.array(values, type=table.schema.field(name).type))
+        pq.write_table(table, path)
+    if total is not None:
+        stats = load_stats(Path(root)) or {}
+        stats.update(total)
+        write_stats(stats, Path(root))
