@@ -10,7 +10,10 @@ read. What it checks, per episode:
   leaves hold T+1 steps, float or bool (integers only as camera data under ``sensor_data``);
 - ``env_states``: present, float leaves of T+1 steps, (T+1, k);
 - ``success``/``terminated``/``truncated``/``fail``: bool, (T,); ``rewards``: float, (T,);
-- every leaf has the dtype and per-step shape the file's first episode has (widths agree across episodes);
+- every leaf has the dtype and per-step shape the file's first episode has, where both have it (widths agree
+  across episodes), and the observation tree has the first episode's leaves (env-state actors may differ:
+  tasks that build another object per episode; rewards and flags may be absent: merges of several sources);
+- the record's control mode is the file's;
 - no NaN or Inf in any float array (only where the arrays were read: ``Leaf`` metadata skips it).
 
 Leaves are numpy arrays (data read) or ``Leaf`` (shape and dtype from the ``.h5`` header only).
@@ -151,14 +154,20 @@ def _action_problems(schema: FileSchema, rec: EpisodeRecord, a: Any) -> tuple[li
     return probs, t
 
 
+def _structural(path: str) -> bool:
+    return path == "obs" or path.startswith("obs/")
+
+
 def _reference_problems(schema: FileSchema, tree: dict[str, Any], eid: int) -> list[str]:
     """Leaves whose dtype or per-step shape differ from the first episode's, or that it lacks or has."""
     if schema.first_id is None or schema.first_id == eid:
         return []
     ref, mine = schema.reference, signature(tree)
     first = f"episode {schema.first_id}"
-    probs = [f"has no {p} ({first} has)" for p in ref if p not in mine]
-    probs += [f"has {p}, which {first} lacks" for p in mine if p not in ref]
+    # the observation structure must agree; env_states may name other actors (tasks that build another
+    # object per episode), and a merge may join episodes with and without rewards or flags
+    probs = [f"has no {p} ({first} has)" for p in ref if p not in mine and _structural(p)]
+    probs += [f"has {p}, which {first} lacks" for p in mine if p not in ref and _structural(p)]
     for p in ref.keys() & mine.keys():
         (d0, s0), (d1, s1) = ref[p], mine[p]
         if d0 != d1 or s0 != s1:
@@ -174,27 +183,20 @@ def episode_problems(schema: FileSchema, rec: EpisodeRecord, tree: Any) -> list[
         return ["is a dataset in the .h5, expected an episode group"]
     probs, t = _action_problems(schema, rec, tree.get("actions"))
     for key in ("obs", "env_states"):
-        if key not in tree:
+        if key not in tree or (isinstance(tree[key], dict) and not tree[key]):
             if key == "env_states":
                 probs.append("no 'env_states' (needed for replay)")
             elif schema.obs_mode not in ("none", ""):
                 probs.append(f"no 'obs' (the file's obs mode is {schema.obs_mode})")
             continue
         probs += _tree_problems(key, tree[key], None if t is None else t + 1)
-    for key in _FLAGS:
-        if key in tree:
-            probs += (
-                _tree_problems(key, tree[key], t)
-                if isinstance(tree[key], dict)
-                else _leaf_problems(key, tree[key], "b", t, (1,))
-            )
-    if "rewards" in tree:
-        r = tree["rewards"]
-        probs += (
-            ["rewards is a group, expected a dataset"]
-            if isinstance(r, dict)
-            else _leaf_problems("rewards", r, "f", t, (1,))
-        )
+    for key in (*_FLAGS, "rewards"):
+        if key not in tree:
+            continue
+        if isinstance(tree[key], dict):
+            probs.append(f"{key} is a group, expected a dataset")
+        else:
+            probs += _leaf_problems(key, tree[key], "f" if key == "rewards" else "b", t, (1,))
     if probs:
         return probs
     return _reference_problems(schema, tree, rec.episode_id) + _finite_problems(tree)

@@ -49,10 +49,17 @@ def corrupt(h5: Path) -> None:
 
 
 def claims_state_obs(h5: Path) -> None:
-    """The .json says obs_mode state (export's checks of its options run before any observation is read)."""
+    """The .json says obs_mode state, with stand-in (T+1, 1) observations (export's checks of its options run
+    before any observation is read)."""
+    import numpy as np
+
     _edit_json(
         h5, lambda m: m["env_info"]["env_kwargs"].update(obs_mode="state", control_mode="pd_joint_pos")
     )
+    with h5py.File(h5, "r+") as f:
+        for name in [k for k in f if k.startswith("traj_")]:
+            del f[f"{name}/obs"]
+            f[f"{name}/obs"] = np.zeros((f[f"{name}/actions"].shape[0] + 1, 1), dtype=np.float32)
 
 
 def broken_zarr(h5: Path) -> None:

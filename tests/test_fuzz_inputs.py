@@ -169,6 +169,11 @@ def _(h5):
     _replace(h5, "env_states/actors/cube", lambda a: a[:-2])
 
 
+@variant("env-states-wider")
+def _(h5):
+    _replace(h5, "env_states/actors/cube", lambda a: np.concatenate([a, a[:, :1]], axis=1))
+
+
 @variant("success-float")  # every frame successful in an export before
 def _(h5):
     _replace(h5, "success", lambda a: a.astype(np.float32))
@@ -298,6 +303,25 @@ variant("lerobot-total-frames", "lerobot")(lambda r: _info(r, total_frames=999))
 variant("lerobot-total-episodes", "lerobot")(lambda r: _info(r, total_episodes=9))
 variant("lerobot-fps-string", "lerobot")(lambda r: _info(r, fps="20"))
 variant("lerobot-data-deleted", "lerobot")(lambda r: [p.unlink() for p in r.glob("data/**/*.parquet")])
+
+
+def _episodes_column(root: Path, column: str, fn: Callable[[list], list]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = sorted(root.glob("meta/episodes/**/*.parquet"))[0]
+    table = pq.read_table(path)
+    i = table.schema.get_field_index(column)
+    values = fn(table.column(column).to_pylist())
+    pq.write_table(table.set_column(i, column, pa.array(values, type=table.schema.field(column).type)), path)
+
+
+def _shift(values: list) -> list:
+    return [v + 1 if i == BAD else v for i, v in enumerate(values)]
+
+
+variant("lerobot-episode-from-index", "lerobot")(lambda r: _episodes_column(r, "dataset_from_index", _shift))
+variant("lerobot-episode-length", "lerobot")(lambda r: _episodes_column(r, "length", _shift))
 variant("lerobot-action-nan", "lerobot")(lambda r: _lerobot_column(r, "action", _poke(np.nan)))
 
 
@@ -366,6 +390,16 @@ def test_corrupt_export(inputs, tmp_path, run_cli, name):
     edit(root)
     failures = _run_all(run_cli, tmp_path, root, EXPORT_COMMANDS)
     assert not failures, "\n".join(failures)
+
+
+def test_another_actor_in_one_episode_is_sound(inputs, tmp_path, run_cli):
+    """Tasks that build another object per episode store other env-state actors: not a width mismatch."""
+    h5 = tmp_path / "in" / "trajectory.h5"
+    shutil.copytree(inputs["maniskill"].parent, h5.parent)
+    with h5py.File(h5, "r+") as f:
+        f.move(f"traj_{BAD}/env_states/actors/cube", f"traj_{BAD}/env_states/actors/ycb_object")
+    rc, _, err = run_cli("validate", h5)
+    assert rc == 0, err
 
 
 def test_sound_inputs_pass_every_check(inputs, run_cli):

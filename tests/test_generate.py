@@ -112,7 +112,16 @@ def test_sigterm_mid_run_then_resume_is_identical(push_gen, tmp_path, monkeypatc
     assert done.complete and done.exit_code == 0
     assert _sha(out) == _sha(push_gen)
     assert sha256_file(out / "failed" / "trajectory.h5") == sha256_file(push_gen / "failed" / "trajectory.h5")
-    assert Manifest.read(out / "manifest.json").results["resumed"]
+    resumed, first = Manifest.read(out / "manifest.json"), Manifest.read(push_gen / "manifest.json")
+    assert resumed.results["resumed"]
+    key = "max_episode_steps_is_env_default"  # the earlier run's answer, not flipped by the resume
+    assert resumed.parameters[key] == first.parameters[key]
+
+
+def test_resume_with_nothing_written_says_so(tmp_path, run_cli):
+    """SIGINT during start-up leaves no --out: --resume says there is nothing to resume."""
+    rc, _, err = run_cli("generate", "--resume", "--out", tmp_path / "never")
+    assert rc == 2 and "nothing to resume" in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_resume_of_a_complete_run_changes_nothing(push_gen):

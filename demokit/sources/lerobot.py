@@ -74,10 +74,36 @@ def info_problem(root: Path) -> str | None:
         )
     except (OSError, ValueError) as e:  # pyarrow's ArrowInvalid is a ValueError
         return f"{root}: a parquet file is unreadable, truncated or corrupt ({e})"
+    problem = _episode_rows_problem(root, frames)
+    if problem:
+        return problem
     if frames != info["total_frames"]:
         return f"{where} says total_frames {info['total_frames']}, the data files hold {frames} frames"
     if episodes != info["total_episodes"]:
         return f"{where} says total_episodes {info['total_episodes']}, meta/episodes lists {episodes}"
+    return None
+
+
+def _episode_rows_problem(root: Path, frames: int) -> str | None:
+    """``meta/episodes`` rows that cut the data into contiguous episodes of their stated lengths."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cols = ["episode_index", "dataset_from_index", "dataset_to_index", "length"]
+    try:
+        parts = [pq.read_table(p, columns=cols) for p in sorted(root.glob("meta/episodes/**/*.parquet"))]
+        rows = pa.concat_tables(parts).to_pydict()
+    except (OSError, ValueError, KeyError) as e:
+        return f"{root}: meta/episodes lacks {', '.join(cols)} or is unreadable ({type(e).__name__}: {e})"
+    where, start = f"{root}: meta/episodes", 0
+    order = sorted(range(len(rows["episode_index"])), key=lambda i: rows["episode_index"][i])
+    for k, i in enumerate(order):
+        e, a, b, n = (rows[c][i] for c in cols)
+        if e != k or a != start or b - a != n or n < 1:
+            return f"{where}: episode {e} spans rows {a}-{b} with length {n}; expected episode {k} from row {start}"
+        start = b
+    if start != frames:
+        return f"{where} covers {start} frames, the data files hold {frames}"
     return None
 
 
