@@ -46,7 +46,7 @@ def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Pr
     control mode are checked every time (they depend on the installed ManiSkill, not on the files).
     """
     probs = env_problems(src) if check_env else []
-    return probs + _remembered_if_sound("structure-problems", src, lambda s: _file_problems(s, data=False))
+    return probs + _remembered_if_sound("schema-headers", src, lambda s: _file_problems(s, data=False))
 
 
 def env_problems(src: ManiSkillSource) -> list[Problem]:

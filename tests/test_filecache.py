@@ -100,7 +100,7 @@ def test_structure_is_remembered_until_the_h5_changes(tmp_path, cache):
     h5 = write_subset(PICK, tmp_path / "t.h5", [0, 1, 2])
     with ManiSkillSource(h5) as src:
         assert structural_problems(src, check_env=False) == []
-    assert filecache.lookup("structure-problems", [h5, h5.with_suffix(".json")]) == []
+    assert filecache.lookup("schema-headers", [h5, h5.with_suffix(".json")]) == []
     st = os.stat(h5)
     with h5py.File(h5, "a") as f:
         del f["traj_1/actions"]
