@@ -2,8 +2,8 @@
 
 Each variant is one function that corrupts a copy of a five-episode input (a ManiSkill file with state
 observations, or a zarr or LeRobot export of it); ``@variant`` registers it, so a new kind of damage is one
-more function. For every (variant, command) pair: exit 2, exactly one stderr line, no traceback, nothing at
-``--out`` (nor a temporary sibling of it), and the input's bytes unchanged.
+more function. For every (variant, command) pair: exit 2, exactly one stderr line naming the input, no
+traceback, nothing at ``--out`` (nor a temporary sibling of it), and the input's bytes unchanged.
 """
 
 from __future__ import annotations
@@ -365,7 +365,8 @@ def _run_all(run_cli, tmp_path: Path, target: Path, commands: dict[str, list[str
             continue
         lines = [ln for ln in err.splitlines() if ln.strip()]
         left = [p.name for p in tmp_path.iterdir() if p.name.startswith((out.name, f".{out.name}"))]
-        if rc != 2 or len(lines) != 1 or "Traceback" in err or left:
+        named = bool(lines) and str(folder) in lines[0]  # the line names the file (or export folder)
+        if rc != 2 or len(lines) != 1 or "Traceback" in err or left or not named:
             failures.append(f"{name}: exit {rc}, left {left}, stderr {err.strip()[:300]!r}")
         if _digest(folder) != before:
             failures.append(f"{name}: changed the input")
