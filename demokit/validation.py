@@ -107,7 +107,8 @@ def sound_episodes_check(src: ManiSkillSource, records: list[EpisodeRecord]) -> 
 
 def _listing(src: ManiSkillSource, records: bool) -> list[Problem]:
     """Unique ids in the ``.json``, each with a group in the ``.h5`` and no ``.h5`` group the ``.json`` lacks;
-    with ``records`` also the keys every record needs and one control mode."""
+    with ``records`` the keys every record needs instead of the missing groups (``episode_check`` names
+    those)."""
     f = str(src.h5_path)
     probs: list[Problem] = []
     ids = src.ids
@@ -122,9 +123,9 @@ def _listing(src: ManiSkillSource, records: bool) -> list[Problem]:
         probs.append(Problem(f, f"group {g} is in the .h5 but not in the .json"))
     for rec, raw in zip(src.records, src.meta["episodes"], strict=True):
         name = src.group_name(rec.episode_id)
-        if name not in groups:
-            probs.append(Problem(f, f"in the .json but the .h5 has no group {name}", rec.episode_id))
         if not records:
+            if name not in groups:
+                probs.append(Problem(f, f"in the .json but the .h5 has no group {name}", rec.episode_id))
             continue
         missing = [k for k in _REQUIRED_RECORD_KEYS if k not in raw]
         if missing:
