@@ -27,7 +27,7 @@ def trajectory_info(path: Path | str) -> dict[str, Any]:
             "control_mode": src.control_mode,
             "obs_mode": src.obs_mode,
             "sim_backend": src.sim_backend,
-            "source_type": src.meta.get("source_type"),
+            "source_type": src.header.source_type,
             "max_episode_steps": limit,
             "episodes": len(src),
             "episodes_over_step_limit": len(over),

@@ -109,7 +109,7 @@ def _write_shard(src: ManiSkillSource, records: list[EpisodeRecord], folder: Pat
     folder.mkdir(parents=True)
     items = ((src.h5, r, None) for r in records)
     return str(
-        copy_episodes(folder, src.env_info, items, src.meta.get("source_type"), "demokit replay shard")
+        copy_episodes(folder, src.env_info, items, src.header.source_type, "demokit replay shard")
     )
 
 
@@ -255,7 +255,7 @@ class _Assembler:
             if self.writer is None:  # env_info as ManiSkill's replay wrote it (new control/obs modes)
                 desc = _desc(self.source, self.control_mode, self.obs_mode)
                 self.writer = ManiSkillWriter(
-                    self.h5_out, rs.env_info, self.source.meta.get("source_type"), desc
+                    self.h5_out, rs.env_info, self.source.header.source_type, desc
                 )
             for rec, new in _match(shard_records, rs.records):
                 steps = self.before[rec.episode_id]

@@ -106,7 +106,7 @@ def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> 
             )
         dups = duplicate_seeds(enumerate(origins["episode_seed"]))
         across = {s: ids for s, ids in dups.items() if len({origins["input"][i] for i in ids}) > 1}
-        types = {s.meta.get("source_type") for s in sources}
+        types = {s.header.source_type for s in sources}
         source_type = types.pop() if len(types) == 1 else "merged"
         desc = "demokit merge of " + ", ".join(f"{s.h5_path.name} (sha256 {s.sha256[:12]})" for s in sources)
         with atomic_dir(out, force=force) as tmp:

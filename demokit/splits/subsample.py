@@ -169,7 +169,7 @@ def _write_split(
     desc = f"demokit subsample {what} of {src.h5_path.name}"
     with atomic_dir(folder, force=force) as tmp:
         items = ((src.h5, by_id[i], None) for i in ids)
-        copy_episodes(tmp, src.env_info, items, src.meta.get("source_type"), desc)
+        copy_episodes(tmp, src.env_info, items, src.header.source_type, desc)
         m = Manifest(
             kind="split",
             parameters={
