@@ -108,9 +108,7 @@ def _desc(src: ManiSkillSource, control_mode: str, obs_mode: str) -> str:
 def _write_shard(src: ManiSkillSource, records: list[EpisodeRecord], folder: Path) -> str:
     folder.mkdir(parents=True)
     items = ((src.h5, r, None) for r in records)
-    return str(
-        copy_episodes(folder, src.env_info, items, src.header.source_type, "demokit replay shard")
-    )
+    return str(copy_episodes(folder, src.env_info, items, src.header.source_type, "demokit replay shard"))
 
 
 def _match(shard_records: list[EpisodeRecord], replayed: list[EpisodeRecord]):
@@ -254,9 +252,7 @@ class _Assembler:
         with ManiSkillSource(res.out_h5) as rs:
             if self.writer is None:  # env_info as ManiSkill's replay wrote it (new control/obs modes)
                 desc = _desc(self.source, self.control_mode, self.obs_mode)
-                self.writer = ManiSkillWriter(
-                    self.h5_out, rs.env_info, self.source.header.source_type, desc
-                )
+                self.writer = ManiSkillWriter(self.h5_out, rs.env_info, self.source.header.source_type, desc)
             for rec, new in _match(shard_records, rs.records):
                 steps = self.before[rec.episode_id]
                 if new is None:
