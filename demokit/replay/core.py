@@ -32,7 +32,7 @@ from demokit.outguard import releases_claims
 from demokit.pool import ordered_map
 from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
 from demokit.sources.maniskill import ManiSkillSource
-from demokit.splits.files import copy_episodes, output_entries
+from demokit.splits.files import check_selected, copy_episodes, output_entries
 from demokit.validation import open_checked
 from demokit.workspace import MANIFEST_FILE, trajectory_paths
 
@@ -109,9 +109,7 @@ def _desc(src: ManiSkillSource, control_mode: str, obs_mode: str) -> str:
 def _write_shard(src: ManiSkillSource, records: list[EpisodeRecord], folder: Path) -> str:
     folder.mkdir(parents=True)
     items = ((src.h5, r, None) for r in records)
-    return str(
-        copy_episodes(folder, src.env_info, items, src.meta.get("source_type"), "demokit replay shard")
-    )
+    return str(copy_episodes(folder, src.env_info, items, src.header.source_type, "demokit replay shard"))
 
 
 def _match(shard_records: list[EpisodeRecord], replayed: list[EpisodeRecord]):
@@ -181,6 +179,7 @@ def replay_file(
                 todo.append(r)
         if not todo:
             raise BadInput(f"{source.h5_path}: none of the {len(records)} episodes has actions to replay")
+        check_selected(source, [r.episode_id for r in todo])  # the schema check, before any simulator
         plan = shard_plan(len(todo), shard_size)
         args = maniskill_args(control_mode, obs_mode, sim_backend, use_env_states, record_rewards)
 
@@ -255,9 +254,7 @@ class _Assembler:
         with ManiSkillSource(res.out_h5) as rs:
             if self.writer is None:  # env_info as ManiSkill's replay wrote it (new control/obs modes)
                 desc = _desc(self.source, self.control_mode, self.obs_mode)
-                self.writer = ManiSkillWriter(
-                    self.h5_out, rs.env_info, self.source.meta.get("source_type"), desc
-                )
+                self.writer = ManiSkillWriter(self.h5_out, rs.env_info, self.source.header.source_type, desc)
             for rec, new in _match(shard_records, rs.records):
                 steps = self.before[rec.episode_id]
                 if new is None:
