@@ -5,7 +5,7 @@ from pathlib import Path
 import click
 
 from demokit.cli_util import force_option, json_option, print_json, print_table, summary
-from demokit.evaluation.evaluate import DEFAULT_ENVS, DEFAULT_INFERENCE_STEPS
+from demokit.evaluation.evaluate import DEFAULT_ENVS, DEFAULT_INFERENCE_STEPS, DEFAULT_SAMPLER
 
 
 @click.command("eval")
@@ -32,10 +32,10 @@ from demokit.evaluation.evaluate import DEFAULT_ENVS, DEFAULT_INFERENCE_STEPS
 )
 @click.option(
     "--sampler",
-    type=click.Choice(["ddim", "ddpm"]),
-    default="ddim",
+    type=click.Choice(["ddpm", "ddim"]),
+    default=DEFAULT_SAMPLER,
     show_default=True,
-    help="DDIM on the model's own noise schedule, or the DDPM it was trained with.",
+    help="The DDPM the model was trained with (strided to --inference-steps), or DDIM on its schedule.",
 )
 @click.option("--max-episode-steps", type=int, help="Default: the longest training demo.")
 @click.option(

@@ -25,8 +25,10 @@ from demokit.training.dataset import CONTROL_MODE_KEYS, find_value, manifest_see
 from demokit.workspace import MANIFEST_FILE
 
 REPORT_FILE = "report.json"
-# Measured on the cpu-preset PushCube policy (BENCHMARKS.md, "Evaluation"): DDIM with 16 steps scores what
-# DDPM with 100 does within the interval, at 6x less policy time; 8 envs in lockstep are the fastest on 2 cores.
+# Measured on the cpu-preset PushCube policy over the same 100 seeds (BENCHMARKS.md, "cpu preset"): DDPM
+# strided to 16 steps scores what DDPM with 100 does (84% vs. 85% success_once; 25 steps: 90%) at a sixth of
+# the policy time; DDIM loses (100 steps 78%, 16 steps 49-59%, 8 steps 39%).
+DEFAULT_SAMPLER = "ddpm"
 DEFAULT_INFERENCE_STEPS = 16
 DEFAULT_ENVS = 8
 
@@ -43,7 +45,7 @@ class EvalConfig:
     video: bool = False
     rrd: Path | None = None
     device: str = "cpu"
-    sampler: str = "ddim"
+    sampler: str = DEFAULT_SAMPLER
     inference_steps: int | None = DEFAULT_INFERENCE_STEPS
     force: bool = False
 

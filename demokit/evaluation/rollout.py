@@ -32,7 +32,7 @@ class EvalSpec:
     control_mode: str
     max_steps: int
     envs: int = 1
-    sampler: str = "ddim"
+    sampler: str = "ddpm"
     inference_steps: int | None = None
     device: str = "cpu"
     record_dir: str | None = None  # per-env folders record_dir/chunk-<i> (ManiSkill RecordEpisode)
