@@ -170,11 +170,12 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResul
     work = _StudyWork(cfg, out, log)
     runs = _interleaved(plan_study(cfg, out))
     if cfg.jobs > 1:
+        _import_before_threads()
         with ThreadPoolExecutor(cfg.jobs) as pool:
-            list(pool.map(work.run, runs))
+            list(pool.map(work.run_logged, runs))
     else:
         for run in runs:
-            work.run(run)
+            work.run_logged(run)
     curves: dict[str, dict[int, list[tuple[int, float]]]] = {}
     files: dict[str, Path] = {}
     for run in plan_study(cfg, out):
@@ -187,10 +188,27 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResul
         for name, by_seed in curves.items()
     ]
     files.update(_write_summary(cfg, out, metrics, curves))
+    if work.failed:
+        raise DemokitError(
+            f"{len(work.failed)} of {len(runs)} runs failed (the others are done and summarized; re-run to "
+            f"retry them), first: {work.failed[0]}"
+        )
     runs_n = sum(len(c) for c in curves.values())
     return StudyResult(
         out, runs_n, work.trained, work.skipped, work.evaluated, partial, metrics, files, time.perf_counter() - t0
     )
+
+
+def _import_before_threads() -> None:
+    """Import what training and evaluation import, once, before two threads would import it at once (a
+    module imported concurrently can be seen half-initialized)."""
+    import pyarrow.compute  # noqa: F401
+    import pyarrow.parquet  # noqa: F401
+    import torch  # noqa: F401
+
+    import demokit.evaluation  # noqa: F401
+    import demokit.training  # noqa: F401
+    import demokit.training.trainer  # noqa: F401
 
 
 def _interleaved(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -212,12 +230,21 @@ class _StudyWork:
     def __init__(self, cfg: StudyConfig, out: Path, log):
         self.cfg, self.out, self.log = cfg, out, log
         self.trained = self.skipped = self.evaluated = 0
+        self.failed: list[str] = []
         self._locks: dict[str, threading.Lock] = {}
         self._guard = threading.Lock()
 
     def _lock(self, key: str) -> threading.Lock:
         with self._guard:
             return self._locks.setdefault(key, threading.Lock())
+
+    def run_logged(self, run: dict[str, Any]) -> None:
+        """``run``, with a failure logged and kept (the other runs go on) instead of raised."""
+        try:
+            self.run(run)
+        except DemokitError as e:
+            self.failed.append(f"{run['condition']} seed {run['seed']}: {e}")
+            self.log(f"FAILED {run['condition']} seed {run['seed']}: {e}")
 
     def run(self, run: dict[str, Any]) -> None:
         cond = next(c for c in self.cfg.conditions if c.name == run["condition"])
