@@ -24,8 +24,8 @@ DATA = ROOT / "studies" / "data" / "lerobot"
 RESULTS = ROOT / "bench" / "results"
 DEMOKIT = str(Path(sys.executable).parent / "demokit")
 EPISODES, MAX_STEPS = 100, 100
-PLAN = {"PushCube-v1": (2000, 500), "PickCube-v1": (4000, 500)}  # steps, checkpoint every
-SAMPLERS = [("ddpm", 100), ("ddim", 100), ("ddim", 16), ("ddpm", 50), ("ddpm", 25), ("ddpm", 16)]
+PLAN = {"PushCube-v1": (2000, 500), "PickCube-v1": (4000, 1000)}  # steps, checkpoint every
+SAMPLERS = [("ddpm", 100), ("ddpm", 25), ("ddpm", 16), ("ddpm", 8), ("ddim", 100), ("ddim", 16)]
 
 
 def sh(cmd: list[str]) -> float:
@@ -43,7 +43,7 @@ def train(work: Path, task: str) -> Path:
     return run
 
 
-def evaluate(ckpt: Path, task: str, out: Path, sampler: str = "ddim", steps: int = 16, envs: int = 8) -> dict:
+def evaluate(ckpt: Path, task: str, out: Path, sampler: str = "ddpm", steps: int = 16, envs: int = 8) -> dict:
     if not out.is_file():
         sh([DEMOKIT, "eval", "--policy", str(ckpt), "--env", task, "--episodes", str(EPISODES),
             "--max-episode-steps", str(MAX_STEPS), "--envs", str(envs), "--sampler", sampler,
@@ -90,7 +90,7 @@ def report(curves: list[dict], sweep: list[dict]) -> None:
     _plot(curves, RESULTS / "cpu_preset_curve.png")
     lines = ["# cpu preset: success vs. training step", "",
              f"100 replayed fixture demos per task, union layout and stats; {EPISODES} evaluation seeds "
-             f"disjoint from training, {MAX_STEPS}-step limit, DDIM 16 steps, 8 envs; 95% Wilson intervals.", "",
+             f"disjoint from training, {MAX_STEPS}-step limit, DDPM strided to 16 steps, 8 envs; 95% Wilson intervals.", "",
              "| task | step | training wall (whole run) | success_once | success_at_end |", "|---|---|---|---|---|"]  # fmt: skip
     for r in curves:
         lines.append(

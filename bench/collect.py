@@ -8,7 +8,10 @@ from importlib import metadata
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-ORDER = ["summary", "generate", "ppo", "replay", "subsample", "export", "export_camera", "viz", "train_eval"]
+ORDER = [
+    "summary", "cpu_preset", "eval_speed", "train_speed", "generate", "ppo", "replay", "subsample", "export",
+    "export_camera", "viz", "train_eval",
+]
 
 
 def machine() -> str:

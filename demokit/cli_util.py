@@ -9,11 +9,14 @@
 from __future__ import annotations
 
 import json
-import sys
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Sequence
 from typing import Any, TypeVar
 
 import click
+
+from demokit.progress import progress
+
+__all__ = ["progress"]  # re-exported: commands use it too
 
 T = TypeVar("T")
 
@@ -30,32 +33,6 @@ def out_dir_option(required: bool = False, help: str = "Output directory.") -> A
 
 def out_file_option(required: bool = False, help: str = "Output file.") -> Any:
     return click.option("--out", type=click.Path(dir_okay=False), required=required, help=help)
-
-
-def progress(
-    iterable: Iterable[T],
-    total: int | None = None,
-    desc: str = "",
-    unit: str = "ep",
-    postfix: Callable[[], str] | None = None,
-    initial: int = 0,
-) -> Iterator[T]:
-    """A progress bar on stderr (tqdm), quiet when stderr is not a terminal and DEMOKIT_PROGRESS is unset.
-
-    ``postfix`` (optional) is called after each item is processed; its text is shown after the bar
-    (e.g. a running success rate). ``initial`` starts the count (resumed work).
-    """
-    import os
-
-    from tqdm import tqdm
-
-    disable = not (sys.stderr.isatty() or os.environ.get("DEMOKIT_PROGRESS"))
-    kw = {"total": total, "desc": desc, "unit": unit, "disable": disable, "initial": initial}
-    with tqdm(iterable, dynamic_ncols=True, **kw) as bar:
-        for item in bar:
-            yield item
-            if postfix is not None and not disable:
-                bar.set_postfix_str(postfix())
 
 
 def print_table(rows: Sequence[Sequence[Any]], headers: Sequence[str], title: str | None = None) -> None:

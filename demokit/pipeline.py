@@ -19,8 +19,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import click
-
 from demokit.errors import BadInput
 from demokit.workspace import (
     LAYOUT_FILE,
@@ -90,12 +88,22 @@ class PipelineConfig:
         return PROFILES[self.profile][key]
 
 
+@dataclasses.dataclass(frozen=True)
+class Table:
+    """Rows a step wants shown (the command prints them)."""
+
+    title: str
+    headers: tuple[str, ...]
+    rows: list
+
+
 @dataclasses.dataclass
 class StepResult:
     name: str
     seconds: float
     made: list[str]
     note: str = ""
+    table: Table | None = None
 
 
 def _exists(folder: Path) -> bool:
@@ -139,18 +147,15 @@ def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 
 def step_layout(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.cli_util import print_table
     from demokit.layout import layout_for
 
     layout = layout_for(list(ws.layout.get("pad_to", ws.tasks)), ws.layout.get("align", "fields"))
     path = layout.write(ws.root / LAYOUT_FILE)
     sizes = ", ".join(f"{g} {n}" for g, n in layout.sizes.items())
-    print_table(
-        layout.table(),
-        ["group", "indices", "field", "tasks"],
-        title=f"union layout ({layout.align}): {sizes}",
+    table = Table(
+        f"union layout ({layout.align}): {sizes}", ("group", "indices", "field", "tasks"), layout.table()
     )
-    return StepResult("layout", 0.0, [str(path)], sizes)
+    return StepResult("layout", 0.0, [str(path)], sizes, table)
 
 
 def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
@@ -389,7 +394,13 @@ STEPS: list[tuple[str, Callable[[Workspace, PipelineConfig], StepResult]]] = [
 ]
 
 
-def run_pipeline(cfg: PipelineConfig, only: list[str] | None = None) -> list[StepResult]:
+def run_pipeline(
+    cfg: PipelineConfig,
+    only: list[str] | None = None,
+    on_step: Callable[[str], None] = lambda name: None,
+    on_result: Callable[[StepResult], None] = lambda result: None,
+) -> list[StepResult]:
+    """Run the steps in order; ``on_step`` is told each step's name as it starts, ``on_result`` its result."""
     if cfg.profile not in PROFILES:
         raise BadInput(f"unknown profile {cfg.profile!r}: choose one of {', '.join(PROFILES)}")
     ws = _open_workspace(cfg)
@@ -397,9 +408,10 @@ def run_pipeline(cfg: PipelineConfig, only: list[str] | None = None) -> list[Ste
     for name, fn in STEPS:
         if only and name not in only:
             continue
-        click.secho(f"== {name}", bold=True, err=True)
+        on_step(name)
         t0 = time.perf_counter()
         r = fn(ws, cfg)
         r.seconds = time.perf_counter() - t0
         results.append(r)
+        on_result(r)
     return results

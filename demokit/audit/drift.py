@@ -70,7 +70,7 @@ def drift(stored: dict, replayed: dict) -> dict[str, Any]:
 
 def check_replay(view, eps, cfg: AuditConfig) -> tuple[list[Finding], dict[str, Any]]:
     """Replay every episode that has env states; a finding where positions drift past ``drift_tol``."""
-    from demokit.cli_util import progress
+    from demokit.progress import progress
     from demokit.sim import make_env
 
     src = view.src

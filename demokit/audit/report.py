@@ -151,7 +151,7 @@ def audit_dataset(
     step_limit: int | None = None,
 ) -> AuditReport:
     """Every check over ``path`` (any source demokit reads); ``replay`` also re-simulates the actions."""
-    from demokit.cli_util import progress
+    from demokit.progress import progress
 
     with DatasetView(path) as view:
         eps = [_light(e) for e in progress(view.episodes(ids), total=len(ids or view.ids), desc="audit")]

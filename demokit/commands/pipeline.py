@@ -67,7 +67,17 @@ def command(
     cfg = PipelineConfig(
         Path(workspace), Path(fixtures), "tiny" if tiny else profile, force, workers, overrides
     )
-    results = run_pipeline(cfg, list(only) or None)
+
+    def show(r) -> None:
+        if r.table is not None:
+            print_table(r.table.rows, list(r.table.headers), title=r.table.title)
+
+    results = run_pipeline(
+        cfg,
+        list(only) or None,
+        on_step=lambda name: click.secho(f"== {name}", bold=True, err=True),
+        on_result=show,
+    )
     root = Path(workspace).resolve()
 
     def short(text: str) -> str:

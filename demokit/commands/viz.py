@@ -42,4 +42,7 @@ def command(
             f"{r.findings} findings -> {r.out} (open with: rerun {r.out})"
         )
     if serve:
-        viz.serve(path, episodes=spec, web_port=web_port, grpc_port=grpc_port)
+        viz.serve(
+            path, episodes=spec, web_port=web_port, grpc_port=grpc_port,
+            on_ready=lambda r: summary(f"viz: serving {r.episodes} episodes at {r.url} (Ctrl-C to stop)"),
+        )  # fmt: skip

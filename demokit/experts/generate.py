@@ -565,10 +565,10 @@ def _assemble(
     """Copy the earlier run's episodes (resume), then run the new seeds and copy their episodes in order."""
     import h5py
 
-    from demokit.cli_util import progress
     from demokit.converters.maniskill import ManiSkillWriter
     from demokit.episode import EpisodeRecord
     from demokit.pool import fork_is_safe, ordered_map
+    from demokit.progress import progress
 
     n = int(p["n"])
     env_info = env_info_for(cfg)

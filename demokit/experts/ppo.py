@@ -199,7 +199,7 @@ def _make_callback(
     point so far (highest eval success, then return; the earliest wins ties) and that point's row."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from demokit.cli_util import progress
+    from demokit.progress import progress
 
     class Curve(BaseCallback):
         """Evaluates on the fixed curve seeds every ``eval_every`` timesteps; drives the progress bar."""

@@ -23,13 +23,13 @@ from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
-from demokit.cli_util import progress
 from demokit.converters.maniskill import ManiSkillWriter
 from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
 from demokit.manifest import Manifest, manifest_beside
 from demokit.outguard import releases_claims
 from demokit.pool import ordered_map
+from demokit.progress import progress
 from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, output_entries

@@ -14,11 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
-from demokit.cli_util import progress
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
 from demokit.manifest import Manifest, manifest_beside
 from demokit.outguard import releases_claims
+from demokit.progress import progress
 from demokit.seeds import duplicate_seeds
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries

@@ -14,11 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_dir
-from demokit.cli_util import progress
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
 from demokit.manifest import Manifest, manifest_beside, stack_versions
 from demokit.outguard import guard_outputs, releases_claims
+from demokit.progress import progress
 from demokit.sources.maniskill import ManiSkillSource, trajectory_pair
 from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
 from demokit.splits.plan import METHOD, Eligibility, SeedPlan, eligible, plan_seed

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 
 from demokit.outguard import releases_claims
@@ -55,15 +56,18 @@ def write_recording(
 
 
 def serve(
-    path: Path | str, episodes: str | None = None, web_port: int = 9090, grpc_port: int = 9876
+    path: Path | str,
+    episodes: str | None = None,
+    web_port: int = 9090,
+    grpc_port: int = 9876,
+    on_ready: Callable[[VizResult], None] = lambda r: None,
 ) -> VizResult:
-    """Serve the recording to a browser viewer (``http://localhost:<web_port>``) until interrupted."""
+    """Serve the recording to a browser viewer (``http://localhost:<web_port>``) until interrupted;
+    ``on_ready`` is told where once it serves."""
     import time
 
-    from demokit.cli_util import summary
-
     r = start_server(path, episodes, web_port, grpc_port)
-    summary(f"viz: serving {r.episodes} episodes at {r.url} (Ctrl-C to stop)")
+    on_ready(r)
     try:
         while True:
             time.sleep(3600)

@@ -237,7 +237,7 @@ def add_tcp_paths(eps: list[EpisodeView]) -> None:
 def load(path: Path | str, ids: list[int] | None = None, with_findings: bool = True):
     """(view, episodes, findings) of ``path``; findings from the audit checks over the same episodes."""
     from demokit.audit.report import audit_views
-    from demokit.cli_util import progress
+    from demokit.progress import progress
 
     view = DatasetView(path)
     try:

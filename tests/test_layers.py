@@ -1,0 +1,43 @@
+"""The layers of ARCHITECTURE.md, checked: library modules never import the CLI's libraries (click, rich) or
+the CLI's helpers; only demokit/commands/, demokit/cli.py and demokit/cli_util.py do."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "demokit"
+CLI_ONLY = ("click", "rich", "demokit.cli_util", "demokit.commands", "demokit.cli")
+
+
+def _imports(path: Path) -> set[str]:
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+    return names
+
+
+def _is_cli(path: Path) -> bool:
+    rel = path.relative_to(PACKAGE).as_posix()
+    return rel.startswith("commands/") or rel in ("cli.py", "cli_util.py", "__main__.py")
+
+
+def test_library_modules_do_not_import_the_cli():
+    offenders = {
+        path.relative_to(PACKAGE).as_posix(): sorted(
+            n for n in _imports(path) if any(n == c or n.startswith(c + ".") for c in CLI_ONLY)
+        )
+        for path in PACKAGE.rglob("*.py")
+        if not _is_cli(path)
+    }
+    offenders = {k: v for k, v in offenders.items() if v}
+    assert offenders == {}, f"library modules importing CLI code: {offenders}"
+
+
+def test_the_check_sees_an_offender(tmp_path):
+    bad = tmp_path / "m.py"
+    bad.write_text("def f():\n    import click\n    from demokit.cli_util import summary\n")
+    assert _imports(bad) == {"click", "demokit.cli_util"}
