@@ -1,5 +1,5 @@
 """Evaluation speed, in one run: ``demokit eval`` of the cpu-preset PushCube policy with K envs in lockstep
-and DDIM 16, against the evaluation before batching (one env, batch-1 inference, DDPM 100 steps: the code of
+and DDPM strided to 16 steps, against the evaluation before batching (one env, batch-1 inference, DDPM 100 steps: the code of
 commit 108faf6, run from a git worktree of it) on the same policy, seeds and step limit.
 
 The old path takes about 4.6 s an episode, so it runs OLD_EPISODES episodes and its time is scaled per
@@ -21,7 +21,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 EPISODES, OLD_EPISODES, MAX_STEPS = 100, 20, 100
-ROWS = [(1, "ddpm", 100), (1, "ddim", 16), (4, "ddim", 16), (8, "ddim", 16), (12, "ddim", 16)]
+ROWS = [(1, "ddpm", 16), (4, "ddpm", 16), (8, "ddpm", 16), (16, "ddpm", 16)]
 
 
 def _eval(args: list[str], out: Path, pythonpath: str | None = None) -> tuple[float, dict]:

@@ -198,3 +198,13 @@ def test_plain_lerobot_checkpoint_uses_its_exports_manifest(run, pick_export, tm
     assert ck.layout.to_dict() == Layout.read(pick_export / "layout.json").to_dict()
     plan = eval_plan(ck, EvalConfig(plain, "PickCube-v1", episodes=1, seed=0))
     assert plan["control_mode"] == CONTROL_MODE and plan["seeds"] == [2] and plan["max_steps"] == 74
+
+
+def test_truncated_checkpoint_is_one_line(run_cli, run, tmp_path):
+    broken = tmp_path / "broken-run"
+    shutil.copytree(run, broken, symlinks=True)
+    weights = resolve_checkpoint(broken).pretrained / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:1000])
+    rc, out, err = run_cli("eval", "--policy", broken, "--env", "PickCube-v1", "--episodes", "1")
+    assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert "unreadable checkpoint" in err and "Traceback" not in err

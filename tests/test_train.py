@@ -181,3 +181,16 @@ def test_non_finite_loss_stops_training(run_cli, pick_export, tmp_path):
     assert rc == 2 and len(err.strip().splitlines()) == 1, err
     assert "non-finite loss" in err and "at step" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_string_fps_in_info_json_is_one_line(run_cli, pick_export, tmp_path):
+    import shutil
+
+    bad = tmp_path / "fps-export"
+    shutil.copytree(pick_export, bad)
+    info = json.loads((bad / "meta" / "info.json").read_text())
+    info["fps"] = "20"
+    (bad / "meta" / "info.json").write_text(json.dumps(info))
+    rc, out, err = run_cli("train", "--dataset", bad, "--steps", "1", "--out", tmp_path / "o")
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "'fps'" in err and "Traceback" not in err

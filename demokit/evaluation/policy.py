@@ -4,7 +4,7 @@ episodes (one per env), each with its own seeded sampling noise."""
 from __future__ import annotations
 
 import contextlib
-import sys
+import io
 from pathlib import Path
 
 import numpy as np
@@ -29,14 +29,22 @@ class LoadedPolicy:
         cfg.device = device
         cfg.pretrained_path = Path(pretrained)
         self.config = cfg
-        with contextlib.redirect_stdout(sys.stderr):  # LeRobot prints "Loading weights ..." on stdout
-            self.policy = get_policy_class(cfg.type).from_pretrained(str(pretrained), config=cfg)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # LeRobot prints "Loading weights from ..."
+                self.policy = get_policy_class(cfg.type).from_pretrained(str(pretrained), config=cfg)
+            self.preprocessor, self.postprocessor = make_pre_post_processors(
+                policy_cfg=cfg,
+                pretrained_path=str(pretrained),
+                preprocessor_overrides={"device_processor": {"device": device}},
+            )
+        except Exception as e:  # safetensors, torch and JSON errors of a truncated or garbled checkpoint
+            if not _is_checkpoint_error(e):
+                raise
+            raise BadInput(
+                f"{pretrained}: unreadable checkpoint weights or processors ({type(e).__name__}: {e})"
+            ) from e
         self.policy.eval()
-        self.preprocessor, self.postprocessor = make_pre_post_processors(
-            policy_cfg=cfg,
-            pretrained_path=str(pretrained),
-            preprocessor_overrides={"device_processor": {"device": device}},
-        )
+        _check_finite_weights(self.policy, pretrained)
         self.device = device
         self.action_dim = int(cfg.output_features["action"].shape[0])
         self.input_shapes = {k: tuple(v.shape) for k, v in cfg.input_features.items()}
@@ -80,6 +88,22 @@ class LoadedPolicy:
 SAMPLERS = ("ddim", "ddpm")
 
 
+def _is_checkpoint_error(e: Exception) -> bool:
+    """Errors that mean the files are broken, not that demokit has a bug."""
+    names = {"SafetensorError", "HeaderTooLarge", "HeaderTooSmall", "InvalidHeaderDeserialization"}
+    return (
+        isinstance(e, OSError | ValueError | KeyError | RuntimeError | EOFError) or type(e).__name__ in names
+    )
+
+
+def _check_finite_weights(policy, pretrained: Path) -> None:
+    import torch
+
+    for name, t in policy.state_dict().items():
+        if t.is_floating_point() and not torch.isfinite(t).all():
+            raise BadInput(f"{pretrained}: the checkpoint's {name} holds NaN or Inf")
+
+
 class SeededSampler:
     """Replaces a LeRobot ``DiffusionModel``'s ``conditional_sample``: the same denoising loop, with one
     ``torch.Generator`` per batch row (seeded from that episode's evaluation seed), so an episode's actions
@@ -95,7 +119,9 @@ class SeededSampler:
         base = model.noise_scheduler
         # "trailing" spacing: the first of few DDIM steps starts at the last training timestep (pure noise);
         # diffusers' default "leading" starts 100 // S - 1 steps short of it
-        ddim = DDIMScheduler.from_config(base.config, timestep_spacing="trailing") if sampler == "ddim" else None
+        ddim = (
+            DDIMScheduler.from_config(base.config, timestep_spacing="trailing") if sampler == "ddim" else None
+        )
         self.scheduler = ddim or base
         self.steps = int(steps or model.num_inference_steps)
         if not 1 <= self.steps <= base.config.num_train_timesteps:

@@ -42,6 +42,7 @@ from demokit.training.presets import (
     preset,
     warmup_steps,
 )
+from demokit.validation import check_dataset
 from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
 
 POLICIES = ("diffusion",)
@@ -202,6 +203,7 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
 
     if not 0 <= cfg.seed <= MAX_SEED:
         raise BadInput(f"--seed {cfg.seed}: a training seed must be between 0 and {MAX_SEED}")
+    check_dataset(cfg.dataset)  # the gate every command passes: info.json, parquet, each episode's schema
     data = read_dataset(cfg.dataset)
     check_finite_dataset(data.root)
     source = resolve_checkpoint(cfg.init_from) if cfg.init_from else None
