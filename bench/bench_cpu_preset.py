@@ -24,7 +24,8 @@ DATA = ROOT / "studies" / "data" / "lerobot"
 RESULTS = ROOT / "bench" / "results"
 DEMOKIT = str(Path(sys.executable).parent / "demokit")
 EPISODES, MAX_STEPS = 100, 100
-PLAN = {"PushCube-v1": (2000, 500), "PickCube-v1": (4000, 1000)}  # steps, checkpoint every
+# (task, steps, checkpoint every): the preset's default 2,000 steps, and longer runs
+RUNS = [("PushCube-v1", 2000, 500), ("PickCube-v1", 4000, 1000), ("PushCube-v1", 4000, 1000)]
 SAMPLERS = [("ddpm", 100), ("ddpm", 25), ("ddpm", 16), ("ddpm", 8), ("ddim", 100), ("ddim", 16)]
 
 
@@ -34,8 +35,7 @@ def sh(cmd: list[str]) -> float:
     return time.perf_counter() - t0
 
 
-def train(work: Path, task: str) -> Path:
-    steps, every = PLAN[task]
+def train(work: Path, task: str, steps: int = 2000, every: int = 500) -> Path:
     run = work / f"{task}-cpu-{steps}"
     if not (run / "manifest.json").is_file():
         sh([DEMOKIT, "train", "--dataset", str(DATA / task / "n100-seed0"), "--preset", "cpu",
@@ -51,15 +51,17 @@ def evaluate(ckpt: Path, task: str, out: Path, sampler: str = "ddpm", steps: int
     return json.loads(out.read_text())
 
 
-def curve(work: Path, task: str) -> list[dict]:
-    run = train(work, task)
+def curve(work: Path, task: str, steps: int, every: int) -> list[dict]:
+    run = train(work, task, steps, every)
     manifest = json.loads((run / "manifest.json").read_text())
     rows = []
     for ck in sorted((run / "lerobot" / "checkpoints").glob("[0-9]*")):
-        rep = evaluate(ck, task, work / "evals" / f"{task}-{ck.name}.json")
+        first = next(st for t, st, _ in RUNS if t == task) == steps  # a task's first run: plain names
+        name = f"{task}-{ck.name}" if first else f"{task}-{steps}-{ck.name}"
+        rep = evaluate(ck, task, work / "evals" / f"{name}.json")
         so, se = rep["success_once"], rep["success_at_end"]
         rows.append({
-            "task": task, "step": int(ck.name), "train_seconds": manifest["results"]["seconds"],
+            "task": task, "run_steps": steps, "step": int(ck.name), "train_seconds": manifest["results"]["seconds"],
             "success_once": so["rate"], "once_lo": so["ci95"][0], "once_hi": so["ci95"][1],
             "success_at_end": se["rate"], "end_lo": se["ci95"][0], "end_hi": se["ci95"][1],
             "eval_seconds": rep["seconds"],
@@ -91,10 +93,12 @@ def report(curves: list[dict], sweep: list[dict]) -> None:
     lines = ["# cpu preset: success vs. training step", "",
              f"100 replayed fixture demos per task, union layout and stats; {EPISODES} evaluation seeds "
              f"disjoint from training, {MAX_STEPS}-step limit, DDPM strided to 16 steps, 8 envs; 95% Wilson intervals.", "",
-             "| task | step | training wall (whole run) | success_once | success_at_end |", "|---|---|---|---|---|"]  # fmt: skip
+             "| task | run | step | training wall (whole run) | success_once | success_at_end |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
     for r in curves:
         lines.append(
-            f"| {r['task']} | {r['step']} | {r['train_seconds'] / 60:.1f} min | {100 * r['success_once']:.0f}% "
+            f"| {r['task']} | {r['run_steps']} steps | {r['step']} | {r['train_seconds'] / 60:.1f} min | "
+            f"{100 * r['success_once']:.0f}% "
             f"[{100 * r['once_lo']:.0f}, {100 * r['once_hi']:.0f}] | {100 * r['success_at_end']:.0f}% "
             f"[{100 * r['end_lo']:.0f}, {100 * r['end_hi']:.0f}] |"
         )
@@ -115,8 +119,9 @@ def _plot(rows: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    for task in dict.fromkeys(r["task"] for r in rows):
-        rs = [r for r in rows if r["task"] == task]
+    for task, steps in dict.fromkeys((r["task"], r["run_steps"]) for r in rows):
+        rs = [r for r in rows if (r["task"], r["run_steps"]) == (task, steps)]
+        task = f"{task} ({steps} steps)"
         x = [r["step"] for r in rs]
         ax.plot(x, [r["success_once"] for r in rs], marker="o", label=f"{task} success_once")
         ax.fill_between(x, [r["once_lo"] for r in rs], [r["once_hi"] for r in rs], alpha=0.15)
@@ -131,12 +136,13 @@ def _plot(rows: list[dict], path: Path) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--tasks", default="PushCube-v1,PickCube-v1")
+    ap.add_argument("--tasks", default="PushCube-v1,PickCube-v1", help="runs of these tasks (of RUNS)")
     ap.add_argument("--work", type=Path, default=ROOT / "studies" / "data" / "bench-cpu")
     ap.add_argument("--no-sweep", action="store_true")
     a = ap.parse_args()
     (a.work / "evals").mkdir(parents=True, exist_ok=True)
-    curves = [r for task in a.tasks.split(",") for r in curve(a.work, task)]
+    tasks = a.tasks.split(",")
+    curves = [r for task, steps, every in RUNS if task in tasks for r in curve(a.work, task, steps, every)]
     sweep = [] if a.no_sweep or "PushCube-v1" not in a.tasks else sampler_sweep(a.work)
     report(curves, sweep)
 
