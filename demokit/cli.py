@@ -88,6 +88,16 @@ def _usage_line(e: click.ClickException) -> str:
     return f"{where}: error: {_one_line(e.format_message())}{hint}"
 
 
+def _error_line(message: str) -> str:
+    """``demokit: error: MESSAGE``; a message that names its command (``demokit replay: give ...``, as the
+    library says it to its own callers) names it once: ``demokit replay: error: give ...``."""
+    head, sep, rest = message.partition(": ")
+    words = head.split()
+    if sep and len(words) == 2 and words[0] == "demokit" and words[1] in COMMANDS:
+        return f"{head}: error: {rest}"
+    return f"demokit: error: {message}"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args
@@ -110,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     except DemokitError as e:
         if debug:
             raise
-        click.echo(f"demokit: error: {_one_line(str(e))}", err=True)
+        click.echo(_error_line(_one_line(str(e))), err=True)
         return e.exit_code
     except OSError as e:
         if debug:

@@ -103,6 +103,7 @@ class Manifest:
         default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds")
     )
     schema: int = MANIFEST_SCHEMA
+    paths: str = ""  # what the paths in the file are relative to (demokit.portable); "" in older manifests
 
     def __post_init__(self) -> None:
         if self.kind not in MANIFEST_KINDS:
@@ -127,8 +128,16 @@ class Manifest:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     def write(self, path: Path | str) -> Path:
+        """Write the manifest with its paths portable (demokit.portable: relative to the workspace, or to
+        the folder holding the dataset ``path`` is written in; SHA-256 stays the inputs' identity)."""
+        from demokit.portable import base_for
+
         path = Path(path)
-        path.write_text(dumps_readable(self.as_parent()) + "\n")  # dumping needs no copy
+        base = base_for(path.parent)
+        data = base.tree(self.as_parent())
+        data["command"] = base.command(self.command, typed_here=self.command == current_command())
+        data["paths"] = base.kind
+        path.write_text(dumps_readable(data) + "\n")
         return path
 
     @classmethod

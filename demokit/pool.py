@@ -90,5 +90,13 @@ def ordered_map(
             yield fn(t)
         return
     ctx = mp.get_context(start_method)
-    with ctx.Pool(workers, initializer=_init, initargs=(initializer, initargs)) as pool:
+    pool = ctx.Pool(workers, initializer=_init, initargs=(initializer, initargs))
+    done = False
+    try:
         yield from pool.imap(fn, tasks, chunksize=1)
+        done = True
+    finally:
+        # done: the workers exit on their own, running their clean-ups (a worker's tqdm lock is a named
+        # semaphore: killed by terminate(), it was reported as "leaked" by resource_tracker at exit)
+        pool.close() if done else pool.terminate()
+        pool.join()

@@ -67,9 +67,22 @@ def card_text(
 
     m = dataset_manifest(dataset_path)
     p = Path(named or dataset_path).resolve()
-    ws = find_workspace(p if named is not None or p.is_dir() else p.parent)
+    folder = p if named is not None or p.is_dir() else p.parent
+    ws = find_workspace(folder)
     name = dataset_name(p, ws.root if ws else None)
+    m = portable_manifest(m, folder)
     return render_card(m, audit if audit is not None else find_audit(p), name=name, license=license)
+
+
+def portable_manifest(m: Manifest, folder: Path) -> Manifest:
+    """``m`` with its paths relative to the workspace or the dataset's folder (older manifests recorded
+    absolute paths; demokit.portable)."""
+    from demokit.portable import base_for
+
+    base = base_for(folder)
+    data = base.tree(m.as_parent())
+    data["paths"] = m.paths or base.kind
+    return Manifest.from_dict(data)
 
 
 def card_inside(tmp: Path, folder: Path) -> Path | None:

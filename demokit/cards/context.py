@@ -118,6 +118,7 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
         "sources": _sources(steps),
         "versions": sorted(m.versions.items()),
         "command": m.command,
+        "paths": m.paths or "as recorded",
     }
     # what it is
     fmt = (export.parameters.get("format") if export else None) or "maniskill"

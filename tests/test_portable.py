@@ -1,0 +1,106 @@
+"""Outputs that travel: no absolute path of the building machine in any file of a fresh replay, split,
+export (LeRobot and zarr), card or manifest; paths in manifests are relative to the workspace or to the
+folder holding the dataset, with SHA-256 as the inputs' identity."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from conftest import FIXTURES, PUSH, write_subset
+
+from demokit.manifest import Manifest
+from demokit.portable import DATASET_BASE, WORKSPACE_BASE, base_for
+
+ENV = "PushCube-v1"
+
+
+def _hits(folder: Path, needles: list[str]) -> list[str]:
+    found = []
+    for f in sorted(p for p in folder.rglob("*") if p.is_file()):
+        data = f.read_bytes()
+        found += [f"{f.relative_to(folder)}: {n}" for n in needles if n.encode() in data]
+    return found
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> Path:
+    """A workspace built by the CLI from a temp dir (run from the workspace root, absolute input paths),
+    plus a zarr export outside any workspace (its card is its README.md)."""
+    from demokit.cli import main
+
+    root = tmp_path_factory.mktemp("portable")
+    src = write_subset(PUSH, root / "given" / "trajectory.h5", [0, 1])
+    ws = root / "ws"
+    assert main(["init", str(ws), "--env", ENV]) == 0
+    split = f"splits/{ENV}/replayed/n2-seed0"
+    steps = [
+        ["replay", str(src), "-c", "pd_ee_delta_pos", "-o", "state", "--out", f"{ws}/demos/{ENV}/replayed"],
+        ["subsample", f"{ws}/demos/{ENV}/replayed", "--sizes", "1,2", "--seed", "0", "--out",
+         f"{ws}/splits/{ENV}/replayed"],
+        ["export", f"{ws}/{split}/trajectory.h5", "--format", "lerobot", "--out", f"{ws}/exports/lerobot/{ENV}/n2"],
+        ["export", f"{ws}/{split}/trajectory.h5", "--format", "zarr", "--out", f"{ws}/exports/zarr/{ENV}/n2"],
+        ["card", f"{ws}/exports/zarr/{ENV}/n2", "--force"],
+        ["export", f"{ws}/{split}/trajectory.h5", "--format", "zarr", "--out", f"{root}/outside/n2.zarr"],
+    ]  # fmt: skip
+    import os
+
+    here = os.getcwd()
+    os.chdir(root / "given")  # not the workspace: relative paths would be the working directory's
+    try:
+        for args in steps:
+            assert main(args) == 0, args
+    finally:
+        os.chdir(here)
+    return root
+
+
+def test_no_absolute_path_in_any_output_file(built):
+    needles = [str(built), str(built.resolve()), str(FIXTURES.parent.resolve()), str(Path.cwd())]
+    for folder in ("ws/demos", "ws/splits", "ws/exports", "ws/data_cards", "outside"):
+        assert (built / folder).is_dir()
+        assert _hits(built / folder, needles) == [], folder
+
+
+def test_manifest_paths_are_relative_to_the_workspace(built):
+    ws = built / "ws"
+    m = Manifest.read(ws / "exports" / "lerobot" / ENV / "n2" / "manifest.json")
+    assert m.paths == WORKSPACE_BASE
+    assert m.parameters["out"] == f"exports/lerobot/{ENV}/n2"
+    split = f"splits/{ENV}/replayed/n2-seed0/trajectory.h5"
+    assert m.inputs[0]["path"] == split and len(m.inputs[0]["sha256"]) == 64
+    assert m.command == f"demokit export {split} --format lerobot --out exports/lerobot/{ENV}/n2"
+    replay = m.find("replay")
+    assert replay is not None and replay.inputs[0]["path"] == "../given/trajectory.h5"
+    assert replay.command.endswith(f"--out demos/{ENV}/replayed")
+    assert m.find("split").command.endswith(f"--out splits/{ENV}/replayed")
+    assert (ws / split).is_file()  # a relative path opens from the workspace root
+    cards = [c.read_text() for c in (ws / "data_cards").glob("*.md")]
+    assert cards and all(WORKSPACE_BASE in c for c in cards)
+
+
+def test_outside_a_workspace_paths_are_relative_to_the_dataset_folder(built):
+    m = Manifest.read(built / "outside" / "n2.zarr" / "manifest.json")
+    assert m.paths == DATASET_BASE
+    assert m.parameters["out"] == "n2.zarr"
+    assert m.inputs[0]["path"] == f"../ws/splits/{ENV}/replayed/n2-seed0/trajectory.h5"
+    readme = (built / "outside" / "n2.zarr" / "README.md").read_text()
+    assert DATASET_BASE in readme
+    assert json.loads((built / "outside" / "n2.zarr" / "layout.json").read_text())
+
+
+def test_base_rules(tmp_path):
+    (tmp_path / "ws").mkdir()
+    (tmp_path / "ws" / "demokit.toml").write_text('[tasks]\nenvs = ["PushCube-v1"]\n')
+    b = base_for(tmp_path / "ws" / "exports" / ".n2.tmp-123")
+    assert b.kind == WORKSPACE_BASE
+    assert b.rel(tmp_path / "ws" / "exports" / ".n2.tmp-123" / "meta") == "exports/n2/meta"
+    assert b.rel("/nonexistent-root/a/b/c/d.h5") == "…/b/c/d.h5"
+    assert (
+        b.text("see https://example.org/a/b and 1/2 frames/s")
+        == "see https://example.org/a/b and 1/2 frames/s"
+    )
+    assert b.text(f"{tmp_path}/ws/demos/x: bad") == "demos/x: bad"
+    out = base_for(tmp_path / "out")
+    assert out.kind == DATASET_BASE and out.rel(tmp_path / "push" / "t.h5") == "push/t.h5"
