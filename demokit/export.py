@@ -28,6 +28,8 @@ from demokit.converters.frames import TIME_PADDING, Frames, camera_images, episo
 from demokit.converters.stats import STATS_CHOICES, StatsAccumulator, stats_to_json
 from demokit.errors import BadInput
 from demokit.layout import ALIGNMENTS, Layout, layout_for
+from demokit.layout import ENV_STATE as ENV_STATE_KEY
+from demokit.layout import STATE as STATE_KEY
 from demokit.manifest import Manifest, manifest_beside
 from demokit.outguard import releases_claims
 from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
@@ -155,6 +157,18 @@ def _split_envs(pad_to: Sequence[str] | str) -> list[str]:
     return list(dict.fromkeys(e.strip() for s in items for e in s.split(",") if e.strip()))
 
 
+def export_action_names(layout: Layout, control_mode: str) -> list[str]:
+    """What each action dimension of the layout commands (``ee.dx`` ... ``gripper``; ``pad`` past every
+    task's own size), from the controller of the layout's widest task (demokit.audit.spec)."""
+    from demokit.audit.spec import action_spec
+    from demokit.converters.lerobot import action_names
+
+    if not layout.action_dims:
+        return []
+    widest = max(layout.action_dims, key=lambda e: layout.action_dims[e])
+    return action_names(layout, action_spec(widest, control_mode).names)
+
+
 # --- mixtures -------------------------------------------------------------------------------------------
 def mixture_repeats(base_frames: int, target_lengths: list[int], share: float, seed: int) -> list[int]:
     """Copies of each target episode so target frames make up ``share`` of all frames (as near as whole
@@ -256,6 +270,7 @@ class _ShardJob:
     repo_id: str
     fps: int
     cameras: dict[str, tuple[int, ...]]
+    action_names: list[str] = dataclasses.field(default_factory=list)
 
 
 def _write_lerobot_shard(job: _ShardJob) -> int:
@@ -267,7 +282,7 @@ def _write_lerobot_shard(job: _ShardJob) -> int:
     layout = Layout.from_dict(job.layout)
     sources = [ManiSkillSource(p) for p in job.paths]
     try:
-        writer = LeRobotWriter(job.root, job.repo_id, job.fps, layout, job.cameras)
+        writer = LeRobotWriter(job.root, job.repo_id, job.fps, layout, job.cameras, job.action_names)
         try:
             for _, fr in _iter_frames(sources, job.plan, layout):
                 writer.write(fr)
@@ -321,13 +336,14 @@ def _write_lerobot(
     fps: int,
     cameras: dict[str, tuple[int, ...]],
     workers: int,
+    names: list[str],
 ) -> None:
     from demokit.pool import fork_is_safe, ordered_map
 
     paths = [str(s.h5_path) for s in sources]
     tmp.rmdir()  # LeRobotDataset.create makes the root itself
     if workers <= 1 or len(plan) < 2:
-        _write_lerobot_shard(_ShardJob(paths, plan, layout.to_dict(), str(tmp), repo_id, fps, cameras))
+        _write_lerobot_shard(_ShardJob(paths, plan, layout.to_dict(), str(tmp), repo_id, fps, cameras, names))
         return
     from lerobot.datasets.aggregate import aggregate_datasets
 
@@ -338,7 +354,9 @@ def _write_lerobot(
     try:
         parts = _shards(plan, workers)
         jobs = [
-            _ShardJob(paths, part, layout.to_dict(), str(shard_dir / f"shard-{i:03d}"), repo_id, fps, cameras)
+            _ShardJob(
+                paths, part, layout.to_dict(), str(shard_dir / f"shard-{i:03d}"), repo_id, fps, cameras, names
+            )
             for i, part in enumerate(parts)
         ]
         # this process imported LeRobot and built no simulator: forked shard writers skip the imports
@@ -359,8 +377,11 @@ def _write_lerobot(
         shutil.rmtree(shard_dir, ignore_errors=True)
 
 
-def _write_zarr(tmp: Path, sources: list, plan: list[PlannedEpisode], layout: Layout) -> StatsAccumulator:
-    """Write the store; returns the statistics of its distinct episodes (for ``--stats own``)."""
+def _write_zarr(
+    tmp: Path, sources: list, plan: list[PlannedEpisode], layout: Layout, about: dict[str, Any]
+) -> StatsAccumulator:
+    """Write the store (``about``: what its attributes say, see ``_zarr_attrs``); returns the statistics
+    of its distinct episodes (for ``--stats own``)."""
     from demokit.converters.zarr_store import ZarrWriter
 
     writer, own = ZarrWriter(tmp), StatsAccumulator()
@@ -369,7 +390,44 @@ def _write_zarr(tmp: Path, sources: list, plan: list[PlannedEpisode], layout: La
         if p.copy == 0:
             own.add(fr)
     writer.close()
+    writer.describe(about, _zarr_array_attrs(layout, about["action_names"], about["cameras"]))
     return own
+
+
+def _zarr_attrs(
+    lay: Layout, fps: int, control_mode: str, tasks: dict[str, str], names: list[str], cameras: dict
+) -> dict[str, Any]:
+    """The store's own description (root ``.zattrs``; each array's repeats it)."""
+    return {
+        "format": "Diffusion Policy replay buffer (demokit export)",
+        "fps": fps,
+        "env_ids": lay.env_ids,
+        "control_mode": control_mode,
+        "tasks": tasks,
+        "state": f"{STATE_KEY} then {ENV_STATE_KEY}, padded to the layout",
+        "state_names": lay.dim_names(STATE_KEY) + lay.dim_names(ENV_STATE_KEY),
+        "action_names": names,
+        "cameras": sorted(cameras),
+        "layout": lay.to_dict(),
+    }
+
+
+def _zarr_array_attrs(lay: Layout, names: list[str], cameras: list[str]) -> dict[str, dict[str, Any]]:
+    n_state = lay.sizes[STATE_KEY]
+    out: dict[str, dict[str, Any]] = {
+        "data/state": {
+            "names": lay.dim_names(STATE_KEY) + lay.dim_names(ENV_STATE_KEY),
+            "parts": {STATE_KEY: [0, n_state], ENV_STATE_KEY: [n_state, n_state + lay.sizes[ENV_STATE_KEY]]},
+        },
+        "data/action": {"names": names},
+        "data/reward": {"description": "reward of the step"},
+        "data/done": {"description": "true on the last frame of an episode"},
+        "data/success": {"description": "the env's success flag after the step"},
+        "meta/episode_ends": {"description": "end index (exclusive) of each episode in data/*"},
+    }
+    for cam in cameras:
+        out[f"data/{cam}"] = {"names": ["height", "width", "channels"], "description": f"camera {cam}, rgb"}
+    return out
 
 
 # --- the export -----------------------------------------------------------------------------------------
@@ -443,6 +501,7 @@ def export_dataset(
         if not plan:
             raise BadInput("the inputs hold no episodes")
         cameras = _cameras(sources)
+        names = export_action_names(lay, control_mode)
 
         acc = None
         stat_paths: list[str] = []
@@ -467,9 +526,10 @@ def export_dataset(
         repo_id = repo_id or f"{DEFAULT_REPO_PREFIX}/{out.name}"
         with atomic_dir(out, force=force) as tmp:
             if fmt == "lerobot":
-                _write_lerobot(tmp, sources, plan, lay, repo_id, fps, cameras, workers)
+                _write_lerobot(tmp, sources, plan, lay, repo_id, fps, cameras, workers, names)
             else:
-                own = _write_zarr(tmp, sources, plan, lay)
+                about = _zarr_attrs(lay, fps, control_mode, tasks, names, cameras)
+                own = _write_zarr(tmp, sources, plan, lay, about)
             stats_written = None
             if acc is not None:
                 numeric = acc.stats()
@@ -480,8 +540,10 @@ def export_dataset(
                     write_stats(tmp, numeric)
             if fmt == "lerobot":
                 from demokit.converters.lerobot import sort_stats
+                from demokit.converters.train_command import write_train_files
 
                 sort_stats(tmp)
+                write_train_files(tmp, repo_id)  # the lerobot-train command that works for it
             if fmt == "zarr":
                 (tmp / STATS_FILE).write_text(
                     json.dumps(stats_written or stats_to_json(own.stats()), indent=1) + "\n"

@@ -42,6 +42,7 @@ def built(tmp_path_factory) -> Path:
         ["export", f"{ws}/{split}/trajectory.h5", "--format", "lerobot", "--out", f"{ws}/exports/lerobot/{ENV}/n2"],
         ["export", f"{ws}/{split}/trajectory.h5", "--format", "zarr", "--out", f"{ws}/exports/zarr/{ENV}/n2"],
         ["card", f"{ws}/exports/zarr/{ENV}/n2", "--force"],
+        ["card", f"{ws}/exports/lerobot/{ENV}/n2", "--force"],
         ["export", f"{ws}/{split}/trajectory.h5", "--format", "zarr", "--out", f"{root}/outside/n2.zarr"],
     ]  # fmt: skip
     import os
@@ -104,3 +105,48 @@ def test_base_rules(tmp_path):
     assert b.text(f"{tmp_path}/ws/demos/x: bad") == "demos/x: bad"
     out = base_for(tmp_path / "out")
     assert out.kind == DATASET_BASE and out.rel(tmp_path / "push" / "t.h5") == "push/t.h5"
+
+
+def test_zarr_store_describes_itself_and_readme_snippet_runs(built):
+    import re
+    import textwrap
+
+    import zarr
+
+    store = built / "outside" / "n2.zarr"
+    root = zarr.open_group(str(store), mode="r")
+    names = ["ee.dx", "ee.dy", "ee.dz", "gripper"]
+    assert root.attrs["fps"] == 20 and root.attrs["env_ids"] == [ENV]
+    assert root.attrs["control_mode"] == "pd_ee_delta_pos" and root.attrs["action_names"] == names
+    assert root.attrs["layout"]["tasks"]
+    for path in ("data/state", "data/action", "data/reward", "meta/episode_ends"):
+        attrs = root[path].attrs
+        assert attrs["fps"] == 20 and attrs["control_mode"] == "pd_ee_delta_pos" and "layout" in attrs
+    assert root["data/action"].attrs["names"] == names
+    assert len(root["data/state"].attrs["names"]) == root["data/state"].shape[1]
+    # the README's snippet, as written, on this store
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "meta/episode_ends" in b)
+    scope: dict = {}
+    exec(textwrap.dedent(block).replace("./n25.zarr", str(store)), scope)  # noqa: S102
+    assert scope["names"] == names and scope["fps"] == 20
+    assert len(scope["episode0"]["action"]) == scope["ends"][0]
+
+
+def test_action_names_in_lerobot_info_and_cards(built):
+    ws = built / "ws"
+    info = json.loads((ws / "exports" / "lerobot" / ENV / "n2" / "meta" / "info.json").read_text())
+    assert info["features"]["action"]["names"] == ["ee.dx", "ee.dy", "ee.dz", "gripper"]
+    from huggingface_hub import DatasetCard
+
+    zcard = DatasetCard.load(built / "outside" / "n2.zarr" / "README.md")
+    assert not zcard.data.get("configs")  # no `datasets` builder reads a zarr store
+    lcard = (ws / "data_cards" / f"lerobot-{ENV}-n2.md").read_text()
+    assert "--policy.push_to_hub=false" in lcard and "lerobot_train.sh" in lcard
+
+
+def test_readme_shows_the_written_command():
+    from demokit.converters.train_command import train_command
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert train_command("demokit/n25", "./n25") in readme

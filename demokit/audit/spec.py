@@ -15,7 +15,7 @@ import numpy as np
 
 @dataclasses.dataclass(frozen=True)
 class ActionSpec:
-    """What one env's controller takes: bounds, names like ``arm.0`` / ``gripper.0``, the gripper slice."""
+    """What one env's controller takes: bounds, names like ``ee.dx`` / ``gripper``, the gripper slice."""
 
     env_id: str
     control_mode: str
@@ -29,10 +29,13 @@ class ActionSpec:
 
     @property
     def names(self) -> list[str]:
+        """What each dimension commands (``ee.dx ee.dy ee.dz gripper`` under pd_ee_delta_pos), named from
+        the controller's parts and the control mode (see ``part_names``)."""
         out = [f"{i}" for i in range(self.dim)]
+        arms = [p for p in self.parts if p[0] != "gripper"]
         for name, a, b in self.parts:
-            for i in range(a, b):
-                out[i] = f"{name}.{i - a}"
+            mode = self.control_mode if len(arms) == 1 else ""  # one mode string for several parts: generic
+            out[a:b] = part_names(name, b - a, mode)
         return out
 
     @property
@@ -53,6 +56,28 @@ class ActionSpec:
     def is_delta(self) -> bool:
         """Delta controllers: a zero action means 'do not move'; absolute ones hold the last target."""
         return "delta" in self.control_mode or "vel" in self.control_mode
+
+
+_EE_DELTA = ("ee.dx", "ee.dy", "ee.dz", "ee.drx", "ee.dry", "ee.drz")
+_EE_ABS = ("ee.x", "ee.y", "ee.z", "ee.rx", "ee.ry", "ee.rz")
+
+
+def part_names(part: str, n: int, control_mode: str) -> list[str]:
+    """Names of the ``n`` dimensions of one controller part (ManiSkill's ``action_mapping``) under
+    ``control_mode``: ``gripper``; end-effector ``ee.dx``... (delta) or ``ee.x``... (absolute; ``rx ry rz``
+    axis-angle); joints ``joint0``... (target positions), ``joint0.delta``, ``joint0.vel``; else
+    ``<part>.<i>``."""
+    words = control_mode.split("_")
+    if part == "gripper":
+        return ["gripper"] if n == 1 else [f"gripper.{i}" for i in range(n)]
+    if "ee" in words and n in (3, 6):
+        return list((_EE_DELTA if "delta" in words else _EE_ABS)[:n])
+    if "joint" in words:
+        if "vel" in words and "pos" in words and n % 2 == 0:
+            return [f"joint{i}" for i in range(n // 2)] + [f"joint{i}.vel" for i in range(n // 2)]
+        suffix = ".delta" if "delta" in words else ".vel" if "vel" in words else ""
+        return [f"joint{i}{suffix}" for i in range(n)]
+    return [f"{part}.{i}" for i in range(n)]
 
 
 def _derive(env_id: str, control_mode: str) -> dict:

@@ -6,11 +6,13 @@ from pathlib import Path
 from typing import Any
 
 from demokit.cards.context import card_context
+from demokit.converters.train_command import train_command
 from demokit.manifest import Manifest
 
 TEMPLATE = Path(__file__).with_name("TEMPLATE.md")
 DEFAULT_LICENSE = "apache-2.0"  # ManiSkill3's license; the fixtures are generated with it
-_DATA_FILES = {"lerobot": "data/*/*.parquet", "zarr": "data/**", "maniskill": "*.h5"}
+# what `datasets.load_dataset` reads (parquet, hdf5); a zarr store has no `datasets` builder: no config
+_DATA_FILES = {"lerobot": "data/*/*.parquet", "maniskill": "*.h5"}
 _FORMAT_LINE = {
     "lerobot": "LeRobot dataset v3.0 (parquet frames, `meta/` info, stats and episodes)",
     "zarr": "Diffusion Policy zarr replay buffer (`data/*` arrays, `meta/episode_ends`)",
@@ -41,9 +43,12 @@ def _how_to(ctx: dict[str, Any]) -> str:
             f'ds = LeRobotDataset("{repo}", root="./{name}", video_backend="pyav")\n'
             "frame = ds[0]  # observation.state, observation.environment_state, action, ...\n"
             "```\n\n"
-            f"Train LeRobot's diffusion policy on it: `demokit train --dataset ./{name} --out runs/{name}` "
-            f"(or `lerobot-train --policy.type=diffusion --dataset.repo_id={repo} --dataset.root=./{name}`); "
-            "evaluate in the simulator with `demokit eval`, which pads observations with the same layout."
+            f"Train LeRobot's diffusion policy on it: `demokit train --dataset ./{name} --out runs/{name}`, "
+            "or LeRobot's own trainer as written in the export's `lerobot_train.sh` (from any folder; "
+            "`--steps=N --output_dir=DIR` added after it) and `lerobot_train.json` "
+            "(`lerobot-train --config_path=lerobot_train.json`, run in the export's folder):\n\n"
+            f"```bash\n{train_command(repo, f'./{name}')}\n```\n\n"
+            "Evaluate in the simulator with `demokit eval`, which pads observations with the same layout."
         )
     if ctx["format"] == "zarr":
         return (
@@ -79,7 +84,9 @@ def render_card(
         license=license,
         task_categories=["robotics"],
         tags=list(dict.fromkeys(t for t in tags if t and t != "unknown")),
-        configs=[{"config_name": "default", "data_files": _DATA_FILES.get(ctx["format"], "**")}],
+        configs=[{"config_name": "default", "data_files": _DATA_FILES[ctx["format"]]}]
+        if ctx["format"] in _DATA_FILES
+        else None,
         size_categories=[_size_category(ctx["stats"]["frames"])],
         pretty_name=name,
     )

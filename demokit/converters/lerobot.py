@@ -21,7 +21,9 @@ from demokit.layout import ENV_STATE, STATE, Layout
 VIDEO_CODEC = "h264"  # decodable by pyav everywhere; LeRobot's default (libsvtav1) is slower on CPU
 
 
-def lerobot_features(layout: Layout, cameras: dict[str, tuple[int, ...]] | None = None) -> dict[str, dict]:
+def lerobot_features(
+    layout: Layout, cameras: dict[str, tuple[int, ...]] | None = None, names: list[str] | None = None
+) -> dict[str, dict]:
     """LeRobot feature schema of an export: padded groups with per-dimension names, per-frame flags."""
     action_dim = layout.action_dim
     if action_dim is None:
@@ -33,7 +35,7 @@ def lerobot_features(layout: Layout, cameras: dict[str, tuple[int, ...]] | None 
             "shape": (layout.sizes[ENV_STATE],),
             "names": layout.dim_names(ENV_STATE),
         },
-        ACTION: {"dtype": "float32", "shape": (action_dim,), "names": action_names(layout)},
+        ACTION: {"dtype": "float32", "shape": (action_dim,), "names": action_names(layout, names)},
         REWARD: {"dtype": "float32", "shape": (1,), "names": None},
         DONE: {"dtype": "bool", "shape": (1,), "names": None},
         SUCCESS: {"dtype": "bool", "shape": (1,), "names": None},
@@ -47,10 +49,15 @@ def lerobot_features(layout: Layout, cameras: dict[str, tuple[int, ...]] | None 
     return feats
 
 
-def action_names(layout: Layout) -> list[str]:
-    """``action.<i>`` for dimensions some task uses, ``pad`` for dimensions no task fills."""
+def action_names(layout: Layout, names: list[str] | None = None) -> list[str]:
+    """``names`` (what each dimension commands, demokit.audit.spec) or ``action.<i>`` for dimensions some
+    task uses, ``pad`` for dimensions no task fills."""
     used = max(layout.action_dims.values())
-    return [f"action.{i}" if i < used else "pad" for i in range(layout.action_dim or 0)]
+    names = list(names or [])
+    return [
+        (names[i] if i < len(names) else f"action.{i}") if i < used else "pad"
+        for i in range(layout.action_dim or 0)
+    ]
 
 
 @contextlib.contextmanager
@@ -140,12 +147,13 @@ class LeRobotWriter:
         fps: int,
         layout: Layout,
         cameras: dict[str, tuple[int, ...]] | None = None,
+        action_names: list[str] | None = None,
     ):
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         logging.getLogger("lerobot").setLevel(logging.WARNING)
         self.root = Path(root)
-        self.features = lerobot_features(layout, cameras)
+        self.features = lerobot_features(layout, cameras, action_names)
         self.has_video = bool(cameras)
         self.dataset = LeRobotDataset.create(
             repo_id=repo_id,

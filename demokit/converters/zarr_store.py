@@ -11,12 +11,14 @@ On-disk layout (the store is the export folder itself, so ``ReplayBuffer.copy_fr
     data/<camera>        (N, H, W, 3) uint8     e.g. data/base_camera (rgb replays only)
     meta/episode_ends    (E,) int64             end index (exclusive) of each episode in data/*
 
-Arrays are chunked along time only; frames are buffered in memory and appended in large blocks.
+The root and every array carry fps, env ids, control mode, the layout and (per array) dimension names in
+their ``.zattrs`` (``ZarrWriter.describe``). Arrays are chunked along time only; frames are buffered in memory and appended in large blocks.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -112,6 +114,14 @@ class ZarrWriter:
             compressors=compressor(),
             config={"write_empty_chunks": True},
         )[:] = ends
+
+    def describe(self, common: dict[str, Any], arrays: dict[str, dict[str, Any]]) -> None:
+        """Write what the store holds into its own attributes (``.zattrs``): ``common`` on the root and on
+        every array, ``arrays[path]`` on that array (e.g. ``data/action``: its dimension names)."""
+        self.group.attrs.update(common)
+        for path, extra in arrays.items():
+            if path in self.group:
+                self.group[path].attrs.update({**common, **extra})
 
     def __enter__(self) -> ZarrWriter:
         return self
