@@ -32,6 +32,7 @@ MANIFEST_KINDS = (
     "evaluation",
     "expert",
     "audit",
+    "source",  # a ManiSkill file no demokit command wrote, described from the file alone (demokit.cards.raw)
 )
 _VERSIONED = (
     "demokit",

@@ -101,7 +101,7 @@ def test_saturated(tmp_path):
         eps[E].actions[20:30, 0] = high
 
     found = only(audit_dataset(planted(tmp_path, edit)), "saturated")
-    assert [(f.episodes, f.start, f.end, f.details["dim"]) for f in found] == [((EID,), 20, 29, "arm.0")]
+    assert [(f.episodes, f.start, f.end, f.details["dim"]) for f in found] == [((EID,), 20, 29, "joint0")]
 
 
 def test_action_jump(tmp_path):
@@ -109,7 +109,7 @@ def test_action_jump(tmp_path):
         eps[E].actions[25, 1] += 0.5
 
     found = only(audit_dataset(planted(tmp_path, edit)), "action_jump")
-    assert [(f.episodes, f.start, f.details["dim"]) for f in found] == [((EID,), 25, "arm.1")]
+    assert [(f.episodes, f.start, f.details["dim"]) for f in found] == [((EID,), 25, "joint1")]
 
 
 def test_gripper_chatter(tmp_path):
@@ -128,7 +128,7 @@ def test_constant_dim(tmp_path):
             ep.actions[:, 6] = 0.5
 
     (f,) = only(audit_dataset(planted(tmp_path, edit)), "constant_dim")
-    assert f.details == {"group": "actions", "dims": ["arm.6"]} and f.episodes == tuple(CLEAN_IDS)
+    assert f.details == {"group": "actions", "dims": ["joint6"]} and f.episodes == tuple(CLEAN_IDS)
 
 
 def test_duplicates(tmp_path):

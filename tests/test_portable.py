@@ -150,3 +150,13 @@ def test_readme_shows_the_written_command():
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert train_command("demokit/n25", "./n25") in readme
+
+
+def test_card_of_a_raw_maniskill_file_says_what_the_file_says(run_cli, tmp_path):
+    out = tmp_path / "push.md"
+    rc, _, err = run_cli("card", str(PUSH), "--out", str(out))
+    assert rc == 0, err
+    text = out.read_text()
+    assert "`PushCube-v1`" in text and "`pd_joint_pos`" in text and "| episodes | 120 |" in text
+    assert "Provenance unknown" in text and "seed 60: episodes 58, 60" in text
+    assert str(FIXTURES) not in text and "`motionplanning/trajectory.h5`" in text

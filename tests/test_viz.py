@@ -37,22 +37,22 @@ def test_state_obs_recording(state_obs, tmp_path):
     lay = layout_for(["PushCube-v1"])
     state_names = [n for n in lay.task_dim_names("PushCube-v1", "observation.state") if n != "pad"]
     env_names = [n for n in lay.task_dim_names("PushCube-v1", "observation.environment_state") if n != "pad"]
-    want = {f"/action/{n}" for n in ("arm.0", "arm.1", "arm.2", "gripper.0")}
+    want = {f"/action/{n}" for n in ("ee.dx", "ee.dy", "ee.dz", "gripper")}
     want |= {f"/observation.state/{n}" for n in state_names}
     want |= {f"/observation.environment_state/{n}" for n in env_names}
     want |= {"/success", "/world/ee", "/world/object", "/world/goal", "/findings"}
     want |= {f"/world/ee_path/{i}" for i in range(len(lengths))}
     assert want <= ents, sorted(want - ents)
     assert r.episodes == 2 and r.frames == sum(n + 1 for n in lengths)
-    assert rows(rec, "/action/arm.0") == sum(lengths)  # one row per action
+    assert rows(rec, "/action/ee.dx") == sum(lengths)  # one row per action
     assert rows(rec, "/observation.state/agent/qpos.0") == sum(n + 1 for n in lengths)  # per state
     assert rows(rec, "/world/ee") == sum(n + 1 for n in lengths)
-    assert rows(rec, "/action/arm.0", index="step") == max(lengths)  # steps 0..T-1 inside each episode
+    assert rows(rec, "/action/ee.dx", index="step") == max(lengths)  # steps 0..T-1 inside each episode
     # values round-trip: the first episode's first action
-    t = rec.view(index="frame", contents="/action/arm.1").select().read_all()
+    t = rec.view(index="frame", contents="/action/ee.dy").select().read_all()
     with open_source(state_obs) as src:
         first = next(src.episodes())
-    got = np.array([v[0] for v in t.column("/action/arm.1:Scalars:scalars").to_pylist()[: lengths[0]]])
+    got = np.array([v[0] for v in t.column("/action/ee.dy:Scalars:scalars").to_pylist()[: lengths[0]]])
     assert np.allclose(got, first.actions[:, 1])
 
 
@@ -73,7 +73,7 @@ def test_env_states_and_tcp_path_from_kinematics(tmp_path):
     rec = rd.load_recording(out)
     ents = entities(rec)
     assert {"/env_states/actors/cube/p.x", "/env_states/articulations/panda/qpos.0", "/world/cube"} <= ents
-    assert {"/world/goal_site", "/world/ee", "/world/ee_path/0", "/action/arm.6", "/action/gripper.0"} <= ents
+    assert {"/world/goal_site", "/world/ee", "/world/ee_path/0", "/action/joint6", "/action/gripper"} <= ents
     assert "/world/table-workspace" not in ents
     ee = rec.view(index="frame", contents="/world/ee").select().read_all()
     p = np.array(ee.column("/world/ee:Points3D:positions").to_pylist()[0][0])

@@ -2,7 +2,7 @@
 
 ``DatasetView`` opens the path with ``demokit.sources.open_source`` and names every stored dimension by the
 Layout (``layout.json`` beside an export, else the task's own layout): actions by the controller
-(``arm.0`` ... ``gripper.0``), observation groups by field (``agent/qpos.3``), ManiSkill env states by
+(``ee.dx`` ... ``gripper``), observation groups by field (``agent/qpos.3``), ManiSkill env states by
 actor (``actors/cube/p.x``). Padded dimensions are dropped (they are exactly zero by construction).
 """
 

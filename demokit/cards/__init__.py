@@ -24,9 +24,16 @@ def dataset_manifest(dataset_path: Path | str) -> Manifest:
     if not p.exists():
         raise BadInput(f"{p}: no such file or directory")
     m = manifest_beside(p)
+    if m is None and p.is_file() and p.suffix in (".h5", ".json"):
+        from demokit.cards.raw import raw_manifest
+
+        return raw_manifest(p)  # a ManiSkill file of unknown provenance: what the file says
     if m is None:
         folder = p if p.is_dir() else p.parent
-        raise BadInput(f"{folder}: no manifest.json: a card is rendered from the manifests demokit writes")
+        raise BadInput(
+            f"{folder}: no manifest.json: a card is rendered from the manifests demokit writes "
+            "(or give a ManiSkill trajectory .h5 itself)"
+        )
     return m
 
 

@@ -123,7 +123,7 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
     # what it is
     fmt = (export.parameters.get("format") if export else None) or "maniskill"
     ctx["format"] = fmt
-    res = export.results if export else {}
+    res = export.results if export else (m.results if m.kind == "source" else {})
     layout = Layout.from_dict(res["layout"]) if isinstance(res.get("layout"), dict) else None
     in_data = list(dict.fromkeys(r["env_id"] for r in res.get("episode_table") or [] if r.get("env_id")))
     env_ids = in_data or (layout.env_ids if layout else _env_ids(steps))
@@ -315,4 +315,8 @@ def _limitations(ctx: dict[str, Any], steps: list[Manifest], audit: dict[str, An
             out.append(f"The audit reports {c['error']} error-level findings (see the audit summary).")
     if not ctx["cameras"]:
         out.append("No camera observations: state-based policies only.")
+    if steps and steps[-1].kind == "source":
+        from demokit.cards.raw import raw_limitations
+
+        out.extend(raw_limitations(steps[-1]))
     return out

@@ -3,7 +3,7 @@
 Entities (one recording for all selected episodes, laid end to end on the ``frame`` timeline; ``step`` is
 the frame inside its episode, ``episode`` its id):
 
-- ``/action/<name>``                          one scalar series per action dimension (``arm.0`` ...)
+- ``/action/<name>``                          one scalar series per action dimension (``ee.dx`` ...)
 - ``/observation.state/<field>.<i>``          per-dimension state, named by the Layout (pads left out)
 - ``/observation.environment_state/...``      per-dimension task state, named by the Layout
 - ``/env_states/<actor>/<p.x ...>``           ManiSkill env states, when stored
