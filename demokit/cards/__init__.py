@@ -24,9 +24,16 @@ def dataset_manifest(dataset_path: Path | str) -> Manifest:
     if not p.exists():
         raise BadInput(f"{p}: no such file or directory")
     m = manifest_beside(p)
+    if m is None and p.is_file() and p.suffix in (".h5", ".json"):
+        from demokit.cards.raw import raw_manifest
+
+        return raw_manifest(p)  # a ManiSkill file of unknown provenance: what the file says
     if m is None:
         folder = p if p.is_dir() else p.parent
-        raise BadInput(f"{folder}: no manifest.json: a card is rendered from the manifests demokit writes")
+        raise BadInput(
+            f"{folder}: no manifest.json: a card is rendered from the manifests demokit writes "
+            "(or give a ManiSkill trajectory .h5 itself)"
+        )
     return m
 
 
@@ -67,9 +74,22 @@ def card_text(
 
     m = dataset_manifest(dataset_path)
     p = Path(named or dataset_path).resolve()
-    ws = find_workspace(p if named is not None or p.is_dir() else p.parent)
+    folder = p if named is not None or p.is_dir() else p.parent
+    ws = find_workspace(folder)
     name = dataset_name(p, ws.root if ws else None)
+    m = portable_manifest(m, folder)
     return render_card(m, audit if audit is not None else find_audit(p), name=name, license=license)
+
+
+def portable_manifest(m: Manifest, folder: Path) -> Manifest:
+    """``m`` with its paths relative to the workspace or the dataset's folder (older manifests recorded
+    absolute paths; demokit.portable)."""
+    from demokit.portable import base_for
+
+    base = base_for(folder)
+    data = base.tree(m.as_parent())
+    data["paths"] = m.paths or base.kind
+    return Manifest.from_dict(data)
 
 
 def card_inside(tmp: Path, folder: Path) -> Path | None:
