@@ -265,7 +265,7 @@ def test_mixture_repeats_target_to_the_share_and_records_origins(tmp_path_factor
     assert sum(1 for e in table if e["role"] == "base") == 2 * len(ManiSkillSource(pick))
     assert {e["task"] for e in tgt} == {"push the cube to the goal region"}
     ep = next(e for e in src if e.record.extra["role"] == "target")
-    assert ep.record.origin["file"] == str(push)
+    assert ep.record.origin["file"] == f"{push.parent.name}/{push.name}"  # portable: relative to the export's folder
 
 
 def test_mixture_repeats_is_deterministic_and_never_cuts():

@@ -31,7 +31,7 @@ def test_run_folder_links_dataset_and_records_command(run, pick_export):
     m = Manifest.read(run / "manifest.json")
     assert m.kind == "training"
     export_m = m.find("export")
-    assert export_m is not None and export_m.parameters["out"] == str(pick_export)
+    assert export_m is not None and export_m.parameters["out"] == pick_export.name  # portable path
     assert m.parameters["normalization_stats"]["export_stats_choice"] == "union"
     assert "no EMA" in m.parameters["ema"]
     assert m.results["checkpoints"] == [1, TRAIN_STEPS]
@@ -168,7 +168,7 @@ def test_non_finite_data_is_refused_before_training(run_cli, pick_export, tmp_pa
     pq.write_table(t, f)
     rc, out, err = run_cli("train", "--dataset", bad, "--steps", "1", "--out", tmp_path / "o")
     assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1
-    assert "non-finite action in row 5" in err and "Traceback" not in err
+    assert "action has NaN/Inf at frames 5" in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()
 
 
