@@ -14,10 +14,15 @@ from demokit.workspace import SUBDIRS, WORKSPACE_FILE, init_workspace
     "sources",
     multiple=True,
     type=click.Path(),
-    help="A ManiSkill trajectory file (repeatable); its env joins the tasks.",
+    help="A ManiSkill trajectory file, a folder in ManiSkill's demo layout (<env>/<kind>/trajectory.h5), or "
+    "'maniskill' for ManiSkill's demo folder ($MS_ASSET_DIR/demos or ~/.maniskill/demos; of the --env tasks "
+    "when given); repeatable. Each file's env joins the tasks.",
 )
 @force_option
 def command(root: str, envs: tuple[str, ...], sources: tuple[str, ...], force: bool) -> None:
     """Create a workspace at ROOT: demokit.toml and the folders demos/, splits/, exports/, ..."""
-    ws = init_workspace(root, list(envs), list(sources), force=force)
+    from demokit.sources.demo_folder import expand_source
+
+    files = [f for spec in sources for f in expand_source(spec, envs)]
+    ws = init_workspace(root, list(envs), files, force=force)
     summary(f"wrote {ws.root / WORKSPACE_FILE} for {', '.join(ws.tasks)}; folders: {', '.join(SUBDIRS)}")
