@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "layout": ("demokit.commands.layout", "Print the (union) layout of one or more tasks."),
     "doctor": ("demokit.commands.doctor", "What works on this machine and what does not."),
     "pipeline": ("demokit.commands.pipeline", "Run the main job end to end in a workspace."),
+    "fetch": ("demokit.commands.fetch", "Download ManiSkill's official demos of an env (download_demo)."),
     "generate": ("demokit.commands.generate", "Generate demos with an expert (scripted or ppo:CHECKPOINT)."),
     "expert": ("demokit.commands.expert", "Train RL (PPO) experts: `demokit expert train`."),
     "replay": (
