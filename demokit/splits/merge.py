@@ -78,9 +78,12 @@ def _kwargs_differences(sources: Sequence[ManiSkillSource]) -> dict[str, list[An
 
 @releases_claims
 def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> MergeResult:
-    """Write ``out/trajectory.{h5,json}`` + ``out/manifest.json`` holding every episode of ``paths``."""
-    if len(paths) < 2:
-        raise BadInput("demokit merge: give at least two trajectory files")
+    """Write ``out/trajectory.{h5,json}`` + ``out/manifest.json`` holding every episode of ``paths``.
+
+    One input is allowed here (the main job's ``merged`` demos of a task without recorded demos: its
+    generated ones, renumbered with origins); ``demokit merge`` asks for two."""
+    if not paths:
+        raise BadInput("merge: give at least one trajectory file")
     out = Path(out).absolute()
     check_writable(out, force, paths)
     with contextlib.ExitStack() as stack:
