@@ -136,3 +136,16 @@ def test_fetch_unpacks_into_maniskill_layout(asset_dir, tmp_path, monkeypatch, r
     assert sorted(p.name for p in (tmp_path / "fresh" / "demos").iterdir()) == ["PushCube-v1"]
     rc, _, err = run_cli("fetch", "PushCube-v1")
     assert rc == 2 and "--force" in err
+
+
+def test_pipeline_finds_maniskill_demo_folder(asset_dir, tmp_path, run_cli):
+    """No fixtures folder, but ManiSkill's demo folder holds both tasks: the workspace reads it."""
+    ws = tmp_path / "ws"
+    rc, out, err = run_cli("pipeline", "--workspace", ws, "--tiny", "--only", "inspect")
+    assert rc == 0, err
+    assert f"demos: ManiSkill demo folder {asset_dir / 'demos'} (replayed)" in err
+    assert "ManiSkill demo folder + scripted experts" in out
+    sources = tomllib.loads((ws / "demokit.toml").read_text())["sources"]
+    for env_id in TASKS:
+        want = asset_dir / "demos" / env_id / "motionplanning" / "trajectory.h5"
+        assert sources[env_id] == [str(want.resolve())]
