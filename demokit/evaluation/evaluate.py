@@ -26,10 +26,10 @@ from demokit.workspace import MANIFEST_FILE
 
 REPORT_FILE = "report.json"
 # Measured on the cpu-preset PushCube policy over the same 100 seeds (BENCHMARKS.md, "cpu preset"): DDPM
-# strided to 16 steps scores what DDPM with 100 does (84% vs. 85% success_once; 25 steps: 90%) at a sixth of
-# the policy time; DDIM loses (100 steps 78%, 16 steps 49-59%, 8 steps 39%).
+# strided to 8 steps scores what DDPM with 100 does (87% vs. 85% success_once; 25 steps 90%, 16 steps 84%) at
+# an eighth of the policy time; DDIM loses (100 steps 78%, 16 steps 49-59%, 8 steps 39%).
 DEFAULT_SAMPLER = "ddpm"
-DEFAULT_INFERENCE_STEPS = 16
+DEFAULT_INFERENCE_STEPS = 8
 DEFAULT_ENVS = 8
 
 
