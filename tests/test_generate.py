@@ -219,7 +219,7 @@ def test_run_inside_a_workspace_with_out_elsewhere_still_skips_its_seeds(tmp_pat
     """`cd ws && demokit generate --out /elsewhere` must not repeat the workspace's seeds (README seed policy)."""
     from conftest import PUSH
 
-    from demokit.experts.generate import _reserved_seeds
+    from demokit.experts.generate import reserved_seeds
     from demokit.workspace import init_workspace
 
     used = {e["episode_seed"] for e in json.loads(PUSH.with_suffix(".json").read_text())["episodes"]}
@@ -227,7 +227,38 @@ def test_run_inside_a_workspace_with_out_elsewhere_still_skips_its_seeds(tmp_pat
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
-    assert _reserved_seeds(elsewhere / "gen") == set()
+    assert reserved_seeds(elsewhere / "gen") == set()
     monkeypatch.chdir(ws.root)
-    assert _reserved_seeds(elsewhere / "gen") == used
-    assert _reserved_seeds(tmp_path / "missing" / "gen") == used
+    assert reserved_seeds(elsewhere / "gen") == used
+    assert reserved_seeds(tmp_path / "missing" / "gen") == used
+
+
+def test_a_bug_in_the_expert_stops_the_run_instead_of_failing_an_episode(tmp_path, monkeypatch):
+    """Only the expert's and the simulator's expected failures are an episode's failure; a bug raises."""
+    from demokit.experts.generate import generate
+    from demokit.experts.scripted import ScriptedExpert
+
+    def buggy_act(self, env, obs):
+        return 1 / 0
+
+    monkeypatch.setattr(ScriptedExpert, "act", buggy_act)
+    out = tmp_path / "bug"
+    with pytest.raises(ZeroDivisionError):
+        generate(ENV, "scripted", 1, out, seed=SEED, max_attempts=1, progress=False)
+    assert not out.exists()
+
+
+def test_an_expert_failure_is_the_episodes_failure_reason(tmp_path, monkeypatch):
+    from demokit.experts import ExpertFailure
+    from demokit.experts.generate import generate
+    from demokit.experts.scripted import ScriptedExpert
+
+    def give_up(self, env, obs):
+        raise ExpertFailure("no plan to the cube")
+
+    monkeypatch.setattr(ScriptedExpert, "act", give_up)
+    out = tmp_path / "fail"
+    res = generate(ENV, "scripted", 1, out, seed=SEED, max_attempts=1, progress=False)
+    assert res.stopped == "max_attempts" and res.exit_code == 1 and res.successes == 0
+    reasons = Manifest.read(out / "manifest.json").results["failure_reasons"]
+    assert reasons == {"error: ExpertFailure: no plan to the cube": 1}

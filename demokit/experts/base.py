@@ -11,6 +11,8 @@ An expert drives ONE single-env CPU ManiSkill env (gymnasium API, batch size 1):
 - ``reset(env, seed)`` is called right after ``env.reset(seed=seed)``; ``act(env, obs)`` returns one action
   (shape (A,), float32) for the current step.
 - ``failure_reason(env, info)`` may name why a finished, unsuccessful episode failed (manifest statistics).
+- ``act`` raises ``ExpertFailure`` when it cannot go on with this episode (the generator records it as the
+  episode's failure reason); any other exception is a bug and stops the run.
 
 Specs are ``NAME`` or ``NAME:ARG`` (``scripted``, ``ppo:CHECKPOINT``). The registry maps NAME to a lazily
 imported ``"module:callable"``; ``callable(arg: str | None, env_id: str) -> Expert``.
@@ -30,6 +32,10 @@ EXPERTS: dict[str, str] = {
     "scripted": "demokit.experts.scripted:make_scripted_expert",
     "ppo": "demokit.experts.ppo:load_ppo_expert",
 }
+
+
+class ExpertFailure(Exception):
+    """An expert's expected failure of one episode (no plan, no grasp): recorded, not raised further."""
 
 
 class Expert(ABC):

@@ -1,0 +1,110 @@
+"""The generation manifest: the run's parameters, seeds, attempt log, statistics and output files."""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import statistics
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from demokit.experts.base import Expert
+from demokit.experts.generation_run import BLOCK, GenerationRun
+from demokit.experts.worker import SIM_BACKEND
+from demokit.workspace import MANIFEST_FILE, trajectory_paths
+
+FAILED_SUBDIR = "failed"  # DIR/failed/trajectory.{h5,json}: the failures, with keep_failed
+SEED_POLICY = "demokit.seeds: from --seed upward, skipping the workspace's seeds; failures consume seeds"
+
+
+def _lengths(xs: list[int]) -> dict[str, float | int | None]:
+    if not xs:
+        return {"count": 0, "min": None, "max": None, "mean": None, "median": None}
+    return {
+        "count": len(xs),
+        "min": min(xs),
+        "max": max(xs),
+        "mean": round(statistics.fmean(xs), 3),
+        "median": statistics.median(xs),
+    }
+
+
+def _expert_inputs(ex: Expert, spec: str) -> list[tuple[Path, str]]:
+    found: list[tuple[Path, str]] = []
+    src = inspect.getsourcefile(type(ex))
+    if src:
+        found.append((Path(src), "expert source"))
+    _, _, arg = spec.partition(":")
+    if arg and Path(arg).exists():
+        found.append((Path(arg), "expert checkpoint"))
+    return found
+
+
+def _parameters(run: GenerationRun, ex: Expert) -> dict[str, Any]:
+    p = dataclasses.asdict(run.params)
+    return {
+        **{k: p[k] for k in ("env_id", "expert", "n", "seed", "control_mode", "obs_mode")},
+        **{
+            k: p[k]
+            for k in ("max_episode_steps", "max_episode_steps_is_env_default", "env_max_episode_steps")
+        },
+        "max_attempts": p["max_attempts"],
+        "keep_failed": p["keep_failed"],
+        "sim_backend": SIM_BACKEND,
+        "scene_block": BLOCK,
+        "expert_info": ex.describe(),
+    }
+
+
+def _seeds(run: GenerationRun) -> dict[str, Any]:
+    return {
+        "policy": SEED_POLICY,
+        "start": run.params.seed,
+        "attempted": [a.seed for a in run.log],
+        "successful": [a.seed for a in run.log if a.success],
+        "failed": [a.seed for a in run.log if not a.success],
+        "skipped_reserved": run.skipped,
+    }
+
+
+def _results(run: GenerationRun, wall: float) -> dict[str, Any]:
+    log = run.log
+    ok = [a for a in log if a.success]
+    bad = [a for a in log if not a.success]
+    return {
+        "complete": len(ok) >= run.params.n,
+        "stopped": run.stopped,
+        "attempts": len(log),
+        "successes": len(ok),
+        "failures": len(bad),
+        "success_rate": round(len(ok) / len(log), 4) if log else None,
+        "failure_reasons": dict(Counter(a.reason or "unknown" for a in bad).most_common()),
+        "episode_length": _lengths([a.steps for a in ok]),
+        "failed_episode_length": _lengths([a.steps for a in bad]),
+        "wall_time_s": round(wall, 3),
+        "successes_per_s": round(len(ok) / wall, 3) if wall > 0 else None,
+        "resumed": run.previous is not None,
+        "attempt_log": [a.to_dict() for a in log],
+    }
+
+
+def write_generation_manifest(tmp: Path, run: GenerationRun, ex: Expert, wall: float) -> None:
+    """Write ``tmp/manifest.json`` for the run whose files are in ``tmp``."""
+    from demokit.manifest import Manifest, file_entry
+
+    m = Manifest(kind="generation")
+    m.parameters = _parameters(run, ex)
+    for path, role in _expert_inputs(ex, run.params.expert):
+        m.add_input(path, role)
+    m.seeds = _seeds(run)
+    m.results = _results(run, wall)
+    files = [(trajectory_paths(tmp), "trajectory")]
+    if run.params.keep_failed:
+        files.append((trajectory_paths(tmp / FAILED_SUBDIR), "failed attempts"))
+    for (h5p, jsp), role in files:
+        for f in (h5p, jsp):
+            e = file_entry(f, role)
+            e["path"] = str(f.relative_to(tmp))
+            m.outputs.append(e)
+    m.write(tmp / MANIFEST_FILE)

@@ -1,0 +1,210 @@
+"""The parameters of one generation run, resolved once from the flags and, on resume, the earlier run.
+
+``GenerationRequest`` is what was asked (None: not given); ``resolve_params`` fills the defaults and, on
+resume, takes the unset parameters from the earlier run's manifest (``PreviousRun``), refusing the ones that
+differ (``n`` and ``max_attempts`` may grow). The expert is built once here, which settles the control and
+obs modes and reports a bad expert before any worker starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+from demokit.errors import BadInput
+from demokit.experts.base import Expert
+from demokit.experts.worker import LoggedAttempt
+from demokit.workspace import MANIFEST_FILE
+
+# parameters that must match when resuming (n and max_attempts may grow)
+RESUME_FIXED = ("env_id", "expert", "seed", "control_mode", "obs_mode", "max_episode_steps", "keep_failed")
+
+
+def default_max_attempts(n: int) -> int:
+    return max(3 * n, n + 10)
+
+
+def env_default_steps(env_id: str) -> int | None:
+    from demokit.sim import env_spec
+
+    return env_spec(env_id)["max_episode_steps"]
+
+
+@dataclasses.dataclass(frozen=True)
+class GenerationRequest:
+    """The generation parameters as given (None: not given, a default or the earlier run's applies)."""
+
+    env_id: str | None = None
+    expert: str | None = None
+    n: int | None = None
+    seed: int | None = None
+    control_mode: str | None = None
+    obs_mode: str | None = None
+    max_episode_steps: int | None = None
+    max_attempts: int | None = None
+    keep_failed: bool | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class GenerationParams:
+    """The resolved parameters of a run (what the manifest records)."""
+
+    env_id: str
+    expert: str
+    n: int
+    seed: int
+    control_mode: str
+    obs_mode: str
+    max_episode_steps: int
+    max_episode_steps_is_env_default: bool
+    env_max_episode_steps: int | None
+    max_attempts: int
+    keep_failed: bool
+
+    @property
+    def source_type(self) -> str:
+        """RecordEpisode's ``source_type`` for this expert."""
+        return "rl" if self.expert.startswith("ppo") else self.expert.split(":")[0]
+
+
+@dataclasses.dataclass(frozen=True)
+class PreviousRun:
+    """What a resumed run takes from the earlier run's manifest."""
+
+    parameters: dict[str, Any]
+    attempt_log: tuple[LoggedAttempt, ...]
+    wall_time_s: float
+
+    @classmethod
+    def read(cls, out: Path) -> PreviousRun | None:
+        """The earlier run in ``out``, or None when nothing was written there."""
+        from demokit.manifest import Manifest
+
+        mpath = out / MANIFEST_FILE
+        if not out.exists():
+            return None
+        if not mpath.is_file():
+            raise BadInput(f"{out}: --resume needs {MANIFEST_FILE} from an earlier `demokit generate` there")
+        m = Manifest.read(mpath)
+        if m.kind != "generation":
+            raise BadInput(f"{mpath}: a {m.kind} manifest, not a generation manifest; cannot --resume")
+        log = tuple(LoggedAttempt.from_dict(a) for a in m.results["attempt_log"])
+        return cls(dict(m.parameters), log, float(m.results["wall_time_s"]))
+
+    @property
+    def successes(self) -> int:
+        return sum(1 for a in self.attempt_log if a.success)
+
+    @property
+    def steps_were_env_default(self) -> bool | None:
+        """The earlier run's own answer (None in manifests written before it was recorded)."""
+        value = self.parameters.get("max_episode_steps_is_env_default")
+        return None if value is None else bool(value)
+
+
+def _merge_previous(req: GenerationRequest, prev: PreviousRun) -> GenerationRequest:
+    """The request with its unset parameters taken from the earlier run; a set one must agree with it."""
+    p = prev.parameters
+    fixed: dict[str, Any] = {}
+    for k in RESUME_FIXED:
+        given = getattr(req, k)
+        if given is not None and given != p[k]:
+            raise BadInput(
+                f"--resume: {k} {given!r} differs from the earlier run's {p[k]!r} (use --force to start over)"
+            )
+        fixed[k] = p[k]
+    max_attempts = req.max_attempts
+    if max_attempts is None:  # the earlier limit, raised to the default for a larger n
+        max_attempts = p["max_attempts"]
+        if req.n is not None and int(req.n) > int(p["n"]):
+            max_attempts = max(int(p["max_attempts"]), default_max_attempts(int(req.n)))
+    n = p["n"] if req.n is None else req.n
+    return dataclasses.replace(req, **fixed, n=n, max_attempts=max_attempts)
+
+
+def _steps_default(req: GenerationRequest, prev: PreviousRun | None) -> bool:
+    """Whether the step limit is the env's default (on resume: the earlier run's answer)."""
+    default = req.max_episode_steps is None
+    if prev is None:
+        return default
+    earlier = prev.steps_were_env_default
+    same = req.max_episode_steps is None or req.max_episode_steps == prev.parameters["max_episode_steps"]
+    return bool(default if earlier is None else earlier) and same
+
+
+def _check_counts(req: GenerationRequest) -> tuple[int, int, int]:
+    """(n, seed, max_attempts), checked and with their defaults."""
+    from demokit.seeds import GENERATION_SEED_BASE
+
+    if req.n is None or int(req.n) < 1:
+        raise BadInput(f"--n must be at least 1 (got {req.n})")
+    n = int(req.n)
+    seed = GENERATION_SEED_BASE if req.seed is None else int(req.seed)
+    if seed < 0:
+        raise BadInput(f"--seed must be >= 0 (got {seed})")
+    max_attempts = default_max_attempts(n) if req.max_attempts is None else int(req.max_attempts)
+    if max_attempts < n:
+        raise BadInput(f"--max-attempts {max_attempts} is below --n {n}: --n can never be reached")
+    return n, seed, max_attempts
+
+
+def _step_limit(env_id: str, given: int | None) -> tuple[int, int | None]:
+    """(the step limit, the env's registered one)."""
+    env_steps = env_default_steps(env_id)
+    if given is None:
+        if env_steps is None:
+            raise BadInput(f"{env_id} has no registered step limit: give --max-episode-steps")
+        return int(env_steps), env_steps
+    if int(given) < 1:
+        raise BadInput(f"--max-episode-steps must be at least 1 (got {given})")
+    return int(given), env_steps
+
+
+def _settle_modes(ex: Expert, req: GenerationRequest) -> tuple[str, str]:
+    """(control mode, obs mode): the given ones if the expert can act in them, else the expert's own."""
+    control_mode = req.control_mode
+    if control_mode is None:
+        control_mode = ex.control_mode
+    elif control_mode not in ex.control_modes:
+        raise BadInput(
+            f"--control-mode {control_mode}: expert {req.expert!r} acts in {', '.join(ex.control_modes)}"
+        )
+    ex.control_mode = control_mode
+    obs_mode = req.obs_mode if req.obs_mode is not None else ex.obs_mode or "state"
+    if ex.obs_mode not in (None, obs_mode, "state"):
+        raise BadInput(f"--obs-mode {obs_mode}: expert {req.expert!r} needs obs mode {ex.obs_mode}")
+    return control_mode, obs_mode
+
+
+def resolve_params(req: GenerationRequest, prev: PreviousRun | None) -> tuple[GenerationParams, Expert]:
+    """The run's parameters and its expert (built once here: bad input fails before any worker starts)."""
+    from demokit.experts.base import make_expert
+    from demokit.sim import check_env_id
+
+    steps_default = _steps_default(req, prev)
+    if prev is not None:
+        req = _merge_previous(req, prev)
+    if not req.env_id:
+        raise BadInput("--env is required")
+    if not req.expert:
+        raise BadInput("--expert is required (scripted or ppo:CHECKPOINT)")
+    check_env_id(req.env_id, "--env")
+    n, seed, max_attempts = _check_counts(req)
+    max_steps, env_steps = _step_limit(req.env_id, req.max_episode_steps)
+    ex = make_expert(req.expert, req.env_id)
+    control_mode, obs_mode = _settle_modes(ex, req)
+    params = GenerationParams(
+        env_id=req.env_id,
+        expert=req.expert,
+        n=n,
+        seed=seed,
+        control_mode=control_mode,
+        obs_mode=obs_mode,
+        max_episode_steps=max_steps,
+        max_episode_steps_is_env_default=steps_default,
+        env_max_episode_steps=env_steps,
+        max_attempts=max_attempts,
+        keep_failed=bool(req.keep_failed),
+    )
+    return params, ex
