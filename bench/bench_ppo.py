@@ -214,9 +214,9 @@ def main() -> None:
         ap.error("--out or --evaluate is required")
     rate = sim_rate(args.env, args.control_mode)
     print(f"bare ManiSkill CPU env ({args.env}, {args.control_mode}, 1 process): {rate:.0f} steps/s")
-    from demokit.experts.ppo import train_ppo
+    from demokit.experts.ppo_train import TrainConfig, train_ppo
 
-    res = train_ppo(
+    cfg = TrainConfig(
         args.env,
         args.out,
         timesteps=args.timesteps,
@@ -225,8 +225,8 @@ def main() -> None:
         n_envs=args.n_envs,
         final_eval_episodes=args.episodes,
         force=args.force,
-        log=print,
     )
+    res = train_ppo(cfg, log=print)
     import os
     import resource
 

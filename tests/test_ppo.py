@@ -19,9 +19,9 @@ from demokit.experts.ppo import (
     load_model,
     make_model,
     policy_layers,
-    train_ppo,
 )
 from demokit.experts.ppo_env import PadObservation, make_train_vec_env, pad_index
+from demokit.experts.ppo_train import TrainConfig, train_ppo
 from demokit.layout import layout_for
 
 PUSH_ID, PICK_ID = "PushCube-v1", "PickCube-v1"
@@ -36,9 +36,9 @@ def _tiny(env_id: str, out: Path, **kw) -> dict:
         eval_episodes=1,
         final_eval_episodes=2,
         max_episode_steps=16,
-        config=TINY,
+        ppo=TINY,
     )
-    return train_ppo(env_id, out, **{**args, **kw})
+    return train_ppo(TrainConfig(env_id, out, **{**args, **kw}))
 
 
 @pytest.fixture(scope="module")
@@ -270,6 +270,7 @@ def test_generate_rolls_out_ppo_expert(push_cli_expert, run_cli, tmp_path):
 def test_keep_best_writes_and_evaluates_the_best_curve_points_weights(tmp_path, monkeypatch):
     """Curve success is made 100% at the first point only: that point's weights are written and evaluated."""
     import demokit.experts.ppo as ppo
+    import demokit.experts.ppo_train as ppo_train
 
     real = ppo.evaluate_policy
     seen: list[dict[str, torch.Tensor]] = []
@@ -279,7 +280,7 @@ def test_keep_best_writes_and_evaluates_the_best_curve_points_weights(tmp_path, 
         seen.append({k: v.detach().clone() for k, v in model.policy.state_dict().items()})
         return [dict(r, success=len(seen) == 1, success_at_end=len(seen) == 1) for r in rows]
 
-    monkeypatch.setattr(ppo, "evaluate_policy", first_point_succeeds)
+    monkeypatch.setattr(ppo_train, "evaluate_policy", first_point_succeeds)
     res = _tiny(PUSH_ID, tmp_path / "e", timesteps=192, eval_every=64)
     assert len(seen) == 4  # curve points at 64, 128 and 192 timesteps, then the final evaluation
     assert (res["kept"], res["kept_timesteps"], res["kept_curve_success"]) == ("best", 64, 1.0)
@@ -317,7 +318,7 @@ def test_unseeded_resets_do_not_depend_on_the_global_torch_rng():
 def test_same_seed_trains_the_same_expert_with_subprocess_envs(tmp_path):
     config = PPOConfig(n_steps=32, batch_size=32, n_epochs=2)
     for name in "ab":  # 16-step episodes: each env auto-resets three times before the last update
-        _tiny(PUSH_ID, tmp_path / name, timesteps=128, n_envs=2, config=config)
+        _tiny(PUSH_ID, tmp_path / name, timesteps=128, n_envs=2, ppo=config)
 
     def curve(name: str) -> list[list[str]]:
         rows = list(csv.reader((tmp_path / name / "curve.csv").open()))

@@ -83,9 +83,10 @@ def train(
     as_json: bool,
 ) -> None:
     """Train a PPO expert on ENV (normalized dense reward, padded state obs) and evaluate it."""
-    from demokit.experts.ppo import PPOConfig, train_ppo
+    from demokit.experts.ppo import PPOConfig
+    from demokit.experts.ppo_train import TrainConfig, train_ppo
 
-    res = train_ppo(
+    cfg = TrainConfig(
         env_id,
         out,
         timesteps=timesteps,
@@ -99,10 +100,13 @@ def train(
         eval_episodes=eval_episodes,
         final_eval_episodes=final_eval_episodes,
         max_episode_steps=max_episode_steps,
-        config=PPOConfig(n_steps=n_steps, batch_size=batch_size),
+        ppo=PPOConfig(n_steps=n_steps, batch_size=batch_size),
         snapshot=snapshot,
         keep=keep,
         force=force,
+    )
+    res = train_ppo(
+        cfg,
         log=lambda s: click.echo(s, err=True),
     )
     if as_json:

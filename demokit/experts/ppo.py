@@ -1,4 +1,6 @@
-"""PPO experts: training with stable-baselines3 (``demokit expert train``) and rollout (``--expert ppo:CKPT``).
+"""PPO experts: the network and its checkpoints, and rollout as an Expert (``--expert ppo:CKPT``).
+
+Training (``demokit expert train``) is in ``demokit.experts.ppo_train``.
 
 An expert folder holds the SB3 checkpoint (``model.zip``), the padded-observation layout (``layout.json``,
 tail alignment over the tasks the weights have seen), the learning curve (``curve.csv``, ``curve.png``), the
@@ -10,8 +12,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,14 +21,11 @@ from demokit.errors import BadInput
 from demokit.experts.base import Expert
 from demokit.experts.ppo_env import (
     DEFAULT_CONTROL_MODE,
-    REWARD_MODE,
     make_cpu_env,
-    make_train_vec_env,
     pad_index,
     padded_size,
 )
 from demokit.layout import Layout, layout_for
-from demokit.outguard import releases_claims
 from demokit.sim import flat_state
 from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
 
@@ -135,6 +132,9 @@ def transfer_state_dict(src_policy, src_layout: Layout, dst_policy, dst_layout: 
     return out
 
 
+KEEP_CHOICES = ("best", "final")
+
+
 # --- evaluation -------------------------------------------------------------------------------
 def evaluate_policy(
     model,
@@ -183,74 +183,6 @@ def _summarize(rows: list[dict[str, Any]]) -> dict[str, float]:
         "success": float(np.mean([r["success"] for r in rows])),
         "success_at_end": float(np.mean([r["success_at_end"] for r in rows])),
     }
-
-
-def _make_callback(
-    model_eval: Callable[[], dict[str, float]],
-    eval_every: int,
-    curve: list[dict[str, Any]],
-    start: float,
-    total_updates: int,
-    log: Callable[[str], None],
-    snapshot: Path | None = None,
-    best: dict[str, Any] | None = None,
-):
-    """The curve callback; with ``best`` (a dict), it also keeps there the policy weights of the best curve
-    point so far (highest eval success, then return; the earliest wins ties) and that point's row."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    from demokit.cli_util import progress
-
-    class Curve(BaseCallback):
-        """Evaluates on the fixed curve seeds every ``eval_every`` timesteps; drives the progress bar."""
-
-        def _on_training_start(self) -> None:
-            self.next_eval = eval_every
-            self.bar = progress(range(total_updates), total=total_updates, desc="ppo", unit="rollout")
-            next(self.bar, None)
-
-        def _on_step(self) -> bool:
-            return True
-
-        def _on_rollout_end(self) -> None:
-            next(self.bar, None)
-            if self.num_timesteps >= self.next_eval:
-                self.next_eval += eval_every
-                self.record()
-
-        def record(self) -> None:
-            buf = self.model.ep_info_buffer
-            train_ret = float(np.mean([e["r"] for e in buf])) if buf else float("nan")
-            ev = model_eval()
-            row = {
-                "timesteps": int(self.num_timesteps),
-                "wall_s": round(time.time() - start, 1),
-                "train_return": round(train_ret, 4),
-                "eval_return": round(ev["return"], 4),
-                "eval_success": round(ev["success"], 4),
-                "eval_success_at_end": round(ev["success_at_end"], 4),
-            }
-            curve.append(row)
-            if best is not None and _better(row, best.get("row")):
-                state = self.model.policy.state_dict()
-                best.update(row=row, state={k: v.detach().clone() for k, v in state.items()})
-            if snapshot is not None:
-                self.model.save(str(snapshot))
-            log(
-                f"[ppo] {row['timesteps']} steps  {row['wall_s']:.0f}s  train return {train_ret:.2f}  "
-                f"eval return {ev['return']:.2f}  success {ev['success']:.0%} (at end {ev['success_at_end']:.0%})"
-            )
-
-    return Curve()
-
-
-def _better(row: dict[str, Any], incumbent: dict[str, Any] | None) -> bool:
-    if incumbent is None:
-        return True
-    return (row["eval_success"], row["eval_return"]) > (incumbent["eval_success"], incumbent["eval_return"])
-
-
-KEEP_CHOICES = ("best", "final")
 
 
 def write_curve(curve: list[dict[str, Any]], csv_path: Path, png_path: Path, title: str) -> None:
@@ -355,191 +287,6 @@ def make_model(
         raise BadInput("--freeze-layers needs --init-from (freezing random weights transfers nothing)")
     frozen = freeze_layers(model.policy, freeze)
     return model, loaded, frozen
-
-
-@releases_claims
-def train_ppo(
-    env_id: str,
-    out: Path | str,
-    timesteps: int = 500_000,
-    control_mode: str = DEFAULT_CONTROL_MODE,
-    init_from: Path | str | None = None,
-    freeze: int = 0,
-    seed: int = 0,
-    n_envs: int = 2,
-    sim_backend: str = "physx_cpu",
-    eval_every: int = 25_000,
-    eval_episodes: int = 20,
-    final_eval_episodes: int = 100,
-    max_episode_steps: int | None = None,
-    config: PPOConfig | None = None,
-    snapshot: Path | str | None = None,
-    keep: str = "best",
-    force: bool = False,
-    log: Callable[[str], None] = lambda s: None,
-) -> dict[str, Any]:
-    """Train a PPO expert on ``env_id`` and write the expert folder ``out``; returns the manifest's results.
-
-    ``keep``: ``best`` writes the weights of the best curve point (highest success on the fixed curve seeds,
-    then return; PPO's success often dips late in a run), ``final`` those at the end of training. The final
-    evaluation, on seeds that include and extend the curve's, is of the kept weights.
-    ``snapshot``: also save the model there at every curve point (for long runs that may be cut short).
-    """
-    import torch
-
-    from demokit.atomic import atomic_dir, check_writable
-    from demokit.experts.ppo_env import check_sim_backend
-    from demokit.manifest import Manifest, manifest_beside
-    from demokit.seeds import eval_seeds
-    from demokit.sim import check_env_id, env_spec
-
-    out = Path(out)
-    check_env_id(env_id, "--env")
-    check_writable(out, force, [init_from])
-    check_sim_backend(sim_backend)
-    config = config or PPOConfig()
-    for name, v, lo in (
-        ("--timesteps", timesteps, 1),
-        ("--n-envs", n_envs, 1),
-        ("--seed", seed, 0),
-        ("--eval-every", eval_every, 1),
-        ("--eval-episodes", eval_episodes, 1),
-        ("--final-eval-episodes", final_eval_episodes, 1),
-        ("--n-steps", config.n_steps, 1),
-        ("--batch-size", config.batch_size, 2),  # SB3 asserts on a batch of 1 (normalized advantages)
-    ):
-        if v < lo:
-            raise BadInput(f"{name}: {v} must be at least {lo}")
-    if config.n_steps * n_envs < 2:
-        raise BadInput(f"--n-steps {config.n_steps} x --n-envs {n_envs}: a rollout needs at least 2 steps")
-    if config.batch_size > config.n_steps * n_envs:
-        raise BadInput(f"batch size {config.batch_size} exceeds a rollout ({config.n_steps} x {n_envs} envs)")
-    if keep not in KEEP_CHOICES:
-        raise BadInput(f"--keep: {keep!r} is not one of {', '.join(KEEP_CHOICES)}")
-    if freeze and init_from is None:
-        raise BadInput("--freeze-layers needs --init-from (freezing random weights transfers nothing)")
-    if not 0 <= freeze <= len(config.net_arch) + 1:
-        raise BadInput(
-            f"--freeze-layers: {freeze} is not in 0..{len(config.net_arch) + 1} (hidden layers + heads)"
-        )
-    torch.set_num_threads(1)
-
-    layout, src = expert_layout(env_id, init_from)
-    horizon = max_episode_steps or env_spec(env_id)["max_episode_steps"]
-    train_seeds = [seed + i for i in range(n_envs)]
-    final_seeds = eval_seeds(final_eval_episodes, train_seeds)
-    curve_seeds = final_seeds[:eval_episodes]
-
-    # made first, in this process: a bad control mode is reported here, not from inside a worker
-    eval_env = make_cpu_env(env_id, layout, control_mode)
-    vec = None
-    try:
-        vec = make_train_vec_env(env_id, layout, control_mode, n_envs, sim_backend, max_episode_steps)
-        act_dim = int(vec.action_space.shape[-1])
-        device = "cpu" if sim_backend == "physx_cpu" else "auto"
-        model, loaded, frozen = make_model(vec, layout, seed, config, device, init_from, freeze)
-
-        curve: list[dict[str, Any]] = []
-        start = time.time()
-        updates = -(-timesteps // (config.n_steps * n_envs))
-
-        def curve_eval() -> dict[str, float]:
-            return _summarize(evaluate_policy(model, env_id, layout, control_mode, curve_seeds, env=eval_env))
-
-        best: dict[str, Any] | None = {} if keep == "best" else None
-        cb = _make_callback(
-            curve_eval, eval_every, curve, start, updates, log, Path(snapshot) if snapshot else None, best
-        )
-        model.learn(total_timesteps=timesteps, callback=cb)
-        train_wall = time.time() - start
-        if not curve or curve[-1]["timesteps"] != model.num_timesteps:
-            cb.record()
-        kept = curve[-1]
-        if best is not None and best["row"] is not curve[-1]:
-            model.policy.load_state_dict(best["state"])
-            kept = best["row"]
-            log(
-                f"[ppo] keeping the best curve point: {kept['timesteps']} timesteps ({kept['eval_success']:.0%})"
-            )
-        log(f"[ppo] final evaluation over {len(final_seeds)} seeds")
-        final_rows = evaluate_policy(model, env_id, layout, control_mode, final_seeds, env=eval_env)
-    finally:
-        eval_env.close()
-        if vec is not None:
-            vec.close()
-
-    final = _summarize(final_rows)
-    wall = time.time() - start
-    layout.action_dims = {e: act_dim for e in layout.env_ids}
-
-    results = {
-        "timesteps": int(model.num_timesteps),
-        "train_wall_s": round(train_wall, 1),
-        "wall_s": round(wall, 1),
-        "env_steps_per_s": round(model.num_timesteps / train_wall, 1),
-        "kept": keep,
-        "kept_timesteps": int(kept["timesteps"]),
-        "kept_curve_success": kept["eval_success"],
-        "final_success": final["success"],
-        "final_success_at_end": final["success_at_end"],
-        "final_return": round(final["return"], 4),
-        "final_eval_episodes": len(final_rows),
-    }
-    manifest = Manifest(
-        kind="expert",
-        parameters={
-            "algorithm": "PPO (stable-baselines3)",
-            "env_id": env_id,
-            "control_mode": control_mode,
-            "obs": "flat state padded to the layout (tail alignment)",
-            "obs_dim": padded_size(layout),
-            "action_dim": act_dim,
-            "layout_env_ids": layout.env_ids,
-            "layout": layout.to_dict(),
-            "reward_mode": REWARD_MODE,
-            "ignore_terminations": True,
-            "max_episode_steps": horizon,
-            "sim_backend": sim_backend,
-            "n_envs": n_envs,
-            "timesteps_requested": timesteps,
-            "init_from": str(init_from) if init_from is not None else None,
-            "freeze_layers": freeze,
-            "frozen_parameters": frozen,
-            "transferred_parameters": loaded,
-            "eval_every": eval_every,
-            "keep": keep,
-            "ppo": dataclasses.asdict(config),
-        },
-        seeds={
-            "train": seed,
-            "train_reset_seeds": train_seeds,
-            "curve_eval": curve_seeds,
-            "final_eval": final_seeds,
-        },
-        results=results,
-    )
-    if src is not None:
-        manifest.add_input(src[0], "init_from")
-        manifest.add_parent(manifest_beside(src[0]))
-
-    with atomic_dir(out, force=force, inputs=[init_from]) as tmp:
-        model.save(str(tmp / MODEL_FILE))
-        layout.write(tmp / LAYOUT_FILE)
-        write_curve(curve, tmp / CURVE_CSV, tmp / CURVE_PNG, f"PPO {env_id} ({control_mode})")
-        with open(tmp / FINAL_EVAL_CSV, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(final_rows[0]))
-            w.writeheader()
-            w.writerows(final_rows)
-        for name in (MODEL_FILE, LAYOUT_FILE, CURVE_CSV, CURVE_PNG, FINAL_EVAL_CSV):
-            manifest.outputs.append({"path": name, "sha256": _sha(tmp / name), "role": "output"})
-        manifest.write(tmp / MANIFEST_FILE)
-    return results
-
-
-def _sha(path: Path) -> str:
-    from demokit.hashing import sha256_file
-
-    return sha256_file(path)
 
 
 # --- rollout as an Expert -----------------------------------------------------------------------
