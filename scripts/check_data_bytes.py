@@ -44,7 +44,7 @@ CASES: list[tuple[str, list[str], list[str]]] = [
     # a step limit most attempts miss: episodes in failed/, and a run stopped at --max-attempts (exit 1)
     *(
         generate_case(
-            "PickCube-v1", w, "--n", "2", "--max-attempts", "4", "--max-episode-steps", "25", tag="-short"
+            "PickCube-v1", w, "--n", "2", "--max-attempts", "4", "--max-episode-steps", "12", tag="-short"
         )
         for w in (1, 2)
     ),
