@@ -1,5 +1,5 @@
 """Evaluation speed, in one run: ``demokit eval`` of the cpu-preset PushCube policy with K envs in lockstep
-and DDPM strided to 16 steps, against the evaluation before batching (one env, batch-1 inference, DDPM 100 steps: the code of
+and DDPM strided to 8 steps (the defaults), against the evaluation before batching (one env, batch-1 inference, DDPM 100 steps: the code of
 commit 108faf6, run from a git worktree of it) on the same policy, seeds and step limit.
 
 The old path takes about 4.6 s an episode, so it runs OLD_EPISODES episodes and its time is scaled per
@@ -21,16 +21,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 EPISODES, OLD_EPISODES, MAX_STEPS = 100, 20, 100
-ROWS = [(1, "ddpm", 16), (4, "ddpm", 16), (8, "ddpm", 16), (16, "ddpm", 16)]
+ROWS = [(1, "ddpm", 8), (4, "ddpm", 8), (8, "ddpm", 8), (16, "ddpm", 8), (8, "ddpm", 16)]
 
 
-def _eval(args: list[str], out: Path, pythonpath: str | None = None) -> tuple[float, dict]:
+def _eval(args: list[str], out: Path, tree: str | None = None) -> tuple[float, dict]:
+    """``demokit eval`` of this checkout, or of ``tree`` (run from it: ``-m`` puts the cwd first on sys.path)."""
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    if pythonpath:
-        env["PYTHONPATH"] = pythonpath
+    if tree:
+        env["PYTHONPATH"] = tree
     cmd = [sys.executable, "-m", "demokit", "eval", *args, "--out", str(out)]
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, env=env, cwd=tree or ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return time.perf_counter() - t0, json.loads(out.read_text())
 
 
@@ -40,10 +41,11 @@ def main() -> None:
     ap.add_argument("--old-tree", help="a git worktree of 108faf6 (the evaluation before batching)")
     a = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench-eval-"))
-    base = ["--policy", a.policy, "--env", "PushCube-v1", "--max-episode-steps", str(MAX_STEPS)]
+    base = ["--policy", str(Path(a.policy).resolve()), "--env", "PushCube-v1", "--max-episode-steps", str(MAX_STEPS)]
     rows = []
     if a.old_tree:
         wall, rep = _eval([*base, "--episodes", str(OLD_EPISODES)], tmp / "old.json", a.old_tree)
+        assert "sampler" not in rep, "the old tree's code did not run"
         rows.append(("before: 1 env, batch 1, DDPM 100 (108faf6)", wall / OLD_EPISODES * EPISODES, rep, True))
         print(rows[-1][:2], flush=True)
     for k, sampler, steps in ROWS:
