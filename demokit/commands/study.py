@@ -19,11 +19,16 @@ from demokit.cli_util import force_option, json_option, print_json, print_table,
     type=click.Path(file_okay=False),
     help="Also copy the small results (metrics, curves, plot, study.json; no checkpoints) here.",
 )
+@click.option(
+    "--summarize",
+    is_flag=True,
+    help="Only write curves, metrics and plot from the evaluations done so far (a running study too).",
+)
 @click.option("--dry-run", is_flag=True, help="List the runs and what is already done; train nothing.")
 @force_option
 @json_option
 def command(
-    config: str, out: str | None, results: str | None, dry_run: bool, force: bool, as_json: bool
+    config: str, out: str | None, results: str | None, summarize: bool, dry_run: bool, force: bool, as_json: bool
 ) -> None:
     """Run a grid of train/eval runs (resumable): per-run CSVs, metrics table and plot."""
     from demokit.study import load_study, plan_study, run_study
@@ -42,6 +47,17 @@ def command(
         print_table(
             rows, ["condition", "seed", "stages", "trained"], title=f"study {cfg.name}: {len(plan)} runs"
         )
+        return
+    if summarize:
+        from demokit.study.runner import copy_results
+        from demokit.study.runner import summarize as write_summary
+
+        cfg = load_study(config)
+        folder = Path(out) if out else default_out(cfg)
+        metrics, curves, _ = write_summary(cfg, folder)
+        if results:
+            copy_results(folder, Path(results))
+        summary(f"study {cfg.name}: {sum(len(c) for c in curves.values())} runs with evaluations summarized in {folder}")
         return
     r = run_study(config, out, force=force, log=lambda m: click.echo(m, err=True))
     if results:

@@ -176,18 +176,7 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResul
     else:
         for run in runs:
             work.run_logged(run)
-    curves: dict[str, dict[int, list[tuple[int, float]]]] = {}
-    files: dict[str, Path] = {}
-    for run in plan_study(cfg, out):
-        key = run["stages"][-1]
-        rows = _curve_rows(out, key)
-        files[key] = _write_curve(out / "curves" / f"{key}.csv", rows)
-        curves.setdefault(run["condition"], {})[run["seed"]] = [(r["step"], r[cfg.metric]) for r in rows]
-    metrics = [
-        {"condition": name, **condition_metrics(by_seed, cfg.success_threshold)}
-        for name, by_seed in curves.items()
-    ]
-    files.update(_write_summary(cfg, out, metrics, curves))
+    metrics, curves, files = summarize(cfg, out)
     if work.failed:
         raise DemokitError(
             f"{len(work.failed)} of {len(runs)} runs failed (the others are done and summarized; re-run to "
@@ -197,6 +186,26 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResul
     return StudyResult(
         out, runs_n, work.trained, work.skipped, work.evaluated, partial, metrics, files, time.perf_counter() - t0
     )
+
+
+def summarize(cfg: StudyConfig, out: Path) -> tuple[list[dict[str, Any]], dict, dict[str, Path]]:
+    """Curves, metrics, plot and study.json from the evaluations in ``out`` so far (runs not evaluated yet
+    are left out), e.g. to look at or commit a study that is still running."""
+    curves: dict[str, dict[int, list[tuple[int, float]]]] = {}
+    files: dict[str, Path] = {}
+    for run in plan_study(cfg, out):
+        key = run["stages"][-1]
+        rows = _curve_rows(out, key)
+        if not rows:
+            continue
+        files[key] = _write_curve(out / "curves" / f"{key}.csv", rows)
+        curves.setdefault(run["condition"], {})[run["seed"]] = [(r["step"], r[cfg.metric]) for r in rows]
+    metrics = [
+        {"condition": name, **condition_metrics(by_seed, cfg.success_threshold)}
+        for name, by_seed in curves.items()
+    ]
+    files.update(_write_summary(cfg, out, metrics, curves))
+    return metrics, curves, files
 
 
 def _import_before_threads() -> None:
@@ -276,6 +285,7 @@ class _StudyWork:
                 init_from=init,
                 seed=seed,
                 save_every=cfg.eval_every if final else None,
+                jobs=cfg.jobs,
             )
         )
         self.trained += 1

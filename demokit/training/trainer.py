@@ -63,6 +63,7 @@ class TrainConfig:
     save_every: int | None = None  # checkpoint every N steps (periodic eval); default: only the last
     num_workers: int | None = None
     extra_args: tuple[str, ...] = ()  # more lerobot-train options, appended last (they win)
+    jobs: int = 1  # trainings running at once on this machine (a study's jobs): they share the cores
     force: bool = False
 
     @property
@@ -140,19 +141,24 @@ def _check_device(device: str) -> None:
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 
-DEFAULT_THREADS = 1  # measured side by side with lerobot-train (BENCHMARKS.md, "Training speed")
+MAX_DEFAULT_THREADS = 4  # the cpu preset's small U-Net gains nothing measurable beyond a few threads
 
 
-def cpu_threads() -> int:
-    """Torch CPU threads for LeRobot's trainer: DEMOKIT_TORCH_THREADS, default DEFAULT_THREADS."""
+def cpu_threads(jobs: int = 1) -> int:
+    """Torch CPU threads for LeRobot's trainer: DEMOKIT_TORCH_THREADS, else this machine's cores shared by
+    ``jobs`` trainings running at once. Measured on 2 cores (BENCHMARKS.md, "Training speed"): alone, 2
+    threads train 1.3x faster than 1; beside another busy process, 2 threads spin and run several times
+    slower, so a study running 2 jobs gives each 1."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    default = max(1, min(MAX_DEFAULT_THREADS, cores // max(1, jobs)))
     try:
-        return max(1, int(os.environ.get("DEMOKIT_TORCH_THREADS", str(DEFAULT_THREADS))))
+        return max(1, int(os.environ.get("DEMOKIT_TORCH_THREADS", str(default))))
     except ValueError:
-        return DEFAULT_THREADS
+        return default
 
 
 def _run_lerobot(
-    args: list[str], log_path: Path, total: int, ema: float
+    args: list[str], log_path: Path, total: int, ema: float, threads: int
 ) -> tuple[int, deque[str], float | None, float]:
     """Run LeRobot's trainer (with demokit's EMA and finiteness guard around it); its output goes to the log,
     a progress bar follows its step counter."""
@@ -161,8 +167,8 @@ def _run_lerobot(
     from tqdm import tqdm
 
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled"}
-    env.update(dict.fromkeys(THREAD_VARS, str(cpu_threads())))
-    env.update(DEMOKIT_TORCH_THREADS=str(cpu_threads()), DEMOKIT_EMA_POWER=str(ema))
+    env.update(dict.fromkeys(THREAD_VARS, str(threads)))
+    env.update(DEMOKIT_TORCH_THREADS=str(threads), DEMOKIT_EMA_POWER=str(ema))
     cmd = [sys.executable, "-m", "demokit.training.lerobot_entry", *args]
     tail: deque[str] = deque(maxlen=30)
     loss, done = None, 0
@@ -212,7 +218,7 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     out = Path(cfg.out)
     with atomic_dir(out, force=cfg.force) as tmp:
         args = lerobot_args(cfg, data, tmp / LEROBOT_DIR, source.pretrained if source else None)
-        rc, tail, loss, seconds = _run_lerobot(args, tmp / LOG_FILE, steps, ema_power(p))
+        rc, tail, loss, seconds = _run_lerobot(args, tmp / LOG_FILE, steps, ema_power(p), cpu_threads(cfg.jobs))
         if rc == NONFINITE_EXIT:
             line = next((ln for ln in reversed(tail) if NONFINITE_MARK in ln), "non-finite loss")
             raise BadInput(f"{cfg.dataset}: training stopped: {line.removeprefix('demokit: ')}")
@@ -256,7 +262,7 @@ def _write_run_files(
         "batch_size": cfg.batch_size or preset(cfg.preset_name)["batch_size"],
         "extra_lerobot_options": list(cfg.extra_args),
         "device": cfg.device,
-        "torch_cpu_threads": cpu_threads(),
+        "torch_cpu_threads": cpu_threads(cfg.jobs),
         "save_every": cfg.save_every or steps,
         "normalization_mapping": NORMALIZATION_MAPPING
         if source is None
