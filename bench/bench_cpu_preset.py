@@ -126,6 +126,9 @@ def _plot(rows: list[dict], path: Path) -> None:
         ax.plot(x, [r["success_once"] for r in rs], marker="o", label=f"{task} success_once")
         ax.fill_between(x, [r["once_lo"] for r in rs], [r["once_hi"] for r in rs], alpha=0.15)
         ax.plot(x, [r["success_at_end"] for r in rs], ls="--", marker=".", label=f"{task} success_at_end")
+    # the peer, as issue 13 reports it: ManiSkill's diffusion-policy baseline on the same 100 PushCube demos,
+    # same CPU, batch 64 (20 and 40 episodes, 100-step limit); 92-95% at 2,000 shown at its middle
+    ax.plot([1000, 2000], [0.70, 0.935], "k*", markersize=11, label="ManiSkill DP baseline, PushCube (reported)")
     ax.set(xlabel="training step", ylabel="success (100 unseen seeds)", ylim=(0, 1.02),
            title="demokit cpu preset (LeRobot diffusion + EMA), 2-core CPU")  # fmt: skip
     ax.grid(alpha=0.3)
