@@ -6,6 +6,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 DK=${DEMOKIT:-.venv/bin/demokit}
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1
+# The study folders (checkpoints: several GB) live outside the work tree, so a fresh checkout on the same
+# machine resumes them: studies/runs is a link to $DEMOKIT_STUDY_RUNS (default ../demokit-study-runs).
+runs=${DEMOKIT_STUDY_RUNS:-$(cd .. && pwd)/demokit-study-runs}
+mkdir -p "$runs"
+[ -e studies/runs ] || ln -s "$runs" studies/runs
 "$DK" study --config studies/cpu_transfer.toml --out studies/runs/cpu_transfer \
     --results studies/results/cpu_transfer
 # The source-size study shares three runs with cpu_transfer (same data, preset, steps and seed 0): reuse them.
