@@ -204,45 +204,17 @@ def _episode_lengths(root: Path, repo_id: str) -> list[int]:
 
 
 def check_finite_dataset(root: Path) -> None:
-    """Refuse an export with a NaN or Inf in its normalization stats or its float frame columns (LeRobot
-    would train on it and print a NaN loss)."""
-    import pyarrow.parquet as pq
-
+    """Refuse an export whose normalization stats hold a NaN or Inf (LeRobot would train on them and print a
+    NaN loss). The frames themselves are checked by the export gate, ``validation.check_dataset``."""
     stats = root / "meta" / "stats.json"
-    if stats.is_file():
-        try:
-            bad = _non_finite_path(json.loads(stats.read_text()))
-        except ValueError as e:
-            raise BadInput(f"{stats}: not valid JSON ({e})") from e
-        if bad:
-            raise BadInput(f"{stats}: non-finite normalization statistic at {bad}")
-    for f in sorted((root / "data").rglob("*.parquet")):
-        table = pq.read_table(f)
-        for name in table.column_names:
-            rows = _first_non_finite_row(table.column(name))
-            if rows is not None:
-                raise BadInput(f"{f}: non-finite {name} in row {rows} (NaN or Inf): the export holds bad data")
-
-
-def _first_non_finite_row(column) -> int | None:
-    """Row of the first NaN/Inf in a float (or list-of-float) parquet column, None if all finite."""
-    import numpy as np
-    import pyarrow as pa
-    import pyarrow.compute as pc
-
-    col = column.combine_chunks()
-    rows = None  # the row of each flattened value
-    while pa.types.is_list(col.type) or pa.types.is_fixed_size_list(col.type):
-        parents = pc.list_parent_indices(col).to_numpy()
-        rows = parents if rows is None else rows[parents]
-        col = pc.list_flatten(col)
-    if not pa.types.is_floating(col.type):
-        return None
-    bad = ~np.isfinite(col.to_numpy(zero_copy_only=False))
-    if not bad.any():
-        return None
-    first = int(np.argmax(bad))
-    return int(rows[first]) if rows is not None else first
+    if not stats.is_file():
+        return
+    try:
+        bad = _non_finite_path(json.loads(stats.read_text()))
+    except ValueError as e:
+        raise BadInput(f"{stats}: not valid JSON ({e})") from e
+    if bad:
+        raise BadInput(f"{stats}: non-finite normalization statistic at {bad}")
 
 
 def _non_finite_path(obj: Any, path: str = "") -> str | None:
