@@ -168,7 +168,7 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResul
     for p in partial:
         log(f"partial run removed, will redo: {p}")
     work = _StudyWork(cfg, out, log)
-    runs = _interleaved(plan_study(cfg, out))
+    runs = _seed_major(plan_study(cfg, out))
     if cfg.jobs > 1:
         _import_before_threads()
         with ThreadPoolExecutor(cfg.jobs) as pool:
@@ -220,16 +220,11 @@ def _import_before_threads() -> None:
     import demokit.training.trainer  # noqa: F401
 
 
-def _interleaved(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Runs ordered round-robin over seeds, so jobs running side by side seldom wait on one shared source
-    stage (each seed's source is trained by the first run that needs it)."""
-    by_seed: dict[int, list[dict[str, Any]]] = {}
-    for r in runs:
-        by_seed.setdefault(r["seed"], []).append(r)
-    order = []
-    for i in range(max((len(v) for v in by_seed.values()), default=0)):
-        order += [v[i] for v in by_seed.values() if i < len(v)]
-    return order
+def _seed_major(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Runs ordered seed-major: every condition's first seed, then every condition's second, and so on, so a
+    study stopped part-way has covered each condition before it repeats any (the order within a seed is the
+    grid's). Side-by-side jobs wait at most once per seed on that seed's shared source stage."""
+    return sorted(runs, key=lambda r: r["seed"])
 
 
 class _StudyWork:
