@@ -173,6 +173,26 @@ def test_batched_eval_matches_one_env_per_seed(run):
     assert len({round(r["return"], 3) for r in one.values()}) > 10  # seeds differ: the test can fail
 
 
+def test_float64_policy_makes_per_seed_results_exactly_independent_of_env_count(run):
+    """In float64 the batch-size-dependent last bits of CPU kernels vanish when actions are rounded to
+    float32, so K=1 and K=4 give every seed the same episode, bit for bit."""
+    from demokit.evaluation import evaluate_policy
+
+    def report(envs: int, precision: str) -> dict:
+        cfg = EvalConfig(
+            run, "PickCube-v1", episodes=12, seed=100, max_episode_steps=10, envs=envs, precision=precision
+        )
+        return evaluate_policy(cfg)
+
+    one, four = report(1, "float64"), report(4, "float64")
+    assert one["precision"] == four["precision"] == "float64"
+    assert one["per_seed"] == four["per_seed"]
+    float32 = {r["seed"]: r["return"] for r in report(1, "float32")["per_seed"]}
+    assert float32 != {r["seed"]: r["return"] for r in one["per_seed"]}  # the precision is really switched
+    with pytest.raises(BadInput, match="precision 'float16'"):
+        evaluate_policy(EvalConfig(run, "PickCube-v1", episodes=1, precision="float16"))
+
+
 def test_ddim_and_ddpm_samplers(run):
     from demokit.evaluation import evaluate_policy
 

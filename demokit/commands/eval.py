@@ -37,6 +37,13 @@ from demokit.evaluation.evaluate import DEFAULT_ENVS, DEFAULT_INFERENCE_STEPS, D
     show_default=True,
     help="The DDPM the model was trained with (strided to --inference-steps), or DDIM on its schedule.",
 )
+@click.option(
+    "--precision",
+    type=click.Choice(["float32", "float64"]),
+    default="float32",
+    show_default=True,
+    help="Policy arithmetic; float64 makes per-seed results independent of --envs (slower policy).",
+)
 @click.option("--max-episode-steps", type=int, help="Default: the longest training demo.")
 @click.option(
     "--record", type=click.Path(file_okay=False), help="Write the rollouts as ManiSkill demos here."
@@ -56,6 +63,7 @@ def command(
     workers: int | None,
     inference_steps: int,
     sampler: str,
+    precision: str,
     max_episode_steps: int | None,
     record: str | None,
     video: bool,
@@ -81,6 +89,7 @@ def command(
         envs=workers or envs,
         inference_steps=inference_steps,
         sampler=sampler,
+        precision=precision,
         max_episode_steps=max_episode_steps,
         record=Path(record) if record else None,
         video=video,

@@ -47,6 +47,7 @@ class EvalConfig:
     device: str = "cpu"
     sampler: str = DEFAULT_SAMPLER
     inference_steps: int | None = DEFAULT_INFERENCE_STEPS
+    precision: str = "float32"  # "float64": per-seed results exactly independent of envs, slower policy
     force: bool = False
 
 
@@ -116,6 +117,7 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
             envs=k,
             sampler=cfg.sampler,
             inference_steps=cfg.inference_steps,
+            precision=cfg.precision,
             device=cfg.device,
             record_dir=str(rec_tmp) if rec_tmp else None,
             video=cfg.video,
@@ -175,6 +177,7 @@ def _report(ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any
         "max_episode_steps": plan["max_steps"],
         "max_episode_steps_source": plan["max_steps_source"],
         "sampler": _sampler_text(ckpt, cfg),
+        "precision": cfg.precision,
         "envs": envs,
         "success_once": rate(sum(r["success_once"] for r in results), n),
         "success_at_end": rate(sum(r["success_at_end"] for r in results), n),
@@ -202,6 +205,7 @@ def _manifest(ckpt: Checkpoint, cfg: EvalConfig, plan, report: dict[str, Any]) -
             "episodes": cfg.episodes,
             "device": cfg.device,
             "sampler": report["sampler"],
+            "precision": cfg.precision,
             "envs": report["envs"],
             "policy": str(ckpt.pretrained),
             "recorded": "every rollout, failures included (ManiSkill RecordEpisode)",

@@ -50,6 +50,23 @@ class LoadedPolicy:
         self.input_shapes = {k: tuple(v.shape) for k, v in cfg.input_features.items()}
 
         self.sampler: SeededSampler | None = None
+        self.dtype = torch.float32
+
+    def use_precision(self, precision: str) -> None:
+        """Compute the policy in ``precision`` ("float32" or "float64"); actions are float32 either way.
+        float64 makes each row of a batch independent of the batch size in practice: CPU GEMM and
+        convolution kernels sum in a batch-size-dependent order, which in float32 changes the last bits,
+        while in float64 those differences (~1e-15) vanish when the actions are rounded to float32."""
+        import torch
+
+        if precision not in PRECISIONS:
+            raise BadInput(f"precision {precision!r}: choose one of {', '.join(PRECISIONS)}")
+        self.dtype = getattr(torch, precision)
+        self.policy.to(self.dtype)
+        if self.dtype != torch.float32 and self.config.type == "diffusion":
+            # LeRobot's sinusoidal step embedding always returns float32
+            embed = self.policy.diffusion.unet.diffusion_step_encoder[0]
+            embed.register_forward_hook(lambda _m, _i, out: out.to(self.dtype))
 
     def use_sampler(self, sampler: str, steps: int | None) -> None:
         """Sample action chunks with ``sampler`` ("ddim" or "ddpm") in ``steps`` denoising steps, each
@@ -79,13 +96,15 @@ class LoadedPolicy:
 
         batch = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in groups.items()}
         batch = self.preprocessor(batch)
+        batch = {k: v.to(self.dtype) if torch.is_tensor(v) and v.is_floating_point() else v for k, v in batch.items()}
         with torch.inference_mode():
-            action = self.policy.select_action(batch)
+            action = self.policy.select_action(batch).to(torch.float32)
         action = self.postprocessor(action)
         return action.to("cpu").numpy().reshape(len(next(iter(groups.values()))), -1)
 
 
 SAMPLERS = ("ddim", "ddpm")
+PRECISIONS = ("float32", "float64")
 
 
 def _is_checkpoint_error(e: Exception) -> bool:
@@ -145,8 +164,9 @@ class SeededSampler:
             raise RuntimeError(f"{len(self.generators)} episode seeds for a batch of {batch_size}")
         cfg, unet = self.model.config, self.model.unet
         shape = (1, cfg.horizon, cfg.action_feature.shape[0])
-        sample = torch.cat([torch.randn(shape, generator=g) for g in self.generators])
-        sample = sample.to(global_cond.device if global_cond is not None else "cpu")
+        sample = torch.cat([torch.randn(shape, generator=g) for g in self.generators])  # float32 noise
+        dtype = global_cond.dtype if global_cond is not None else torch.float32
+        sample = sample.to(global_cond.device if global_cond is not None else "cpu", dtype)
         self.scheduler.set_timesteps(self.steps)
         for t in self.scheduler.timesteps:
             ts = torch.full((batch_size,), int(t), dtype=torch.long, device=sample.device)

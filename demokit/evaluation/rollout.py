@@ -3,7 +3,8 @@
 Like ManiSkill's baselines, an episode runs for ``max_steps`` steps whatever happens (terminations are not
 acted on); ``success_once`` = success at any step, ``success_at_end`` = success at the last step. Seeds are
 taken K at a time: env i runs seeds i, K+i, 2K+i, ... Each episode's sampling noise comes from its own seed,
-so its result does not depend on K or on which env ran it (up to the last bits of batched CPU kernels).
+so its result does not depend on K or on which env ran it: exactly with ``precision="float64"``, and up to
+the last bits of batched CPU kernels (which a rollout can amplify) in float32.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ class EvalSpec:
     envs: int = 1
     sampler: str = "ddpm"
     inference_steps: int | None = None
+    precision: str = "float32"  # float64: per-seed results independent of K (see LoadedPolicy.use_precision)
     device: str = "cpu"
     record_dir: str | None = None  # per-env folders record_dir/chunk-<i> (ManiSkill RecordEpisode)
     video: bool = False
@@ -77,6 +79,7 @@ def _load(spec: EvalSpec, env_action_dim: int):
     from demokit.evaluation.policy import LoadedPolicy
 
     policy = LoadedPolicy(Path(spec.pretrained), spec.device)
+    policy.use_precision(spec.precision)
     if policy.action_dim < env_action_dim:
         raise BadInput(
             f"the policy outputs {policy.action_dim}-d actions but {spec.env_id} in {spec.control_mode} "
