@@ -252,7 +252,7 @@ def write_report(runs: dict[int, list[dict]]) -> None:
         "- Where the LeRobot time goes: `save_episode` per episode. demokit hands it whole-episode buffers and skips"
         " three passes whose results never reach the files (`demokit.converters.lerobot.lean_save_episode`: the"
         " identity `embed_images` map, `datasets`' dill fingerprint of the one-episode buffer, a pandas task"
-        " lookup per frame; tests/test_export.py compares every file with LeRobot's plain save). What is left is"
+        " lookup per frame; tests/converters/test_export.py compares every file with LeRobot's plain save). What is left is"
         " LeRobot's per-episode stats (quantile histograms, about half), `datasets` encoding and the"
         " stats/info JSON LeRobot rewrites after every episode, paid by both paths.",
         "- `--workers 2` pays LeRobot's `aggregate_datasets` (it reloads each shard's metadata through"

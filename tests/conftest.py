@@ -1,4 +1,4 @@
-"""Shared test fixtures: the read-only ManiSkill fixtures in ../shared and small files made from them."""
+"""Fixtures shared by several test folders (each folder's own fixtures live in its conftest.py or its module)."""
 
 from __future__ import annotations
 
@@ -6,32 +6,12 @@ import os
 from pathlib import Path
 
 import pytest
+from fixture_files import PUSH, write_subset
+from trainkit_data import lerobot_export, trained_run
+from vizaudit_data import state_obs_file
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
-
-REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("DEMOKIT_SHARED", REPO.parent / "shared"))
-FIXTURES = SHARED / "fixtures" / "maniskill"
-PUSH = FIXTURES / "PushCube-v1" / "motionplanning" / "trajectory.h5"
-PICK = FIXTURES / "PickCube-v1" / "motionplanning" / "trajectory.h5"
-FIXTURE = {"PushCube-v1": PUSH, "PickCube-v1": PICK}
-
-
-def write_subset(src_path: Path, out_h5: Path, ids: list[int]) -> Path:
-    """A small ManiSkill file holding some fixture episodes, written by demokit's writer."""
-    from demokit.converters.maniskill import ManiSkillWriter
-    from demokit.sources.maniskill import ManiSkillSource
-
-    out_h5.parent.mkdir(parents=True, exist_ok=True)
-    with (
-        ManiSkillSource(src_path) as src,
-        ManiSkillWriter(out_h5, src.env_info, "test", "fixture subset") as w,
-    ):
-        for ep in src.episodes(ids):
-            w.write(ep)
-    return out_h5
-
 
 @pytest.fixture
 def push_small(tmp_path: Path) -> Path:
@@ -49,3 +29,20 @@ def run_cli(capsys):
         return rc, out.out, out.err
 
     return _run
+
+
+@pytest.fixture(scope="session")
+def run(tmp_path_factory):
+    """One tiny policy trained with LeRobot's trainer on a PickCube export (evaluation/, training/, study/)."""
+    return trained_run(tmp_path_factory)
+
+
+@pytest.fixture(scope="session")
+def pick_export(tmp_path_factory):
+    return lerobot_export(tmp_path_factory, "PickCube-v1")
+
+
+@pytest.fixture(scope="module")
+def state_obs(request):
+    """Two PushCube episodes replayed by ManiSkill to state obs + pd_ee_delta_pos (cached across runs)."""
+    return state_obs_file(request.config.cache.mkdir("demokit-viz-state-obs"))

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import FIXTURE, write_subset
+from fixture_files import FIXTURE, write_subset
 
 IDS = [0, 2]  # PickCube: 74 and 50 steps; PushCube: 71 and 72
 CONTROL_MODE = "pd_ee_delta_pos"

@@ -5,7 +5,7 @@ import shutil
 
 import h5py
 import pytest
-from conftest import PUSH, write_subset
+from fixture_files import PUSH, write_subset
 
 
 def _assert_one_line_error(rc, out, err, *fragments):

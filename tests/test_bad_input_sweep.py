@@ -10,7 +10,7 @@ from pathlib import Path
 
 import h5py
 import pytest
-from conftest import PUSH, write_subset
+from fixture_files import PUSH, write_subset
 
 
 @pytest.fixture(scope="module")

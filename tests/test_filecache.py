@@ -9,7 +9,7 @@ import shutil
 import time
 
 import pytest
-from conftest import PICK, write_subset
+from fixture_files import PICK, write_subset
 
 from demokit import filecache
 from demokit.hashing import sha256_file

@@ -17,7 +17,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import PUSH, write_subset
+from fixture_files import PUSH, write_subset
 
 IDS = [0, 1, 2, 3, 4]
 BAD = 2  # the damaged episode (episode 0 stays sound: it is the file's reference)

@@ -1,4 +1,4 @@
-from conftest import PICK, PUSH
+from fixture_files import PICK, PUSH
 
 
 def test_info_pushcube_fixture(run_cli):

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from conftest import FIXTURE
+from fixture_files import FIXTURE
 
 from demokit.episode import iter_leaves, slice_tree
 from demokit.errors import BadInput

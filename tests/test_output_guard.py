@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import PUSH, REPO, write_subset
+from fixture_files import PUSH, REPO, write_subset
 
 from demokit.atomic import atomic_dir, atomic_file, check_writable
 from demokit.errors import OutputExists

@@ -3,7 +3,7 @@
 import json
 import tomllib
 
-from conftest import FIXTURES
+from fixture_files import FIXTURES
 
 from demokit.sources import open_source
 from demokit.validation import validate

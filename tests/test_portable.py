@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import FIXTURES, PUSH, write_subset
+from fixture_files import FIXTURES, PUSH, write_subset
 
 from demokit.manifest import Manifest
 from demokit.portable import DATASET_BASE, WORKSPACE_BASE, base_for

@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from conftest import PUSH, REPO, write_subset
+from fixture_files import PUSH, REPO, write_subset
 
 
 def test_replay_with_two_workers_leaves_no_leaked_semaphores(tmp_path):

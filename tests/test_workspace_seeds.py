@@ -1,7 +1,7 @@
 import tomllib
 
 import pytest
-from conftest import PICK, PUSH
+from fixture_files import PICK, PUSH
 
 from demokit import seeds
 from demokit.errors import OutputExists

@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import FIXTURE, write_subset
+from fixture_files import FIXTURE, write_subset
 
 IDS = [0, 1]  # two fixture episodes per task: PickCube 74 steps each, PushCube 71-72
 CONTROL_MODE = "pd_ee_delta_pos"

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from conftest import PICK, PUSH, write_subset
+from fixture_files import PICK, PUSH, write_subset
 
 # PickCube fixture episodes with distinct seeds and no defects (lengths 71-86 steps).
 CLEAN_IDS = [0, 1, 3, 4, 6, 7, 10, 12]

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import PICK, PUSH, write_subset
+from fixture_files import PICK, PUSH, write_subset
 
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file

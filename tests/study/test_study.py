@@ -7,13 +7,12 @@ import shutil
 from pathlib import Path
 
 import pytest
+from fixture_files import REPO
 from trainkit_data import TRAIN_STEPS, lerobot_export, trained_run
 
 from demokit.errors import BadInput
 from demokit.study import condition_metrics, load_study, plan_study, run_study, saturation, steps_to_threshold
 from demokit.study.runner import _seed_major, stage_keys
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def _config(tmp_path: Path, body: str) -> Path:

@@ -280,7 +280,7 @@ def test_mixture_repeats_is_deterministic_and_never_cuts():
 
 # --- bad input ------------------------------------------------------------------------------------------
 def test_bad_inputs_are_refused_with_one_line(tmp_path_factory, tmp_path, run_cli):
-    from conftest import PICK
+    from fixture_files import PICK
 
     rc, _, err = run_cli("export", PICK, "--format", "lerobot", "--out", tmp_path / "x")
     assert rc == 2 and "demokit replay --obs-mode state" in err and len(err.strip().splitlines()) == 1

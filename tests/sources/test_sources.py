@@ -3,7 +3,7 @@ import subprocess
 import sys
 
 import numpy as np
-from conftest import PICK, PUSH, write_subset
+from fixture_files import PICK, PUSH, write_subset
 
 from demokit.hashing import sha256_file
 from demokit.sources import open_source

@@ -8,7 +8,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import PUSH, write_subset
+from fixture_files import PUSH, write_subset
 
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file

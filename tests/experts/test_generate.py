@@ -197,7 +197,7 @@ def test_maniskill_replay_replays_the_generated_file(push_gen, tmp_path):
 
 def test_inside_a_workspace_seeds_skip_the_workspace_demos_and_out_defaults(tmp_path, monkeypatch):
     """The fixture is a workspace source: generation from seed 8 skips every seed it uses."""
-    from conftest import PUSH
+    from fixture_files import PUSH
 
     from demokit.experts.generate import generate
     from demokit.workspace import init_workspace
@@ -217,7 +217,7 @@ def test_inside_a_workspace_seeds_skip_the_workspace_demos_and_out_defaults(tmp_
 
 def test_run_inside_a_workspace_with_out_elsewhere_still_skips_its_seeds(tmp_path, monkeypatch):
     """`cd ws && demokit generate --out /elsewhere` must not repeat the workspace's seeds (README seed policy)."""
-    from conftest import PUSH
+    from fixture_files import PUSH
 
     from demokit.experts.generate import reserved_seeds
     from demokit.workspace import init_workspace

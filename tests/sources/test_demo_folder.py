@@ -9,7 +9,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from conftest import FIXTURES, PICK, PUSH, write_subset
+from fixture_files import FIXTURES, PICK, PUSH, write_subset
 
 from demokit.errors import BadInput
 from demokit.pipeline import TASKS, choose_source

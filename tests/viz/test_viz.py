@@ -5,18 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import rerun.dataframe as rd
-from conftest import PICK, write_subset
-from vizaudit_data import edit_copy, state_obs_file
+from fixture_files import PICK, write_subset
+from vizaudit_data import edit_copy
 
 from demokit.layout import layout_for
 from demokit.sources import open_source
 from demokit.viz import write_recording
-
-
-@pytest.fixture(scope="module")
-def state_obs(request):
-    """Two PushCube episodes replayed by ManiSkill to state obs + pd_ee_delta_pos (cached across runs)."""
-    return state_obs_file(request.config.cache.mkdir("demokit-viz-state-obs"))
 
 
 def entities(rec) -> set[str]:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 import rerun.dataframe as rd
 from huggingface_hub import DatasetCard
-from vizaudit_data import state_obs_file
 
 from demokit.audit import audit_dataset
 from demokit.cards import write_card
@@ -14,11 +13,6 @@ from demokit.sources import open_source
 from demokit.viz import write_recording
 
 BOTH = ["PickCube-v1", "PushCube-v1"]
-
-
-@pytest.fixture(scope="module")
-def state_obs(request):
-    return state_obs_file(request.config.cache.mkdir("demokit-viz-state-obs"))
 
 
 def _export(state_obs, tmp_path_factory, fmt):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import FIXTURE, write_subset
 from exports_helpers import base, replay
+from fixture_files import FIXTURE, write_subset
 
 from demokit.export import export_dataset
 from demokit.sources.lerobot import LeRobotSource

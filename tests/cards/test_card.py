@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import PUSH
+from fixture_files import PUSH
 from huggingface_hub import DatasetCard
 
 from demokit.cards import write_card

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import PICK, PUSH
+from fixture_files import PICK, PUSH
 from vizaudit_data import CLEAN_IDS, CLEAN_LIMIT, clean_copy, splice
 
 from demokit.audit import audit_dataset

@@ -1,0 +1,29 @@
+"""Paths of the read-only ManiSkill fixtures in ../shared and small files made from them (importable from
+every test folder: pytest's ``pythonpath`` holds tests/)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("DEMOKIT_SHARED", REPO.parent / "shared"))
+FIXTURES = SHARED / "fixtures" / "maniskill"
+PUSH = FIXTURES / "PushCube-v1" / "motionplanning" / "trajectory.h5"
+PICK = FIXTURES / "PickCube-v1" / "motionplanning" / "trajectory.h5"
+FIXTURE = {"PushCube-v1": PUSH, "PickCube-v1": PICK}
+
+
+def write_subset(src_path: Path, out_h5: Path, ids: list[int]) -> Path:
+    """A small ManiSkill file holding some fixture episodes, written by demokit's writer."""
+    from demokit.converters.maniskill import ManiSkillWriter
+    from demokit.sources.maniskill import ManiSkillSource
+
+    out_h5.parent.mkdir(parents=True, exist_ok=True)
+    with (
+        ManiSkillSource(src_path) as src,
+        ManiSkillWriter(out_h5, src.env_info, "test", "fixture subset") as w,
+    ):
+        for ep in src.episodes(ids):
+            w.write(ep)
+    return out_h5
