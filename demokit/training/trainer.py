@@ -164,7 +164,7 @@ def _run_lerobot(
     a progress bar follows its step counter."""
     import time
 
-    from tqdm import tqdm
+    from demokit.progress import bar
 
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled"}
     env.update(dict.fromkeys(THREAD_VARS, str(threads)))
@@ -172,12 +172,8 @@ def _run_lerobot(
     cmd = [sys.executable, "-m", "demokit.training.lerobot_entry", *args]
     tail: deque[str] = deque(maxlen=30)
     loss, done = None, 0
-    disable = not (sys.stderr.isatty() or os.environ.get("DEMOKIT_PROGRESS"))
     t0 = time.perf_counter()
-    with (
-        log_path.open("w") as log,
-        tqdm(total=total, desc="train", unit="step", disable=disable, dynamic_ncols=True) as bar,
-    ):
+    with log_path.open("w") as log, bar(total, "train", "steps") as steps_bar:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         assert proc.stdout is not None
         for raw in proc.stdout:
@@ -186,7 +182,7 @@ def _run_lerobot(
                 tail.append(line.rstrip())
                 m = re.search(r"Training:.*?\|\s*(\d+)/(\d+)", line)
                 if m and int(m.group(1)) > done:
-                    bar.update(int(m.group(1)) - done)
+                    steps_bar.update(int(m.group(1)) - done)
                     done = int(m.group(1))
                 lm = re.search(r"\bloss:([0-9.eE+-]+)", line)
                 if lm:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -55,7 +56,7 @@ def test_sigterm_to_the_cli_then_resume_gives_the_uninterrupted_file(push_gen, t
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
     deadline = time.time() + 300
-    while f"ok 1/{N}".encode() not in seen and proc.poll() is None and time.time() < deadline:
+    while not re.search(rf"ok [1-9]\d*/{N}".encode(), seen) and proc.poll() is None and time.time() < deadline:
         time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
     rc = proc.wait(timeout=120)
