@@ -24,7 +24,14 @@ from typing import Any
 import numpy as np
 
 from demokit.atomic import atomic_dir, check_writable
-from demokit.converters.frames import TIME_PADDING, Frames, camera_images, episode_frames, task_text
+from demokit.converters.frames import (
+    TIME_PADDING,
+    Frames,
+    camera_names,
+    episode_frames,
+    is_depth,
+    task_text,
+)
 from demokit.converters.stats import STATS_CHOICES, StatsAccumulator, stats_to_json
 from demokit.errors import BadInput
 from demokit.layout import ALIGNMENTS, Layout, layout_for
@@ -125,8 +132,10 @@ def resolve_layout(
     pad_to: Sequence[str] | str | None = None,
     layout: Layout | Path | str | None = None,
     align: str = "fields",
+    own: dict | None = None,
 ) -> Layout:
-    """The export's layout: a layout file, the union of ``pad_to``, or the sources' own tasks."""
+    """The export's layout: a layout file, the union of ``pad_to``, or the sources' own tasks (``own``:
+    the fields each input env's files hold, ``sources.obs_fields.file_task_fields``)."""
     if align not in ALIGNMENTS:
         raise BadInput(f"unknown alignment {align!r}: choose one of {', '.join(ALIGNMENTS)}")
     if layout is not None and pad_to:
@@ -139,7 +148,7 @@ def resolve_layout(
             if e not in tasks:
                 raise BadInput(f"--pad-to {','.join(tasks)} does not include {e}, the env of an input")
         action_dims = {e: env_facts(e, control_mode)[0] for e in tasks}
-        lay = layout_for(tasks, align, action_dims)
+        lay = layout_for(tasks, align, action_dims, own)
     missing = [e for e in env_ids if e not in lay.tasks]
     if missing:
         raise BadInput(
@@ -150,6 +159,14 @@ def resolve_layout(
             list(lay.tasks.values()), lay.align, {e: env_facts(e, control_mode)[0] for e in lay.tasks}
         )
     return lay
+
+
+def _own_fields(sources: list) -> dict:
+    """{env id: the state fields its input files hold} (any obs mode, exported as it is)."""
+    from demokit.layout import task_fields
+    from demokit.sources.obs_fields import file_task_fields
+
+    return file_task_fields(sources, task_fields)
 
 
 def _split_envs(pad_to: Sequence[str] | str) -> list[str]:
@@ -235,12 +252,15 @@ def _iter_frames(
 
 
 def _cameras(sources: list) -> dict[str, tuple[int, ...]]:
+    """Camera streams (``converters.frames.camera_names``: rgb, and ``<cam>_depth``) and per-step shapes,
+    which every input must share (read from the first episode's headers)."""
+    from demokit.sources.obs_fields import source_contents
+
     shapes: dict[str, tuple[int, ...]] | None = None
     for src in sources:
         if not src.records:
             continue
-        ep = next(src.episodes([src.records[0].episode_id], with_states=False))
-        cams = {k: tuple(v.shape[1:]) for k, v in camera_images(ep).items()}
+        cams = camera_names(source_contents(src))
         if shapes is not None and cams != shapes:
             raise BadInput(f"{src.h5_path}: cameras {cams} differ from the other inputs' {shapes}")
         shapes = cams
@@ -426,7 +446,8 @@ def _zarr_array_attrs(lay: Layout, names: list[str], cameras: list[str]) -> dict
         "meta/episode_ends": {"description": "end index (exclusive) of each episode in data/*"},
     }
     for cam in cameras:
-        out[f"data/{cam}"] = {"names": ["height", "width", "channels"], "description": f"camera {cam}, rgb"}
+        what = "depth, int16 millimetres" if is_depth(cam) else "rgb"
+        out[f"data/{cam}"] = {"names": ["height", "width", "channels"], "description": f"camera {cam}, {what}"}
     return out
 
 
@@ -477,7 +498,7 @@ def export_dataset(
             )
         control_mode = modes.pop()
         obs_modes = {s.obs_mode for s in sources}
-        lay = resolve_layout(env_ids, control_mode, pad_to, layout, align)
+        lay = resolve_layout(env_ids, control_mode, pad_to, layout, align, _own_fields(sources))
         for src in sources:  # the env's own action size: the schema check's reference (EnvFacts)
             if src.env_id in lay.action_dims:
                 src.expect_action_dim(lay.action_dims[src.env_id], f"{src.env_id} under {control_mode}")
@@ -739,6 +760,7 @@ def export_workspace(
             pad_to,
             kw.pop("layout", None),
             align,
+            _own_fields(sources),
         )
         overrides = kw.get("task")
         from demokit.converters.frames import parse_task_option

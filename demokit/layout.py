@@ -304,7 +304,14 @@ def task_fields(env_id: str) -> TaskFields:
 
 
 def layout_for(
-    env_ids: list[str], align: str = "fields", action_dims: dict[str, int] | None = None
+    env_ids: list[str],
+    align: str = "fields",
+    action_dims: dict[str, int] | None = None,
+    own: dict[str, TaskFields] | None = None,
 ) -> Layout:
-    """The (union) layout of one or more tasks."""
-    return Layout.build([task_fields(e) for e in dict.fromkeys(env_ids)], align, action_dims)
+    """The (union) layout of one or more tasks; ``own`` gives the fields a task's files hold (a camera
+    file's subset), the others are the env's whole ``state_dict``."""
+    own = own or {}
+    return Layout.build(
+        [own.get(e) or task_fields(e) for e in dict.fromkeys(env_ids)], align, action_dims
+    )

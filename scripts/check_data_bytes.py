@@ -38,6 +38,13 @@ def generate_case(env: str, workers: int, *flags: str, tag: str = "") -> tuple[s
     )
 
 
+# data files of an export (glob patterns: every file that matches is hashed)
+EXPORT_FILES = {
+    "lerobot": ["data/**/*.parquet", "meta/info.json", "meta/stats.json", "meta/tasks.parquet",
+                "meta/episodes/**/*.parquet", "videos/**/*.mp4"],
+    "zarr": ["data/*/[0-9]*", "meta/episode_ends/[0-9]*", "stats.json", "layout.json"],
+}  # fmt: skip
+
 # (case name, demokit arguments ({out}: this case's folder, {case_name}: an earlier case's), data files)
 CASES: list[tuple[str, list[str], list[str]]] = [
     *(generate_case(env, w, "--n", "3") for env in ("PushCube-v1", "PickCube-v1") for w in (1, 2)),
@@ -48,6 +55,19 @@ CASES: list[tuple[str, list[str], list[str]]] = [
         )
         for w in (1, 2)
     ),
+    # exports of a generated state file and of an rgb+state one (cameras: LeRobot video, zarr uint8)
+    (
+        "generate-PickCube-v1-rgb",
+        ["generate", "--env", "PickCube-v1", "--expert", "scripted", "--seed", "4200", "--n", "2",
+         "--obs-mode", "rgb+state", "--out", "{out}"],
+        TRAJECTORY_FILES[:2],
+    ),  # fmt: skip
+    *(
+        (f"export-{fmt}-{src}", ["export", f"{{{src.replace('-', '_')}}}/trajectory.h5", "--format", fmt,
+                                 "--out", "{out}"], EXPORT_FILES[fmt])
+        for src in ("generate-PickCube-v1-w1", "generate-PickCube-v1-rgb")
+        for fmt in ("lerobot", "zarr")
+    ),  # fmt: skip
 ]
 
 VOLATILE_JSON_KEYS: tuple[str, ...] = ()  # top-level keys dropped before a .json data file is hashed
@@ -93,7 +113,8 @@ def main() -> None:
             continue
         done[name] = run_case(name, args, work, done)
         for f in files:
-            print(f"{file_digest(done[name] / f)}  {name}/{f}", flush=True)
+            for path in sorted(done[name].glob(f)) or [done[name] / f]:
+                print(f"{file_digest(path)}  {name}/{path.relative_to(done[name])}", flush=True)
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ REWARD = "next.reward"
 DONE = "next.done"
 SUCCESS = "next.success"
 IMAGE_PREFIX = "observation.images."
+DEPTH_PREFIX = "observation.depth."  # LeRobot exports: a camera's depth, int16 millimetres (parquet)
 
 TIME_PADDING = {
     "frames_per_episode": "T (one per action; ManiSkill has T+1 observations)",
@@ -83,7 +84,7 @@ class Frames:
     env_id: str
     task: str
     arrays: dict[str, np.ndarray]  # STATE, ENV_STATE, ACTION, REWARD, DONE, SUCCESS (T, ...)
-    images: dict[str, np.ndarray]  # camera name -> (T, H, W, 3) uint8
+    images: dict[str, np.ndarray]  # camera stream -> (T, H, W, 3) uint8 rgb, (T, H, W, 1) int16 depth
     reward_source: str
 
     @property
@@ -118,8 +119,9 @@ def flat_task_state(ep: Episode, layout: Layout, env_id: str, where: str) -> np.
             parts.append(a.reshape(a.shape[0], -1).astype(np.float32))
         if missing:
             raise BadInput(
-                f"{where}: observations lack task state {', '.join(missing)}; "
-                "replay with `demokit replay --obs-mode state` (or rgb+state for cameras)"
+                f"{where}: observations lack task state {', '.join(missing)} that the layout's {env_id} "
+                "fields name; export with the layout these files hold (no --layout), or replay them with "
+                "`demokit replay --obs-mode state` (or rgb+state for cameras)"
             )
         flat = np.concatenate(parts, axis=1)
     flat = np.asarray(flat)
@@ -128,14 +130,32 @@ def flat_task_state(ep: Episode, layout: Layout, env_id: str, where: str) -> np.
     return flat
 
 
+DEPTH_SUFFIX = "_depth"  # a camera's depth stream: ``<cam>_depth`` (zarr data/<cam>_depth, LeRobot observation.depth.<cam>)
+
+
+def is_depth(stream: str) -> bool:
+    return stream.endswith(DEPTH_SUFFIX)
+
+
+def camera_names(contents: Any) -> dict[str, tuple[int, ...]]:
+    """Camera streams of ``sources.obs_fields.ObsContents``: ``<cam>`` (rgb) and ``<cam>_depth``."""
+    out = dict(contents.rgb)
+    out.update({cam + DEPTH_SUFFIX: shape for cam, shape in contents.depth.items()})
+    return out
+
+
 def camera_images(ep: Episode) -> dict[str, np.ndarray]:
-    """Camera name -> (T+1, H, W, 3) uint8 from ``sensor_data/<cam>/rgb``."""
+    """Camera stream -> (T+1, H, W, C): ``sensor_data/<cam>/rgb`` as uint8 (C=3) and
+    ``sensor_data/<cam>/depth`` as ``<cam>_depth``, int16 millimetres (C=1), as ManiSkill stores them."""
     if not isinstance(ep.obs, dict) or "sensor_data" not in ep.obs:
         return {}
     out = {}
     for cam, data in ep.obs["sensor_data"].items():
         if isinstance(data, dict) and "rgb" in data:
             out[cam] = np.asarray(data["rgb"], dtype=np.uint8)
+    for cam, data in ep.obs["sensor_data"].items():
+        if isinstance(data, dict) and "depth" in data:
+            out[cam + DEPTH_SUFFIX] = np.asarray(data["depth"], dtype=np.int16)
     return out
 
 

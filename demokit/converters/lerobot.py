@@ -1,8 +1,10 @@
 """Write export frames into a LeRobot v3.0 dataset through LeRobot's own API.
 
-``LeRobotDataset.create`` makes the dataset; state-only episodes are handed to ``save_episode`` as one
-whole-array episode buffer (no per-frame Python); episodes with cameras go through ``add_frame`` (every
-frame becomes an image for LeRobot's video encoder anyway). ``finalize()`` always runs, also on error.
+``LeRobotDataset.create`` makes the dataset; every episode is handed to ``save_episode`` as one
+whole-array episode buffer (no per-frame Python): camera frames go to ``converters.video``'s encoder, which
+``save_episode`` asks for each camera's video and statistics; depth (int16 millimetres, as ManiSkill stores
+it) is a parquet feature ``observation.depth.<cam>`` (lossless; LeRobot's per-pixel statistics).
+``finalize()`` always runs, also on error.
 """
 
 from __future__ import annotations
@@ -15,10 +17,25 @@ from typing import Any
 
 import numpy as np
 
-from demokit.converters.frames import ACTION, DONE, IMAGE_PREFIX, REWARD, SUCCESS, Frames
+from demokit.converters.frames import (
+    ACTION,
+    DEPTH_PREFIX,
+    DEPTH_SUFFIX,
+    DONE,
+    IMAGE_PREFIX,
+    REWARD,
+    SUCCESS,
+    Frames,
+    is_depth,
+)
 from demokit.layout import ENV_STATE, STATE, Layout
 
 VIDEO_CODEC = "h264"  # decodable by pyav everywhere; LeRobot's default (libsvtav1) is slower on CPU
+
+
+def stream_key(stream: str) -> str:
+    """LeRobot feature of a camera stream: ``observation.images.<cam>`` (video) or ``observation.depth.<cam>``."""
+    return DEPTH_PREFIX + stream.removesuffix(DEPTH_SUFFIX) if is_depth(stream) else IMAGE_PREFIX + stream
 
 
 def lerobot_features(
@@ -41,8 +58,8 @@ def lerobot_features(
         SUCCESS: {"dtype": "bool", "shape": (1,), "names": None},
     }
     for cam, shape in (cameras or {}).items():
-        feats[IMAGE_PREFIX + cam] = {
-            "dtype": "video",
+        feats[stream_key(cam)] = {
+            "dtype": "int16" if is_depth(cam) else "video",
             "shape": tuple(int(s) for s in shape),
             "names": ["height", "width", "channels"],
         }
@@ -154,7 +171,7 @@ class LeRobotWriter:
         logging.getLogger("lerobot").setLevel(logging.WARNING)
         self.root = Path(root)
         self.features = lerobot_features(layout, cameras, action_names)
-        self.has_video = bool(cameras)
+        self.has_video = any(f["dtype"] == "video" for f in self.features.values())
         self.dataset = LeRobotDataset.create(
             repo_id=repo_id,
             fps=int(fps),
@@ -162,9 +179,14 @@ class LeRobotWriter:
             features=self.features,
             use_videos=self.has_video,
             vcodec=VIDEO_CODEC,
-            # frames go straight to LeRobot's encoder thread (no PNG per frame; video stats from the encoder)
-            streaming_encoding=self.has_video,
         )
+        self.encoder = None
+        if self.has_video:
+            from demokit.converters.video import EpisodeVideoEncoder
+
+            # save_episode takes each camera's video and statistics from its streaming encoder: ours
+            self.encoder = EpisodeVideoEncoder(self.root, int(fps), VIDEO_CODEC)
+            self.dataset._streaming_encoder = self.encoder
         self.episodes = 0
         self.frames = 0
 
@@ -174,10 +196,7 @@ class LeRobotWriter:
         with warnings.catch_warnings(), lean_save_episode(self.dataset, self.features):
             # LeRobot's stats note that bool flags are histogrammed as uint8
             warnings.filterwarnings("ignore", "Converting input from bool", RuntimeWarning)
-            if self.has_video:
-                self._write_frame_by_frame(frames)
-            else:
-                self._write_whole(frames)
+            self._write_whole(frames)
         self.episodes += 1
         self.frames += frames.length
 
@@ -194,24 +213,21 @@ class LeRobotWriter:
             buf[key] = frames.arrays[key]
         for key in (REWARD, DONE, SUCCESS):
             buf[key] = frames.arrays[key].reshape(T)
-        ds.save_episode(episode_data=buf)
-
-    def _write_frame_by_frame(self, frames: Frames) -> None:
-        ds, a = self.dataset, frames.arrays
-        for t in range(frames.length):
-            frame = {
-                STATE: a[STATE][t],
-                ENV_STATE: a[ENV_STATE][t],
-                ACTION: a[ACTION][t],
-                REWARD: a[REWARD][t : t + 1],
-                DONE: a[DONE][t : t + 1],
-                SUCCESS: a[SUCCESS][t : t + 1],
-                "task": frames.task,
-            }
-            for cam, img in frames.images.items():
-                frame[IMAGE_PREFIX + cam] = img[t]
-            ds.add_frame(frame)
-        ds.save_episode()
+        videos = {}
+        for stream, arr in frames.images.items():
+            key = stream_key(stream)
+            if is_depth(stream):
+                buf[key] = arr
+            else:
+                buf[key] = [None] * T  # a placeholder, as LeRobot's streaming path keeps (no parquet column)
+                videos[key] = arr
+        if self.encoder is not None:
+            self.encoder.set_episode(videos)
+        try:
+            ds.save_episode(episode_data=buf)
+        finally:
+            if self.encoder is not None:
+                self.encoder.cleanup()
 
     def close(self) -> None:
         try:

@@ -8,7 +8,8 @@ On-disk layout (the store is the export folder itself, so ``ReplayBuffer.copy_fr
     data/reward          (N,) float32
     data/done            (N,) bool
     data/success         (N,) bool
-    data/<camera>        (N, H, W, 3) uint8     e.g. data/base_camera (rgb replays only)
+    data/<camera>        (N, H, W, 3) uint8     e.g. data/base_camera (files with cameras)
+    data/<camera>_depth  (N, H, W, 1) int16     depth in millimetres, as ManiSkill stores it (rgbd, sensor_data)
     meta/episode_ends    (E,) int64             end index (exclusive) of each episode in data/*
 
 The root and every array carry fps, env ids, control mode, the layout and (per array) dimension names in
@@ -66,8 +67,8 @@ class ZarrWriter:
         for name, key in KEYS.items():
             if key is not None:
                 rows[name] = a[key]
-        for cam, img in frames.images.items():
-            rows[cam] = np.ascontiguousarray(img, dtype=np.uint8)
+        for cam, img in frames.images.items():  # rgb uint8, depth int16 (as ManiSkill stores them)
+            rows[cam] = np.ascontiguousarray(img)
         return rows
 
     def write(self, frames: Frames) -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from demokit.converters.frames import ACTION, DONE, IMAGE_PREFIX, REWARD, SUCCESS
+from demokit.converters.frames import ACTION, DEPTH_PREFIX, DONE, IMAGE_PREFIX, REWARD, SUCCESS
 from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
@@ -161,7 +161,7 @@ class LeRobotSource(ExportSourceMixin):
     def _cols(self) -> dict[str, np.ndarray]:
         if self._columns is None:
             hf = self.dataset.hf_dataset.with_format("numpy")
-            keys = [STATE, ENV_STATE, ACTION, REWARD, DONE, SUCCESS, "index"]
+            keys = [STATE, ENV_STATE, ACTION, REWARD, DONE, SUCCESS, "index", *self._depth_keys()]
             self._columns = {k: np.asarray(hf[k]) for k in keys if k in hf.column_names}
         return self._columns
 
@@ -173,6 +173,8 @@ class LeRobotSource(ExportSourceMixin):
         images = {}
         for key in self.dataset.meta.video_keys:
             images[key] = self._decode(index, key, T)
+        for key in self._depth_keys():
+            images[key] = c[key][a:b]
         zeros, no = np.zeros(b, dtype=np.float32), np.zeros(b, dtype=bool)
         return make_episode(
             self._meta,
@@ -185,6 +187,9 @@ class LeRobotSource(ExportSourceMixin):
             c.get(SUCCESS, no)[a:b],
             images,
         )
+
+    def _depth_keys(self) -> list[str]:
+        return [k for k in self.dataset.features if k.startswith(DEPTH_PREFIX)]
 
     def _decode(self, index: int, key: str, T: int) -> np.ndarray:
         from lerobot.datasets.video_utils import decode_video_frames
@@ -200,7 +205,7 @@ class LeRobotSource(ExportSourceMixin):
         return {
             k: tuple(f["shape"])
             for k, f in self.dataset.features.items()
-            if k in (STATE, ENV_STATE) or k.startswith(IMAGE_PREFIX)
+            if k in (STATE, ENV_STATE) or k.startswith((IMAGE_PREFIX, DEPTH_PREFIX))
         }
 
     def close(self) -> None:
