@@ -9,7 +9,10 @@ observations (128x128 base camera). Each case runs in its own process, side by s
 - `demokit export --format lerobot` (LeRobot's own writer, h264 through pyav, padded layout state and
   environment state, stats, manifest).
 
-    .venv/bin/python bench/bench_export_camera.py [--episodes 20]
+    .venv/bin/python bench/bench_export_camera.py [--episodes 20] [--input FILE.h5] [--note TEXT]
+
+``--input`` reuses an rgb+state replay made earlier (``--keep-input DIR`` keeps the one it makes), so a
+timing run can be short; ``--note`` says what else the machine was doing.
 """
 
 from __future__ import annotations
@@ -71,11 +74,23 @@ def frames_and_size(path: Path) -> tuple[int, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--input", help="an rgb+state replay to reuse (default: replay --episodes fixture episodes)")
+    ap.add_argument("--keep-input", help="replay into this folder and keep it")
+    ap.add_argument("--note", default="", help="what else the machine was doing")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "export_camera.md"))
     a = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="bench_camera_"))
     try:
-        src = make_input(work, a.episodes)
+        if a.input:
+            src = Path(a.input)
+        else:
+            keep = Path(a.keep_input) if a.keep_input else work
+            keep.mkdir(parents=True, exist_ok=True)
+            src = make_input(keep, a.episodes)
+        from demokit.sources.maniskill import ManiSkillSource
+
+        with ManiSkillSource(src) as s:
+            a.episodes = len(s)
         demokit = str(Path(sys.executable).with_name("demokit"))
         converter = [
             sys.executable,
@@ -127,7 +142,8 @@ def main() -> None:
         "## Camera export: demokit vs ManiSkill's converter\n",
         f"{a.episodes} PickCube episodes replayed to pd_ee_delta_pos with `{OBS}` observations (one 128x128 rgb"
         f" camera), each case one process (imports included), side by side in one run on {os.cpu_count()} cores"
-        f" (load {os.getloadavg()[0]:.1f}). Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}."
+        f" (load {os.getloadavg()[0]:.1f}{'; ' + a.note if a.note else ''})."
+        f" Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}."
         f" Versions: {versions}.\n",
         "| case | seconds | frames | frames/s | vs converter at 128x128 | output MiB | peak RSS MiB |",
         "|---|---:|---:|---:|---:|---:|---:|",
@@ -145,11 +161,13 @@ def main() -> None:
         ' `video_backend="pyav"`), with the padded layout\'s state and environment state, reward/done/success,'
         " fps 20, LeRobot stats and a manifest.",
         "- Frame counts differ by design: demokit keeps T frames per episode (one per action).",
-        "- Where demokit's time goes: frames stream to LeRobot's encoder thread (`streaming_encoding`: no PNG per"
-        " frame), which also updates LeRobot's per-channel quantile statistics over every pixel of every frame"
-        " (about 4.3 ms a 128x128 frame here, against 1.8 ms for the h264 encode); ManiSkill's converter takes"
-        " mean, std, min and max over at most 50,000 sampled pixels an episode (no quantiles). `--workers 2` writes two shards in parallel (forked after the imports) and joins"
-        " them with LeRobot's `aggregate_datasets`.",
+        "- Where demokit's time goes: each episode is handed to LeRobot's `save_episode` as whole arrays; its"
+        " camera frames are encoded by demokit's whole-episode encoder (LeRobot's settings: h264, yuv420p, GOP 2,"
+        " CRF 30; pyav) and their statistics are exact per-channel 256-bin histograms over every pixel (LeRobot's"
+        " streaming path spends about 4.3 ms a 128x128 frame on running quantile histograms). ManiSkill's"
+        " converter takes mean, std, min and max over at most 50,000 sampled pixels an episode (no quantiles)."
+        " `--workers 2` writes two shards in parallel (forked after the imports) and joins them with LeRobot's"
+        " `aggregate_datasets`.",
         "",
     ]
     Path(a.out).write_text("\n".join(lines))

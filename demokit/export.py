@@ -692,6 +692,7 @@ def _manifest(
         "control_mode": spec.control_mode,
         "obs_modes": spec.obs_modes,
         "cameras": {k: list(v) for k, v in spec.cameras.items()},
+        **_camera_notes(spec),
         "tasks": spec.tasks,
         "time_padding": TIME_PADDING,
         "layout": lay.to_dict(),
@@ -705,6 +706,20 @@ def _manifest(
         else "the export folder is the zarr (format 2) replay buffer",
     }
     return m
+
+
+def _camera_notes(spec: _ExportSpec) -> dict[str, str]:
+    """How the export stores its cameras and computes their statistics (the card repeats it)."""
+    if not spec.cameras:
+        return {}
+    from demokit.converters.video import STATS_NOTE
+
+    lerobot = "rgb as h264 video (LeRobot's encoder settings), depth as int16 parquet `observation.depth.<cam>`"
+    zarr = "rgb as uint8 `data/<cam>`, depth as int16 `data/<cam>_depth`"
+    notes = {"camera_storage": (lerobot if spec.fmt == "lerobot" else zarr) + "; depth in millimetres, lossless"}
+    if spec.fmt == "lerobot":
+        notes["camera_stats"] = STATS_NOTE
+    return notes
 
 
 def _has_rewards(sources) -> bool:

@@ -144,6 +144,7 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
     ctx["tasks"] = sorted((e, t) for e, t in (res.get("tasks") or {}).items() if e in env_ids)
     ctx["fps"] = res.get("fps")
     ctx["cameras"] = sorted((res.get("cameras") or {}).items())
+    ctx["camera_stats"] = "; ".join(n for n in (res.get("camera_storage"), res.get("camera_stats")) if n)
     ctx["reward"] = res.get("reward", "")
     tp = res.get("time_padding", "")
     ctx["time_padding"] = sorted(tp.items()) if isinstance(tp, dict) else ([("rule", str(tp))] if tp else [])
