@@ -145,13 +145,19 @@ def test_each_obs_mode_exports_as_it_is(replayed, tmp_path, mode):
                 assert np.array_equal(zb.obs[group][:, sl], values), name
                 assert np.array_equal(lb.obs[group][:, sl], values), name
         assert np.array_equal(lb.actions, ep.actions)
+        cam = ep.obs["sensor_data"][CAM] if mode in CAMERA_MODES else {}
+        if mode == "sensor_data":  # raw textures, turned into rgb and depth as ManiSkill's shaders do
+            cam = {
+                "rgb": (np.asarray(cam["Color"])[..., :3] * 255).astype(np.uint8),
+                "depth": -(np.asarray(cam["Position"])[..., 2:3] * 1000).astype(np.int16),
+            }
         if mode in CAMERA_MODES:
-            rgb = np.asarray(ep.obs["sensor_data"][CAM]["rgb"])[:T]
+            rgb = np.asarray(cam["rgb"])[:T]
             assert np.array_equal(zb.obs[f"observation.images.{CAM}"], rgb)
             video = lb.obs[f"observation.images.{CAM}"]
             assert video.shape == rgb.shape and np.abs(video.astype(np.int16) - rgb).mean() < 8
         if CAMERA_MODES.get(mode):
-            depth = np.asarray(ep.obs["sensor_data"][CAM]["depth"])[:T]
+            depth = np.asarray(cam["depth"])[:T]
             zd = zb.obs[f"observation.images.{CAM}_depth"]
             assert zd.dtype == np.int16 and np.array_equal(zd, depth)  # lossless
             assert np.array_equal(lb.obs[f"observation.depth.{CAM}"], depth)

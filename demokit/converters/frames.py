@@ -145,18 +145,24 @@ def camera_names(contents: Any) -> dict[str, tuple[int, ...]]:
 
 
 def camera_images(ep: Episode) -> dict[str, np.ndarray]:
-    """Camera stream -> (T+1, H, W, C): ``sensor_data/<cam>/rgb`` as uint8 (C=3) and
-    ``sensor_data/<cam>/depth`` as ``<cam>_depth``, int16 millimetres (C=1), as ManiSkill stores them."""
+    """Camera stream -> (T+1, H, W, C): rgb as uint8 (C=3) and ``<cam>_depth`` as int16 millimetres
+    (C=1), as ManiSkill stores them (``rgb``/``rgbd``), or made from a ``sensor_data`` file's raw
+    ``Color``/``Position`` textures with ManiSkill's own transforms (``mani_skill.render.shaders``)."""
     if not isinstance(ep.obs, dict) or "sensor_data" not in ep.obs:
         return {}
-    out = {}
+    rgb, depth = {}, {}
     for cam, data in ep.obs["sensor_data"].items():
-        if isinstance(data, dict) and "rgb" in data:
-            out[cam] = np.asarray(data["rgb"], dtype=np.uint8)
-    for cam, data in ep.obs["sensor_data"].items():
-        if isinstance(data, dict) and "depth" in data:
-            out[cam + DEPTH_SUFFIX] = np.asarray(data["depth"], dtype=np.int16)
-    return out
+        if not isinstance(data, dict):
+            continue
+        if "rgb" in data:
+            rgb[cam] = np.asarray(data["rgb"], dtype=np.uint8)
+        elif "Color" in data:
+            rgb[cam] = (np.asarray(data["Color"])[..., :3] * 255).astype(np.uint8)
+        if "depth" in data:
+            depth[cam + DEPTH_SUFFIX] = np.asarray(data["depth"], dtype=np.int16)
+        elif "Position" in data:
+            depth[cam + DEPTH_SUFFIX] = -(np.asarray(data["Position"])[..., 2:3] * 1000).astype(np.int16)
+    return {**rgb, **depth}
 
 
 def episode_frames(

@@ -3,7 +3,8 @@
 Any observation mode is exported as it is: the state fields are the leaves outside ``sensor_data`` and
 ``sensor_param`` (``agent/*`` proprioception, ``extra/*`` task state: for ``rgb`` only what that mode
 records, e.g. ``extra/tcp_pose`` and ``extra/goal_pos``), named in the env's own ``state_dict`` order;
-cameras are ``sensor_data/<cam>/rgb`` (uint8) and ``sensor_data/<cam>/depth`` (int16 millimetres). A flat
+cameras are ``sensor_data/<cam>/rgb`` (uint8) and ``sensor_data/<cam>/depth`` (int16 millimetres), or a
+``sensor_data`` file's raw ``Color`` and ``Position`` textures (``converters.frames.camera_images``). A flat
 ``state`` observation (``state``, ``rgb+state``) is split by the env's ``state_dict`` structure
 (``demokit.layout.task_fields``).
 """
@@ -56,10 +57,12 @@ def obs_contents(obs: Any) -> ObsContents:
     for cam, data in (obs.get("sensor_data") or {}).items():
         if not isinstance(data, dict):
             continue
-        if "rgb" in data:
-            rgb[cam] = tuple(int(s) for s in data["rgb"].shape[1:])
-        if "depth" in data:
-            depth[cam] = tuple(int(s) for s in data["depth"].shape[1:])
+        img = data.get("rgb", data.get("Color"))  # Color: sensor_data's raw RGBA texture
+        if img is not None:
+            rgb[cam] = (*(int(s) for s in img.shape[1:3]), 3)
+        dep = data.get("depth", data.get("Position"))  # Position: sensor_data's raw xyz texture
+        if dep is not None:
+            depth[cam] = (*(int(s) for s in dep.shape[1:3]), 1)
     return ObsContents(fields, rgb, depth)
 
 
