@@ -49,7 +49,9 @@ def test_rgb_headers_name_the_fields_present_in_the_envs_order():
     obs = {  # h5py lists members alphabetically: goal_pos before tcp_pose
         "agent": {"qpos": _leaf(5, 9), "qvel": _leaf(5, 9)},
         "extra": {"goal_pos": _leaf(5, 3), "is_grasped": _leaf(5, dtype=bool), "tcp_pose": _leaf(5, 7)},
-        "sensor_data": {CAM: {"rgb": _leaf(5, 8, 8, 3, dtype=np.uint8), "depth": _leaf(5, 8, 8, 1, dtype=np.int16)}},
+        "sensor_data": {
+            CAM: {"rgb": _leaf(5, 8, 8, 3, dtype=np.uint8), "depth": _leaf(5, 8, 8, 1, dtype=np.int16)}
+        },
         "sensor_param": {CAM: {"intrinsic_cv": _leaf(5, 3, 3)}},
     }
     got = obs_contents(obs)
@@ -164,7 +166,9 @@ def test_each_obs_mode_exports_as_it_is(replayed, tmp_path, mode):
     ds = LeRobotDataset(lr.manifest.parameters["repo_id"], root=lr.out, video_backend="pyav")
     assert ds.meta.total_frames == sum(e.num_steps for e in eps)
     item = ds[len(ds) - 1]
-    assert tuple(item[STATE].shape) == (lay.sizes[STATE],) and tuple(item[ENV_STATE].shape) == (lay.sizes[ENV_STATE],)
+    assert tuple(item[STATE].shape) == (lay.sizes[STATE],) and tuple(item[ENV_STATE].shape) == (
+        lay.sizes[ENV_STATE],
+    )
     assert ds.features[ENV_STATE]["names"] == lay.dim_names(ENV_STATE)
     if mode in CAMERA_MODES:
         assert tuple(item[f"observation.images.{CAM}"].shape) == (3, 128, 128)
