@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import FIXTURE, write_subset
+from fixture_files import FIXTURE, write_subset
 from exports_helpers import CONTROL_MODE, base, state_replay
 
 from demokit.converters.video import image_stats
