@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fixture_files import FIXTURE, write_subset
 from exports_helpers import CONTROL_MODE, base, state_replay
+from fixture_files import FIXTURE, write_subset
 
 from demokit.converters.video import image_stats
 from demokit.layout import ENV_STATE, STATE, Field, TaskFields
