@@ -90,33 +90,14 @@ def _open_sources(paths: Sequence[Path | str]):
 
 @lru_cache(maxsize=32)
 def env_facts(env_id: str, control_mode: str) -> tuple[int, int]:
-    """(action size, control frequency in Hz) of ``env_id`` under ``control_mode``, read from the env once
-    and cached per ManiSkill version beside the layout cache."""
-    from importlib.metadata import version
+    """(action size, control frequency in Hz) of ``env_id`` under ``control_mode`` (demokit.envfacts)."""
+    from demokit.envfacts import env_facts as facts_of
 
-    from demokit.layout import _cache_dir
-
-    cache = (
-        _cache_dir().parent / "env_facts" / f"{env_id}-{control_mode}-mani_skill-{version('mani-skill')}.json"
-    )
-    if cache.is_file():
-        d = json.loads(cache.read_text())
-        return int(d["action_dim"]), int(d["control_freq"])
-    from demokit.sim import control_freq, make_env
-
-    env = make_env(env_id, obs_mode="state", control_mode=control_mode or None)
-    try:
-        act = int(np.prod(env.action_space.shape[-1:]))
-        hz = control_freq(env)
-    finally:
-        env.close()
+    facts = facts_of(env_id, control_mode)
+    hz = facts.control_freq
     if abs(hz - round(hz)) > 1e-6:
         raise BadInput(f"{env_id}: control frequency {hz} Hz is not a whole number of frames per second")
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    tmp = cache.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps({"action_dim": act, "control_freq": int(round(hz))}))
-    tmp.replace(cache)
-    return act, int(round(hz))
+    return facts.action_dim, int(round(hz))
 
 
 def resolve_layout(

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from demokit.envfacts import env_facts
 from demokit.errors import BadInput
 
 STATE = "observation.state"
@@ -261,46 +262,12 @@ class Layout:
         return [(g, r, n, ", ".join(es)) for (g, r, n), es in merged.items()]
 
 
-# --- deriving a task's fields from the simulator --------------------------------------------
-def _cache_dir() -> Path:
-    import os
-
-    return Path(os.environ.get("DEMOKIT_CACHE", Path.home() / ".cache" / "demokit")) / "layouts"
-
-
-def _derive_task_fields(env_id: str) -> tuple[TaskFields, int]:
-    from demokit.episode import iter_leaves
-    from demokit.sim import make_env
-
-    env = make_env(env_id, obs_mode="state_dict")
-    try:
-        obs, _ = env.reset(seed=0)
-        fields = []
-        for name, value in iter_leaves(obs):
-            arr = np.asarray(value.cpu() if hasattr(value, "cpu") else value)
-            per_step = arr.reshape(arr.shape[0], -1) if arr.ndim > 1 else arr.reshape(1, -1)
-            fields.append(Field(name, int(per_step.shape[1])))
-        act_dim = int(np.prod(env.action_space.shape[-1:]))
-    finally:
-        env.close()
-    return TaskFields(env_id, tuple(fields)), act_dim
-
-
+# --- a task's fields, from the simulator ------------------------------------------------------
 @lru_cache(maxsize=32)
 def task_fields(env_id: str) -> TaskFields:
-    """A task's state fields, derived from its ``state_dict`` observation (cached per ManiSkill version)."""
-    from importlib.metadata import version
-
-    cache = _cache_dir() / f"{env_id}-mani_skill-{version('mani-skill')}.json"
-    if cache.is_file():
-        d = json.loads(cache.read_text())
-        return TaskFields(env_id, tuple(Field(n, s) for n, s in d["fields"]))
-    tf, _ = _derive_task_fields(env_id)
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    tmp = cache.with_suffix(f".tmp{id(tf)}")
-    tmp.write_text(json.dumps({"fields": [[f.name, f.size] for f in tf.fields]}))
-    tmp.replace(cache)
-    return tf
+    """A task's state fields, derived from its ``state_dict`` observation (see demokit.envfacts)."""
+    facts = env_facts(env_id)
+    return TaskFields(env_id, tuple(Field(n, s) for n, s in facts.state_fields))
 
 
 def layout_for(

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import os
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
+from demokit import diskcache
 from demokit.errors import BadInput
 
 ENV_BUILT = False  # set by make_env: a process holding a simulator must not be forked
@@ -25,25 +27,14 @@ def quiet_imports() -> None:
 
 def _cached(name: str, derive) -> Any:
     """``derive()``, remembered on disk per installed ManiSkill version (``$DEMOKIT_CACHE/sim/``)."""
-    import json
+    return diskcache.cached_json(versioned_cache("sim", name), derive)
+
+
+def versioned_cache(folder: str, name: str) -> Path:
+    """``$DEMOKIT_CACHE/<folder>/<name>-mani_skill-<version>.json``: a fact valid for this ManiSkill only."""
     from importlib.metadata import version
 
-    from demokit.layout import _cache_dir
-
-    cache = _cache_dir().parent / "sim" / f"{name}-mani_skill-{version('mani-skill')}.json"
-    try:
-        return json.loads(cache.read_text())
-    except (OSError, ValueError):
-        pass
-    value = derive()
-    try:
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cache.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(json.dumps(value))
-        tmp.replace(cache)
-    except OSError:  # a read-only cache only costs the derivation next time
-        pass
-    return value
+    return diskcache.root() / folder / f"{name}-mani_skill-{version('mani-skill')}.json"
 
 
 def _import_registry() -> list[str]:

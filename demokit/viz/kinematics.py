@@ -1,48 +1,22 @@
 """End-effector (TCP) positions from joint positions, when a dataset stores env states but no TCP pose.
 
 Forward kinematics with the robot's own URDF and SAPIEN's Pinocchio model, composed with the stored base
-pose. Which URDF and TCP link an env uses is read once from ManiSkill's agent and cached per ManiSkill
-version (like the Layout's fields), so later runs load only the URDF, not the simulator.
+pose. Which URDF and TCP link an env uses is one of its demokit.envfacts (cached per ManiSkill version), so
+later runs load only the URDF, not the simulator.
 """
 
 from __future__ import annotations
 
-import json
 from functools import lru_cache
 
 import numpy as np
 
-
-def _derive(env_id: str) -> dict:
-    from demokit.sim import make_env
-
-    env = make_env(env_id, obs_mode="none")
-    try:
-        agent = env.unwrapped.agent
-        links = [link.name for link in agent.robot.get_links()]
-        tcp = getattr(getattr(agent, "tcp", None), "name", None)
-        if tcp not in links:
-            tcp = next((n for n in links if "tcp" in n or "ee" in n), links[-1])
-        return {"urdf": str(agent.urdf_path), "tcp": tcp, "dof": int(agent.robot.get_qpos().shape[-1])}
-    finally:
-        env.close()
+from demokit.envfacts import Kinematics, env_facts
 
 
-def robot_kinematics(env_id: str) -> dict:
-    """{"urdf", "tcp", "dof"} of the env's robot (cached on disk)."""
-    from importlib.metadata import version
-
-    from demokit.layout import _cache_dir
-
-    cache = _cache_dir().parent / "kinematics" / f"{env_id}-mani_skill-{version('mani-skill')}.json"
-    if cache.is_file():
-        return json.loads(cache.read_text())
-    d = _derive(env_id)
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    tmp = cache.with_suffix(f".tmp{id(d)}")
-    tmp.write_text(json.dumps(d))
-    tmp.replace(cache)
-    return d
+def robot_kinematics(env_id: str) -> Kinematics:
+    """The URDF, TCP link and degrees of freedom of the env's robot (see demokit.envfacts)."""
+    return env_facts(env_id).kinematics
 
 
 @lru_cache(maxsize=4)
@@ -51,9 +25,9 @@ def _model(env_id: str):
 
     k = robot_kinematics(env_id)
     scene = sapien.Scene()
-    robot = scene.create_urdf_loader().load(k["urdf"])
+    robot = scene.create_urdf_loader().load(k.urdf)
     links = [link.name for link in robot.get_links()]
-    return robot.create_pinocchio_model(), links.index(k["tcp"]), int(k["dof"]), scene, robot
+    return robot.create_pinocchio_model(), links.index(k.tcp), k.dof, scene, robot
 
 
 def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
