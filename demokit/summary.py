@@ -5,10 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from demokit.lengths import LengthSummary, length_summary
 from demokit.seeds import duplicate_seeds
 from demokit.validation import open_validated
+
+
+def _steps(s: LengthSummary) -> dict[str, Any]:
+    if not s.count:
+        return {"total": 0, "min": 0, "median": 0.0, "max": 0}
+    return {"total": s.total, "min": s.min, "median": float(s.median), "max": s.max}
 
 
 def trajectory_info(path: Path | str) -> dict[str, Any]:
@@ -32,12 +37,7 @@ def trajectory_info(path: Path | str) -> dict[str, Any]:
             "episodes": len(src),
             "episodes_over_step_limit": len(over),
             "episode_ids_over_step_limit": over,
-            "steps": {
-                "total": int(lengths.sum()),
-                "min": int(lengths.min()) if len(lengths) else 0,
-                "median": float(np.median(lengths)) if len(lengths) else 0.0,
-                "max": int(lengths.max()) if len(lengths) else 0,
-            },
+            "steps": _steps(length_summary(lengths)),
             "success_rate": (sum(map(bool, successes)) / len(successes)) if successes else None,
             "duplicate_seeds": {
                 str(k): v

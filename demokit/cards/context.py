@@ -9,6 +9,7 @@ import json
 from typing import Any
 
 from demokit.layout import GROUPS, Layout
+from demokit.lengths import length_summary
 from demokit.manifest import Manifest
 
 _BIG_RESULTS = ("id_map", "episode_table", "layout", "dropped", "per_episode", "ids", "episodes_list")
@@ -95,12 +96,8 @@ def _dim_names(lay: Layout) -> dict[str, list[str]]:
 
 
 def _length_stats(lengths: list[int]) -> dict[str, Any]:
-    if not lengths:
-        return {}
-    s = sorted(lengths)
-    n = len(s)
-    median = s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
-    return {"min": s[0], "median": median, "max": s[-1], "mean": round(sum(s) / n, 2), "total": sum(s)}
+    s = length_summary(lengths)
+    return s.pick("min", "median", "max", "mean", "total", digits=2) if s.count else {}
 
 
 def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "") -> dict[str, Any]:

@@ -16,6 +16,7 @@ from demokit.evaluation.observation import layout_for_env
 from demokit.evaluation.record import merge_chunks, write_rrd
 from demokit.evaluation.rollout import EvalSpec, run_episodes
 from demokit.evaluation.stats import rate
+from demokit.lengths import length_summary
 from demokit.manifest import Manifest
 from demokit.outguard import guard_outputs
 from demokit.seeds import EVAL_SEED_BASE, eval_seeds
@@ -179,9 +180,7 @@ def _report(ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any
         "success_once": rate(sum(r["success_once"] for r in results), n),
         "success_at_end": rate(sum(r["success_at_end"] for r in results), n),
         "episode_length": {
-            "mean": sum(lengths) / n,
-            "min": min(lengths),
-            "max": max(lengths),
+            **length_summary(lengths).pick("mean", "min", "max"),
             "meaning": "steps to first success (max_episode_steps when never successful)",
         },
         "per_seed": [{k: v for k, v in r.items() if k != "arrays"} for r in results],

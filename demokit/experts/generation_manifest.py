@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-import statistics
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -12,6 +11,7 @@ from typing import Any
 from demokit.experts.base import Expert
 from demokit.experts.generation_run import BLOCK, GenerationRun
 from demokit.experts.worker import SIM_BACKEND
+from demokit.lengths import length_summary
 from demokit.workspace import MANIFEST_FILE, trajectory_paths
 
 FAILED_SUBDIR = "failed"  # DIR/failed/trajectory.{h5,json}: the failures, with keep_failed
@@ -19,15 +19,7 @@ SEED_POLICY = "demokit.seeds: from --seed upward, skipping the workspace's seeds
 
 
 def _lengths(xs: list[int]) -> dict[str, float | int | None]:
-    if not xs:
-        return {"count": 0, "min": None, "max": None, "mean": None, "median": None}
-    return {
-        "count": len(xs),
-        "min": min(xs),
-        "max": max(xs),
-        "mean": round(statistics.fmean(xs), 3),
-        "median": statistics.median(xs),
-    }
+    return length_summary(xs).pick("count", "min", "max", "mean", "median", digits=3)
 
 
 def _expert_inputs(ex: Expert, spec: str) -> list[tuple[Path, str]]:
