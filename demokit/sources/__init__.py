@@ -4,21 +4,19 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from demokit.errors import BadInput
+from demokit.sources.formats import Source, export_format, is_lerobot, is_maniskill, is_zarr
 from demokit.sources.maniskill import ManiSkillSource
 
-# format -> (detector, opener); later formats (lerobot, zarr) register here.
-_SOURCES: dict[str, tuple[Callable[[Path], bool], Callable[[Path], Any]]] = {}
+__all__ = ["Source", "check_readable", "claimed", "export_format", "open_source", "register_source"]
+
+# format -> (detector, opener); a new format registers here.
+_SOURCES: dict[str, tuple[Callable[[Path], bool], Callable[[Path], Source]]] = {}
 
 
-def register_source(fmt: str, detect: Callable[[Path], bool], opener: Callable[[Path], Any]) -> None:
+def register_source(fmt: str, detect: Callable[[Path], bool], opener: Callable[[Path], Source]) -> None:
     _SOURCES[fmt] = (detect, opener)
-
-
-def _is_maniskill(p: Path) -> bool:
-    return p.suffix in (".h5", ".json") or (p.is_dir() and any(p.glob("*.h5")))
 
 
 def check_readable(path: Path | str) -> bool:
@@ -27,17 +25,9 @@ def check_readable(path: Path | str) -> bool:
     p = Path(path)
     for detect, opener in _SOURCES.values():
         if p.exists() and detect(p):
-            src = opener(p)
-            if hasattr(src, "close"):
-                src.close()
+            opener(p).close()
             return True
     return False
-
-
-def export_format(path: Path | str) -> str | None:
-    """ "lerobot" or "zarr" for an export folder, else None."""
-    p = Path(path)
-    return "lerobot" if _is_lerobot(p) else "zarr" if _is_zarr(p) else None
 
 
 def claimed(path: Path | str) -> bool:
@@ -46,7 +36,7 @@ def claimed(path: Path | str) -> bool:
     return p.exists() and any(detect(p) for detect, _ in _SOURCES.values())
 
 
-def open_source(path: Path | str) -> Any:
+def open_source(path: Path | str) -> Source:
     """Open any supported dataset path as an Episode source."""
     p = Path(path)
     if not p.exists() and not p.with_suffix(".h5").exists():
@@ -65,28 +55,20 @@ def _open_maniskill(p: Path) -> ManiSkillSource:
     return open_consistent(p)
 
 
-register_source("maniskill", _is_maniskill, _open_maniskill)
+register_source("maniskill", is_maniskill, _open_maniskill)
 
 
-def _open_lerobot(p: Path) -> Any:
+def _open_lerobot(p: Path) -> Source:
     from demokit.sources.lerobot import LeRobotSource
 
     return LeRobotSource(p)
 
 
-def _open_zarr(p: Path) -> Any:
+def _open_zarr(p: Path) -> Source:
     from demokit.sources.zarr_store import ZarrSource
 
     return ZarrSource(p)
 
 
-def _is_lerobot(p: Path) -> bool:
-    return p.is_dir() and (p / "meta" / "info.json").is_file()
-
-
-def _is_zarr(p: Path) -> bool:
-    return p.is_dir() and (p / ".zgroup").is_file() and ((p / "meta").is_dir() or (p / "data").is_dir())
-
-
-register_source("lerobot", _is_lerobot, _open_lerobot)
-register_source("zarr", _is_zarr, _open_zarr)
+register_source("lerobot", is_lerobot, _open_lerobot)
+register_source("zarr", is_zarr, _open_zarr)

@@ -20,6 +20,7 @@ from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
 from demokit.sources.export_common import ExportMeta, ExportSourceMixin, make_episode
+from demokit.sources.formats import is_lerobot
 
 
 @contextlib.contextmanager
@@ -105,10 +106,6 @@ def _episode_rows_problem(root: Path, frames: int) -> str | None:
     if start != frames:
         return f"{where} covers {start} frames, the data files hold {frames}"
     return None
-
-
-def is_lerobot(p: Path) -> bool:
-    return p.is_dir() and (p / "meta" / "info.json").is_file()
 
 
 class LeRobotSource(ExportSourceMixin):

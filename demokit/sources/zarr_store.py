@@ -16,12 +16,9 @@ from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
 from demokit.sources.export_common import ExportMeta, ExportSourceMixin, make_episode
+from demokit.sources.formats import is_zarr
 
 _LOW_DIM = ("state", "action", "reward", "done", "success")
-
-
-def is_zarr(p: Path) -> bool:
-    return p.is_dir() and (p / ".zgroup").is_file() and ((p / "meta").is_dir() or (p / "data").is_dir())
 
 
 def missing_chunk(array_dir: Path) -> str | None:
