@@ -31,13 +31,13 @@ def main() -> None:
 
     from demokit.evaluation import EvalConfig, evaluate_policy
     from demokit.export import export_dataset
-    from demokit.replay import replay_file
+    from demokit.replay import ReplayOptions, replay_file
     from demokit.sim import make_env
     from demokit.training import TrainConfig, train_policy
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-train-eval-"))
     src = write_subset(PICK, tmp / "src" / "trajectory.h5", list(range(8)))
-    rep = replay_file(src, tmp / "replayed", control_mode="pd_ee_delta_pos", obs_mode="state")
+    rep = replay_file(src, tmp / "replayed", ReplayOptions("pd_ee_delta_pos", "state"))
     export = export_dataset([rep.h5], "lerobot", tmp / "export").out
 
     t0 = time.perf_counter()

@@ -286,7 +286,7 @@ def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 
 def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.replay.core import replay_file
+    from demokit.replay.core import ReplayOptions, replay_file
     from demokit.replay.paths import default_out
 
     count = cfg.value("replay", ws)
@@ -297,7 +297,7 @@ def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
             if _exists(out) and not cfg.force:
                 notes.append(f"{env_id}: up to date")
             else:
-                r = replay_file(p, out, CONTROL_MODE, OBS_MODE, workers=cfg.workers, force=True, count=count)
+                r = replay_file(p, out, ReplayOptions(CONTROL_MODE, OBS_MODE, cfg.workers, count), force=True)
                 notes.append(f"{env_id}: {r.line()}")
             made.append(str(out))
     return StepResult("replay", 0.0, made, "; ".join(notes) or "no recorded demos to replay")

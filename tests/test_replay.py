@@ -12,7 +12,7 @@ from conftest import PUSH, write_subset
 
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
-from demokit.replay import replay_file, shard_plan, shard_size_for
+from demokit.replay import ReplayOptions, replay_file, shard_plan, shard_size_for
 
 TARGET = "pd_ee_delta_pos"
 
@@ -45,8 +45,8 @@ def converted(tmp_path_factory):
     """PushCube episode 0 and a cut-short episode 2, to pd_ee_delta_pos + state, with 1 and 2 workers."""
     root = tmp_path_factory.mktemp("replay")
     src = _with_short(root / "src" / "trajectory.h5", [0], 2)
-    r1 = replay_file(src, root / "w1", TARGET, "state", workers=1, shard_size=1)
-    r2 = replay_file(src, root / "w2", TARGET, "state", workers=2, shard_size=1)
+    r1 = replay_file(src, root / "w1", ReplayOptions(TARGET, "state", workers=1, shard_size=1))
+    r2 = replay_file(src, root / "w2", ReplayOptions(TARGET, "state", workers=2, shard_size=1))
     return r1, r2
 
 
@@ -113,9 +113,9 @@ def test_shard_plan_depends_on_the_episode_count_only():
 def test_no_successful_replay_writes_nothing_unless_kept(tmp_path):
     src = _with_short(tmp_path / "short" / "trajectory.h5", [], 3)
     with pytest.raises(BadInput, match="none of the 1 episodes replayed successfully"):
-        replay_file(src, tmp_path / "out", TARGET, "state")
+        replay_file(src, tmp_path / "out", ReplayOptions(TARGET, "state"))
     assert not (tmp_path / "out").exists()
-    kept = replay_file(src, tmp_path / "kept", TARGET, "state", keep_failed=True)
+    kept = replay_file(src, tmp_path / "kept", ReplayOptions(TARGET, "state", keep_failed=True))
     assert kept.converted == 1 and kept.dropped == []
     assert json.loads(kept.json.read_text())["episodes"][0]["success"] is False
 
@@ -138,10 +138,10 @@ def test_cli_requires_out_outside_a_workspace(run_cli, tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_state_dict_and_rgb_obs(tmp_path):
     short = write_subset(PUSH, tmp_path / "short" / "trajectory.h5", [2])
-    sd = replay_file(short, tmp_path / "sd", TARGET, "state_dict")
+    sd = replay_file(short, tmp_path / "sd", ReplayOptions(TARGET, "state_dict"))
     with h5py.File(sd.h5) as f:
         assert "agent" in f["traj_0/obs"] and "extra" in f["traj_0/obs"]
-    rgb = replay_file(short, tmp_path / "rgb", None, "rgb")
+    rgb = replay_file(short, tmp_path / "rgb", ReplayOptions(None, "rgb"))
     meta = json.loads(rgb.json.read_text())
     assert meta["env_info"]["env_kwargs"]["obs_mode"] == "rgb"
     with h5py.File(rgb.h5) as f:
@@ -153,7 +153,7 @@ def test_state_dict_and_rgb_obs(tmp_path):
 
 @pytest.mark.slow
 def test_full_pushcube_conversion(tmp_path):
-    r = replay_file(PUSH, tmp_path / "all", TARGET, "state", workers=2)
+    r = replay_file(PUSH, tmp_path / "all", ReplayOptions(TARGET, "state", workers=2))
     # ManiSkill's single-process replay keeps 119 of 120 here (simulator state carries over between the
     # episodes of one env, so which episodes fail depends on the split); demokit's fixed shards of 30 keep all
     # 120, whatever --workers is.

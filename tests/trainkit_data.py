@@ -27,11 +27,11 @@ def state_replay(factory: pytest.TempPathFactory, env_id: str) -> Path:
     with its replay manifest beside it."""
     key = f"replay-{env_id}"
     if key not in _MEMO:
-        from demokit.replay import replay_file
+        from demokit.replay import ReplayOptions, replay_file
 
         folder = _base(factory) / env_id
         src = write_subset(FIXTURE[env_id], folder / "source" / "trajectory.h5", IDS)
-        res = replay_file(src, folder / "replayed", control_mode=CONTROL_MODE, obs_mode="state")
+        res = replay_file(src, folder / "replayed", ReplayOptions(CONTROL_MODE, "state"))
         _MEMO[key] = res.h5
     return _MEMO[key]
 

@@ -36,20 +36,19 @@ def command(
     do not end in success) and why, the id mapping, and lengths before and after. Inside a workspace, PATH
     defaults to its sources and --out to demos/<env>/<name>.<obs>.<control>.
     """
+    from demokit.replay.core import ReplayOptions
     from demokit.replay.paths import replay_paths
 
-    results = replay_paths(
-        path,
-        out,
-        control_mode,
-        obs_mode,
-        workers=workers,
-        force=force,
+    opts = ReplayOptions(
+        control_mode=control_mode,
+        obs_mode=obs_mode,
+        workers=workers or 0,  # 0: the workspace's default
         count=count,
         keep_failed=keep_failed,
         use_env_states=use_env_states,
         record_rewards=record_rewards,
     )
+    results = replay_paths(path, out, opts, force=force)
     if as_json:
         print_json(
             [

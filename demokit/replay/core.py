@@ -26,6 +26,7 @@ from demokit.atomic import atomic_dir, check_writable
 from demokit.converters.maniskill import ManiSkillWriter
 from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
+from demokit.lengths import length_summary
 from demokit.manifest import Manifest, manifest_beside
 from demokit.outguard import releases_claims
 from demokit.pool import ordered_map
@@ -124,110 +125,142 @@ def _match(shard_records: list[EpisodeRecord], replayed: list[EpisodeRecord]):
 
 
 def _stats(lengths: list[int]) -> dict[str, Any]:
-    if not lengths:
+    s = length_summary(lengths)
+    if not s.count:
         return {"episodes": 0, "total": 0}
-    return {
-        "episodes": len(lengths),
-        "total": int(sum(lengths)),
-        "mean": round(sum(lengths) / len(lengths), 2),
-        "min": int(min(lengths)),
-        "max": int(max(lengths)),
-    }
+    return {"episodes": s.count, **s.pick("total", "mean", "min", "max", digits=2)}
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayOptions:
+    """What ``replay_file`` converts to and how: target modes (None keeps the source's), worker processes,
+    the first ``count`` episodes only (as ManiSkill's ``--count``), and ManiSkill's replay switches."""
+
+    control_mode: str | None = None
+    obs_mode: str | None = None
+    workers: int = 1
+    count: int | None = None
+    use_env_states: bool = False
+    keep_failed: bool = False
+    record_rewards: bool = False
+    shard_size: int | None = None
+    sim_backend: str = "physx_cpu"
+
+    def check(self) -> None:
+        if self.count is not None and self.count < 1:
+            raise BadInput(f"--count {self.count}: give a positive number of episodes to replay")
+        if self.workers < 1:
+            raise BadInput(f"--workers {self.workers}: give at least 1 worker")
+
+    def maniskill_args(self) -> dict[str, Any]:
+        return maniskill_args(
+            self.control_mode, self.obs_mode, self.sim_backend, self.use_env_states, self.record_rewards
+        )
+
+
+@dataclasses.dataclass
+class _Run:
+    """One replay: its source, the episodes asked for and those with actions, their lengths and shards."""
+
+    source: ManiSkillSource
+    opts: ReplayOptions
+    records: list[EpisodeRecord]
+    todo: list[EpisodeRecord]
+    before: dict[int, int]
+    dropped: list[dict[str, Any]]
+    plan: list[range]
+
+    @property
+    def control_mode(self) -> str:
+        return self.opts.control_mode or self.source.control_mode
+
+    @property
+    def obs_mode(self) -> str:
+        return self.opts.obs_mode or self.source.obs_mode
+
+    def shard(self, index: int) -> list[EpisodeRecord]:
+        return [self.todo[k] for k in self.plan[index]]
+
+
+def _plan(source: ManiSkillSource, opts: ReplayOptions) -> _Run:
+    """The episodes to replay (those without actions dropped up front), checked before any simulator."""
+    records = source.records[: opts.count] if opts.count is not None else list(source.records)
+    if not records:
+        raise BadInput(f"{source.h5_path}: no episodes to replay")
+    before = {r.episode_id: int(n) for r, n in zip(source.records, source.lengths(), strict=True)}
+    dropped: list[dict[str, Any]] = []
+    todo = []
+    for r in records:
+        if before[r.episode_id] == 0:
+            dropped.append(_drop(r, 0, None, "no_actions", "the source episode has no actions to replay"))
+        else:
+            todo.append(r)
+    if not todo:
+        raise BadInput(f"{source.h5_path}: none of the {len(records)} episodes has actions to replay")
+    check_selected(source, [r.episode_id for r in todo])  # the schema check, before any simulator
+    return _Run(source, opts, records, todo, before, dropped, shard_plan(len(todo), opts.shard_size))
+
+
+def _replay_shards(run: _Run, tmp: Path) -> _Assembler:
+    """Every shard replayed by ManiSkill (in worker processes) and assembled into ``tmp``'s trajectory."""
+    shard_root = tmp / ".shards"
+    args = run.opts.maniskill_args()
+    tasks = [
+        ShardTask(i, _write_shard(run.source, run.shard(i), shard_root / f"{i:04d}"), args)
+        for i in range(len(run.plan))
+    ]
+    asm = _Assembler(trajectory_paths(tmp)[0], run)
+    results = ordered_map(
+        replay_shard, tasks, workers=min(run.opts.workers, len(tasks)), initializer=init_worker
+    )
+    try:
+        for res in progress(results, total=len(tasks), desc="replay", unit="shard"):
+            _check(res, run.shard(res.index), run.source)
+            asm.add(res, run.shard(res.index))
+    finally:
+        results.close()
+        asm.close()
+    if not asm.id_map:
+        raise BadInput(
+            f"{run.source.h5_path}: none of the {len(run.records)} episodes replayed successfully to "
+            f"{run.control_mode} + {run.obs_mode}; nothing written (--keep-failed keeps failed replays)"
+        )
+    shutil.rmtree(shard_root)
+    return asm
 
 
 @releases_claims
 def replay_file(
-    src: Path | str,
-    out: Path | str,
-    control_mode: str | None = None,
-    obs_mode: str | None = None,
-    workers: int = 1,
-    force: bool = False,
-    count: int | None = None,
-    *,
-    use_env_states: bool = False,
-    keep_failed: bool = False,
-    record_rewards: bool = False,
-    shard_size: int | None = None,
-    sim_backend: str = "physx_cpu",
+    src: Path | str, out: Path | str, opts: ReplayOptions | None = None, force: bool = False
 ) -> ReplayResult:
     """Replay ``src`` through ManiSkill into ``out/trajectory.{h5,json}`` + ``out/manifest.json``.
 
-    ``count`` replays only the first N episodes (as ManiSkill's ``--count``). Episodes whose replay does not end
-    in success are dropped (recorded in the manifest) unless ``keep_failed``.
+    Episodes whose replay does not end in success are dropped (recorded in the manifest) unless
+    ``opts.keep_failed``.
     """
     t0 = time.perf_counter()
-    out = Path(out)
+    opts, out = opts or ReplayOptions(), Path(out)
     check_writable(out, force, [src])
-    if count is not None and count < 1:
-        raise BadInput(f"--count {count}: give a positive number of episodes to replay")
-    if workers < 1:
-        raise BadInput(f"--workers {workers}: give at least 1 worker")
+    opts.check()
     with open_checked(src, check_env=False) as source:
-        records = source.records[:count] if count is not None else list(source.records)
-        if not records:
-            raise BadInput(f"{source.h5_path}: no episodes to replay")
-        before = {r.episode_id: int(n) for r, n in zip(source.records, source.lengths(), strict=True)}
-        target_control = control_mode or source.control_mode
-        target_obs = obs_mode or source.obs_mode
-        dropped: list[dict[str, Any]] = []
-        todo = []
-        for r in records:
-            if before[r.episode_id] == 0:
-                dropped.append(_drop(r, 0, None, "no_actions", "the source episode has no actions to replay"))
-            else:
-                todo.append(r)
-        if not todo:
-            raise BadInput(f"{source.h5_path}: none of the {len(records)} episodes has actions to replay")
-        check_selected(source, [r.episode_id for r in todo])  # the schema check, before any simulator
-        plan = shard_plan(len(todo), shard_size)
-        args = maniskill_args(control_mode, obs_mode, sim_backend, use_env_states, record_rewards)
-
+        run = _plan(source, opts)
         with atomic_dir(out, force=force) as tmp:
-            shard_root = tmp / ".shards"
-            tasks = [
-                ShardTask(i, _write_shard(source, [todo[k] for k in rng], shard_root / f"{i:04d}"), args)
-                for i, rng in enumerate(plan)
-            ]
-            asm = _Assembler(
-                trajectory_paths(tmp)[0], source, target_control, target_obs, before, keep_failed
-            )
-            results = ordered_map(
-                replay_shard, tasks, workers=min(workers, len(tasks)), initializer=init_worker
-            )
-            try:
-                for res in progress(results, total=len(tasks), desc="replay", unit="shard"):
-                    _check(res, [todo[k] for k in plan[res.index]], source)
-                    asm.add(res, [todo[k] for k in plan[res.index]])
-            finally:
-                results.close()
-                asm.close()
-            id_map = asm.id_map
-            dropped += asm.dropped
-            if not id_map:
-                raise BadInput(
-                    f"{source.h5_path}: none of the {len(records)} episodes replayed successfully to "
-                    f"{target_control} + {target_obs}; nothing written (--keep-failed keeps failed replays)"
-                )
-            shutil.rmtree(shard_root)
-            order = {r.episode_id: i for i, r in enumerate(records)}
-            dropped.sort(key=lambda d: order[d["source_id"]])
-            manifest = _manifest(
-                source, records, id_map, dropped, before, args, workers, count, keep_failed, plan, tmp, out
-            )
-            manifest.write(tmp / MANIFEST_FILE)
+            asm = _replay_shards(run, tmp)
+            order = {r.episode_id: i for i, r in enumerate(run.records)}
+            dropped = sorted(run.dropped + asm.dropped, key=lambda d: order[d["source_id"]])
+            _manifest(run, asm.id_map, dropped, tmp, out).write(tmp / MANIFEST_FILE)
     h5_final, json_final = trajectory_paths(out)
     return ReplayResult(
         out=out,
         h5=h5_final,
         json=json_final,
         manifest=out / MANIFEST_FILE,
-        episodes_in=len(records),
-        converted=len(id_map),
+        episodes_in=len(run.records),
+        converted=len(asm.id_map),
         dropped=dropped,
-        id_map=id_map,
-        control_mode=target_control,
-        obs_mode=target_obs,
+        id_map=asm.id_map,
+        control_mode=run.control_mode,
+        obs_mode=run.obs_mode,
         seconds=time.perf_counter() - t0,
     )
 
@@ -235,17 +268,14 @@ def replay_file(
 class _Assembler:
     """Copies each shard's converted episodes into the final file: source order, renumbered 0..N-1."""
 
-    def __init__(
-        self,
-        h5_out: Path,
-        source: ManiSkillSource,
-        control_mode: str,
-        obs_mode: str,
-        before: dict[int, int],
-        keep_failed: bool,
-    ):
-        self.h5_out, self.source, self.before, self.keep_failed = h5_out, source, before, keep_failed
-        self.control_mode, self.obs_mode = control_mode, obs_mode
+    def __init__(self, h5_out: Path, run: _Run):
+        self.h5_out, self.source, self.before, self.keep_failed = (
+            h5_out,
+            run.source,
+            run.before,
+            run.opts.keep_failed,
+        )
+        self.control_mode, self.obs_mode = run.control_mode, run.obs_mode
         self.writer: ManiSkillWriter | None = None
         self.id_map: list[dict[str, Any]] = []
         self.dropped: list[dict[str, Any]] = []
@@ -312,19 +342,10 @@ def _check(res: ShardResult, shard_records: list[EpisodeRecord], source: ManiSki
 
 
 def _manifest(
-    source: ManiSkillSource,
-    records: list[EpisodeRecord],
-    id_map: list[dict[str, Any]],
-    dropped: list[dict[str, Any]],
-    before: dict[int, int],
-    args: dict[str, Any],
-    workers: int,
-    count: int | None,
-    keep_failed: bool,
-    plan: list[range],
-    folder: Path,
-    final: Path,
+    run: _Run, id_map: list[dict[str, Any]], dropped: list[dict[str, Any]], folder: Path, final: Path
 ) -> Manifest:
+    source, records, before, opts = run.source, run.records, run.before, run.opts
+    args = opts.maniskill_args()
     m = Manifest(
         kind="replay",
         parameters={
@@ -333,10 +354,10 @@ def _manifest(
             "source_obs_mode": source.obs_mode,
             "control_mode": args["target_control_mode"] or source.control_mode,
             "obs_mode": args["obs_mode"] or source.obs_mode,
-            "count": count,
-            "keep_failed": keep_failed,
-            "workers": workers,
-            "shard_sizes": [len(r) for r in plan],
+            "count": opts.count,
+            "keep_failed": opts.keep_failed,
+            "workers": opts.workers,
+            "shard_sizes": [len(r) for r in run.plan],
             "maniskill_replay": {"entry": REPLAY_ENTRY, "args": args},
         },
         seeds={"episode_seeds": [m["episode_seed"] for m in id_map]},

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from demokit.errors import BadInput
-from demokit.replay.core import ReplayResult, replay_file
+from demokit.replay.core import ReplayOptions, ReplayResult, replay_file
 from demokit.sources.maniskill import read_env_info, trajectory_pair
 from demokit.workspace import Workspace, find_workspace
 
@@ -27,14 +28,7 @@ def default_out(ws: Workspace, source: Path | str, obs_mode: str, control_mode: 
 
 
 def replay_paths(
-    path: str | Path | None,
-    out: str | Path | None,
-    control_mode: str | None,
-    obs_mode: str | None,
-    workers: int | None = None,
-    force: bool = False,
-    count: int | None = None,
-    **kw,
+    path: str | Path | None, out: str | Path | None, opts: ReplayOptions, force: bool = False
 ) -> list[ReplayResult]:
     """The ``demokit replay`` command: one file to ``out``, or, inside a workspace, defaults from it.
 
@@ -43,11 +37,8 @@ def replay_paths(
     workspace defaults. Outside one, PATH, ``--out`` and a target mode are required.
     """
     ws = find_workspace()
-    if ws is not None:
-        control_mode = control_mode or ws.defaults.get("control_mode")
-        obs_mode = obs_mode or ws.defaults.get("obs_mode")
-        workers = workers or int(ws.defaults.get("workers", 1))
-    workers = workers or 1
+    opts = _with_defaults(opts, ws)
+    control_mode, obs_mode = opts.control_mode, opts.obs_mode
     if not control_mode and not obs_mode:
         raise BadInput("demokit replay: give --control-mode and/or --obs-mode")
     if path is None:
@@ -74,7 +65,16 @@ def replay_paths(
         else:
             raise BadInput("demokit replay: give --out DIR (or run inside a workspace)")
         jobs.append((s, o))
-    return [
-        replay_file(s, o, control_mode, obs_mode, workers=workers, force=force, count=count, **kw)
-        for s, o in jobs
-    ]
+    return [replay_file(s, o, opts, force=force) for s, o in jobs]
+
+
+def _with_defaults(opts: ReplayOptions, ws: Workspace | None) -> ReplayOptions:
+    """The workspace's control mode, obs mode and workers where ``opts`` leaves them unset (workers 0)."""
+    if ws is None:
+        return dataclasses.replace(opts, workers=opts.workers or 1)
+    return dataclasses.replace(
+        opts,
+        control_mode=opts.control_mode or ws.defaults.get("control_mode"),
+        obs_mode=opts.obs_mode or ws.defaults.get("obs_mode"),
+        workers=opts.workers or int(ws.defaults.get("workers", 1)) or 1,
+    )
