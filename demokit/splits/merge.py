@@ -76,6 +76,70 @@ def _kwargs_differences(sources: Sequence[ManiSkillSource]) -> dict[str, list[An
     }
 
 
+@dataclasses.dataclass
+class _Plan:
+    """The merged file's episodes (source h5, record with origin, new id), per-input entries, seed repeats."""
+
+    items: list[tuple[Any, Any, int]]
+    origins: dict[str, list[Any]]
+    inputs: list[dict[str, Any]]
+    dups: dict[int, list[int]]
+    across: dict[int, list[int]]
+
+
+def _plan(sources: Sequence[ManiSkillSource]) -> _Plan:
+    items: list[tuple[Any, Any, int]] = []
+    origins: dict[str, list[Any]] = {"input": [], "source_id": [], "episode_seed": []}
+    inputs = []
+    for k, src in enumerate(sources):
+        first = len(items)
+        for rec in src.records:
+            items.append((src.h5, dataclasses.replace(rec, origin=_origin(src, rec)), len(items)))
+            origins["input"].append(k)
+            origins["source_id"].append(rec.episode_id)
+            origins["episode_seed"].append(rec.episode_seed)
+        inputs.append(
+            {
+                "file": str(src.h5_path),
+                "sha256": src.sha256,
+                "episodes": len(src),
+                "new_ids": [first, len(items) - 1] if len(src) else [],
+            }
+        )
+    dups = duplicate_seeds(enumerate(origins["episode_seed"]))
+    across = {s: ids for s, ids in dups.items() if len({origins["input"][i] for i in ids}) > 1}
+    return _Plan(items, origins, inputs, dups, across)
+
+
+def _manifest(sources: Sequence[ManiSkillSource], plan: _Plan, tmp: Path, out: Path) -> Manifest:
+    m = Manifest(
+        kind="merge",
+        parameters={
+            "inputs": [str(s.h5_path) for s in sources],
+            "renumbered": "0..N-1 in input order",
+            "must_match": list(MUST_MATCH),
+            "env_kwargs_differences": _kwargs_differences(sources),
+        },
+        seeds={"episode_seeds": plan.origins["episode_seed"]},
+        results={
+            "episodes": len(plan.items),
+            "per_input": plan.inputs,
+            "origins": {"columns": "indexed by new episode id; input = index in per_input", **plan.origins},
+            "duplicate_seeds": {str(k): v for k, v in plan.dups.items()},
+            "duplicate_seeds_across_inputs": {str(k): v for k, v in plan.across.items()},
+        },
+    )
+    parents_seen: set[Path] = set()
+    for s in sources:
+        m.inputs.append({"path": str(s.h5_path), "sha256": s.sha256, "role": "input"})
+        m.inputs.append({"path": str(s.json_path), "sha256": sha256_file(s.json_path), "role": "input_json"})
+        if s.h5_path.resolve() not in parents_seen:
+            parents_seen.add(s.h5_path.resolve())
+            m.add_parent(manifest_beside(s.h5_path))
+    m.outputs = output_entries(tmp, out)
+    return m
+
+
 @releases_claims
 def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> MergeResult:
     """Write ``out/trajectory.{h5,json}`` + ``out/manifest.json`` holding every episode of ``paths``.
@@ -91,64 +155,16 @@ def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> 
         check_compatible(sources)
         for s in sources:
             check_selected(s, s.ids)
-        items: list[tuple[Any, Any, int]] = []
-        origins: dict[str, list[Any]] = {"input": [], "source_id": [], "episode_seed": []}
-        inputs = []
-        for k, src in enumerate(sources):
-            first = len(items)
-            for rec in src.records:
-                items.append((src.h5, dataclasses.replace(rec, origin=_origin(src, rec)), len(items)))
-                origins["input"].append(k)
-                origins["source_id"].append(rec.episode_id)
-                origins["episode_seed"].append(rec.episode_seed)
-            inputs.append(
-                {
-                    "file": str(src.h5_path),
-                    "sha256": src.sha256,
-                    "episodes": len(src),
-                    "new_ids": [first, len(items) - 1] if len(src) else [],
-                }
-            )
-        dups = duplicate_seeds(enumerate(origins["episode_seed"]))
-        across = {s: ids for s, ids in dups.items() if len({origins["input"][i] for i in ids}) > 1}
+        plan = _plan(sources)
         types = {s.header.source_type for s in sources}
         source_type = types.pop() if len(types) == 1 else "merged"
         desc = "demokit merge of " + ", ".join(f"{s.h5_path.name} (sha256 {s.sha256[:12]})" for s in sources)
         with atomic_dir(out, force=force) as tmp:
-            copy_episodes(tmp, sources[0].env_info, progress(items, len(items), "merge"), source_type, desc)
-            m = Manifest(
-                kind="merge",
-                parameters={
-                    "inputs": [str(s.h5_path) for s in sources],
-                    "renumbered": "0..N-1 in input order",
-                    "must_match": list(MUST_MATCH),
-                    "env_kwargs_differences": _kwargs_differences(sources),
-                },
-                seeds={"episode_seeds": origins["episode_seed"]},
-                results={
-                    "episodes": len(items),
-                    "per_input": inputs,
-                    "origins": {
-                        "columns": "indexed by new episode id; input = index in per_input",
-                        **origins,
-                    },
-                    "duplicate_seeds": {str(k): v for k, v in dups.items()},
-                    "duplicate_seeds_across_inputs": {str(k): v for k, v in across.items()},
-                },
-            )
-            parents_seen: set[Path] = set()
-            for s in sources:
-                m.inputs.append({"path": str(s.h5_path), "sha256": s.sha256, "role": "input"})
-                m.inputs.append(
-                    {"path": str(s.json_path), "sha256": sha256_file(s.json_path), "role": "input_json"}
-                )
-                if s.h5_path.resolve() not in parents_seen:
-                    parents_seen.add(s.h5_path.resolve())
-                    m.add_parent(manifest_beside(s.h5_path))
-            m.outputs = output_entries(tmp, out)
-            m.write(tmp / MANIFEST_FILE)
+            items = progress(plan.items, len(plan.items), "merge")
+            copy_episodes(tmp, sources[0].env_info, items, source_type, desc)
+            _manifest(sources, plan, tmp, out).write(tmp / MANIFEST_FILE)
     h5, js = trajectory_paths(out)
-    return MergeResult(out, h5, js, out / MANIFEST_FILE, len(items), inputs, dups, across)
+    return MergeResult(out, h5, js, out / MANIFEST_FILE, len(plan.items), plan.inputs, plan.dups, plan.across)
 
 
 def merge_command(paths: Sequence[str | Path], out: str | Path | None, force: bool = False) -> MergeResult:
