@@ -1,0 +1,161 @@
+"""The main job's data steps: inspect, layout, generate, replay, merge, subsample, export."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from demokit.errors import BadInput
+from demokit.pipeline.config import (
+    CONTROL_MODE,
+    GENERATED,
+    MERGED,
+    OBS_MODE,
+    PipelineConfig,
+    StepResult,
+    exists,
+)
+from demokit.pipeline.demos import describe_workspace
+from demokit.workspace import LAYOUT_FILE, TRAJECTORY_STEM, Workspace
+
+
+def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.summary import trajectory_info
+    from demokit.validation import validate
+
+    demos = describe_workspace(ws)
+    made, notes = [], [demos.line()] if demos.kind == "scripted" else []
+    for env_id, paths in ws.sources.items():
+        for p in paths:
+            problems = validate(p)
+            if problems:
+                raise BadInput(f"{len(problems)} validation problems; first: {problems[0].line()}")
+            info = trajectory_info(p)
+            notes.append(
+                f"{env_id}: {info['episodes']} episodes, {info['episodes_over_step_limit']} over the "
+                f"{info['max_episode_steps']}-step limit, duplicate seeds {', '.join(info['duplicate_seeds']) or 'none'}"
+            )
+            made.append(p)
+    return StepResult("info + validate", 0.0, made, "; ".join(notes))
+
+
+def step_layout(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.layout import layout_for
+
+    layout = layout_for(list(ws.layout.get("pad_to", ws.tasks)), ws.layout.get("align", "fields"))
+    path = layout.write(ws.root / LAYOUT_FILE)
+    sizes = ", ".join(f"{g} {n}" for g, n in layout.sizes.items())
+    cfg.report.table(
+        layout.table(), ["group", "indices", "field", "tasks"], f"union layout ({layout.align}): {sizes}"
+    )
+    return StepResult("layout", 0.0, [str(path)], sizes)
+
+
+def generate_count(ws: Workspace, cfg: PipelineConfig, env_id: str) -> int:
+    """Scripted demos for a task: the profile's own, plus, for a task without recorded demos, as many as
+    would have been replayed (all of them: the largest split size), so the splits are the same sizes."""
+    n = int(cfg.value("generate", ws))
+    if ws.sources.get(env_id):
+        return n
+    replay = cfg.value("replay", ws)
+    return n + int(replay if replay is not None else max(cfg.value("sizes", ws)))
+
+
+def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.experts.generate import generate
+
+    made, notes = [], []
+    for env_id in ws.tasks:
+        out = ws.demo_dir(env_id, GENERATED)
+        n = generate_count(ws, cfg, env_id)
+        if n <= 0:
+            continue
+        if exists(out) and not cfg.force:
+            notes.append(f"{env_id}: up to date")
+        else:
+            r = generate(
+                env_id,
+                "scripted",
+                n,
+                out=out,
+                workers=cfg.workers,
+                control_mode=CONTROL_MODE,
+                obs_mode=OBS_MODE,
+                force=True,
+            )
+            notes.append(r.line())
+        made.append(str(out))
+    return StepResult("generate", 0.0, made, "; ".join(notes))
+
+
+def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.replay.core import ReplayOptions, replay_file
+    from demokit.replay.paths import default_out
+
+    count = cfg.value("replay", ws)
+    made, notes = [], []
+    for env_id, paths in ws.sources.items():
+        for p in paths:
+            out = default_out(ws, p, OBS_MODE, CONTROL_MODE)
+            if exists(out) and not cfg.force:
+                notes.append(f"{env_id}: up to date")
+            else:
+                r = replay_file(p, out, ReplayOptions(CONTROL_MODE, OBS_MODE, cfg.workers, count), force=True)
+                notes.append(f"{env_id}: {r.line()}")
+            made.append(str(out))
+    return StepResult("replay", 0.0, made, "; ".join(notes) or "no recorded demos to replay")
+
+
+def _merge_inputs(ws: Workspace, env_id: str) -> list[Path]:
+    from demokit.replay.paths import default_out
+
+    inputs = [default_out(ws, p, OBS_MODE, CONTROL_MODE) for p in ws.sources.get(env_id, [])]
+    inputs.append(ws.demo_dir(env_id, GENERATED))
+    return [d / f"{TRAJECTORY_STEM}.h5" for d in inputs if (d / f"{TRAJECTORY_STEM}.h5").is_file()]
+
+
+def step_merge(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.splits.merge import merge
+
+    made, notes = [], []
+    for env_id in ws.tasks:
+        out = ws.demo_dir(env_id, MERGED)
+        if exists(out) and not cfg.force:
+            notes.append(f"{env_id}: up to date")
+        else:
+            r = merge(_merge_inputs(ws, env_id), out, force=True)
+            notes.append(f"{env_id}: {r.line()}")
+        made.append(str(out))
+    return StepResult("merge", 0.0, made, "; ".join(notes))
+
+
+def step_subsample(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.splits.subsample import subsample
+
+    sizes, seeds = list(cfg.value("sizes", ws)), list(cfg.value("seeds", ws))
+    made, notes = [], []
+    for env_id in ws.tasks:
+        out = ws.split_root(env_id, MERGED)
+        if out.is_dir() and any(out.iterdir()) and not cfg.force:
+            notes.append(f"{env_id}: up to date")
+        else:
+            results = subsample(ws.demo_dir(env_id, MERGED), sizes, seeds, out, force=True)
+            notes.append(f"{env_id}: {len(results)} subsets")
+        made.append(str(out))
+    return StepResult("subsample", 0.0, made, f"sizes {sizes} x seeds {seeds}; " + "; ".join(notes))
+
+
+def exports(ws: Workspace) -> list[Path]:
+    root = ws.dir("exports")
+    return sorted(p.parent for p in root.glob("*/*/*/*/manifest.json"))
+
+
+def step_export(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.export import export_workspace
+
+    existing = exports(ws)
+    if existing and not cfg.force:
+        return StepResult("export", 0.0, [str(ws.dir("exports"))], f"up to date ({len(existing)} exports)")
+    results = export_workspace(ws, formats=["lerobot", "zarr"], force=True, workers=1)
+    return StepResult(
+        "export", 0.0, [str(ws.dir("exports"))], f"{len(results)} exports (LeRobot + zarr), union stats"
+    )

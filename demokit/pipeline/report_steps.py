@@ -1,0 +1,129 @@
+"""The main job's steps after export: audit, cards, recordings, training and evaluation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from demokit.pipeline.config import MERGED, TASKS, PipelineConfig, StepResult
+from demokit.pipeline.data_steps import exports
+from demokit.workspace import Workspace
+
+
+def _audit_targets(ws: Workspace) -> list[Path]:
+    """What the main job audits and records: each task's merged demos and each LeRobot export."""
+    return [ws.demo_dir(env, MERGED) for env in ws.tasks] + [
+        e for e in exports(ws) if e.parts[-4] == "lerobot"
+    ]
+
+
+def step_audit(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.audit import dataset_name, write_report
+    from demokit.audit.report import audit_dataset
+
+    made, errors = [], 0
+    for path in _audit_targets(ws):
+        out = ws.audit_path(dataset_name(path, ws.root))
+        if not (out.is_file() and not cfg.force):
+            report = audit_dataset(path)
+            errors += sum(1 for f in report.findings if f.severity == "error")
+            write_report(report, out, force=True)
+        made.append(str(out))
+    return StepResult("audit", 0.0, made, f"{len(made)} reports; {errors} new error-level findings")
+
+
+def step_cards(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    """Re-render every export's card (export wrote one already) now that the audit reports exist."""
+    from demokit.cards import default_card_path, write_card
+
+    made = [str(write_card(e, default_card_path(e), force=True)) for e in exports(ws)]
+    return StepResult("cards", 0.0, made, f"{len(made)} data cards (with audit summaries where audited)")
+
+
+def step_viz(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.audit import dataset_name
+    from demokit.viz import write_recording
+
+    made = []
+    for path in _audit_targets(ws):
+        out = ws.recording_path(dataset_name(path, ws.root))
+        if not (out.is_file() and not cfg.force):
+            write_recording(path, out, force=True)
+        made.append(str(out))
+    return StepResult("viz", 0.0, made, f"{len(made)} Rerun recordings")
+
+
+def _train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
+    sizes, seeds = list(cfg.value("sizes", ws)), list(cfg.value("seeds", ws))
+    from demokit.workspace import split_dirname
+
+    name = f"{MERGED}/{split_dirname(max(sizes), seeds[0])}"
+    return ws.export_dir("lerobot", env_id, name)
+
+
+def step_train(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    """A diffusion policy per task on its largest split (the profile's preset)."""
+    from demokit.training.trainer import TrainConfig, train_policy
+
+    made, notes = [], []
+    for env_id in TASKS:
+        run = ws.dir("runs") / f"train-{env_id}"
+        made.append(str(run))
+        if (run / "manifest.json").is_file() and not cfg.force:
+            notes.append(f"{env_id}: up to date")
+            continue
+        steps = cfg.value("train_steps", ws)
+        r = train_policy(
+            TrainConfig(
+                dataset=_train_dataset(ws, cfg, env_id),
+                out=run,
+                preset=str(cfg.value("preset", ws)),
+                steps=int(steps) if steps is not None else None,
+                device="cpu",
+                force=True,
+            )
+        )
+        loss = f", loss {r.final_loss:.3f}" if r.final_loss is not None else ""
+        notes.append(f"{env_id}: {r.steps} steps in {r.seconds / 60:.1f} min{loss}")
+    return StepResult("train", 0.0, made, "; ".join(notes))
+
+
+def step_eval(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    """Each task's policy in the simulator on unseen seeds: success rates with 95% intervals."""
+    from demokit.evaluation.evaluate import EvalConfig, evaluate_policy
+
+    made, notes = [], []
+    n = int(cfg.value("eval_episodes", ws))
+    limit = cfg.value("eval_max_steps", ws)
+    for env_id in TASKS:
+        out = ws.dir("runs") / f"eval-{env_id}"
+        made.append(str(out))
+        if not (out / "report.json").is_file() or cfg.force:
+            evaluate_policy(
+                EvalConfig(
+                    policy=ws.dir("runs") / f"train-{env_id}",
+                    env_id=env_id,
+                    episodes=n,
+                    max_episode_steps=int(limit) if limit is not None else None,
+                    envs=8,
+                    record=out,
+                    force=True,
+                )
+            )
+        notes.append(success_text(env_id, out / "report.json"))
+    return StepResult("eval", 0.0, made, "\n".join(notes))
+
+
+def success_text(env_id: str, report_file: Path) -> str:
+    """``PushCube-v1: success_once 84% [76, 90], at end 70% [..] (100 episodes)`` from an eval report."""
+    import json
+
+    rep = json.loads(report_file.read_text())
+
+    def pct(r: dict[str, Any]) -> str:
+        return f"{100 * r['rate']:.0f}% [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]"
+
+    return (
+        f"{env_id}: success_once {pct(rep['success_once'])}, at end {pct(rep['success_at_end'])} "
+        f"({rep['episodes']} episodes)"
+    )
