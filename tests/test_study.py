@@ -11,7 +11,7 @@ from trainkit_data import TRAIN_STEPS, lerobot_export, trained_run
 
 from demokit.errors import BadInput
 from demokit.study import condition_metrics, load_study, plan_study, run_study, saturation, steps_to_threshold
-from demokit.study.runner import _seed_major, stage_keys
+from demokit.study.plan import seed_major, stage_keys
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -93,10 +93,10 @@ def test_shipped_configs():
     assert {c.target.size for c in paper.conditions} == {25, 50, 100}
 
 
-def test_runs_are_ordered_seed_major():
+def test_runs_are_orderedseed_major():
     """A study stopped part-way has run every condition once before it repeats one with another seed."""
     cfg = load_study(REPO / "studies" / "cpu_transfer.toml")
-    order = _seed_major(plan_study(cfg, Path("/nonexistent")))
+    order = seed_major(plan_study(cfg, Path("/nonexistent")))
     n_conditions = len(cfg.conditions)
     assert n_conditions == 9 and len(order) == 27
     assert [r["seed"] for r in order] == [0] * 9 + [1] * 9 + [2] * 9
