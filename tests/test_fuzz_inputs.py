@@ -104,107 +104,40 @@ for _key in ("actions", "obs", "env_states/actors/cube", "rewards"):
         variant(f"{_label}-{_key.split('/')[0]}")(lambda h5, k=_key, v=_v: _replace(h5, k, _poke(v)))
 
 
-@variant("actions-narrower")  # (T, A-1): zero-padded by export before
-def _(h5):
-    _replace(h5, "actions", lambda a: a[:, :-1])
+ARRAY_EDITS: dict[str, tuple[str, Callable[[np.ndarray], np.ndarray]]] = {
+    "actions-narrower": ("actions", lambda a: a[:, :-1]),  # (T, A-1): zero-padded by export before
+    "actions-wider": ("actions", lambda a: np.concatenate([a, a[:, :2]], axis=1)),
+    "actions-strings": ("actions", lambda a: np.array([b"x" * 4] * a.shape[0])),
+    "actions-1d": ("actions", lambda a: a[:, 0]),
+    "actions-scalar": ("actions", lambda a: np.float32(1.0)),
+    "actions-3d": ("actions", lambda a: a[:, :, None]),
+    "actions-int": ("actions", lambda a: a.astype(np.int32)),
+    "obs-int32": ("obs", lambda a: (a * 10).astype(np.int32)),  # cast silently by export before
+    "obs-1d": ("obs", lambda a: a[:, 0]),
+    "obs-narrower": ("obs", lambda a: a[:, :-1]),
+    "obs-short": ("obs", lambda a: a[:-1]),
+    "env-states-int": ("env_states/actors/cube", lambda a: a.astype(np.int32)),
+    "env-states-short": ("env_states/actors/cube", lambda a: a[:-2]),
+    "env-states-wider": ("env_states/actors/cube", lambda a: np.concatenate([a, a[:, :1]], axis=1)),
+    "success-float": (
+        "success",
+        lambda a: a.astype(np.float32),
+    ),  # every frame successful in an export before
+    "success-short": ("success", lambda a: a[:-1]),
+    "rewards-2d": ("rewards", lambda a: np.stack([a, a], axis=1)),
+}
+for _name, (_key, _fn) in ARRAY_EDITS.items():
+    variant(_name)(lambda h5, k=_key, f=_fn: _replace(h5, k, f))
 
 
-@variant("actions-wider")
-def _(h5):
-    _replace(h5, "actions", lambda a: np.concatenate([a, a[:, :2]], axis=1))
-
-
-@variant("actions-strings")
-def _(h5):
-    _replace(h5, "actions", lambda a: np.array([b"x" * 4] * a.shape[0]))
-
-
-@variant("actions-1d")
-def _(h5):
-    _replace(h5, "actions", lambda a: a[:, 0])
-
-
-@variant("actions-scalar")
-def _(h5):
-    _replace(h5, "actions", lambda a: np.float32(1.0))
-
-
-@variant("actions-3d")
-def _(h5):
-    _replace(h5, "actions", lambda a: a[:, :, None])
-
-
-@variant("actions-int")
-def _(h5):
-    _replace(h5, "actions", lambda a: a.astype(np.int32))
-
-
-@variant("obs-int32")  # cast silently by export before
-def _(h5):
-    _replace(h5, "obs", lambda a: (a * 10).astype(np.int32))
-
-
-@variant("obs-1d")
-def _(h5):
-    _replace(h5, "obs", lambda a: a[:, 0])
-
-
-@variant("obs-narrower")
-def _(h5):
-    _replace(h5, "obs", lambda a: a[:, :-1])
-
-
-@variant("obs-short")
-def _(h5):
-    _replace(h5, "obs", lambda a: a[:-1])
-
-
-@variant("env-states-int")
-def _(h5):
-    _replace(h5, "env_states/actors/cube", lambda a: a.astype(np.int32))
-
-
-@variant("env-states-short")
-def _(h5):
-    _replace(h5, "env_states/actors/cube", lambda a: a[:-2])
-
-
-@variant("env-states-wider")
-def _(h5):
-    _replace(h5, "env_states/actors/cube", lambda a: np.concatenate([a, a[:, :1]], axis=1))
-
-
-@variant("success-float")  # every frame successful in an export before
-def _(h5):
-    _replace(h5, "success", lambda a: a.astype(np.float32))
-
-
-@variant("success-short")
-def _(h5):
-    _replace(h5, "success", lambda a: a[:-1])
-
-
-@variant("rewards-2d")
-def _(h5):
-    _replace(h5, "rewards", lambda a: np.stack([a, a], axis=1))
-
-
-@variant("obs-missing")
-def _(h5):
+def _delete(h5: Path, key: str) -> None:
+    """Episode BAD's dataset or group ``key`` removed."""
     with h5py.File(h5, "r+") as f:
-        del f[f"traj_{BAD}/obs"]
+        del f[f"traj_{BAD}/{key}"]
 
 
-@variant("env-states-missing")
-def _(h5):
-    with h5py.File(h5, "r+") as f:
-        del f[f"traj_{BAD}/env_states"]
-
-
-@variant("actions-missing")
-def _(h5):
-    with h5py.File(h5, "r+") as f:
-        del f[f"traj_{BAD}/actions"]
+for _key in ("obs", "env_states", "actions"):
+    variant(f"{_key.replace('_', '-')}-missing")(lambda h5, k=_key: _delete(h5, k))
 
 
 @variant("group-is-dataset")
@@ -216,9 +149,6 @@ def _(h5):
 
 @variant("obs-extra-leaf")  # widths that differ between episodes: a tree where episode 0 has an array
 def _(h5):
-    def fn(a):
-        return a
-
     with h5py.File(h5, "r+") as f:
         obs = f[f"traj_{BAD}/obs"][()]
         del f[f"traj_{BAD}/obs"]
