@@ -49,3 +49,19 @@ def run_cli(capsys):
         return rc, out.out, out.err
 
     return _run
+
+
+@pytest.fixture(scope="session")
+def run(tmp_path_factory):
+    """The tiny trained PickCube policy run shared by the train and eval tests (tests/trainkit_data.py)."""
+    from trainkit_data import trained_run
+
+    return trained_run(tmp_path_factory)
+
+
+@pytest.fixture(scope="session")
+def pick_export(tmp_path_factory):
+    """The LeRobot export of two PickCube fixture episodes replayed to state observations."""
+    from trainkit_data import lerobot_export
+
+    return lerobot_export(tmp_path_factory, "PickCube-v1")

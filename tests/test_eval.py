@@ -8,23 +8,13 @@ import shutil
 
 import numpy as np
 import pytest
-from trainkit_data import CONTROL_MODE, lerobot_export, trained_run
+from trainkit_data import CONTROL_MODE
 
 from demokit.errors import BadInput
 from demokit.evaluation import EvalConfig, ObservationBuilder, eval_plan, layout_for_env, wilson_interval
 from demokit.layout import ENV_STATE, STATE, Layout, layout_for
 from demokit.manifest import Manifest
 from demokit.training import resolve_checkpoint
-
-
-@pytest.fixture(scope="session")
-def run(tmp_path_factory):
-    return trained_run(tmp_path_factory)
-
-
-@pytest.fixture(scope="session")
-def pick_export(tmp_path_factory):
-    return lerobot_export(tmp_path_factory, "PickCube-v1")
 
 
 def test_reset_observation_equals_exported_first_frame(pick_export):
@@ -178,7 +168,9 @@ def test_ddim_and_ddpm_samplers(run):
 
     reps = {
         (s, n): evaluate_policy(
-            EvalConfig(run, "PickCube-v1", episodes=2, seed=0, max_episode_steps=8, sampler=s, inference_steps=n)
+            EvalConfig(
+                run, "PickCube-v1", episodes=2, seed=0, max_episode_steps=8, sampler=s, inference_steps=n
+            )
         )
         for s, n in (("ddim", 2), ("ddpm", 4), ("ddim", 4))
     }

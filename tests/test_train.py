@@ -6,7 +6,7 @@ import json
 import shlex
 
 import pytest
-from trainkit_data import TRAIN_STEPS, UNION, lerobot_export, trained_run
+from trainkit_data import TRAIN_STEPS, UNION, lerobot_export
 
 from demokit.errors import BadInput
 from demokit.layout import Layout
@@ -15,16 +15,6 @@ from demokit.training.checkpoint import checkpoint_dirs, resolve_checkpoint
 from demokit.training.dataset import read_dataset
 from demokit.training.presets import ARCHITECTURE_KEYS, NORMALIZATION_MAPPING
 from demokit.training.trainer import TrainConfig, lerobot_args
-
-
-@pytest.fixture(scope="session")
-def run(tmp_path_factory):
-    return trained_run(tmp_path_factory)
-
-
-@pytest.fixture(scope="session")
-def pick_export(tmp_path_factory):
-    return lerobot_export(tmp_path_factory, "PickCube-v1")
 
 
 def test_run_folder_links_dataset_and_records_command(run, pick_export):
