@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+from results_md import write_result
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "studies" / "data" / "lerobot"
 RESULTS = ROOT / "bench" / "results"
@@ -108,8 +110,7 @@ def report(curves: list[dict], sweep: list[dict]) -> None:
         for r in sweep:
             lines.append(f"| {r['sampler'].upper()} | {r['steps']} | {pct(r['success_once'])} | "
                          f"{pct(r['success_at_end'])} | {r['seconds']:.0f} s |")  # fmt: skip
-    (RESULTS / "cpu_preset.md").write_text("\n".join(lines) + "\n")
-    print((RESULTS / "cpu_preset.md").read_text())
+    write_result("cpu_preset", lines)
 
 
 def _plot(rows: list[dict], path: Path) -> None:

@@ -19,6 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from results_md import write_result
+
 ROOT = Path(__file__).resolve().parents[1]
 EPISODES, OLD_EPISODES, MAX_STEPS = 100, 20, 100
 ROWS = [(1, "ddpm", 8), (4, "ddpm", 8), (8, "ddpm", 8), (16, "ddpm", 8), (8, "ddpm", 16)]
@@ -68,9 +70,7 @@ def main() -> None:
         so = rep["success_once"]
         ep = f" (of {rep['episodes']})" if scaled else ""
         lines.append(f"| {name} | {wall:.0f} s | {ref / wall:.1f}x | {100 * so['rate']:.0f}%{ep} |")
-    out = ROOT / "bench" / "results" / "eval_speed.md"
-    out.write_text("\n".join(lines) + "\n")
-    print(out.read_text())
+    write_result("eval_speed", lines)
 
 
 if __name__ == "__main__":

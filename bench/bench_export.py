@@ -25,6 +25,8 @@ import time
 from importlib import metadata
 from pathlib import Path
 
+from results_md import write_result
+
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURE = (
     ROOT.parent / "shared" / "fixtures" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
@@ -259,10 +261,7 @@ def write_report(runs: dict[int, list[dict]]) -> None:
         " `datasets`), so it only helps on large exports.",
         "",
     ]
-    out = ROOT / "bench" / "results" / "export.md"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines))
-    print(out.read_text())
+    write_result("export", lines, end="")
 
 
 if __name__ == "__main__":

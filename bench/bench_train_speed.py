@@ -20,6 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from results_md import write_result
+
 ROOT = Path(__file__).resolve().parents[1]
 DATASET = ROOT / "studies" / "data" / "lerobot" / "PushCube-v1" / "n100-seed0"
 DEMOKIT = str(Path(sys.executable).parent / "demokit")
@@ -83,9 +85,7 @@ def main() -> None:
     ]
     for name, wall, sps in rows:
         lines.append(f"| {name} | {wall:.1f} | {sps:.3f} | {1 / sps:.2f} | {direct / sps:.2f}x |")
-    out = ROOT / "bench" / "results" / "train_speed.md"
-    out.write_text("\n".join(lines) + "\n")
-    print(out.read_text())
+    write_result("train_speed", lines)
 
 
 if __name__ == "__main__":
