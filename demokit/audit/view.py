@@ -95,6 +95,55 @@ def _flat(a: np.ndarray) -> np.ndarray:
     return a.reshape(a.shape[0], -1) if a.ndim != 1 else a[:, None]
 
 
+@dataclasses.dataclass
+class _EnvStates:
+    """What stored env states tell: every leaf as named columns, moving actors' positions, the robot's joint
+    positions and base pose (the first articulation with joints)."""
+
+    series: Series | None = None
+    objects: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    qpos: np.ndarray | None = None
+    root: np.ndarray | None = None
+
+    @classmethod
+    def parse(cls, env_states: Any) -> _EnvStates:
+        out = cls()
+        if not (isinstance(env_states, dict) and env_states):
+            return out
+        names, cols = [], []
+        for key, leaf in iter_leaves(env_states):
+            flat = _flat(leaf).astype(np.float64)
+            names += env_state_names(key, flat.shape[1])
+            cols.append(flat)
+            kind, _, name = key.partition("/")
+            if kind == "actors" and flat.shape[1] >= 3 and not any(s in name for s in _STATIC_ACTORS):
+                out.objects[name] = flat[:, :3]
+            if kind == "articulations" and flat.shape[1] > 13 and out.qpos is None:
+                out.qpos = flat[:, 13 : 13 + (flat.shape[1] - 13) // 2]
+                out.root = flat[:, :7]
+        out.series = Series(names, np.concatenate(cols, axis=1))
+        return out
+
+
+def _ee_and_objects(groups: dict[str, Series]) -> tuple[np.ndarray | None, dict[str, np.ndarray]]:
+    """The end-effector path and object positions named in the observation groups (not the env states)."""
+    ee = None
+    objects: dict[str, np.ndarray] = {}
+    for g, s in groups.items():
+        if g == ENV_STATES:
+            continue
+        for f in _EE_FIELDS:
+            if ee is None and f"{f}.0" in s.names:
+                i = s.names.index(f"{f}.0")
+                ee = s.values[:, i : i + 3]
+        for f in _OBJ_FIELDS:
+            if f"{f}.0" in s.names:
+                i = s.names.index(f"{f}.0")
+                name = f.split("/")[-1].replace("_pose", "").replace("_pos", "")
+                objects["object" if name in ("obj", "cube") else name] = s.values[:, i : i + 3]
+    return ee, objects
+
+
 class DatasetView:
     """A dataset path opened for reading, with its env, control mode, step limit, layout and manifest."""
 
@@ -205,36 +254,12 @@ class DatasetView:
         if names is None or len(names) != a.shape[1]:
             names = [str(i) for i in range(a.shape[1])]
         groups, images = self._obs_groups(env_id, ep.obs)
-        qpos = root = None
-        objects: dict[str, np.ndarray] = {}
-        env_objects: dict[str, np.ndarray] = {}
-        if isinstance(ep.env_states, dict) and ep.env_states:
-            es_names, es_cols = [], []
-            for key, leaf in iter_leaves(ep.env_states):
-                flat = _flat(leaf).astype(np.float64)
-                es_names += env_state_names(key, flat.shape[1])
-                es_cols.append(flat)
-                kind, _, name = key.partition("/")
-                if kind == "actors" and flat.shape[1] >= 3 and not any(s in name for s in _STATIC_ACTORS):
-                    env_objects[name] = flat[:, :3]
-                if kind == "articulations" and flat.shape[1] > 13 and qpos is None:
-                    qpos = flat[:, 13 : 13 + (flat.shape[1] - 13) // 2]
-                    root = flat[:, :7]
-            groups[ENV_STATES] = Series(es_names, np.concatenate(es_cols, axis=1))
-        ee = None
-        for g, s in groups.items():
-            if g == ENV_STATES:
-                continue
-            for f in _EE_FIELDS:
-                if ee is None and f"{f}.0" in s.names:
-                    i = s.names.index(f"{f}.0")
-                    ee = s.values[:, i : i + 3]
-            for f in _OBJ_FIELDS:
-                if f"{f}.0" in s.names:
-                    i = s.names.index(f"{f}.0")
-                    name = f.split("/")[-1].replace("_pose", "").replace("_pos", "")
-                    objects["object" if name in ("obj", "cube") else name] = s.values[:, i : i + 3]
-        objects = objects or env_objects
+        robot = _EnvStates.parse(ep.env_states)
+        if robot.series is not None:
+            groups[ENV_STATES] = robot.series
+        ee, objects = _ee_and_objects(groups)
+        objects = objects or robot.objects
+        qpos = robot.qpos
         if qpos is None and STATE in groups:
             s = groups[STATE]
             cols = [i for i, n in enumerate(s.names) if n.startswith("agent/qpos.")]
@@ -255,7 +280,7 @@ class DatasetView:
             objects=objects,
             images=images,
             robot_qpos=qpos,
-            robot_root=root,
+            robot_root=robot.root,
             episode=ep,
         )
 
