@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -93,36 +94,41 @@ class ExportSourceMixin:
         return self.episodes()
 
 
-def make_episode(
-    meta: ExportMeta,
-    index: int,
-    state: np.ndarray,
-    env_state: np.ndarray,
-    actions: np.ndarray,
-    reward: np.ndarray,
-    done: np.ndarray,
-    success: np.ndarray,
-    images: dict[str, np.ndarray],
-) -> Episode:
+@dataclasses.dataclass(frozen=True)
+class ExportFrames:
+    """One export episode's columns as its reader found them (T frames each)."""
+
+    state: np.ndarray
+    env_state: np.ndarray
+    actions: np.ndarray
+    reward: np.ndarray
+    done: np.ndarray
+    success: np.ndarray
+    images: dict[str, np.ndarray]
+
+
+def make_episode(meta: ExportMeta, index: int, frames: ExportFrames) -> Episode:
     """An export episode as an Episode: obs = padded groups (+ cameras), T frames (no terminal obs);
     actions cut back to the task's own action size."""
-    T = int(actions.shape[0])
+    f = frames
+    T = int(f.actions.shape[0])
     env_id = meta.env_of(index)
-    check_frames(meta, index, env_id, {"action": actions, STATE: state, ENV_STATE: env_state},
-                 {"reward": reward}, {"done": done, "success": success})  # fmt: skip
+    check_frames(meta, index, env_id, {"action": f.actions, STATE: f.state, ENV_STATE: f.env_state},
+                 {"reward": f.reward}, {"done": f.done, "success": f.success})  # fmt: skip
     rec = meta.record(index, T)
+    actions = f.actions
     if meta.layout is not None and env_id in meta.layout.action_dims:
         actions = actions[:, : meta.layout.action_dims[env_id]]
-    obs: dict[str, np.ndarray] = {STATE: state, ENV_STATE: env_state, **images}
+    obs: dict[str, np.ndarray] = {STATE: f.state, ENV_STATE: f.env_state, **f.images}
     return Episode(
         record=rec,
         actions=actions,
         obs=obs,
-        rewards=reward.reshape(T),
-        success=success.reshape(T).astype(bool),
+        rewards=f.reward.reshape(T),
+        success=f.success.reshape(T).astype(bool),
         terminated=None,
         truncated=None,
-        extra={"done": done.reshape(T).astype(bool)},
+        extra={"done": f.done.reshape(T).astype(bool)},
     )
 
 

@@ -19,7 +19,7 @@ from demokit.converters.frames import ACTION, DONE, IMAGE_PREFIX, REWARD, SUCCES
 from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
-from demokit.sources.export_common import ExportMeta, ExportSourceMixin, make_episode
+from demokit.sources.export_common import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
 from demokit.sources.formats import is_lerobot
 
 
@@ -171,17 +171,16 @@ class LeRobotSource(ExportSourceMixin):
         for key in self.dataset.meta.video_keys:
             images[key] = self._decode(index, key, T)
         zeros, no = np.zeros(b, dtype=np.float32), np.zeros(b, dtype=bool)
-        return make_episode(
-            self._meta,
-            index,
-            c[STATE][a:b],
-            c[ENV_STATE][a:b],
-            c[ACTION][a:b],
-            c.get(REWARD, zeros)[a:b],
-            c.get(DONE, no)[a:b],
-            c.get(SUCCESS, no)[a:b],
-            images,
+        frames = ExportFrames(
+            state=c[STATE][a:b],
+            env_state=c[ENV_STATE][a:b],
+            actions=c[ACTION][a:b],
+            reward=c.get(REWARD, zeros)[a:b],
+            done=c.get(DONE, no)[a:b],
+            success=c.get(SUCCESS, no)[a:b],
+            images=images,
         )
+        return make_episode(self._meta, index, frames)
 
     def _decode(self, index: int, key: str, T: int) -> np.ndarray:
         from lerobot.datasets.video_utils import decode_video_frames

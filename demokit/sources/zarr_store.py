@@ -15,7 +15,7 @@ from demokit.converters.frames import IMAGE_PREFIX
 from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
-from demokit.sources.export_common import ExportMeta, ExportSourceMixin, make_episode
+from demokit.sources.export_common import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
 from demokit.sources.formats import is_zarr
 
 _LOW_DIM = ("state", "action", "reward", "done", "success")
@@ -125,17 +125,16 @@ class ZarrSource(ExportSourceMixin):
             return np.asarray(self.data[name][a:b]) if name in self.data else np.zeros(T, dtype=dtype)
 
         images = {IMAGE_PREFIX + c: np.asarray(self.data[c][a:b]) for c in self.cameras}
-        return make_episode(
-            self._meta,
-            index,
-            state[:, :n_state],
-            state[:, n_state:],
-            np.asarray(self.data["action"][a:b]),
-            col("reward", np.float32),
-            col("done", bool),
-            col("success", bool),
-            images,
+        frames = ExportFrames(
+            state=state[:, :n_state],
+            env_state=state[:, n_state:],
+            actions=np.asarray(self.data["action"][a:b]),
+            reward=col("reward", np.float32),
+            done=col("done", bool),
+            success=col("success", bool),
+            images=images,
         )
+        return make_episode(self._meta, index, frames)
 
     def obs_shapes(self) -> dict[str, tuple[int, ...]]:
         out = {STATE: (self.layout.sizes[STATE],), ENV_STATE: (self.layout.sizes[ENV_STATE],)}
