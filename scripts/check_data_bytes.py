@@ -25,6 +25,11 @@ import sys
 import tempfile
 from pathlib import Path
 
+FIXTURES = (
+    Path(os.environ.get("DEMOKIT_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+    / "fixtures"
+    / "maniskill"
+)
 TRAJECTORY_FILES = ["trajectory.h5", "trajectory.json", "failed/trajectory.h5", "failed/trajectory.json"]
 
 
@@ -48,7 +53,12 @@ CASES: list[tuple[str, list[str], list[str]]] = [
         )
         for w in (1, 2)
     ),
-]
+    ("merge-PushCube-v1", ["merge", "{generate_PushCube_v1_w1}/trajectory.h5",
+                           "{generate_PushCube_v1_w2}/trajectory.h5", "--out", "{out}"], TRAJECTORY_FILES[:2]),
+    ("replay-PushCube-v1", ["replay", str(FIXTURES / "PushCube-v1" / "motionplanning" / "trajectory.h5"),
+                            "--control-mode", "pd_ee_delta_pos", "--obs-mode", "state", "--count", "3",
+                            "--workers", "2", "--out", "{out}"], TRAJECTORY_FILES[:2]),
+]  # fmt: skip
 
 VOLATILE_JSON_KEYS: tuple[str, ...] = ()  # top-level keys dropped before a .json data file is hashed
 
