@@ -84,12 +84,14 @@ def _demokit(traj: Path, workers: int, work: Path, tag: str = "") -> tuple[float
 
 def big_growth(a: argparse.Namespace) -> None:
     """demokit --workers 2 on ``a.big`` episodes (the fixture tiled by `demokit merge`); appends to ``a.out``."""
-    from demokit.splits import merge, subsample
+    from demokit.splits import SplitGrid, merge, subsample
 
     with tempfile.TemporaryDirectory(prefix="bench-replay-big-") as d:
         work = Path(d)
         merged = merge([PUSH] * -(-a.big // 120), work / "tiled")
-        big = subsample(merged.h5, a.big, 0, work / "big", keep_duplicate_seeds=True, include_failed=True)
+        big = subsample(
+            merged.h5, work / "big", SplitGrid.of(a.big, 0, keep_duplicate_seeds=True, include_failed=True)
+        )
         src = big[0].dir / "trajectory.h5"
         t, kept, _ = _demokit(src, 2, work, "-big")
     rss = PEAK_RSS.get("demokit replay --workers 2-big")

@@ -133,22 +133,26 @@ def main() -> None:
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "subsample.md"))
     a = ap.parse_args()
     from demokit.manifest import stack_versions
-    from demokit.splits import merge, subsample
+    from demokit.splits import SplitGrid, merge, subsample
 
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bench-subsample-") as d:
         work = Path(d)
         os.environ["DEMOKIT_CACHE"] = str(work / "cache")  # a private, empty cache
         merged = merge([PICK] * 9, work / "tiled")
-        big = subsample(merged.h5, 1000, 0, work / "big", keep_duplicate_seeds=True)[0].dir / "trajectory.h5"
+        big = (
+            subsample(merged.h5, work / "big", SplitGrid.of(1000, 0, keep_duplicate_seeds=True))[0].dir
+            / "trajectory.h5"
+        )
         small = (
-            subsample(merged.h5, 100, 0, work / "small", keep_duplicate_seeds=True)[0].dir / "trajectory.h5"
+            subsample(merged.h5, work / "small", SplitGrid.of(100, 0, keep_duplicate_seeds=True))[0].dir
+            / "trajectory.h5"
         )
         size_mb = big.stat().st_size / 2**20
         time.sleep(filecache_racy_s() + 0.1)  # files this new are never remembered
 
         def demokit_inproc(src: Path, tag: str) -> list[int]:
-            return subsample(src, N, 3, work / f"dk-{tag}", force=True)[0].ids
+            return subsample(src, work / f"dk-{tag}", SplitGrid.of(N, 3), force=True)[0].ids
 
         t: dict[str, float] = {}
         for warm in (False, True):

@@ -134,15 +134,13 @@ def warm_up_rerun(work: Path) -> None:
 
 def tiled_file(work: Path, n: int) -> Path:
     """A ManiSkill file of the first ``n`` episodes of the fixture tiled by ``demokit merge``."""
-    from demokit.splits import merge, subsample
+    from demokit.splits import SplitGrid, merge, subsample
 
     copies = -(-n // 120)
     merged = merge([FIXTURE] * copies, work / f"tiled-{n}") if copies > 1 else None
     src = merged.h5 if merged else FIXTURE
-    return (
-        subsample(src, n, 0, work / f"n{n}", keep_duplicate_seeds=True, include_failed=True)[0].dir
-        / "trajectory.h5"
-    )
+    grid = SplitGrid.of(n, 0, keep_duplicate_seeds=True, include_failed=True)
+    return subsample(src, work / f"n{n}", grid)[0].dir / "trajectory.h5"
 
 
 def run_child(method: str, n: int, work: Path) -> dict:

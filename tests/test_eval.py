@@ -87,7 +87,9 @@ def test_eval_records_rollouts_that_validate_and_subsample(run_cli, run, tmp_pat
     assert m.seeds["episode_seeds"] == [1_000_000, 1_000_001]
     assert (tmp_path / "eval.rrd").stat().st_size > 0
     splits = pytest.importorskip("demokit.splits.subsample")
-    res = splits.subsample(rec / "trajectory.h5", 1, 0, tmp_path / "splits", include_failed=True)
+    res = splits.subsample(
+        rec / "trajectory.h5", tmp_path / "splits", splits.SplitGrid.of(1, 0, include_failed=True)
+    )
     assert len(res[0].ids) == 1
     assert validate(res[0].dir / "trajectory.h5") == []
 

@@ -12,7 +12,7 @@ from conftest import PICK, PUSH, write_subset
 
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
-from demokit.splits import parse_int_list, subsample
+from demokit.splits import SplitGrid, parse_int_list, subsample
 from demokit.workspace import split_dirname, val_dirname
 
 SIZES, SEEDS = (25, 50, 100), range(5)
@@ -98,7 +98,7 @@ def test_subset_groups_are_the_source_groups(grid):
 
 
 def test_val_is_the_tail_and_disjoint_from_every_subset(tmp_path):
-    res = subsample(PUSH, [10, 20], [1, 2], tmp_path / "s", val=0.1)
+    res = subsample(PUSH, tmp_path / "s", SplitGrid.of([10, 20], [1, 2], val=0.1))
     assert {(r.role, r.size, r.seed) for r in res} >= {("validation", 12, 1), ("validation", 12, 2)}
     for seed in (1, 2):
         val = _ids(tmp_path / "s" / val_dirname(seed))
@@ -107,15 +107,15 @@ def test_val_is_the_tail_and_disjoint_from_every_subset(tmp_path):
             assert not set(val) & set(_ids(tmp_path / "s" / split_dirname(n, seed)))
         m = json.loads((tmp_path / "s" / split_dirname(10, seed) / "manifest.json").read_text())
         assert m["results"]["validation_ids"] == val
-    counted = subsample(PUSH, 5, 0, tmp_path / "c", val=7)
+    counted = subsample(PUSH, tmp_path / "c", SplitGrid.of(5, 0, val=7))
     assert [r.size for r in counted if r.role == "validation"] == [7]
 
 
 def test_flags_change_eligibility(tmp_path):
-    res = subsample(PICK, 120, 0, tmp_path / "all", keep_duplicate_seeds=True)
+    res = subsample(PICK, tmp_path / "all", SplitGrid.of(120, 0, keep_duplicate_seeds=True))
     assert sorted(res[0].ids) == list(range(120))
     with pytest.raises(BadInput, match="larger than the 119 eligible"):
-        subsample(PICK, 120, 0, tmp_path / "no")
+        subsample(PICK, tmp_path / "no", SplitGrid.of(120, 0))
     assert not (tmp_path / "no").exists()
 
 
@@ -200,7 +200,7 @@ def test_a_bad_record_is_refused_only_where_its_episode_is_copied(tmp_path):
     from demokit.validation import validate
 
     src = write_subset(PUSH, tmp_path / "src" / "trajectory.h5", list(range(6)))
-    order = subsample(src, 6, 0, tmp_path / "probe")[0].ids
+    order = subsample(src, tmp_path / "probe", SplitGrid.of(6, 0))[0].ids
     bad, first = order[-1], order[0]
     js = src.with_suffix(".json")
     meta = json.loads(js.read_text())
@@ -208,9 +208,9 @@ def test_a_bad_record_is_refused_only_where_its_episode_is_copied(tmp_path):
     rec["elapsed_steps"] += 5
     js.write_text(json.dumps(meta))
 
-    (res,) = subsample(src, 1, 0, tmp_path / "ok")
+    (res,) = subsample(src, tmp_path / "ok", SplitGrid.of(1, 0))
     assert res.ids == [first] and validate(res.dir / "trajectory.h5") == []
     with pytest.raises(BadInput, match=rf"episode {bad}: the .json says"):
-        subsample(src, 6, 0, tmp_path / "bad")
+        subsample(src, tmp_path / "bad", SplitGrid.of(6, 0))
     assert not (tmp_path / "bad").exists()
     assert any(p.episode_id == bad and "the .json says" in p.message for p in validate(src))

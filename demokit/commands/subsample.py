@@ -1,8 +1,13 @@
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import click
 
 from demokit.cli_util import force_option, json_option, out_dir_option, print_json, summary
+
+if TYPE_CHECKING:
+    from demokit.splits.subsample import SplitGrid
 
 
 @click.command("subsample")
@@ -36,11 +41,13 @@ def command(
     (episode groups copied) with a split manifest. Inside a workspace, PATH defaults to every
     demos/<env>/<name> and --out to splits/<env>/<name>.
     """
-    from demokit.splits.subsample import subsample_command
+    from demokit.splits.paths import subsample_jobs
+    from demokit.splits.subsample import subsample_many
 
-    results = subsample_command(
-        path, out, n, seed, sizes, seeds, val, include_failed, keep_duplicate_seeds, force
+    grid = _grid(
+        n, seed, sizes, seeds, val, include_failed=include_failed, keep_duplicate_seeds=keep_duplicate_seeds
     )
+    results = subsample_many(subsample_jobs(path, out), grid, force)
     if as_json:
         print_json([{**vars(r), "dir": str(r.dir), "source": str(r.source)} for r in results])
     train = [r for r in results if r.role == "train"]
@@ -48,3 +55,38 @@ def command(
     roots = sorted({str(r.dir.parent) for r in results})
     extra = f" + {len(vals)} validation sets" if vals else ""
     summary(f"subsample: {len(train)} subsets{extra} -> {', '.join(roots)}")
+
+
+def _grid(
+    n: int | None, seed: int | None, sizes: str | None, seeds: str | None, val: str | None, **flags: bool
+) -> SplitGrid:
+    """The split grid from the command's options and the workspace's defaults.
+
+    ``--n``/``--sizes`` and ``--seed``/``--seeds`` exclude each other. Without them, a workspace's
+    ``defaults.sizes``/``defaults.split_seeds`` apply; outside one, a size is required and the seed is 0.
+    """
+    from demokit.errors import BadInput
+    from demokit.splits.plan import parse_int_list, parse_val
+    from demokit.splits.subsample import SplitGrid
+    from demokit.workspace import find_workspace
+
+    if n is not None and sizes is not None:
+        raise BadInput("demokit subsample: give --n or --sizes, not both")
+    if seed is not None and seeds is not None:
+        raise BadInput("demokit subsample: give --seed or --seeds, not both")
+    ws = find_workspace()
+    if n is not None:
+        size_list = [n]
+    elif sizes is not None:
+        size_list = parse_int_list(sizes, "sizes")
+    elif ws is not None:
+        size_list = [int(s) for s in ws.defaults["sizes"]]
+    else:
+        raise BadInput("demokit subsample: give --n N or --sizes 25,50,100")
+    if seed is not None:
+        seed_list = [seed]
+    elif seeds is not None:
+        seed_list = parse_int_list(seeds, "seeds")
+    else:
+        seed_list = [int(s) for s in ws.defaults["split_seeds"]] if ws is not None else [0]
+    return SplitGrid.of(size_list, seed_list, val=parse_val(val), **flags)

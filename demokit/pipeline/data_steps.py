@@ -129,7 +129,7 @@ def step_merge(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 
 def step_subsample(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.splits.subsample import subsample
+    from demokit.splits.subsample import SplitGrid, subsample
 
     sizes, seeds = list(cfg.value("sizes", ws)), list(cfg.value("seeds", ws))
     made, notes = [], []
@@ -138,7 +138,7 @@ def step_subsample(ws: Workspace, cfg: PipelineConfig) -> StepResult:
         if out.is_dir() and any(out.iterdir()) and not cfg.force:
             notes.append(f"{env_id}: up to date")
         else:
-            results = subsample(ws.demo_dir(env_id, MERGED), sizes, seeds, out, force=True)
+            results = subsample(ws.demo_dir(env_id, MERGED), out, SplitGrid.of(sizes, seeds), force=True)
             notes.append(f"{env_id}: {len(results)} subsets")
         made.append(str(out))
     return StepResult("subsample", 0.0, made, f"sizes {sizes} x seeds {seeds}; " + "; ".join(notes))

@@ -2,10 +2,11 @@
 
 from demokit.splits.merge import MergeResult, merge
 from demokit.splits.plan import eligible, parse_int_list, parse_val, permutation, plan_seed
-from demokit.splits.subsample import SplitResult, subsample, subsample_many
+from demokit.splits.subsample import SplitGrid, SplitResult, subsample, subsample_many
 
 __all__ = [
     "MergeResult",
+    "SplitGrid",
     "SplitResult",
     "eligible",
     "merge",

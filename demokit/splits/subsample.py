@@ -37,6 +37,23 @@ class SplitResult:
     source: Path
 
 
+@dataclasses.dataclass(frozen=True)
+class SplitGrid:
+    """What to cut: every size for every split seed, a validation set per seed (a count or a fraction), and
+    which episodes are eligible (successful ones and the first of each reset seed, unless told otherwise)."""
+
+    sizes: tuple[int, ...]
+    seeds: tuple[int, ...]
+    val: int | float | None = None
+    include_failed: bool = False
+    keep_duplicate_seeds: bool = False
+
+    @classmethod
+    def of(cls, sizes: int | Sequence[int], seeds: int | Sequence[int], **kw: Any) -> SplitGrid:
+        """A grid from one size or several, one seed or several (``kw``: the other fields)."""
+        return cls(tuple(_as_list(sizes, "size")), tuple(_as_list(seeds, "seed")), **kw)
+
+
 @dataclasses.dataclass
 class _Job:
     src: ManiSkillSource
@@ -85,32 +102,17 @@ def _final_success(src: ManiSkillSource) -> list[bool | None]:
     return out
 
 
-def subsample(
-    source: Path | str,
-    sizes: int | Sequence[int],
-    seeds: int | Sequence[int],
-    out: Path | str,
-    val: int | float | None = None,
-    include_failed: bool = False,
-    keep_duplicate_seeds: bool = False,
-    force: bool = False,
-) -> list[SplitResult]:
+def subsample(source: Path | str, out: Path | str, grid: SplitGrid, force: bool = False) -> list[SplitResult]:
     """Write ``out/n<size>-seed<seed>/`` for every size and seed (and ``out/val-seed<seed>/`` with ``val``)."""
-    return subsample_many([(source, out)], sizes, seeds, val, include_failed, keep_duplicate_seeds, force)
+    return subsample_many([(source, out)], grid, force)
 
 
 @releases_claims
 def subsample_many(
-    jobs: Sequence[tuple[Path | str, Path | str]],
-    sizes: int | Sequence[int],
-    seeds: int | Sequence[int],
-    val: int | float | None = None,
-    include_failed: bool = False,
-    keep_duplicate_seeds: bool = False,
-    force: bool = False,
+    jobs: Sequence[tuple[Path | str, Path | str]], grid: SplitGrid, force: bool = False
 ) -> list[SplitResult]:
     """``subsample`` for several (source, out) pairs, all planned and checked before any is written."""
-    sizes, seeds = _as_list(sizes, "size"), _as_list(seeds, "seed")
+    sizes, seeds, val = _as_list(grid.sizes, "size"), _as_list(grid.seeds, "seed"), grid.val
     versions = stack_versions()
     with contextlib.ExitStack() as stack:
         hasher = stack.enter_context(ThreadPoolExecutor(1))
@@ -119,7 +121,7 @@ def subsample_many(
             # the hash (GIL-free in hashlib) runs while the records are parsed and checked
             h5_hash = hasher.submit(_sha256_if_file, trajectory_pair(source)[0])
             src = stack.enter_context(open_for_copy(source))
-            elig = eligible(src.records, include_failed, keep_duplicate_seeds, _final_success(src))
+            elig = eligible(src.records, grid.include_failed, grid.keep_duplicate_seeds, _final_success(src))
             try:
                 plans = [plan_seed(elig, sizes, s, val, len(src)) for s in seeds]
             except BadInput as e:
@@ -149,22 +151,24 @@ def subsample_many(
             targets, total=len(targets), desc="subsample", unit="split"
         ):
             ids = plan.subsets[n] if role == "train" else plan.val_ids
-            _write_split(job, folder, role, n, plan, ids, sizes, val, force)
+            _write_split(job, _Target(folder, role, n, plan, ids), grid, force)
             results.append(SplitResult(folder, role, n, plan.seed, ids, job.src.h5_path))
         return results
 
 
-def _write_split(
-    job: _Job,
-    folder: Path,
-    role: str,
-    n: int,
-    plan: SeedPlan,
-    ids: list[int],
-    sizes: list[int],
-    val: int | float | None,
-    force: bool,
-) -> None:
+@dataclasses.dataclass(frozen=True)
+class _Target:
+    """One folder to write: a subset (``role`` "train") or validation set of ``n`` episodes, ``ids``."""
+
+    folder: Path
+    role: str
+    n: int
+    plan: SeedPlan
+    ids: list[int]
+
+
+def _write_split(job: _Job, t: _Target, grid: SplitGrid, force: bool) -> None:
+    folder, role, n, plan, ids = t.folder, t.role, t.n, t.plan, t.ids
     src = job.src
     by_id = {r.episode_id: r for r in src.records}
     what = f"n={n} seed={plan.seed}" if role == "train" else f"validation n={n} seed={plan.seed}"
@@ -179,8 +183,8 @@ def _write_split(
                 "size": n,
                 "seed": plan.seed,
                 "method": METHOD,
-                "sizes": sorted(set(sizes)),
-                "val": val,
+                "sizes": sorted(set(grid.sizes)),
+                "val": grid.val,
                 "val_size": plan.n_val,
                 "eligibility": job.elig.rules(),
             },
@@ -213,49 +217,3 @@ def _results(job: _Job, role: str, n: int, plan: SeedPlan, ids: list[int], folde
     else:
         r["disjoint_from"] = [split_dirname(m, plan.seed) for m in plan.subsets]
     return r
-
-
-def subsample_command(
-    path: str | Path | None,
-    out: str | Path | None,
-    n: int | None = None,
-    seed: int | None = None,
-    sizes: str | None = None,
-    seeds: str | None = None,
-    val: str | None = None,
-    include_failed: bool = False,
-    keep_duplicate_seeds: bool = False,
-    force: bool = False,
-) -> list[SplitResult]:
-    """``demokit subsample``: parse the grid options, resolve workspace defaults, write every split.
-
-    ``--n``/``--sizes`` and ``--seed``/``--seeds`` exclude each other. Without them, a workspace's
-    ``defaults.sizes``/``defaults.split_seeds`` apply; outside one, a size is required and the seed is 0.
-    """
-    from demokit.splits.paths import subsample_jobs
-    from demokit.splits.plan import parse_int_list, parse_val
-    from demokit.workspace import find_workspace
-
-    if n is not None and sizes is not None:
-        raise BadInput("demokit subsample: give --n or --sizes, not both")
-    if seed is not None and seeds is not None:
-        raise BadInput("demokit subsample: give --seed or --seeds, not both")
-    ws = find_workspace()
-    if n is not None:
-        size_list = [n]
-    elif sizes is not None:
-        size_list = parse_int_list(sizes, "sizes")
-    elif ws is not None:
-        size_list = [int(s) for s in ws.defaults["sizes"]]
-    else:
-        raise BadInput("demokit subsample: give --n N or --sizes 25,50,100")
-    if seed is not None:
-        seed_list = [seed]
-    elif seeds is not None:
-        seed_list = parse_int_list(seeds, "seeds")
-    else:
-        seed_list = [int(s) for s in ws.defaults["split_seeds"]] if ws is not None else [0]
-    jobs = subsample_jobs(path, out)
-    return subsample_many(
-        jobs, size_list, seed_list, parse_val(val), include_failed, keep_duplicate_seeds, force
-    )
