@@ -16,7 +16,11 @@ def test_summary_values():
 
 def test_pick_orders_keys_and_rounds_only_the_mean():
     s = length_summary([1, 1, 2])
-    assert list(s.pick("max", "mean", "count", digits=2).items()) == [("max", 2), ("mean", 1.33), ("count", 3)]
+    assert list(s.pick("max", "mean", "count", digits=2).items()) == [
+        ("max", 2),
+        ("mean", 1.33),
+        ("count", 3),
+    ]
     assert s.pick("mean")["mean"] == 4 / 3
 
 
