@@ -9,6 +9,7 @@ import signal
 import numpy as np
 import pytest
 
+from demokit.experts.generation_params import GenerationRequest
 from demokit.hashing import sha256_file
 from demokit.manifest import Manifest
 from demokit.validation import validate
@@ -18,13 +19,18 @@ SEED = 3000
 N = 4
 
 
+def _generate(req: GenerationRequest, out, **opts):
+    """``generate_demos`` without a progress bar."""
+    from demokit.experts.generate import RunOptions, generate_demos
+
+    return generate_demos(req, out, RunOptions(progress=False, **opts))
+
+
 @pytest.fixture(scope="module")
 def push_gen(tmp_path_factory):
     """The uninterrupted, single-worker reference run every identity is checked against."""
-    from demokit.experts.generate import generate
-
     out = tmp_path_factory.mktemp("gen") / "push"
-    res = generate(ENV, "scripted", N, out, seed=SEED, keep_failed=True, progress=False)
+    res = _generate(GenerationRequest(ENV, "scripted", N, SEED, keep_failed=True), out)
     assert res.exit_code == 0 and res.successes == N and res.complete
     return out
 
@@ -83,7 +89,6 @@ def test_recorded_actions_replay_from_the_seed(push_gen):
 def test_sigterm_mid_run_then_resume_is_identical(push_gen, tmp_path, monkeypatch):
     """A SIGTERM in the middle of the 3rd episode leaves a valid file of the finished ones; --resume
     completes it to the uninterrupted run's bytes."""
-    from demokit.experts import generate as gen
     from demokit.experts.scripted import ScriptedExpert
 
     log = Manifest.read(push_gen / "manifest.json").results["attempt_log"]
@@ -99,7 +104,7 @@ def test_sigterm_mid_run_then_resume_is_identical(push_gen, tmp_path, monkeypatc
 
     monkeypatch.setattr(ScriptedExpert, "act", act_then_signal)
     out = tmp_path / "push"
-    res = gen.generate(ENV, "scripted", N, out, seed=SEED, keep_failed=True, progress=False)
+    res = _generate(GenerationRequest(ENV, "scripted", N, SEED, keep_failed=True), out)
     assert res.stopped == "interrupted" and res.exit_code == 143 and not res.complete
     assert validate(out / "trajectory.h5") == []
     m = Manifest.read(out / "manifest.json")
@@ -108,7 +113,7 @@ def test_sigterm_mid_run_then_resume_is_identical(push_gen, tmp_path, monkeypatc
     assert m.results["attempt_log"] == log[:2]  # the interrupted attempt is not counted as a failure
     assert len(kept) == sum(a["success"] for a in log[:2]) >= 1
     monkeypatch.setattr(ScriptedExpert, "act", act)
-    done = gen.generate(None, None, None, out, resume=True, progress=False)
+    done = _generate(GenerationRequest(), out, resume=True)
     assert done.complete and done.exit_code == 0
     assert _sha(out) == _sha(push_gen)
     assert sha256_file(out / "failed" / "trajectory.h5") == sha256_file(push_gen / "failed" / "trajectory.h5")
@@ -125,10 +130,8 @@ def test_resume_with_nothing_written_says_so(tmp_path, run_cli):
 
 
 def test_resume_of_a_complete_run_changes_nothing(push_gen):
-    from demokit.experts.generate import generate
-
     before = _sha(push_gen)
-    res = generate(None, None, None, push_gen, resume=True, progress=False)
+    res = _generate(GenerationRequest(), push_gen, resume=True)
     assert res.stopped == "already complete" and res.exit_code == 0
     assert _sha(push_gen) == before
 
@@ -199,7 +202,6 @@ def test_inside_a_workspace_seeds_skip_the_workspace_demos_and_out_defaults(tmp_
     """The fixture is a workspace source: generation from seed 8 skips every seed it uses."""
     from conftest import PUSH
 
-    from demokit.experts.generate import generate
     from demokit.workspace import init_workspace
 
     used = {e["episode_seed"] for e in json.loads(PUSH.with_suffix(".json").read_text())["episodes"]}
@@ -207,7 +209,7 @@ def test_inside_a_workspace_seeds_skip_the_workspace_demos_and_out_defaults(tmp_
     assert free[1] - free[0] > 1  # the fixture's quirks leave gaps (failed planner seeds)
     ws = init_workspace(tmp_path / "ws", [ENV], [str(PUSH)])
     monkeypatch.chdir(ws.root)
-    res = generate(ENV, "scripted", 2, None, seed=8, max_attempts=2, progress=False)
+    res = _generate(GenerationRequest(ENV, "scripted", 2, 8, max_attempts=2), None)
     out = ws.demo_dir(ENV, "scripted")
     assert res.out == out
     m = Manifest.read(out / "manifest.json")
@@ -235,7 +237,6 @@ def test_run_inside_a_workspace_with_out_elsewhere_still_skips_its_seeds(tmp_pat
 
 def test_a_bug_in_the_expert_stops_the_run_instead_of_failing_an_episode(tmp_path, monkeypatch):
     """Only the expert's and the simulator's expected failures are an episode's failure; a bug raises."""
-    from demokit.experts.generate import generate
     from demokit.experts.scripted import ScriptedExpert
 
     def buggy_act(self, env, obs):
@@ -244,13 +245,12 @@ def test_a_bug_in_the_expert_stops_the_run_instead_of_failing_an_episode(tmp_pat
     monkeypatch.setattr(ScriptedExpert, "act", buggy_act)
     out = tmp_path / "bug"
     with pytest.raises(ZeroDivisionError):
-        generate(ENV, "scripted", 1, out, seed=SEED, max_attempts=1, progress=False)
+        _generate(GenerationRequest(ENV, "scripted", 1, SEED, max_attempts=1), out)
     assert not out.exists()
 
 
 def test_an_expert_failure_is_the_episodes_failure_reason(tmp_path, monkeypatch):
     from demokit.experts import ExpertFailure
-    from demokit.experts.generate import generate
     from demokit.experts.scripted import ScriptedExpert
 
     def give_up(self, env, obs):
@@ -258,7 +258,7 @@ def test_an_expert_failure_is_the_episodes_failure_reason(tmp_path, monkeypatch)
 
     monkeypatch.setattr(ScriptedExpert, "act", give_up)
     out = tmp_path / "fail"
-    res = generate(ENV, "scripted", 1, out, seed=SEED, max_attempts=1, progress=False)
+    res = _generate(GenerationRequest(ENV, "scripted", 1, SEED, max_attempts=1), out)
     assert res.stopped == "max_attempts" and res.exit_code == 1 and res.successes == 0
     reasons = Manifest.read(out / "manifest.json").results["failure_reasons"]
     assert reasons == {"error: ExpertFailure: no plan to the cube": 1}

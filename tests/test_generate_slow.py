@@ -19,10 +19,14 @@ pytestmark = pytest.mark.slow
 
 
 def test_two_workers_give_byte_identical_files(push_gen, tmp_path):  # noqa: F811
-    from demokit.experts.generate import generate
+    from demokit.experts.generate import GenerationRequest, RunOptions, generate_demos
 
     out = tmp_path / "w2"
-    res = generate(ENV, "scripted", N, out, seed=SEED, keep_failed=True, workers=2, progress=False)
+    res = generate_demos(
+        GenerationRequest(ENV, "scripted", N, SEED, keep_failed=True),
+        out,
+        RunOptions(workers=2, progress=False),
+    )
     assert res.successes == N
     assert _sha(out) == _sha(push_gen)
 

@@ -41,23 +41,20 @@ def command(
     Exit 0 when N episodes were written, 1 when --max-attempts ran out first (the output holds what
     succeeded), 2 on bad input, 143/130 when interrupted (finish with --resume).
     """
-    from demokit.experts.generate import generate
+    from demokit.experts.generate import GenerationRequest, RunOptions, generate_demos
 
-    res = generate(
-        env_id,
-        expert,
-        n,
-        out,
+    req = GenerationRequest(
+        env_id=env_id,
+        expert=expert,
+        n=n,
         seed=seed,
-        workers=workers,
         control_mode=control_mode,
         obs_mode=obs_mode,
         max_episode_steps=max_episode_steps,
         max_attempts=max_attempts,
         keep_failed=keep_failed or None,
-        resume=resume,
-        force=force,
     )
+    res = generate_demos(req, out, RunOptions(workers=workers, resume=resume, force=force))
     if as_json:
         print_json(res.to_dict())
     if res.exit_code == 0:

@@ -255,29 +255,6 @@ def _simulate(run: GenerationRun, cfg: WorkerConfig, outputs: _Outputs, opts: Ru
             run.interrupt(stopper.exit_code)
 
 
-def generate(
-    env_id: str | None,
-    expert: str | None,
-    n: int | None,
-    out: Path | str | None = None,
-    seed: int | None = None,
-    workers: int = 1,
-    control_mode: str | None = None,
-    obs_mode: str | None = None,
-    max_episode_steps: int | None = None,
-    max_attempts: int | None = None,
-    keep_failed: bool | None = None,
-    resume: bool = False,
-    force: bool = False,
-    progress: bool = True,
-) -> GenerationResult:
-    """``generate_demos`` with the command's flags as keywords (what ``demokit generate`` and the pipeline call)."""
-    req = GenerationRequest(
-        env_id, expert, n, seed, control_mode, obs_mode, max_episode_steps, max_attempts, keep_failed
-    )
-    return generate_demos(req, out, RunOptions(workers, resume, force, progress))
-
-
 __all__ = [
     "FAILED_SUBDIR",
     "GenerationRequest",
@@ -285,6 +262,5 @@ __all__ = [
     "RunOptions",
     "TRAJECTORY_STEM",
     "default_max_attempts",
-    "generate",
     "generate_demos",
 ]

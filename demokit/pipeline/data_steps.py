@@ -61,7 +61,7 @@ def generate_count(ws: Workspace, cfg: PipelineConfig, env_id: str) -> int:
 
 
 def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.experts.generate import generate
+    from demokit.experts.generate import GenerationRequest, RunOptions, generate_demos
 
     made, notes = [], []
     for env_id in ws.tasks:
@@ -72,16 +72,8 @@ def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
         if exists(out) and not cfg.force:
             notes.append(f"{env_id}: up to date")
         else:
-            r = generate(
-                env_id,
-                "scripted",
-                n,
-                out=out,
-                workers=cfg.workers,
-                control_mode=CONTROL_MODE,
-                obs_mode=OBS_MODE,
-                force=True,
-            )
+            req = GenerationRequest(env_id, "scripted", n, control_mode=CONTROL_MODE, obs_mode=OBS_MODE)
+            r = generate_demos(req, out, RunOptions(workers=cfg.workers, force=True))
             notes.append(r.line())
         made.append(str(out))
     return StepResult("generate", 0.0, made, "; ".join(notes))
