@@ -79,3 +79,27 @@ def test_demokit_written_subset_replays_in_maniskill(tmp_path):
     with ManiSkillSource(replayed) as r:
         ep = next(iter(r))
         assert ep.obs.shape == (ep.num_steps + 1, 35)
+
+
+def test_one_format_detector_for_every_path(tmp_path):
+    """Formats are told from files alone; a folder neither format claims is None."""
+    from demokit.sources import export_format
+    from demokit.sources.formats import is_maniskill
+
+    lerobot, zarr, neither = tmp_path / "l", tmp_path / "z", tmp_path / "n"
+    (lerobot / "meta").mkdir(parents=True)
+    (lerobot / "meta" / "info.json").write_text("{}")
+    (zarr / "data").mkdir(parents=True)
+    (zarr / ".zgroup").write_text("{}")
+    neither.mkdir()
+    (neither / ".zgroup").write_text("{}")  # a bare group: no meta/ nor data/
+    assert [export_format(p) for p in (lerobot, zarr, neither, PUSH)] == ["lerobot", "zarr", None, None]
+    assert is_maniskill(PUSH) and is_maniskill(PUSH.parent) and not is_maniskill(lerobot)
+
+
+def test_open_source_gives_a_source(push_small):
+    from demokit.sources import Source
+
+    with open_source(push_small) as src:
+        assert isinstance(src, Source)
+        assert src.format == "maniskill" and list(src.lengths()) == [len(e.actions) for e in src.episodes()]
