@@ -93,7 +93,7 @@ def test_shipped_configs():
     assert {c.target.size for c in paper.conditions} == {25, 50, 100}
 
 
-def test_runs_are_orderedseed_major():
+def test_runs_are_ordered_seed_major():
     """A study stopped part-way has run every condition once before it repeats one with another seed."""
     cfg = load_study(REPO / "studies" / "cpu_transfer.toml")
     order = seed_major(plan_study(cfg, Path("/nonexistent")))
