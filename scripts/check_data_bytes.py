@@ -54,7 +54,8 @@ CASES: list[tuple[str, list[str], list[str]]] = [
         for w in (1, 2)
     ),
     ("merge-PushCube-v1", ["merge", "{generate_PushCube_v1_w1}/trajectory.h5",
-                           "{generate_PushCube_v1_w2}/trajectory.h5", "--out", "{out}"], TRAJECTORY_FILES[:2]),
+                           "{generate_PushCube_v1_w2}/trajectory.h5", "--out", "{out}"],
+     ["trajectory.h5"]),  # its .json names the inputs' absolute paths (origins), which differ between runs
     ("replay-PushCube-v1", ["replay", str(FIXTURES / "PushCube-v1" / "motionplanning" / "trajectory.h5"),
                             "--control-mode", "pd_ee_delta_pos", "--obs-mode", "state", "--count", "3",
                             "--workers", "2", "--out", "{out}"], TRAJECTORY_FILES[:2]),
