@@ -19,7 +19,8 @@ from demokit.converters.frames import ACTION, DEPTH_PREFIX, DONE, IMAGE_PREFIX, 
 from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
-from demokit.sources.export_common import ExportMeta, ExportSourceMixin, make_episode
+from demokit.sources.export_common import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
+from demokit.sources.formats import is_lerobot
 
 
 @contextlib.contextmanager
@@ -107,10 +108,6 @@ def _episode_rows_problem(root: Path, frames: int) -> str | None:
     return None
 
 
-def is_lerobot(p: Path) -> bool:
-    return p.is_dir() and (p / "meta" / "info.json").is_file()
-
-
 class LeRobotSource(ExportSourceMixin):
     """A LeRobot dataset folder (a demokit export, or any LeRobot v3.0 dataset with these features)."""
 
@@ -176,17 +173,16 @@ class LeRobotSource(ExportSourceMixin):
         for key in self._depth_keys():
             images[key] = c[key][a:b]
         zeros, no = np.zeros(b, dtype=np.float32), np.zeros(b, dtype=bool)
-        return make_episode(
-            self._meta,
-            index,
-            c[STATE][a:b],
-            c[ENV_STATE][a:b],
-            c[ACTION][a:b],
-            c.get(REWARD, zeros)[a:b],
-            c.get(DONE, no)[a:b],
-            c.get(SUCCESS, no)[a:b],
-            images,
+        frames = ExportFrames(
+            state=c[STATE][a:b],
+            env_state=c[ENV_STATE][a:b],
+            actions=c[ACTION][a:b],
+            reward=c.get(REWARD, zeros)[a:b],
+            done=c.get(DONE, no)[a:b],
+            success=c.get(SUCCESS, no)[a:b],
+            images=images,
         )
+        return make_episode(self._meta, index, frames)
 
     def _depth_keys(self) -> list[str]:
         return [k for k in self.dataset.features if k.startswith(DEPTH_PREFIX)]

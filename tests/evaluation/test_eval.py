@@ -87,7 +87,9 @@ def test_eval_records_rollouts_that_validate_and_subsample(run_cli, run, tmp_pat
     assert m.seeds["episode_seeds"] == [1_000_000, 1_000_001]
     assert (tmp_path / "eval.rrd").stat().st_size > 0
     splits = pytest.importorskip("demokit.splits.subsample")
-    res = splits.subsample(rec / "trajectory.h5", 1, 0, tmp_path / "splits", include_failed=True)
+    res = splits.subsample(
+        rec / "trajectory.h5", tmp_path / "splits", splits.SplitGrid.of(1, 0, include_failed=True)
+    )
     assert len(res[0].ids) == 1
     assert validate(res[0].dir / "trajectory.h5") == []
 
@@ -188,7 +190,9 @@ def test_ddim_and_ddpm_samplers(run):
 
     reps = {
         (s, n): evaluate_policy(
-            EvalConfig(run, "PickCube-v1", episodes=2, seed=0, max_episode_steps=8, sampler=s, inference_steps=n)
+            EvalConfig(
+                run, "PickCube-v1", episodes=2, seed=0, max_episode_steps=8, sampler=s, inference_steps=n
+            )
         )
         for s, n in (("ddim", 2), ("ddpm", 4), ("ddim", 4))
     }
