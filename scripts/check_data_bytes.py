@@ -1,9 +1,10 @@
 """Print the SHA-256 of the data files demokit writes, so a refactor can be checked for unchanged bytes.
 
 Run it before and after a change and compare the outputs (``diff``): every line is ``sha256  case/file``.
-Each case is one ``demokit`` command line run in a fresh folder. To cover more commands (replay,
-subsample, export), append cases to ``CASES``; an argument may name an earlier case's output folder as
-``{case_name}`` (the case's name with ``-`` as ``_``). JSON files are hashed after dropping the top-level
+Each case is one ``demokit`` command line run in a fresh folder (generate, replay, subsample, export to
+both formats); to cover more, append cases to ``CASES``. An argument may name an earlier case's output
+folder as ``{case_name}`` (the case's name with ``-`` as ``_``); a data file ``**`` stands for every file
+the case wrote except its manifests and cards (``NOT_DATA``). JSON files are hashed after dropping the top-level
 keys in ``VOLATILE_JSON_KEYS`` (none today: ManiSkill's trajectory.json holds no timestamp); manifests
 and cards are not data and are not hashed.
 
@@ -26,6 +27,9 @@ import tempfile
 from pathlib import Path
 
 TRAJECTORY_FILES = ["trajectory.h5", "trajectory.json", "failed/trajectory.h5", "failed/trajectory.json"]
+FIXTURES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "maniskill"
+NOT_DATA = ("manifest.json", "README.md")  # file names that are not data (manifests, cards)
+ALL_FILES = "**"
 
 
 def generate_case(env: str, workers: int, *flags: str, tag: str = "") -> tuple[str, list[str], list[str]]:
@@ -50,6 +54,64 @@ CASES: list[tuple[str, list[str], list[str]]] = [
     ),
 ]
 
+
+def fixture(env: str) -> str:
+    """The shared motion-planning demos of ``env`` (``DEMOKIT_FIXTURES`` overrides their folder)."""
+    root = Path(os.environ.get("DEMOKIT_FIXTURES", FIXTURES))
+    return str(root / env / "motionplanning" / "trajectory.h5")
+
+
+def replay_case(env: str, *flags: str, tag: str = "") -> tuple[str, list[str], list[str]]:
+    """``demokit replay`` of the first few fixture episodes of ``env`` to state observations."""
+    args = ["replay", fixture(env), "--obs-mode", "state", "--count", "4", *flags, "--out", "{out}"]
+    return f"replay-{env}{tag}", args, TRAJECTORY_FILES[:2]
+
+
+def export_case(name: str, fmt: str, inputs: list[str], *flags: str) -> tuple[str, list[str], list[str]]:
+    """``demokit export --format fmt`` of earlier cases' trajectories (``{case}/trajectory.h5``)."""
+    paths = [f"{{{i}}}/trajectory.h5" for i in inputs]
+    return f"export-{fmt}-{name}", ["export", *paths, "--format", fmt, *flags, "--out", "{out}"], [ALL_FILES]
+
+
+CASES += [
+    replay_case("PushCube-v1"),
+    replay_case("PickCube-v1", "--workers", "2", "--record-rewards", tag="-w2"),
+    replay_case("PickCube-v1", "--control-mode", "pd_ee_delta_pos", tag="-ee"),
+    (
+        "subsample-PushCube-v1",
+        ["subsample", "{replay_PushCube_v1}/trajectory.h5", "--sizes", "1,2", "--seeds", "0,1", "--val", "1"]
+        + ["--out", "{out}"],
+        [f"n{n}-seed{s}/{f}" for n in (1, 2) for s in (0, 1) for f in TRAJECTORY_FILES[:2]]
+        + [f"val-seed{s}/{f}" for s in (0, 1) for f in TRAJECTORY_FILES[:2]],
+    ),
+    export_case("own", "lerobot", ["replay_PushCube_v1"]),
+    export_case("own", "zarr", ["replay_PushCube_v1"]),
+    export_case("w2", "lerobot", ["replay_PickCube_v1_w2"], "--workers", "2", "--task", "pick it"),
+    *(
+        export_case(
+            "union",
+            fmt,
+            ["replay_PushCube_v1", "replay_PickCube_v1_w2"],
+            "--pad-to",
+            "PickCube-v1,PushCube-v1",
+        )
+        for fmt in ("lerobot", "zarr")
+    ),
+    export_case(
+        "mix",
+        "zarr",
+        ["replay_PushCube_v1", "replay_PickCube_v1_w2"],
+        "--pad-to",
+        "PickCube-v1,PushCube-v1",
+        "--align",
+        "tail",
+        "--mix",
+        "0.6",
+        "--seed",
+        "3",
+    ),  # fmt: skip
+]
+
 VOLATILE_JSON_KEYS: tuple[str, ...] = ()  # top-level keys dropped before a .json data file is hashed
 
 
@@ -66,11 +128,25 @@ def file_digest(path: Path) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def expand(out: Path, files: list[str]) -> list[str]:
+    """The case's data files, ``**`` expanded to every file under ``out`` but manifests and cards."""
+    found: list[str] = []
+    for f in files:
+        if f != ALL_FILES:
+            found.append(f)
+            continue
+        every = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+        found.extend(p for p in every if Path(p).name not in NOT_DATA)
+    return found
+
+
 def run_case(name: str, args: list[str], work: Path, done: dict[str, Path]) -> Path:
     """Run one case's command into ``work/name``; exit with its stderr when it fails."""
     out = work / name
     filled = [a.format(out=out, **{k.replace("-", "_"): v for k, v in done.items()}) for a in args]
-    proc = subprocess.run([sys.executable, "-m", "demokit", *filled], capture_output=True, text=True)
+    proc = subprocess.run(  # cwd: the work folder, so PYTHONPATH (not this tree) picks demokit
+        [sys.executable, "-m", "demokit", *filled], capture_output=True, text=True, cwd=work
+    )
     if proc.returncode not in (0, 1):  # 1: generate stopped short of --n; its output is still written
         sys.exit(f"{name}: demokit exited {proc.returncode}: {proc.stderr.strip()[-2000:]}")
     return out
@@ -92,7 +168,7 @@ def main() -> None:
         if a.only and name not in a.only:
             continue
         done[name] = run_case(name, args, work, done)
-        for f in files:
+        for f in expand(done[name], files):
             print(f"{file_digest(done[name] / f)}  {name}/{f}", flush=True)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from demokit.manifest import Manifest
+from demokit.manifest_types import SourceManifest
 
 PROVENANCE_UNKNOWN = (
     "Provenance unknown: the file has no demokit manifest, so what made it (tool, expert or teleoperation, "
@@ -36,24 +37,20 @@ def raw_manifest(path: Path | str) -> Manifest:
             for r, n in zip(src.records, lengths, strict=True)
         ]
         dups = duplicate_seeds((r.episode_id, r.episode_seed) for r in src.records)
-        m = Manifest(
-            kind="source",
-            parameters={"env_id": src.env_id, "control_mode": src.control_mode, "obs_mode": src.obs_mode},
-            results={
-                "episodes": len(table),
-                "frames": sum(lengths),
-                "control_mode": src.control_mode,
-                "obs_modes": [src.obs_mode or "none"],
-                "source_type": src.header.source_type or "unknown",
-                "sim_backend": src.sim_backend or "unknown",
-                "duplicate_seeds": {str(s): ids for s, ids in dups.items()},
-                "provenance": "unknown (no demokit manifest)",
-                "episode_table": table,
-            },
-            command="unknown (no demokit manifest)",
-            versions={},
-            created_at="unknown",
-        )
+        m = SourceManifest(
+            env_id=src.env_id,
+            control_mode=src.control_mode,
+            obs_mode=src.obs_mode,
+            episodes=len(table),
+            frames=sum(lengths),
+            file_control_mode=src.control_mode,
+            obs_modes=[src.obs_mode or "none"],
+            source_type=src.header.source_type or "unknown",
+            sim_backend=src.sim_backend or "unknown",
+            duplicate_seeds={str(s): ids for s, ids in dups.items()},
+            provenance="unknown (no demokit manifest)",
+            episode_table=table,
+        ).to_manifest(command="unknown (no demokit manifest)", versions={}, created_at="unknown")
         m.inputs.append({"path": str(src.h5_path), "sha256": src.sha256, "role": "trajectory"})
     return m
 
@@ -61,7 +58,7 @@ def raw_manifest(path: Path | str) -> Manifest:
 def raw_limitations(m: Manifest) -> list[str]:
     """The card's extra lines for a raw file: provenance and reset seeds used more than once."""
     out = [PROVENANCE_UNKNOWN]
-    dups = m.results.get("duplicate_seeds") or {}
+    dups = SourceManifest.from_manifest(m).duplicate_seeds or {}
     if dups:
         shown = "; ".join(
             f"seed {s}: episodes {', '.join(map(str, ids))}" for s, ids in list(dups.items())[:10]

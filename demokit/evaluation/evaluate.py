@@ -17,6 +17,7 @@ from demokit.evaluation.record import merge_chunks, write_rrd
 from demokit.evaluation.rollout import EvalSpec, run_episodes
 from demokit.evaluation.stats import rate
 from demokit.manifest import Manifest
+from demokit.manifest_types import EvaluationManifest
 from demokit.outguard import guard_outputs
 from demokit.seeds import EVAL_SEED_BASE, eval_seeds
 from demokit.sim import check_env_id, env_spec
@@ -190,25 +191,22 @@ def _report(ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any
 
 
 def _manifest(ckpt: Checkpoint, cfg: EvalConfig, plan, report: dict[str, Any]) -> Manifest:
-    m = Manifest(
-        "evaluation",
-        parameters={
-            "env_id": cfg.env_id,
-            "control_mode": plan["control_mode"],
-            "obs_mode": "state",
-            "sim_backend": "physx_cpu",
-            "max_episode_steps": plan["max_steps"],
-            "max_episode_steps_source": plan["max_steps_source"],
-            "episodes": cfg.episodes,
-            "device": cfg.device,
-            "sampler": report["sampler"],
-            "envs": report["envs"],
-            "policy": str(ckpt.pretrained),
-            "recorded": "every rollout, failures included (ManiSkill RecordEpisode)",
-        },
-        seeds={"episode_seeds": plan["seeds"]},
-        results={k: report[k] for k in ("success_once", "success_at_end", "episode_length")},
-    )
+    m = EvaluationManifest(
+        env_id=cfg.env_id,
+        control_mode=plan["control_mode"],
+        obs_mode="state",
+        sim_backend="physx_cpu",
+        max_episode_steps=plan["max_steps"],
+        max_episode_steps_source=plan["max_steps_source"],
+        episodes=cfg.episodes,
+        device=cfg.device,
+        sampler=report["sampler"],
+        envs=report["envs"],
+        policy=str(ckpt.pretrained),
+        recorded="every rollout, failures included (ManiSkill RecordEpisode)",
+        episode_seeds=plan["seeds"],
+        **{k: report[k] for k in ("success_once", "success_at_end", "episode_length")},
+    ).to_manifest()
     m.add_input(ckpt.pretrained / "model.safetensors", role="policy")
     m.add_parent(ckpt.manifest)
     return m

@@ -12,6 +12,7 @@ from typing import Any
 from demokit.experts.base import Expert
 from demokit.experts.generation_run import BLOCK, GenerationRun
 from demokit.experts.worker import SIM_BACKEND
+from demokit.manifest_types import GenerationManifest
 from demokit.workspace import MANIFEST_FILE, trajectory_paths
 
 FAILED_SUBDIR = "failed"  # DIR/failed/trajectory.{h5,json}: the failures, with keep_failed
@@ -89,16 +90,18 @@ def _results(run: GenerationRun, wall: float) -> dict[str, Any]:
     }
 
 
+def generation_manifest(run: GenerationRun, ex: Expert, wall: float) -> GenerationManifest:
+    """The typed manifest of a run."""
+    return GenerationManifest(**_parameters(run, ex), **_seeds(run), **_results(run, wall))
+
+
 def write_generation_manifest(tmp: Path, run: GenerationRun, ex: Expert, wall: float) -> None:
     """Write ``tmp/manifest.json`` for the run whose files are in ``tmp``."""
-    from demokit.manifest import Manifest, file_entry
+    from demokit.manifest import file_entry
 
-    m = Manifest(kind="generation")
-    m.parameters = _parameters(run, ex)
+    m = generation_manifest(run, ex, wall).to_manifest()
     for path, role in _expert_inputs(ex, run.params.expert):
         m.add_input(path, role)
-    m.seeds = _seeds(run)
-    m.results = _results(run, wall)
     files = [(trajectory_paths(tmp), "trajectory")]
     if run.params.keep_failed:
         files.append((trajectory_paths(tmp / FAILED_SUBDIR), "failed attempts"))

@@ -319,7 +319,8 @@ def train_ppo(cfg: TrainConfig, log: Callable[[str], None] = lambda s: None) -> 
     """
     import torch
 
-    from demokit.manifest import Manifest, manifest_beside
+    from demokit.manifest import manifest_beside
+    from demokit.manifest_types import ExpertManifest
     from demokit.sim import env_spec
 
     _check(cfg)
@@ -330,17 +331,14 @@ def train_ppo(cfg: TrainConfig, log: Callable[[str], None] = lambda s: None) -> 
     trained = _train(cfg, layout, seeds, log)
     layout.action_dims = {e: trained.act_dim for e in layout.env_ids}
     results = _results(cfg, trained)
-    manifest = Manifest(
-        kind="expert",
-        parameters=_parameters(cfg, trained, layout, horizon),
-        seeds={
-            "train": cfg.seed,
-            "train_reset_seeds": seeds.train,
-            "curve_eval": seeds.curve,
-            "final_eval": seeds.final,
-        },
-        results=results,
-    )
+    manifest = ExpertManifest(
+        **_parameters(cfg, trained, layout, horizon),
+        train=cfg.seed,
+        train_reset_seeds=seeds.train,
+        curve_eval=seeds.curve,
+        final_eval=seeds.final,
+        **results,
+    ).to_manifest()
     if src is not None:
         manifest.add_input(src[0], "init_from")
         manifest.add_parent(manifest_beside(src[0]))

@@ -27,6 +27,7 @@ from demokit.converters.maniskill import ManiSkillWriter
 from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
 from demokit.manifest import Manifest, manifest_beside
+from demokit.manifest_types import ReplayManifest
 from demokit.outguard import releases_claims
 from demokit.pool import ordered_map
 from demokit.progress import progress
@@ -325,35 +326,30 @@ def _manifest(
     folder: Path,
     final: Path,
 ) -> Manifest:
-    m = Manifest(
-        kind="replay",
-        parameters={
-            "env_id": source.env_id,
-            "source_control_mode": source.control_mode,
-            "source_obs_mode": source.obs_mode,
-            "control_mode": args["target_control_mode"] or source.control_mode,
-            "obs_mode": args["obs_mode"] or source.obs_mode,
-            "count": count,
-            "keep_failed": keep_failed,
-            "workers": workers,
-            "shard_sizes": [len(r) for r in plan],
-            "maniskill_replay": {"entry": REPLAY_ENTRY, "args": args},
+    m = ReplayManifest(
+        env_id=source.env_id,
+        source_control_mode=source.control_mode,
+        source_obs_mode=source.obs_mode,
+        control_mode=args["target_control_mode"] or source.control_mode,
+        obs_mode=args["obs_mode"] or source.obs_mode,
+        count=count,
+        keep_failed=keep_failed,
+        workers=workers,
+        shard_sizes=[len(r) for r in plan],
+        maniskill_replay={"entry": REPLAY_ENTRY, "args": args},
+        episode_seeds=[m["episode_seed"] for m in id_map],
+        episodes_in=len(records),
+        converted=len(id_map),
+        dropped=dropped,
+        id_map={
+            "columns": "one entry per converted episode, by new episode id",
+            **{k: [m[k] for m in id_map] for k in ID_MAP_KEYS},
         },
-        seeds={"episode_seeds": [m["episode_seed"] for m in id_map]},
-        results={
-            "episodes_in": len(records),
-            "converted": len(id_map),
-            "dropped": dropped,
-            "id_map": {
-                "columns": "one entry per converted episode, by new episode id",
-                **{k: [m[k] for m in id_map] for k in ID_MAP_KEYS},
-            },
-            "lengths_before": _stats([before[r.episode_id] for r in records]),
-            "lengths_after": _stats([m["steps_after"] for m in id_map]),
-            "lengthened": sum(1 for m in id_map if m["steps_after"] > m["steps_before"]),
-            "shortened": sum(1 for m in id_map if m["steps_after"] < m["steps_before"]),
-        },
-    )
+        lengths_before=_stats([before[r.episode_id] for r in records]),
+        lengths_after=_stats([m["steps_after"] for m in id_map]),
+        lengthened=sum(1 for m in id_map if m["steps_after"] > m["steps_before"]),
+        shortened=sum(1 for m in id_map if m["steps_after"] < m["steps_before"]),
+    ).to_manifest()
     m.add_input(source.h5_path, "source")
     m.add_input(source.json_path, "source_json")
     m.add_parent(manifest_beside(source.h5_path))

@@ -16,7 +16,8 @@ from typing import Any
 from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
-from demokit.manifest import Manifest, manifest_beside
+from demokit.manifest import manifest_beside
+from demokit.manifest_types import MergeManifest
 from demokit.outguard import releases_claims
 from demokit.progress import progress
 from demokit.seeds import duplicate_seeds
@@ -116,26 +117,18 @@ def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> 
         desc = "demokit merge of " + ", ".join(f"{s.h5_path.name} (sha256 {s.sha256[:12]})" for s in sources)
         with atomic_dir(out, force=force) as tmp:
             copy_episodes(tmp, sources[0].env_info, progress(items, len(items), "merge"), source_type, desc)
-            m = Manifest(
-                kind="merge",
-                parameters={
-                    "inputs": [str(s.h5_path) for s in sources],
-                    "renumbered": "0..N-1 in input order",
-                    "must_match": list(MUST_MATCH),
-                    "env_kwargs_differences": _kwargs_differences(sources),
-                },
-                seeds={"episode_seeds": origins["episode_seed"]},
-                results={
-                    "episodes": len(items),
-                    "per_input": inputs,
-                    "origins": {
-                        "columns": "indexed by new episode id; input = index in per_input",
-                        **origins,
-                    },
-                    "duplicate_seeds": {str(k): v for k, v in dups.items()},
-                    "duplicate_seeds_across_inputs": {str(k): v for k, v in across.items()},
-                },
-            )
+            m = MergeManifest(
+                input_paths=[str(s.h5_path) for s in sources],
+                renumbered="0..N-1 in input order",
+                must_match=list(MUST_MATCH),
+                env_kwargs_differences=_kwargs_differences(sources),
+                episode_seeds=origins["episode_seed"],
+                episodes=len(items),
+                per_input=inputs,
+                origins={"columns": "indexed by new episode id; input = index in per_input", **origins},
+                duplicate_seeds={str(k): v for k, v in dups.items()},
+                duplicate_seeds_across_inputs={str(k): v for k, v in across.items()},
+            ).to_manifest()
             parents_seen: set[Path] = set()
             for s in sources:
                 m.inputs.append({"path": str(s.h5_path), "sha256": s.sha256, "role": "input"})

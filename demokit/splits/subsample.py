@@ -16,7 +16,8 @@ from typing import Any
 from demokit.atomic import atomic_dir
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
-from demokit.manifest import Manifest, manifest_beside, stack_versions
+from demokit.manifest import manifest_beside, stack_versions
+from demokit.manifest_types import SplitManifest
 from demokit.outguard import guard_outputs, releases_claims
 from demokit.progress import progress
 from demokit.sources.maniskill import ManiSkillSource, trajectory_pair
@@ -172,24 +173,23 @@ def _write_split(
     with atomic_dir(folder, force=force) as tmp:
         items = ((src.h5, by_id[i], None) for i in ids)
         copy_episodes(tmp, src.env_info, items, src.header.source_type, desc)
-        m = Manifest(
-            kind="split",
-            parameters={
-                "role": role,
-                "size": n,
-                "seed": plan.seed,
-                "method": METHOD,
-                "sizes": sorted(set(sizes)),
-                "val": val,
-                "val_size": plan.n_val,
-                "eligibility": job.elig.rules(),
-            },
+        m = SplitManifest(
+            role=role,
+            size=n,
+            seed=plan.seed,
+            method=METHOD,
+            sizes=sorted(set(sizes)),
+            val=val,
+            val_size=plan.n_val,
+            eligibility=job.elig.rules(),
+            split_seed=plan.seed,
+            episode_seeds=[by_id[i].episode_seed for i in ids],
+            **_results(job, role, n, plan, ids, folder),
+        ).to_manifest(
             inputs=[
                 {"path": str(src.h5_path), "sha256": job.h5_sha256.result(), "role": "source"},
                 {"path": str(src.json_path), "sha256": job.json_sha256, "role": "source_json"},
             ],
-            seeds={"split_seed": plan.seed, "episode_seeds": [by_id[i].episode_seed for i in ids]},
-            results=_results(job, role, n, plan, ids, folder),
             parents=[job.parent] if job.parent is not None else [],
             versions=job.versions,
         )

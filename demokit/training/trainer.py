@@ -20,7 +20,8 @@ from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput, DemokitError, Unavailable
-from demokit.manifest import Manifest, stack_versions
+from demokit.manifest import stack_versions
+from demokit.manifest_types import TrainingManifest
 from demokit.training.checkpoint import (
     COMMAND_FILE,
     LEROBOT_DIR,
@@ -281,19 +282,15 @@ def _write_run_files(
         "control_mode": data.control_mode,
         "fps": data.fps,
     }
-    m = Manifest(
-        "training",
-        parameters=params,
-        seeds={"training_seed": cfg.seed},
-        results={
-            "checkpoints": ckpts,
-            "final_loss": loss,
-            "seconds": round(seconds, 2),
-            "dataset": data.summary(),
-            "max_episode_length": data.max_episode_length,
-        },
-        versions=stack_versions(),
-    )
+    m = TrainingManifest(
+        **params,
+        training_seed=cfg.seed,
+        checkpoints=ckpts,
+        final_loss=loss,
+        seconds=round(seconds, 2),
+        dataset=data.summary(),
+        max_episode_length=data.max_episode_length,
+    ).to_manifest(versions=stack_versions())
     m.add_input(data.root / "meta" / "info.json", role="dataset")
     if (data.root / "meta" / "stats.json").is_file():
         m.add_input(data.root / "meta" / "stats.json", role="normalization stats")
