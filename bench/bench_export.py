@@ -72,7 +72,7 @@ def case_lerobot_docs_loop(path: Path, out: Path) -> int:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from demokit.converters.lerobot import lerobot_features
-    from demokit.export import _quiet
+    from demokit.export.lerobot_format import _quiet
 
     _quiet()
     ds, frames = None, 0

@@ -21,7 +21,7 @@ from typing import Any
 from demokit.errors import BadInput
 from demokit.hashing import sha256_path
 
-MANIFEST_SCHEMA = 1
+MANIFEST_SCHEMA = 2  # 2: written from the typed manifests (demokit.manifest_types); 1 loads the same way
 MANIFEST_KINDS = (
     "generation",
     "replay",

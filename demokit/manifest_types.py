@@ -60,6 +60,12 @@ def _row_seeds(rows: Any) -> Iterator[int]:
             row = row.get("origin")
 
 
+def table_env_ids(rows: Rows) -> list[str]:
+    """The tasks of an episode table, in first-seen order."""
+    rows = rows if isinstance(rows, list) else []
+    return list(dict.fromkeys(str(r["env_id"]) for r in rows if isinstance(r, dict) and r.get("env_id")))
+
+
 @dataclasses.dataclass(kw_only=True)
 class TypedManifest:
     """The common part: how fields map to the sections of the envelope and back."""
@@ -224,7 +230,7 @@ class ExportManifest(TypedManifest):
     pad_to: list[str] = _p([])
     align: str = _p("fields")
     stats: str | None = _p()
-    stats_over: dict[str, Any] | str = _p("this export's frames")
+    stats_over: dict[str, Any] | str = _p({})
     stats_inputs: list[str] = _p([])
     mix: float | None = _p()
     workers: int = _p(1)
@@ -247,11 +253,6 @@ class ExportManifest(TypedManifest):
 
     def reserved_seeds(self) -> set[int]:
         return set(ints(self.mix_seed)) | set(_row_seeds(self.episode_table))
-
-    def env_ids(self) -> list[str]:
-        """The tasks the episodes come from, in first-seen order."""
-        rows = self.episode_table if isinstance(self.episode_table, list) else []
-        return list(dict.fromkeys(str(r["env_id"]) for r in rows if isinstance(r, dict) and r.get("env_id")))
 
 
 @dataclasses.dataclass(kw_only=True)
@@ -404,6 +405,9 @@ KINDS: dict[str, type[TypedManifest]] = {
         SourceManifest,
     )
 }
+
+# the kinds whose step ran on one task (their ``env_id``)
+ONE_TASK = (GenerationManifest, ReplayManifest, EvaluationManifest, ExpertManifest, SourceManifest)
 
 
 def typed(m: Manifest) -> TypedManifest:

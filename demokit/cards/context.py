@@ -10,6 +10,7 @@ from typing import Any
 
 from demokit.layout import GROUPS, Layout
 from demokit.manifest import Manifest
+from demokit.manifest_types import ExportManifest, ReplayManifest, SourceManifest, T, table_env_ids
 
 _BIG_RESULTS = ("id_map", "episode_table", "layout", "dropped", "per_episode", "ids", "episodes_list")
 
@@ -105,12 +106,12 @@ def _length_stats(lengths: list[int]) -> dict[str, Any]:
 
 def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "") -> dict[str, Any]:
     steps = chain(m)
-    export = m.find("export")
-    replay = m.find("replay")
-    gen = m.find("generation")
-    expert = m.find("expert")
-    splits = [s for s in steps if s.kind == "split"]
-    merges = [s for s in steps if s.kind == "merge"]
+    export = _typed(m.find("export"), ExportManifest)
+    replay = _typed(m.find("replay"), ReplayManifest)
+    data = _data(m, export)
+    layout = Layout.from_dict(data.layout) if data and isinstance(data.layout, dict) else None
+    env_ids = table_env_ids(data.episode_table) if data else []
+    env_ids = env_ids or (layout.env_ids if layout else _env_ids(steps))
     ctx: dict[str, Any] = {
         "name": name,
         "kind": m.kind,
@@ -119,96 +120,119 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
         "versions": sorted(m.versions.items()),
         "command": m.command,
         "paths": m.paths or "as recorded",
+        "format": (export.format if export else None) or "maniskill",
+        "env_ids": env_ids,
+        "pad_to": layout.env_ids if layout else [],
+        "repo_id": export.repo_id if export else "",
     }
-    # what it is
-    fmt = (export.parameters.get("format") if export else None) or "maniskill"
-    ctx["format"] = fmt
-    res = export.results if export else (m.results if m.kind == "source" else {})
-    layout = Layout.from_dict(res["layout"]) if isinstance(res.get("layout"), dict) else None
-    in_data = list(dict.fromkeys(r["env_id"] for r in res.get("episode_table") or [] if r.get("env_id")))
-    env_ids = in_data or (layout.env_ids if layout else _env_ids(steps))
-    ctx["env_ids"] = env_ids
-    ctx["pad_to"] = layout.env_ids if layout else []
-    ctx["repo_id"] = export.parameters.get("repo_id", "") if export else ""
-    ctx["control_mode"] = (
-        res.get("control_mode")
-        or (replay.parameters.get("control_mode") if replay else None)
-        or _param(steps, "control_mode")
-        or "unknown"
-    )
-    ctx["obs_mode"] = (
-        ", ".join(res.get("obs_modes", []))
-        or (replay.parameters.get("obs_mode") if replay else None)
-        or "unknown"
-    )
-    ctx["tasks"] = sorted((e, t) for e, t in (res.get("tasks") or {}).items() if e in env_ids)
-    ctx["fps"] = res.get("fps")
-    ctx["cameras"] = sorted((res.get("cameras") or {}).items())
-    ctx["reward"] = res.get("reward", "")
-    tp = res.get("time_padding", "")
-    ctx["time_padding"] = sorted(tp.items()) if isinstance(tp, dict) else ([("rule", str(tp))] if tp else [])
-    # statistics
-    table = res.get("episode_table") or []
-    lengths = [int(r.get("length", 0)) for r in table]
-    succ = [r.get("success") for r in table if r.get("success") is not None]
-    ctx["stats"] = {
-        "episodes": res.get("episodes", len(table) or _result(steps, "episodes")),
-        "distinct_episodes": res.get("distinct_episodes"),
-        "frames": res.get("frames", sum(lengths) if lengths else None),
-        "lengths": _length_stats(lengths),
-        "success_rate": (f"{sum(map(bool, succ)) / len(succ):.1%}" if succ else "unknown"),
-        "seeds": id_ranges(
-            sorted({int(r["episode_seed"]) for r in table if isinstance(r.get("episode_seed"), int)})
-        ),
-        "ids": id_ranges([int(r["episode_id"]) for r in table if "episode_id" in r], most=10_000),
-    }
-    # layout and normalization
-    if layout is not None:
-        ctx["layout_fields"], ctx["layout_pads"] = _layout_rows(layout)
-        ctx["layout_sizes"] = [(g, layout.sizes[g]) for g in GROUPS]
-        ctx["layout_align"] = layout.align
-        ctx["action_dims"] = sorted(layout.action_dims.items())
-        ctx["dim_names"] = [(g, ", ".join(n)) for g, n in _dim_names(layout).items()]
-        ctx["n_padded"] = sum(int(r[2]) for r in ctx["layout_pads"])
-    else:
-        ctx.update(
-            layout_fields=[], layout_pads=[], layout_sizes=[], layout_align="", action_dims=[], dim_names=[]
-        )
-        ctx["n_padded"] = 0
-    stats_choice = export.parameters.get("stats") if export else None
-    stats_over = export.parameters.get("stats_over", {}) if export else {}
+    ctx.update(_what(data, replay, steps, env_ids))
+    ctx["stats"] = _data_stats(data, steps)
+    ctx.update(_layout_context(layout))
     ctx["normalization"] = {
-        "choice": stats_choice or "not applicable (no export)",
-        "over": _compact(stats_over) if stats_over else "",
-        "inputs": (export.parameters.get("stats_inputs") or []) if export else [],
+        "choice": (export.stats if export else None) or "not applicable (no export)",
+        "over": _compact(export.stats_over) if export and export.stats_over else "",
+        "inputs": (export.stats_inputs or []) if export else [],
     }
-    # how it was made
+    gen, expert = m.find("generation"), m.find("expert")
     ctx["generation"] = [(k, _compact(v)) for k, v in (gen.results.items() if gen else [])]
     ctx["expert"] = [(k, _compact(v)) for k, v in (expert.results.items() if expert else [])]
-    if replay is not None:
-        r = replay.results
-        ctx["replay"] = {
-            "from": f"{replay.parameters.get('source_control_mode', '?')} / {replay.parameters.get('source_obs_mode', '?')}",
-            "to": f"{replay.parameters.get('control_mode', '?')} / {replay.parameters.get('obs_mode', '?')}",
-            "episodes_in": r.get("episodes_in"),
-            "converted": r.get("converted"),
-            "dropped": len(r.get("dropped") or [])
-            if isinstance(r.get("dropped"), list)
-            else r.get("dropped"),
-            "dropped_reasons": _reasons(r.get("dropped")),
-            "lengths_before": _compact(r.get("lengths_before", {})),
-            "lengths_after": _compact(r.get("lengths_after", {})),
-            "lengthened": r.get("lengthened"),
-            "shortened": r.get("shortened"),
-            "tool": (replay.parameters.get("maniskill_replay") or {}).get("entry", ""),
-        }
-    else:
-        ctx["replay"] = None
-    ctx["merges"] = [_step(s) for s in merges]
-    ctx["splits"] = [_split(s) for s in splits]
+    ctx["replay"] = _replay(replay)
+    ctx["merges"] = [_step(s) for s in steps if s.kind == "merge"]
+    ctx["splits"] = [_split(s) for s in steps if s.kind == "split"]
     ctx["audit"] = _audit(audit)
     ctx["limitations"] = _limitations(ctx, steps, audit)
     return ctx
+
+
+def _typed(m: Manifest | None, kind: type[T]) -> T | None:
+    return kind.from_manifest(m) if m is not None else None
+
+
+def _data(m: Manifest, export: ExportManifest | None) -> ExportManifest | None:
+    """What the data holds: its export's results, or (a raw ManiSkill file) what the file says."""
+    if export is not None or m.kind != "source":
+        return export
+    s = SourceManifest.from_manifest(m)
+    return ExportManifest(
+        episodes=s.episodes,
+        frames=s.frames,
+        control_mode=s.file_control_mode,
+        obs_modes=s.obs_modes,
+        episode_table=s.episode_table,
+    )
+
+
+def _what(
+    data: ExportManifest | None, replay: ReplayManifest | None, steps: list[Manifest], env_ids: list[str]
+) -> dict[str, Any]:
+    """Control and observation modes, tasks, fps, cameras, rewards and time padding."""
+    tp = data.time_padding if data else ""
+    return {
+        "control_mode": (data.control_mode if data else None)
+        or (replay.control_mode if replay else None)
+        or _param(steps, "control_mode")
+        or "unknown",
+        "obs_mode": ", ".join(data.obs_modes if data else [])
+        or (replay.obs_mode if replay else None)
+        or "unknown",
+        "tasks": sorted((e, t) for e, t in ((data.tasks if data else None) or {}).items() if e in env_ids),
+        "fps": data.fps if data else None,
+        "cameras": sorted(((data.cameras if data else None) or {}).items()),
+        "reward": data.reward if data else "",
+        "time_padding": sorted(tp.items()) if isinstance(tp, dict) else ([("rule", str(tp))] if tp else []),
+    }
+
+
+def _data_stats(data: ExportManifest | None, steps: list[Manifest]) -> dict[str, Any]:
+    table = (data.episode_table if data else None) or []
+    lengths = [int(r.get("length", 0)) for r in table]
+    succ = [r.get("success") for r in table if r.get("success") is not None]
+    seeds = {int(r["episode_seed"]) for r in table if isinstance(r.get("episode_seed"), int)}
+    return {
+        "episodes": data.episodes if data else (len(table) or _result(steps, "episodes")),
+        "distinct_episodes": data.distinct_episodes if data else None,
+        "frames": data.frames if data else (sum(lengths) if lengths else None),
+        "lengths": _length_stats(lengths),
+        "success_rate": (f"{sum(map(bool, succ)) / len(succ):.1%}" if succ else "unknown"),
+        "seeds": id_ranges(sorted(seeds)),
+        "ids": id_ranges([int(r["episode_id"]) for r in table if "episode_id" in r], most=10_000),
+    }
+
+
+def _layout_context(layout: Layout | None) -> dict[str, Any]:
+    if layout is None:
+        return dict(
+            layout_fields=[], layout_pads=[], layout_sizes=[], layout_align="", action_dims=[], dim_names=[]
+        ) | {"n_padded": 0}
+    fields, pads = _layout_rows(layout)
+    return {
+        "layout_fields": fields,
+        "layout_pads": pads,
+        "layout_sizes": [(g, layout.sizes[g]) for g in GROUPS],
+        "layout_align": layout.align,
+        "action_dims": sorted(layout.action_dims.items()),
+        "dim_names": [(g, ", ".join(n)) for g, n in _dim_names(layout).items()],
+        "n_padded": sum(int(r[2]) for r in pads),
+    }
+
+
+def _replay(replay: ReplayManifest | None) -> dict[str, Any] | None:
+    if replay is None:
+        return None
+    dropped = replay.dropped
+    return {
+        "from": f"{replay.source_control_mode or '?'} / {replay.source_obs_mode or '?'}",
+        "to": f"{replay.control_mode or '?'} / {replay.obs_mode or '?'}",
+        "episodes_in": replay.episodes_in,
+        "converted": replay.converted,
+        "dropped": len(dropped or []) if isinstance(dropped, list) else dropped,
+        "dropped_reasons": _reasons(dropped),
+        "lengths_before": _compact(replay.lengths_before or {}),
+        "lengths_after": _compact(replay.lengths_after or {}),
+        "lengthened": replay.lengthened,
+        "shortened": replay.shortened,
+        "tool": (replay.maniskill_replay or {}).get("entry", ""),
+    }
 
 
 def _env_ids(steps: list[Manifest]) -> list[str]:

@@ -11,6 +11,7 @@ from demokit.cli_util import (
     summary,
     workers_option,
 )
+from demokit.export.writers import FORMATS
 from demokit.layout import ALIGNMENTS
 
 
@@ -19,7 +20,7 @@ from demokit.layout import ALIGNMENTS
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["lerobot", "zarr"]),
+    type=click.Choice(list(FORMATS)),
     multiple=True,
     help="Export format (repeatable in a workspace; default: the workspace's formats).",
 )
@@ -73,65 +74,16 @@ def command(
     With PATHS and --out: one export holding all PATHS. Without PATHS inside a workspace: one export per
     split and format, padded to the workspace layout.
     """
-    from demokit.errors import BadInput
-    from demokit.export import export_dataset, export_workspace, quiet_env
+    from demokit.export import quiet_env
 
     quiet_env()
+    opts = dict(pad_to=pad_to, layout=layout_file, stats=stats, task=list(task))
     if paths:
-        if not out:
-            raise BadInput("export: give --out DIR (or run without PATHS inside a workspace)")
-        if len(fmt) != 1:
-            raise BadInput("export: give exactly one --format (lerobot or zarr) for PATHS")
-        results = [
-            export_dataset(
-                list(paths),
-                fmt[0],
-                out,
-                pad_to=pad_to,
-                layout=layout_file,
-                align=align or "fields",
-                stats=stats,
-                repo_id=repo_id,
-                task=list(task),
-                mix=mix,
-                seed=seed,
-                force=force,
-                workers=workers,
-                stats_from=list(stats_from),
-            )
-        ]
+        opts.update(align=align or "fields", repo_id=repo_id, mix=mix, seed=seed, stats_from=list(stats_from))
+        results = [_export_paths(list(paths), fmt, out, force=force, workers=workers, **opts)]
     else:
-        from demokit.workspace import require_workspace
-
-        if out:
-            raise BadInput("export: --out needs PATHS (a workspace export writes every split)")
-        ws = require_workspace()
-        results = export_workspace(
-            ws,
-            list(fmt) or None,
-            force=force,
-            workers=workers,
-            pad_to=pad_to,
-            layout=layout_file,
-            align=align,
-            stats=stats,
-            task=list(task),
-        )
-    rows = []
-    for r in progress(results, total=len(results), desc="exports"):
-        rows.append(
-            {
-                "out": str(r.out),
-                "format": r.format,
-                "episodes": r.episodes,
-                "frames": r.frames,
-                "envs": r.env_ids,
-                "fps": r.fps,
-                "stats": r.stats,
-                "target_share": r.target_share,
-                "card": str(r.card) if r.card else None,
-            }
-        )
+        results = _export_workspace(list(fmt), out, force=force, workers=workers, align=align, **opts)
+    rows = [_row(r) for r in progress(results, total=len(results), desc="exports")]
     if as_json:
         print_json(rows)
     for r in rows:
@@ -140,3 +92,40 @@ def command(
             f"exported {r['episodes']} episodes ({r['frames']} frames, {r['fps']} fps, {r['stats']} stats"
             f"{share}) as {r['format']} to {r['out']}; card {r['card']}"
         )
+
+
+def _export_paths(paths: list[str], fmt: tuple[str, ...], out: str | None, **options):
+    """One export of PATHS at --out."""
+    from demokit.errors import BadInput
+    from demokit.export import export_dataset
+
+    if not out:
+        raise BadInput("export: give --out DIR (or run without PATHS inside a workspace)")
+    if len(fmt) != 1:
+        raise BadInput("export: give exactly one --format (lerobot or zarr) for PATHS")
+    return export_dataset(paths, fmt[0], out, **options)
+
+
+def _export_workspace(formats: list[str], out: str | None, **options):
+    """One export per split and format of the workspace around the working folder."""
+    from demokit.errors import BadInput
+    from demokit.export import export_workspace
+    from demokit.workspace import require_workspace
+
+    if out:
+        raise BadInput("export: --out needs PATHS (a workspace export writes every split)")
+    return export_workspace(require_workspace(), formats or None, **options)
+
+
+def _row(r) -> dict:
+    return {
+        "out": str(r.out),
+        "format": r.format,
+        "episodes": r.episodes,
+        "frames": r.frames,
+        "envs": r.env_ids,
+        "fps": r.fps,
+        "stats": r.stats,
+        "target_share": r.target_share,
+        "card": str(r.card) if r.card else None,
+    }

@@ -17,12 +17,12 @@ from demokit.evaluation.record import merge_chunks, write_rrd
 from demokit.evaluation.rollout import EvalSpec, run_episodes
 from demokit.evaluation.stats import rate
 from demokit.manifest import Manifest
-from demokit.manifest_types import EvaluationManifest
+from demokit.manifest_types import EvaluationManifest, ExportManifest, reserved_seeds, typed
 from demokit.outguard import guard_outputs
 from demokit.seeds import EVAL_SEED_BASE, eval_seeds
 from demokit.sim import check_env_id, env_spec
 from demokit.training.checkpoint import Checkpoint, resolve_checkpoint
-from demokit.training.dataset import CONTROL_MODE_KEYS, find_value, manifest_seeds
+from demokit.training.dataset import nearest_value
 from demokit.workspace import MANIFEST_FILE
 
 REPORT_FILE = "report.json"
@@ -62,17 +62,17 @@ def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
             "its dataset root (manifest.json and layout.json), so the observation layout and control mode are unknown"
         )
     layout = layout_for_env(ckpt.layout, cfg.env_id)
-    control_mode = find_value(ckpt.manifest, CONTROL_MODE_KEYS)
+    control_mode = nearest_value(ckpt.manifest, "control_mode")
     if not control_mode:
         raise BadInput(f"{ckpt.run_dir}: the training manifests record no control mode; cannot evaluate")
-    reserved = manifest_seeds(ckpt.manifest)
+    reserved = reserved_seeds(ckpt.manifest)
     seeds = eval_seeds(cfg.episodes, reserved, start=cfg.seed)
     if cfg.max_episode_steps is not None:
         if cfg.max_episode_steps < 1:
             raise BadInput(f"--max-episode-steps {cfg.max_episode_steps}: must be at least 1")
         max_steps, why = cfg.max_episode_steps, "--max-episode-steps"
     else:
-        longest = find_value(ckpt.manifest, ("max_episode_length",)) or _longest_episode(ckpt.manifest)
+        longest = nearest_value(ckpt.manifest, "max_episode_length") or _longest_episode(ckpt.manifest)
         if longest:
             max_steps, why = int(longest), f"the longest training demo ({int(longest)} steps)"
         else:
@@ -90,8 +90,9 @@ def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
 
 def _longest_episode(m: Manifest | None) -> int | None:
     """The longest episode of an export's episode table (a checkpoint trained outside demokit train)."""
-    table = m.results.get("episode_table") if m is not None else None
-    lengths = [int(e["length"]) for e in table or [] if isinstance(e, dict) and "length" in e]
+    t = typed(m) if m is not None else None
+    table = t.episode_table if isinstance(t, ExportManifest) else []
+    lengths = [int(e["length"]) for e in table if isinstance(e, dict) and "length" in e]
     return max(lengths) if lengths else None
 
 
@@ -133,7 +134,7 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
             (rec_tmp / REPORT_FILE).write_text(json.dumps(report, indent=2) + "\n")
     if cfg.rrd is not None:
         with atomic_file(cfg.rrd, force=cfg.force) as tmp:
-            write_rrd(tmp, cfg.env_id, results, fps=float(find_value(ckpt.manifest, ("fps",)) or 20.0))
+            write_rrd(tmp, cfg.env_id, results, fps=float(nearest_value(ckpt.manifest, "fps") or 20.0))
     for r in results:
         r.pop("arrays", None)
     return report
@@ -158,7 +159,9 @@ def _record_area(cfg: EvalConfig):
     return atomic_dir(cfg.record, force=cfg.force) if cfg.record is not None else _NoRecord()
 
 
-def _report(ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any]], seconds: float, envs: int):
+def _report(
+    ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any]], seconds: float, envs: int
+):
     n = len(results)
     lengths = [r["episode_length"] for r in results]
     return {

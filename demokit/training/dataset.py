@@ -8,83 +8,53 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE, Layout
 from demokit.manifest import Manifest
+from demokit.manifest_types import (
+    KINDS,
+    ONE_TASK,
+    ExportManifest,
+    OtherManifest,
+    SourceManifest,
+    TrainingManifest,
+    reserved_seeds,
+    table_env_ids,
+    typed_chain,
+)
 from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
 
-CONTROL_MODE_KEYS = ("control_mode", "target_control_mode")
-ENV_KEYS = ("env_ids", "env_id", "tasks")
 
-
-def iter_manifests(m: Manifest | None) -> Iterator[Manifest]:
-    """The manifest and its ancestors, nearest first."""
-    if m is None:
-        return
-    yield m
-    yield from m.ancestors()
-
-
-def find_value(m: Manifest | None, keys: Iterable[str]) -> Any:
-    """The first of ``keys`` found in the parameters or results of ``m`` or its nearest ancestor."""
-    keys = tuple(keys)
-    for node in iter_manifests(m):
-        for section in (node.parameters, node.results):
-            for k in keys:
-                if section.get(k) not in (None, "", []):
-                    return section[k]
+def nearest_value(m: Manifest | None, field: str) -> Any:
+    """The typed field ``field`` (``control_mode``, ``fps``, ``repo_id`` ...) of the nearest step of the
+    chain whose manifest kind has it set."""
+    for t in typed_chain(m):
+        value = getattr(t, field, None) if field in _FIELDS[type(t)] else None
+        if value not in (None, "", [], {}):
+            return value
     return None
 
 
-def _ints(obj: Any) -> Iterator[int]:
-    if isinstance(obj, bool):
-        return
-    if isinstance(obj, int):
-        yield obj
-    elif isinstance(obj, dict):
-        for v in obj.values():
-            yield from _ints(v)
-    elif isinstance(obj, list | tuple):
-        for v in obj:
-            yield from _ints(v)
-
-
-def _seed_fields(obj: Any) -> Iterator[int]:
-    """Integers under any ``episode_seed``/``episode_seeds`` key, however deep (episode tables, records)."""
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            if k in ("episode_seed", "episode_seeds"):
-                yield from _ints(v)
-            else:
-                yield from _seed_fields(v)
-    elif isinstance(obj, list | tuple):
-        for v in obj:
-            yield from _seed_fields(v)
-
-
-def manifest_seeds(m: Manifest | None) -> set[int]:
-    """Every seed recorded anywhere in the chain (episode seeds of every table, split and training seeds):
-    all are kept out of evaluation."""
-    seeds: set[int] = set()
-    for node in iter_manifests(m):
-        seeds.update(_ints(node.seeds))
-        seeds.update(_seed_fields(node.parameters))
-        seeds.update(_seed_fields(node.results))
-    return seeds
+_FIELDS = {cls: {f.name for f in dataclasses.fields(cls)} for cls in (*KINDS.values(), OtherManifest)}
 
 
 def dataset_env_ids(m: Manifest | None) -> list[str]:
-    """The tasks a dataset's episodes come from (its export's episode table), in first-seen order."""
-    for node in iter_manifests(m):
-        table = node.results.get("episode_table")
-        if isinstance(table, list) and table:
-            return list(
-                dict.fromkeys(str(e["env_id"]) for e in table if isinstance(e, dict) and "env_id" in e)
-            )
+    """The tasks a dataset's episodes come from: the episode table of its export (or raw source), else the
+    nearest step that names its tasks."""
+    chain = typed_chain(m)
+    for t in chain:
+        if isinstance(t, ExportManifest | SourceManifest) and t.episode_table:
+            return table_env_ids(t.episode_table)
+    for t in chain:
+        if isinstance(t, TrainingManifest) and t.env_ids:
+            return list(t.env_ids)
+        if isinstance(t, ONE_TASK) and t.env_id:
+            return [t.env_id]
+        if isinstance(t, ExportManifest) and t.tasks:
+            return list(t.tasks)
     return []
 
 
@@ -92,7 +62,7 @@ def _input_env_info(m: Manifest | None) -> dict[str, Any]:
     """env_info of the first ManiSkill trajectory named as an input in the chain (when it still exists)."""
     from demokit.sources.maniskill import read_env_info
 
-    for node in iter_manifests(m):
+    for node in [m, *m.ancestors()] if m is not None else []:
         for entry in node.inputs:
             p = Path(entry.get("path", ""))
             if p.suffix in (".h5", ".json") and p.with_suffix(".json").is_file():
@@ -161,15 +131,13 @@ def read_dataset(root: Path | str) -> DatasetFacts:
             )
     manifest = Manifest.read(root / MANIFEST_FILE) if (root / MANIFEST_FILE).is_file() else None
     layout = Layout.read(root / LAYOUT_FILE) if (root / LAYOUT_FILE).is_file() else None
-    repo_id = find_value(manifest, ("repo_id",)) or f"demokit/{root.name}"
-    env_ids: Any = dataset_env_ids(manifest) or find_value(manifest, ENV_KEYS)
-    env_ids = [env_ids] if isinstance(env_ids, str) else list(env_ids or [])
-    info_env = _input_env_info(manifest) if not env_ids or not find_value(manifest, CONTROL_MODE_KEYS) else {}
+    repo_id = nearest_value(manifest, "repo_id") or f"demokit/{root.name}"
+    env_ids = dataset_env_ids(manifest)
+    control_mode = nearest_value(manifest, "control_mode")
+    info_env = _input_env_info(manifest) if not env_ids or not control_mode else {}
     if not env_ids:
         env_ids = [info_env["env_id"]] if "env_id" in info_env else list(layout.env_ids if layout else [])
-    control_mode = find_value(manifest, CONTROL_MODE_KEYS) or info_env.get("env_kwargs", {}).get(
-        "control_mode"
-    )
+    control_mode = control_mode or info_env.get("env_kwargs", {}).get("control_mode")
     return DatasetFacts(
         root=root,
         repo_id=str(repo_id),
@@ -179,9 +147,9 @@ def read_dataset(root: Path | str) -> DatasetFacts:
         manifest=manifest,
         env_ids=env_ids,
         control_mode=control_mode,
-        seeds=manifest_seeds(manifest),
+        seeds=reserved_seeds(manifest),
         episode_lengths=_episode_lengths(root, str(repo_id)),
-        stats_choice=find_value(manifest, ("stats",)),
+        stats_choice=nearest_value(manifest, "stats"),
     )
 
 

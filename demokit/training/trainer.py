@@ -219,7 +219,9 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     out = Path(cfg.out)
     with atomic_dir(out, force=cfg.force) as tmp:
         args = lerobot_args(cfg, data, tmp / LEROBOT_DIR, source.pretrained if source else None)
-        rc, tail, loss, seconds = _run_lerobot(args, tmp / LOG_FILE, steps, ema_power(p), cpu_threads(cfg.jobs))
+        rc, tail, loss, seconds = _run_lerobot(
+            args, tmp / LOG_FILE, steps, ema_power(p), cpu_threads(cfg.jobs)
+        )
         if rc == NONFINITE_EXIT:
             line = next((ln for ln in reversed(tail) if NONFINITE_MARK in ln), "non-finite loss")
             raise BadInput(f"{cfg.dataset}: training stopped: {line.removeprefix('demokit: ')}")

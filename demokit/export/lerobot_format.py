@@ -1,0 +1,141 @@
+"""The LeRobot v3.0 writer: LeRobot's own ``LeRobotDataset`` (optionally shards in worker processes joined by
+``aggregate_datasets``), the union statistics, and the ``lerobot-train`` command that works for it."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import shutil
+from pathlib import Path
+from typing import Any
+
+from demokit.export.plan import ExportPlan, PlannedEpisode, iter_frames
+from demokit.export.writers import WriteResult
+from demokit.layout import Layout
+
+STORE = "the export folder is the LeRobot dataset root"
+
+
+def write_lerobot(plan: ExportPlan, tmp: Path) -> WriteResult:
+    """Write the dataset, its statistics (union stats replace LeRobot's own) and its train files."""
+    from demokit.converters.lerobot import sort_stats, write_stats
+    from demokit.converters.train_command import write_train_files
+
+    _write_frames(plan, tmp)
+    if plan.union is not None:
+        write_stats(tmp, plan.union.stats())
+    sort_stats(tmp)
+    write_train_files(tmp, plan.repo_id)  # the lerobot-train command that works for it
+    return WriteResult(plan.frames, STORE)
+
+
+@dataclasses.dataclass
+class _ShardJob:
+    paths: list[str]
+    plan: list[PlannedEpisode]
+    layout: dict[str, Any]
+    root: str
+    repo_id: str
+    fps: int
+    cameras: dict[str, tuple[int, ...]]
+    action_names: list[str] = dataclasses.field(default_factory=list)
+
+
+def _write_lerobot_shard(job: _ShardJob) -> int:
+    """Worker: write one LeRobot dataset from a slice of the plan (also used in-process)."""
+    from demokit.converters.lerobot import LeRobotWriter
+    from demokit.sources.maniskill import ManiSkillSource
+
+    _quiet()
+    layout = Layout.from_dict(job.layout)
+    sources = [ManiSkillSource(p) for p in job.paths]
+    try:
+        writer = LeRobotWriter(job.root, job.repo_id, job.fps, layout, job.cameras, job.action_names)
+        try:
+            for _, fr in iter_frames(sources, job.plan, layout):
+                writer.write(fr)
+        finally:
+            writer.close()
+        return writer.frames
+    finally:
+        for s in sources:
+            s.close()
+
+
+def _quiet() -> None:
+    import logging
+
+    try:
+        import datasets
+
+        datasets.disable_progress_bars()
+    except ImportError:  # pragma: no cover
+        pass
+    logging.getLogger("lerobot").setLevel(logging.WARNING)
+    try:  # libav's informational lines ("Starting second pass: moving the moov atom ...") are not actionable
+        import av
+
+        av.logging.set_libav_level(av.logging.ERROR)  # LeRobot hands logging back to libav's own printer
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def _shards(plan: list[PlannedEpisode], n: int) -> list[list[PlannedEpisode]]:
+    """Contiguous slices with about equal frame counts (order kept, so ids match a 1-worker export)."""
+    total = sum(p.length for p in plan)
+    out, cur, acc = [], [], 0
+    for p in plan:
+        cur.append(p)
+        acc += p.length
+        if acc >= total * (len(out) + 1) / n and len(out) < n - 1:
+            out.append(cur)
+            cur = []
+    if cur:
+        out.append(cur)
+    return out
+
+
+def _write_frames(plan: ExportPlan, tmp: Path) -> None:
+    """The LeRobot dataset at ``tmp``: in-process, or shards in ``workers`` processes joined by LeRobot."""
+    sources, episodes, layout, repo_id = plan.sources, plan.episodes, plan.layout, plan.repo_id
+    fps, cameras, names, workers = plan.fps, plan.cameras, plan.action_names, plan.request.workers
+    from demokit.pool import fork_is_safe, ordered_map
+
+    paths = [str(s.h5_path) for s in sources]
+    tmp.rmdir()  # LeRobotDataset.create makes the root itself
+    if workers <= 1 or len(episodes) < 2:
+        _write_lerobot_shard(
+            _ShardJob(paths, episodes, layout.to_dict(), str(tmp), repo_id, fps, cameras, names)
+        )
+        return
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    shard_dir = tmp.parent / f"{tmp.name}.shards"
+    if shard_dir.exists():
+        shutil.rmtree(shard_dir)
+    shard_dir.mkdir()
+    try:
+        parts = _shards(episodes, workers)
+        jobs = [
+            _ShardJob(
+                paths, part, layout.to_dict(), str(shard_dir / f"shard-{i:03d}"), repo_id, fps, cameras, names
+            )
+            for i, part in enumerate(parts)
+        ]
+        # this process imported LeRobot and built no simulator: forked shard writers skip the imports
+        start = "fork" if fork_is_safe() else "spawn"
+        list(ordered_map(_write_lerobot_shard, jobs, min(workers, len(jobs)), start_method=start))
+        _quiet()
+        with contextlib.redirect_stderr(io.StringIO()):  # aggregate_datasets' own progress bars
+            aggregate_datasets(
+                [f"{repo_id}-shard{i}" for i in range(len(jobs))],
+                repo_id,
+                roots=[Path(j.root) for j in jobs],
+                aggr_root=tmp,
+            )
+        from demokit.converters.lerobot import fix_index_stats
+
+        fix_index_stats(tmp)  # the shards' own numbering, as one writer would have written it
+    finally:
+        shutil.rmtree(shard_dir, ignore_errors=True)

@@ -1,0 +1,165 @@
+"""``export_dataset`` and ``export_workspace``: request -> plan -> writer -> manifest, in an atomic folder."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from demokit.atomic import atomic_dir, check_writable
+from demokit.errors import BadInput
+from demokit.export.inputs import open_sources, union_stats
+from demokit.export.plan import DEFAULT_REPO_PREFIX, ExportPlan, ExportRequest, resolve, resolve_common
+from demokit.export.record import export_envelope
+from demokit.export.writers import FORMATS, writer_for
+from demokit.layout import Layout
+from demokit.manifest import Manifest
+from demokit.outguard import releases_claims
+from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+
+
+@dataclasses.dataclass
+class ExportResult:
+    out: Path
+    format: str
+    episodes: int
+    frames: int
+    env_ids: list[str]
+    fps: int
+    stats: str
+    layout: Layout
+    manifest: Manifest
+    target_share: float | None = None
+    card: Path | None = None
+
+
+@releases_claims
+def export_dataset(paths: Sequence[Path | str], fmt: str, out: Path | str, **options: Any) -> ExportResult:
+    """Write one export of ``paths`` (ManiSkill files with observations) at ``out``; ``options`` are the
+    fields of ``ExportRequest``.
+
+    ``stats``: ``own`` or ``union`` (default ``union`` when the layout has several tasks). Union statistics
+    are computed over the inputs plus ``stats_from`` (other tasks' files), or taken from ``union`` (an
+    accumulator shared by several exports of one layout); every task of the layout must contribute data.
+    """
+    return run_export(ExportRequest(paths, fmt, out, **options))
+
+
+def run_export(req: ExportRequest) -> ExportResult:
+    """Plan ``req``, write it with its format's writer into a temporary sibling, rename it into place."""
+    if writer_for(req.fmt) is None:
+        raise BadInput(f"unknown export format {req.fmt!r}: choose one of {', '.join(FORMATS)}")
+    if not req.paths:
+        raise BadInput("export needs at least one input trajectory")
+    out = Path(req.out)
+    check_writable(out, req.force, [*req.paths, *(req.stats_from or [])])
+    sources = open_sources(req.paths)
+    with contextlib.ExitStack() as stack:
+        for src in sources:
+            stack.callback(src.close)
+        plan = resolve(req, sources)
+        with atomic_dir(out, force=req.force) as tmp:
+            manifest = _write(plan, tmp)
+            inside = _card_inside(tmp, out) if req.card else None
+        lay = plan.layout
+        result = ExportResult(
+            out, plan.fmt, len(plan.episodes), plan.frames, lay.env_ids, plan.fps, plan.common.stats, lay,
+            manifest, plan.share,
+        )  # fmt: skip
+        if req.card:
+            result.card = inside or _write_card(out)
+        return result
+
+
+def _write(plan: ExportPlan, tmp: Path) -> Manifest:
+    """The format's files, then ``layout.json`` and ``manifest.json``."""
+    written = writer_for(plan.fmt)(plan, tmp)
+    plan.layout.write(tmp / LAYOUT_FILE)
+    manifest = export_envelope(plan, written)
+    manifest.write(tmp / MANIFEST_FILE)
+    return manifest
+
+
+def _card_inside(tmp: Path, out: Path) -> Path | None:
+    """Outside a workspace the card is the export's ``README.md``, written before the rename."""
+    from demokit.cards import card_inside
+
+    return card_inside(tmp, out)
+
+
+def _write_card(out: Path) -> Path | None:
+    """Inside a workspace the data card is ``data_cards/<dataset>.md`` (demokit.cards), a file of its own
+    written after the export is in place."""
+    from demokit.cards import write_card
+
+    return write_card(out, force=True)
+
+
+def quiet_env() -> None:
+    """Offline, quiet LeRobot/HF (exports never download)."""
+    from demokit.export.lerobot_format import _quiet
+
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
+    _quiet()
+
+
+# --- workspaces -----------------------------------------------------------------------------------------
+def workspace_splits(ws) -> list[tuple[str, str, Path]]:
+    """(env_id, split name, trajectory .h5) of every split in a workspace, sorted."""
+    from demokit.workspace import TRAJECTORY_STEM
+
+    found = []
+    for h5 in sorted(ws.dir("splits").glob(f"*/*/*/{TRAJECTORY_STEM}.h5")):
+        split_dir = h5.parent
+        found.append((split_dir.parent.parent.name, f"{split_dir.parent.name}/{split_dir.name}", h5))
+    return found
+
+
+@releases_claims
+def export_workspace(
+    ws, formats: Sequence[str] | None = None, force: bool = False, workers: int = 1, **kw: Any
+) -> list[ExportResult]:
+    """One export per split and format at ``ws.export_dir(fmt, env, split)``, padded to the workspace
+    layout, with union statistics computed once over every split of every task."""
+    splits = workspace_splits(ws)
+    if not splits:
+        raise BadInput(f"{ws.dir('splits')}: no splits yet; run `demokit subsample` first")
+    formats = list(formats or ws.defaults.get("formats", FORMATS))
+    kw["pad_to"] = kw.pop("pad_to", None) or ws.layout.get("pad_to", ws.tasks)
+    kw["align"] = kw.pop("align", None) or ws.layout.get("align", "fields")
+    jobs = [
+        (fmt, env, name, h5, ws.export_dir(fmt, env, name)) for fmt in formats for env, name, h5 in splits
+    ]
+    for *_, out in jobs:
+        check_writable(out, force, [h5 for _, _, h5 in splits])
+    shared = _shared(ExportRequest([h5 for _, _, h5 in splits], formats[0], "", **kw))
+    kw.update(layout=shared.layout, pad_to=None, stats=shared.stats, union=shared.union)
+    results = []
+    for fmt, env, name, h5, out in jobs:
+        repo_id = f"{DEFAULT_REPO_PREFIX}/{env}-{name.replace('/', '-')}"
+        req = ExportRequest([h5], fmt, out, force=force, workers=workers, repo_id=repo_id, **kw)
+        results.append(run_export(req))
+    return results
+
+
+@dataclasses.dataclass
+class _Shared:
+    layout: Layout
+    stats: str
+    union: Any  # StatsAccumulator | None
+
+
+def _shared(req: ExportRequest) -> _Shared:
+    """The layout, statistics choice and union statistics every export of a workspace shares."""
+    sources = open_sources(req.paths)
+    try:
+        common, _ = resolve_common(sources, req)
+        acc = union_stats(sources, common.layout, common.tasks) if common.stats == "union" else None
+        return _Shared(common.layout, common.stats, acc)
+    finally:
+        for s in sources:
+            s.close()
