@@ -80,6 +80,7 @@ class PreviousRun:
     def read(cls, out: Path) -> PreviousRun | None:
         """The earlier run in ``out``, or None when nothing was written there."""
         from demokit.manifest import Manifest
+        from demokit.manifest_types import GenerationManifest
 
         mpath = out / MANIFEST_FILE
         if not out.exists():
@@ -89,8 +90,9 @@ class PreviousRun:
         m = Manifest.read(mpath)
         if m.kind != "generation":
             raise BadInput(f"{mpath}: a {m.kind} manifest, not a generation manifest; cannot --resume")
-        log = tuple(LoggedAttempt.from_dict(a) for a in m.results["attempt_log"])
-        return cls(dict(m.parameters), log, float(m.results["wall_time_s"]))
+        run = GenerationManifest.from_manifest(m)
+        log = tuple(LoggedAttempt.from_dict(a) for a in run.attempt_log)
+        return cls(dict(m.parameters), log, float(run.wall_time_s))
 
     @property
     def successes(self) -> int:
