@@ -8,7 +8,9 @@ the case wrote except its manifests and cards (``NOT_DATA``). JSON files are has
 keys in ``VOLATILE_JSON_KEYS`` (none today: ManiSkill's trajectory.json holds no timestamp); manifests
 and cards are not data and are not hashed.
 
-Usage: python scripts/check_data_bytes.py [--work DIR] [--only NAME ...]
+Usage: python scripts/check_data_bytes.py [--work DIR] [--only NAME ...] [--reuse DIR]
+``--reuse DIR``: a case ``--only`` leaves out is read from ``DIR/<case>`` (an earlier run's ``--work``) when
+a later case names it, so the exports can be rechecked without replaying again.
 ``PYTHONPATH`` picks the demokit tree under test (each case runs as ``python -m demokit``), e.g.
     git worktree add /tmp/base 3710755
     PYTHONPATH=/tmp/base python scripts/check_data_bytes.py > before.txt
@@ -156,6 +158,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", type=Path, help="folder for the outputs (default: a temporary one)")
     ap.add_argument("--only", nargs="*", help="case names to run (default: all)")
+    ap.add_argument("--reuse", type=Path, help="an earlier --work: outputs of the cases --only leaves out")
     a = ap.parse_args()
     import demokit
 
@@ -166,6 +169,8 @@ def main() -> None:
     done: dict[str, Path] = {}
     for name, args, files in CASES:
         if a.only and name not in a.only:
+            if a.reuse is not None and (a.reuse / name).is_dir():
+                done[name] = a.reuse / name
             continue
         done[name] = run_case(name, args, work, done)
         for f in expand(done[name], files):
