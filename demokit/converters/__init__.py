@@ -1,14 +1,2 @@
-"""Writers, one interface (``write(episode)``, ``close()``), a registry keyed by ``--format``."""
-
-from __future__ import annotations
-
-from collections.abc import Callable
-from typing import Any
-
-from demokit.converters.maniskill import ManiSkillWriter
-
-WRITERS: dict[str, Callable[..., Any]] = {"maniskill": ManiSkillWriter}
-
-
-def register_writer(fmt: str, factory: Callable[..., Any]) -> None:
-    WRITERS[fmt] = factory
+"""Episode-level writers (ManiSkill ``.h5``/``.json``, LeRobot, zarr) and the frames and statistics they
+share. The registry keyed by ``demokit export --format`` is ``demokit.export.writers.WRITERS``."""
