@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 from collections.abc import Iterator
 from typing import Any, ClassVar, TypeVar
 
@@ -22,23 +23,17 @@ Rows = list[dict[str, Any]]
 T = TypeVar("T", bound="TypedManifest")
 
 
-def _field(section: str, default: Any, key: str | None, omit_none: bool) -> Any:
+def _field(section: str, default: Any = None, key: str | None = None, omit_none: bool = False) -> Any:
     meta = {"section": section, "key": key, "omit_none": omit_none}
     if isinstance(default, list | dict):
         return dataclasses.field(default_factory=lambda: copy.deepcopy(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
 
 
-def _p(default: Any = None, key: str | None = None) -> Any:
-    return _field("parameters", default, key, False)
-
-
-def _s(default: Any = None, key: str | None = None, omit_none: bool = False) -> Any:
-    return _field("seeds", default, key, omit_none)
-
-
-def _r(default: Any = None, key: str | None = None, omit_none: bool = False) -> Any:
-    return _field("results", default, key, omit_none)
+# a field of the parameters, seeds or results section: _p(default, key=JSON key, omit_none=not written if None)
+_p = functools.partial(_field, "parameters")
+_s = functools.partial(_field, "seeds")
+_r = functools.partial(_field, "results")
 
 
 def ints(obj: Any) -> Iterator[int]:
