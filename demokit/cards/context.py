@@ -10,7 +10,18 @@ from typing import Any
 
 from demokit.layout import GROUPS, Layout
 from demokit.manifest import Manifest
-from demokit.manifest_types import ExportManifest, ReplayManifest, SourceManifest, T, table_env_ids
+from demokit.manifest_types import (
+    ONE_TASK,
+    ExportManifest,
+    MergeManifest,
+    ReplayManifest,
+    SourceManifest,
+    SplitManifest,
+    T,
+    TrainingManifest,
+    table_env_ids,
+    typed,
+)
 
 _BIG_RESULTS = ("id_map", "episode_table", "layout", "dropped", "per_episode", "ids", "episodes_list")
 
@@ -170,7 +181,7 @@ def _what(
     return {
         "control_mode": (data.control_mode if data else None)
         or (replay.control_mode if replay else None)
-        or _param(steps, "control_mode")
+        or _control_mode(steps)
         or "unknown",
         "obs_mode": ", ".join(data.obs_modes if data else [])
         or (replay.obs_mode if replay else None)
@@ -189,7 +200,7 @@ def _data_stats(data: ExportManifest | None, steps: list[Manifest]) -> dict[str,
     succ = [r.get("success") for r in table if r.get("success") is not None]
     seeds = {int(r["episode_seed"]) for r in table if isinstance(r.get("episode_seed"), int)}
     return {
-        "episodes": data.episodes if data else (len(table) or _result(steps, "episodes")),
+        "episodes": data.episodes if data else (len(table) or _episodes(steps)),
         "distinct_episodes": data.distinct_episodes if data else None,
         "frames": data.frames if data else (sum(lengths) if lengths else None),
         "lengths": _length_stats(lengths),
@@ -236,27 +247,32 @@ def _replay(replay: ReplayManifest | None) -> dict[str, Any] | None:
 
 
 def _env_ids(steps: list[Manifest]) -> list[str]:
+    """The tasks the steps name (oldest first): each step's env, a training run's, an export's layout."""
     ids: list[str] = []
-    for s in steps:
-        for key in ("env_id", "env_ids", "pad_to"):
-            v = s.parameters.get(key)
-            for e in [v] if isinstance(v, str) else v or []:
-                if e not in ids:
-                    ids.append(e)
+    for t in map(typed, steps):
+        if isinstance(t, ONE_TASK):
+            named = [t.env_id] if t.env_id else []
+        elif isinstance(t, TrainingManifest | ExportManifest):
+            named = t.env_ids if isinstance(t, TrainingManifest) else t.pad_to
+        else:
+            named = []
+        ids.extend(e for e in named or [] if e not in ids)
     return ids
 
 
-def _param(steps: list[Manifest], key: str) -> Any:
-    for s in reversed(steps):
-        if s.parameters.get(key):
-            return s.parameters[key]
+def _control_mode(steps: list[Manifest]) -> str | None:
+    """The control mode of the nearest step that ran one (a generation, replay, run or evaluation)."""
+    for t in map(typed, reversed(steps)):
+        if isinstance(t, ONE_TASK | TrainingManifest) and t.control_mode:
+            return t.control_mode
     return None
 
 
-def _result(steps: list[Manifest], key: str) -> Any:
-    for s in reversed(steps):
-        if key in s.results and not isinstance(s.results[key], list | dict):
-            return s.results[key]
+def _episodes(steps: list[Manifest]) -> int | None:
+    """The episode count of the nearest step that wrote episodes (a split, merge, export or file)."""
+    for t in map(typed, reversed(steps)):
+        if isinstance(t, SplitManifest | MergeManifest | ExportManifest | SourceManifest):
+            return t.episodes
     return None
 
 
@@ -271,7 +287,7 @@ def _reasons(dropped: Any) -> str:
 
 
 def _split(s: Manifest) -> dict[str, Any]:
-    ids = s.results.get("ids") or s.results.get("episode_ids") or s.parameters.get("ids") or []
+    ids = SplitManifest.from_manifest(s).ids
     return {
         "parameters": [(k, _compact(v)) for k, v in s.parameters.items()],
         "seeds": [(k, _compact(v)) for k, v in s.seeds.items()],
