@@ -65,7 +65,7 @@ def test_typed_round_trip_keeps_every_key(name):
 
 
 def test_a_newer_schema_is_refused():
-    m = _read("export-zarr-own.manifest.json")
+    m = _read("export-zarr-union.manifest.json")
     m.schema = MANIFEST_SCHEMA + 1
     with pytest.raises(BadInput, match="newer demokit"):
         typed(m)
@@ -98,5 +98,5 @@ def test_optional_fields_are_left_out_not_written_as_null():
 
 
 def test_dataset_env_ids_from_the_export_table():
-    m = _read("export-zarr-own.manifest.json")
-    assert dataset_env_ids(m) == EXPECTED["export-zarr-own.manifest.json"]["card"]["env_ids"]
+    m = _read("export-zarr-union.manifest.json")
+    assert dataset_env_ids(m) == EXPECTED["export-zarr-union.manifest.json"]["card"]["env_ids"]

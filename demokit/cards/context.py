@@ -263,7 +263,7 @@ def _env_ids(steps: list[Manifest]) -> list[str]:
 def _control_mode(steps: list[Manifest]) -> str | None:
     """The control mode of the nearest step that ran one (a generation, replay, run or evaluation)."""
     for t in map(typed, reversed(steps)):
-        if isinstance(t, ONE_TASK | TrainingManifest) and t.control_mode:
+        if isinstance(t, (*ONE_TASK, TrainingManifest)) and t.control_mode:
             return t.control_mode
     return None
 
