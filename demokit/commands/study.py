@@ -28,13 +28,7 @@ from demokit.cli_util import force_option, json_option, print_json, print_table,
 @force_option
 @json_option
 def command(
-    config: str,
-    out: str | None,
-    results: str | None,
-    summarize: bool,
-    dry_run: bool,
-    force: bool,
-    as_json: bool,
+    config: str, out: str | None, results: str | None, summarize: bool, dry_run: bool, force: bool, as_json: bool
 ) -> None:
     """Run a grid of train/eval runs (resumable): per-run CSVs, metrics table and plot."""
     from demokit.study import load_study, plan_study, run_study
@@ -63,9 +57,7 @@ def command(
         metrics, curves, _ = write_summary(cfg, folder)
         if results:
             copy_results(folder, Path(results))
-        summary(
-            f"study {cfg.name}: {sum(len(c) for c in curves.values())} runs with evaluations summarized in {folder}"
-        )
+        summary(f"study {cfg.name}: {sum(len(c) for c in curves.values())} runs with evaluations summarized in {folder}")
         return
     r = run_study(config, out, force=force, log=lambda m: click.echo(m, err=True))
     if results:

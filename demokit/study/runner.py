@@ -184,15 +184,7 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResul
         )
     runs_n = sum(len(c) for c in curves.values())
     return StudyResult(
-        out,
-        runs_n,
-        work.trained,
-        work.skipped,
-        work.evaluated,
-        partial,
-        metrics,
-        files,
-        time.perf_counter() - t0,
+        out, runs_n, work.trained, work.skipped, work.evaluated, partial, metrics, files, time.perf_counter() - t0
     )
 
 
