@@ -74,7 +74,7 @@ def case_lerobot_docs_loop(path: Path, out: Path) -> int:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from demokit.converters.lerobot import lerobot_features
-    from demokit.export import _quiet
+    from demokit.export.lerobot_format import _quiet
 
     _quiet()
     ds, frames = None, 0
@@ -254,7 +254,7 @@ def write_report(runs: dict[int, list[dict]]) -> None:
         "- Where the LeRobot time goes: `save_episode` per episode. demokit hands it whole-episode buffers and skips"
         " three passes whose results never reach the files (`demokit.converters.lerobot.lean_save_episode`: the"
         " identity `embed_images` map, `datasets`' dill fingerprint of the one-episode buffer, a pandas task"
-        " lookup per frame; tests/converters/test_export.py compares every file with LeRobot's plain save). What is left is"
+        " lookup per frame; tests/export/test_export.py compares every file with LeRobot's plain save). What is left is"
         " LeRobot's per-episode stats (quantile histograms, about half), `datasets` encoding and the"
         " stats/info JSON LeRobot rewrites after every episode, paid by both paths.",
         "- `--workers 2` pays LeRobot's `aggregate_datasets` (it reloads each shard's metadata through"

@@ -18,11 +18,12 @@ from demokit.evaluation.rollout import EvalSpec, run_episodes
 from demokit.evaluation.stats import rate
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest
+from demokit.manifest_types import EvaluationManifest, ExportManifest, reserved_seeds, typed
 from demokit.outguard import guard_outputs
 from demokit.seeds import EVAL_SEED_BASE, eval_seeds
 from demokit.sim import check_env_id, env_spec
 from demokit.training.checkpoint import Checkpoint, resolve_checkpoint
-from demokit.training.dataset import CONTROL_MODE_KEYS, find_value, manifest_seeds
+from demokit.training.dataset import nearest_value
 from demokit.workspace import MANIFEST_FILE
 
 REPORT_FILE = "report.json"
@@ -63,17 +64,17 @@ def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
             "its dataset root (manifest.json and layout.json), so the observation layout and control mode are unknown"
         )
     layout = layout_for_env(ckpt.layout, cfg.env_id)
-    control_mode = find_value(ckpt.manifest, CONTROL_MODE_KEYS)
+    control_mode = nearest_value(ckpt.manifest, "control_mode")
     if not control_mode:
         raise BadInput(f"{ckpt.run_dir}: the training manifests record no control mode; cannot evaluate")
-    reserved = manifest_seeds(ckpt.manifest)
+    reserved = reserved_seeds(ckpt.manifest)
     seeds = eval_seeds(cfg.episodes, reserved, start=cfg.seed)
     if cfg.max_episode_steps is not None:
         if cfg.max_episode_steps < 1:
             raise BadInput(f"--max-episode-steps {cfg.max_episode_steps}: must be at least 1")
         max_steps, why = cfg.max_episode_steps, "--max-episode-steps"
     else:
-        longest = find_value(ckpt.manifest, ("max_episode_length",)) or _longest_episode(ckpt.manifest)
+        longest = nearest_value(ckpt.manifest, "max_episode_length") or _longest_episode(ckpt.manifest)
         if longest:
             max_steps, why = int(longest), f"the longest training demo ({int(longest)} steps)"
         else:
@@ -91,8 +92,9 @@ def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
 
 def _longest_episode(m: Manifest | None) -> int | None:
     """The longest episode of an export's episode table (a checkpoint trained outside demokit train)."""
-    table = m.results.get("episode_table") if m is not None else None
-    lengths = [int(e["length"]) for e in table or [] if isinstance(e, dict) and "length" in e]
+    t = typed(m) if m is not None else None
+    table = t.episode_table if isinstance(t, ExportManifest) else []
+    lengths = [int(e["length"]) for e in table if isinstance(e, dict) and "length" in e]
     return max(lengths) if lengths else None
 
 
@@ -135,7 +137,7 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
             (rec_tmp / REPORT_FILE).write_text(json.dumps(report, indent=2) + "\n")
     if cfg.rrd is not None:
         with atomic_file(cfg.rrd, force=cfg.force) as tmp:
-            write_rrd(tmp, cfg.env_id, results, fps=float(find_value(ckpt.manifest, ("fps",)) or 20.0))
+            write_rrd(tmp, cfg.env_id, results, fps=float(nearest_value(ckpt.manifest, "fps") or 20.0))
     for r in results:
         r.pop("arrays", None)
     return report
@@ -160,7 +162,9 @@ def _record_area(cfg: EvalConfig):
     return atomic_dir(cfg.record, force=cfg.force) if cfg.record is not None else _NoRecord()
 
 
-def _report(ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any]], seconds: float, envs: int):
+def _report(
+    ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any]], seconds: float, envs: int
+):
     n = len(results)
     lengths = [r["episode_length"] for r in results]
     return {
@@ -192,26 +196,23 @@ def _report(ckpt: Checkpoint, cfg: EvalConfig, plan, results: list[dict[str, Any
 
 
 def _manifest(ckpt: Checkpoint, cfg: EvalConfig, plan, report: dict[str, Any]) -> Manifest:
-    m = Manifest(
-        "evaluation",
-        parameters={
-            "env_id": cfg.env_id,
-            "control_mode": plan["control_mode"],
-            "obs_mode": "state",
-            "sim_backend": "physx_cpu",
-            "max_episode_steps": plan["max_steps"],
-            "max_episode_steps_source": plan["max_steps_source"],
-            "episodes": cfg.episodes,
-            "device": cfg.device,
-            "sampler": report["sampler"],
-            "precision": cfg.precision,
-            "envs": report["envs"],
-            "policy": str(ckpt.pretrained),
-            "recorded": "every rollout, failures included (ManiSkill RecordEpisode)",
-        },
-        seeds={"episode_seeds": plan["seeds"]},
-        results={k: report[k] for k in ("success_once", "success_at_end", "episode_length")},
-    )
+    m = EvaluationManifest(
+        env_id=cfg.env_id,
+        control_mode=plan["control_mode"],
+        obs_mode="state",
+        sim_backend="physx_cpu",
+        max_episode_steps=plan["max_steps"],
+        max_episode_steps_source=plan["max_steps_source"],
+        episodes=cfg.episodes,
+        device=cfg.device,
+        sampler=report["sampler"],
+        precision=cfg.precision,
+        envs=report["envs"],
+        policy=str(ckpt.pretrained),
+        recorded="every rollout, failures included (ManiSkill RecordEpisode)",
+        episode_seeds=plan["seeds"],
+        **{k: report[k] for k in ("success_once", "success_at_end", "episode_length")},
+    ).to_manifest()
     m.add_input(ckpt.pretrained / "model.safetensors", role="policy")
     m.add_parent(ckpt.manifest)
     return m
