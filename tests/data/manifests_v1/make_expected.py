@@ -3,6 +3,9 @@ each one: its reserved seeds (``training.dataset.manifest_seeds``) and its data 
 (``cards.context.card_context``). Run with that demokit first on the path:
 
     PYTHONPATH=/path/to/old/demokit python tests/data/manifests_v1/make_expected.py
+
+The card facts later gained ``camera_stats`` (how camera exports store and normalize images), added to
+``expected.json`` by hand as "" (these exports have no cameras).
 """
 
 import json
