@@ -77,7 +77,7 @@ def command(
     import json
 
     from demokit.atomic import atomic_file
-    from demokit.evaluation import EvalConfig, evaluate_policy, report_rows
+    from demokit.evaluation import EvalConfig, evaluate_policy
     from demokit.outguard import guard_outputs
 
     guard_outputs([out, record, rrd], [policy], force)  # apart, not over the policy, locked
@@ -101,6 +101,13 @@ def command(
     if out:
         with atomic_file(out, force=force) as tmp:
             tmp.write_text(json.dumps(report, indent=2) + "\n")
+    _print(report, env_id, record, as_json)
+
+
+def _print(report: dict, env_id: str, record: str | None, as_json: bool) -> None:
+    """The per-seed table (or the JSON report) and the one-line summary."""
+    from demokit.evaluation import report_rows
+
     if as_json:
         print_json(report)
     else:
