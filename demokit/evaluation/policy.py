@@ -54,9 +54,11 @@ class LoadedPolicy:
 
     def use_precision(self, precision: str) -> None:
         """Compute the policy in ``precision`` ("float32" or "float64"); actions are float32 either way.
-        float64 makes each row of a batch independent of the batch size in practice: CPU GEMM and
+        float64 makes each row's actions independent of the batch size in practice: CPU GEMM and
         convolution kernels sum in a batch-size-dependent order, which in float32 changes the last bits,
-        while in float64 those differences (~1e-15) vanish when the actions are rounded to float32."""
+        while in float64 those differences (~1e-15) vanish when the actions are rounded to float32. (What
+        remains across K comes from the simulator: a reset env still carries some state of its earlier
+        episodes.)"""
         import torch
 
         if precision not in PRECISIONS:

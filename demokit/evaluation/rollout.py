@@ -3,8 +3,9 @@
 Like ManiSkill's baselines, an episode runs for ``max_steps`` steps whatever happens (terminations are not
 acted on); ``success_once`` = success at any step, ``success_at_end`` = success at the last step. Seeds are
 taken K at a time: env i runs seeds i, K+i, 2K+i, ... Each episode's sampling noise comes from its own seed,
-so its result does not depend on K or on which env ran it: exactly with ``precision="float64"``, and up to
-the last bits of batched CPU kernels (which a rollout can amplify) in float32.
+so its result does not depend on K or on which env ran it, up to the last bits of batched CPU kernels in
+float32 (which a rollout can amplify; ``precision="float64"`` removes them) and up to what a reset env
+carries over from its earlier episodes.
 """
 
 from __future__ import annotations
