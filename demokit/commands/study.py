@@ -31,61 +31,70 @@ def command(
     config: str, out: str | None, results: str | None, summarize: bool, dry_run: bool, force: bool, as_json: bool
 ) -> None:
     """Run a grid of train/eval runs (resumable): per-run CSVs, metrics table and plot."""
-    from demokit.study import load_study, plan_study, run_study
-    from demokit.study.runner import default_out
+    from demokit.study import run_study
+    from demokit.study.runner import copy_results
 
     if dry_run:
-        cfg = load_study(config)
-        plan = plan_study(cfg, Path(out) if out else default_out(cfg))
-        if as_json:
-            print_json(plan)
-            return
-        rows = [
-            (r["condition"], r["seed"], " -> ".join(r["stages"]), f"{sum(r['done'])}/{len(r['done'])}")
-            for r in plan
-        ]
-        print_table(
-            rows, ["condition", "seed", "stages", "trained"], title=f"study {cfg.name}: {len(plan)} runs"
-        )
-        return
+        return _dry_run(config, out, as_json)
     if summarize:
-        from demokit.study.runner import copy_results
-        from demokit.study.runner import summarize as write_summary
-
-        cfg = load_study(config)
-        folder = Path(out) if out else default_out(cfg)
-        metrics, curves, _ = write_summary(cfg, folder)
-        if results:
-            copy_results(folder, Path(results))
-        summary(f"study {cfg.name}: {sum(len(c) for c in curves.values())} runs with evaluations summarized in {folder}")
-        return
+        return _summarize(config, out, results)
     r = run_study(config, out, force=force, log=lambda m: click.echo(m, err=True))
     if results:
-        from demokit.study.runner import copy_results
-
         copy_results(r.out, Path(results))
     if as_json:
         print_json(
             {"out": str(r.out), "metrics": r.metrics, "files": {k: str(v) for k, v in r.files.items()}}
         )
     else:
-        from demokit.study.metrics import fmt
-
-        print_table(
-            [
-                (
-                    m["condition"],
-                    m["seeds"],
-                    f"{fmt(m['saturation_mean'])} ± {fmt(m['saturation_sd'])}",
-                    f"{fmt(m['steps_to_threshold_mean'], 0)} ± {fmt(m['steps_to_threshold_sd'], 0)}",
-                    m["reached_threshold"],
-                )
-                for m in r.metrics
-            ],
-            ["condition", "seeds", "saturation", "steps to threshold", "reached"],
-            title=f"study {r.out.name}",
-        )
+        _print_metrics(r)
     summary(
         f"study: {r.runs} runs ({r.trained} stages trained, {r.skipped} reused, {r.evaluated} evaluations, "
         f"{len(r.partial_removed)} partial removed) in {r.seconds:.0f} s: {r.files['metrics_md']}, {r.files['plot']}"
     )
+
+
+def _dry_run(config: str, out: str | None, as_json: bool) -> None:
+    """The runs and their stages, with what is trained already."""
+    from demokit.study import load_study, plan_study
+    from demokit.study.runner import default_out
+
+    cfg = load_study(config)
+    plan = plan_study(cfg, Path(out) if out else default_out(cfg))
+    if as_json:
+        print_json(plan)
+        return
+    rows = [
+        (r["condition"], r["seed"], " -> ".join(r["stages"]), f"{sum(r['done'])}/{len(r['done'])}")
+        for r in plan
+    ]
+    print_table(rows, ["condition", "seed", "stages", "trained"], title=f"study {cfg.name}: {len(plan)} runs")
+
+
+def _summarize(config: str, out: str | None, results: str | None) -> None:
+    """Curves, metrics and plot from the evaluations so far (a study still running, or stopped)."""
+    from demokit.study import load_study
+    from demokit.study.runner import copy_results, default_out
+    from demokit.study.runner import summarize as write_summary
+
+    cfg = load_study(config)
+    folder = Path(out) if out else default_out(cfg)
+    _, curves, _ = write_summary(cfg, folder)
+    if results:
+        copy_results(folder, Path(results))
+    summary(f"study {cfg.name}: {sum(len(c) for c in curves.values())} runs with evaluations summarized in {folder}")
+
+
+def _print_metrics(r) -> None:
+    from demokit.study.metrics import fmt
+
+    rows = [
+        (
+            m["condition"],
+            m["seeds"],
+            f"{fmt(m['saturation_mean'])} ± {fmt(m['saturation_sd'])}",
+            f"{fmt(m['steps_to_threshold_mean'], 0)} ± {fmt(m['steps_to_threshold_sd'], 0)}",
+            m["reached_threshold"],
+        )
+        for m in r.metrics
+    ]
+    print_table(rows, ["condition", "seeds", "saturation", "steps to threshold", "reached"], title=f"study {r.out.name}")
