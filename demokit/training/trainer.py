@@ -231,34 +231,42 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
             )
         ckpts = [s for s, _ in checkpoint_dirs(tmp)]
         final_args = [a.replace(str(tmp), str(out.resolve())) for a in args]
-        _write_run_files(tmp, cfg, data, source, final_args, steps, ckpts, seconds, loss)
+        _write_run_files(tmp, cfg, data, source, _Outcome(final_args, steps, ckpts, seconds, loss))
         _rewrite_paths(tmp, str(tmp.resolve()), str(out.resolve()))
     return TrainResult(out, steps, ckpts, seconds, loss)
 
 
-def _write_run_files(
-    run: Path,
-    cfg: TrainConfig,
-    data: DatasetFacts,
-    source,
-    args: list[str],
-    steps: int,
-    ckpts: list[int],
-    seconds: float,
-    loss: float | None,
-) -> None:
+@dataclasses.dataclass(frozen=True)
+class _Outcome:
+    """What LeRobot's trainer was run with and gave: its arguments, steps, checkpoints, time and loss."""
+
+    args: list[str]
+    steps: int
+    checkpoints: list[int]
+    seconds: float
+    loss: float | None
+
+
+def _write_run_files(run: Path, cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome) -> None:
+    """command.txt, layout.json and the training manifest of the run folder."""
     from demokit.manifest import current_command
 
-    lerobot_cmd = shlex.join(["lerobot-train", *args])
+    lerobot_cmd = shlex.join(["lerobot-train", *outcome.args])
     (run / COMMAND_FILE).write_text(f"{current_command()}\n# LeRobot's trainer, as run:\n{lerobot_cmd}\n")
     if data.layout is not None:
         shutil.copyfile(data.root / LAYOUT_FILE, run / LAYOUT_FILE)
+    m = _manifest(cfg, data, source, outcome, lerobot_cmd)
+    m.write(run / MANIFEST_FILE)
+
+
+def _manifest(cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome, lerobot_cmd: str):
+    steps, values = outcome.steps, preset(cfg.preset_name)
     params: dict[str, Any] = {
         "policy": cfg.policy,
         "preset": cfg.preset_name,
-        "preset_values": preset(cfg.preset_name),
+        "preset_values": values,
         "steps": steps,
-        "batch_size": cfg.batch_size or preset(cfg.preset_name)["batch_size"],
+        "batch_size": cfg.batch_size or values["batch_size"],
         "extra_lerobot_options": list(cfg.extra_args),
         "device": cfg.device,
         "torch_cpu_threads": cpu_threads(cfg.jobs),
@@ -271,9 +279,7 @@ def _write_run_files(
             "normalizer stats with the new dataset's)",
             "export_stats_choice": data.stats_choice,
         },
-        "ema": EMA_APPLIED.format(power=ema_power(preset(cfg.preset_name)))
-        if ema_power(preset(cfg.preset_name)) > 0
-        else EMA_NOTE,
+        "ema": EMA_APPLIED.format(power=ema_power(values)) if ema_power(values) > 0 else EMA_NOTE,
         "init_from": str(source.pretrained) if source else None,
         "lerobot_command": lerobot_cmd,
         "env_ids": data.env_ids,
@@ -283,9 +289,9 @@ def _write_run_files(
     m = TrainingManifest(
         **params,
         training_seed=cfg.seed,
-        checkpoints=ckpts,
-        final_loss=loss,
-        seconds=round(seconds, 2),
+        checkpoints=outcome.checkpoints,
+        final_loss=outcome.loss,
+        seconds=round(outcome.seconds, 2),
         dataset=data.summary(),
         max_episode_length=data.max_episode_length,
     ).to_manifest(versions=stack_versions())
@@ -296,7 +302,7 @@ def _write_run_files(
         m.add_input(source.pretrained / "model.safetensors", role="init-from checkpoint")
         m.add_parent(source.manifest)
     m.add_parent(data.manifest)
-    m.write(run / MANIFEST_FILE)
+    return m
 
 
 def _rewrite_paths(run: Path, old: str, new: str) -> None:
