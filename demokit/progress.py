@@ -29,7 +29,7 @@ def progress(
     with bar(total, desc, unit, initial) as b:
         for item in iterable:
             yield item
-            if postfix is not None and b.shown:
+            if postfix is not None and not b.disable:
                 b.set_postfix_str(postfix(), refresh=False)
             b.update(1)
 
@@ -49,7 +49,8 @@ class LineBar:
     each time the count passes another tenth of ``total`` or 30 s after the last line, and one at the end."""
 
     def __init__(self, total: int | None, desc: str, unit: str, initial: int = 0, enabled: bool = True):
-        self.total, self.desc, self.unit, self.n, self.shown = total, desc, unit, initial, enabled
+        self.total, self.desc, self.unit, self.n = total, desc, unit, initial
+        self.disable = not enabled  # tqdm's name
         self.initial = initial
         self.postfix, self.t0 = "", time.monotonic()
         self.last_t, self.last_tenth, self.last_n = self.t0, self._tenth(), initial
@@ -69,7 +70,7 @@ class LineBar:
 
     def _line(self, now: float) -> None:
         self.last_t, self.last_tenth, self.last_n = now, self._tenth(), self.n
-        if not self.shown:
+        if self.disable:
             return
         of = f"/{self.total}" if self.total else ""
         pct = f" ({100 * self.n // self.total}%)" if self.total else ""

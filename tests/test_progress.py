@@ -26,3 +26,13 @@ def test_progress_is_silent_without_a_terminal_or_the_variable(monkeypatch, caps
     with bar(10, "train", "steps") as b:
         b.update(10)
     assert capsys.readouterr().err == ""
+
+
+def test_progress_with_a_postfix_on_a_terminal(monkeypatch, capsys):
+    """On a terminal the bar is tqdm's: the postfix reaches it (both bar kinds share ``disable``)."""
+    import sys
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    seen = list(progress(range(3), total=3, desc="generate", postfix=lambda: "ok 3/3"))
+    assert seen == [0, 1, 2]
+    assert "ok 3/3" in capsys.readouterr().err
