@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from demokit.episode import iter_leaves
 from demokit.errors import BadInput
 from demokit.layout import Field, TaskFields
 
@@ -32,15 +33,6 @@ class ObsContents:
     depth: dict[str, tuple[int, ...]]
 
 
-def _leaves(tree: dict[str, Any], prefix: str = ""):
-    for k, v in tree.items():
-        path = f"{prefix}/{k}" if prefix else k
-        if isinstance(v, dict):
-            yield from _leaves(v, path)
-        else:
-            yield path, v
-
-
 def obs_contents(obs: Any) -> ObsContents:
     """What an episode's ``obs`` tree of ``schema.Leaf`` headers (or arrays) holds."""
     if obs is None or not isinstance(obs, dict):
@@ -50,7 +42,7 @@ def obs_contents(obs: Any) -> ObsContents:
     if not flat:
         fields = tuple(
             Field(name, int(np.prod(leaf.shape[1:], dtype=np.int64)))
-            for name, leaf in _leaves(obs)
+            for name, leaf in iter_leaves(obs)
             if name.split("/", 1)[0] not in CAMERA_TREES
         )
     rgb, depth = {}, {}
