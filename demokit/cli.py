@@ -12,6 +12,7 @@ import sys
 import click
 
 from demokit import __version__
+from demokit.cli_util import flag_message
 from demokit.errors import EXIT_BAD_INPUT, DemokitError
 from demokit.manifest import set_cli_argv
 
@@ -72,6 +73,23 @@ def cli(ctx: click.Context, debug: bool) -> None:
     ctx.ensure_object(dict)["debug"] = debug
 
 
+def invoked_command(args: list[str]) -> click.Command | None:
+    """The (sub)command that ``args`` run, found by walking the groups along the non-option words."""
+    cmd: click.Command = cli
+    ctx = click.Context(cli)
+    for word in (a for a in args if not a.startswith("-")):
+        if not isinstance(cmd, click.Group):
+            break
+        try:
+            sub = cmd.get_command(ctx, word)
+        except Exception:  # a command module that does not import: the error itself says so
+            return None
+        if sub is None:
+            return None
+        cmd = sub
+    return None if cmd is cli else cmd
+
+
 def _one_line(text: str) -> str:
     """An error message on one line (library messages sometimes span several), printable in UTF-8."""
     try:
@@ -121,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     except DemokitError as e:
         if debug:
             raise
-        click.echo(_error_line(_one_line(str(e))), err=True)
+        click.echo(_error_line(_one_line(flag_message(str(e), invoked_command(args)))), err=True)
         return e.exit_code
     except OSError as e:
         if debug:

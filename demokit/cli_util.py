@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Sequence
 from typing import Any, TypeVar
 
@@ -19,6 +20,7 @@ from demokit.progress import progress
 __all__ = ["progress"]  # re-exported: commands use it too
 
 T = TypeVar("T")
+_FIELD = re.compile(r"`([a-z][a-z0-9_]*)`")
 
 force_option = click.option("--force", is_flag=True, help="Replace an existing output.")
 json_option = click.option("--json", "as_json", is_flag=True, help="Machine-readable output on stdout.")
@@ -33,6 +35,21 @@ def out_dir_option(required: bool = False, help: str = "Output directory.") -> A
 
 def out_file_option(required: bool = False, help: str = "Output file.") -> Any:
     return click.option("--out", type=click.Path(dir_okay=False), required=required, help=help)
+
+
+def flag_message(message: str, command: click.Command | None) -> str:
+    """``message`` with each backquoted field that is an option of ``command`` shown as its flag
+    (```max_episode_steps``` -> ``--max-episode-steps``); other backquoted text stays as it is."""
+    if command is None:
+        return message
+    flags = {p.name: max(p.opts, key=len) for p in command.params if isinstance(p, click.Option) and p.name}
+    return _FIELD.sub(lambda m: flags.get(m.group(1), m.group(0)), message)
+
+
+def flagged(message: str) -> str:
+    """A library message (a note, a stop reason) as the running command shows it: fields as its flags."""
+    ctx = click.get_current_context(silent=True)
+    return flag_message(message, ctx.command if ctx is not None else None)
 
 
 def print_table(rows: Sequence[Sequence[Any]], headers: Sequence[str], title: str | None = None) -> None:

@@ -1,4 +1,9 @@
-"""The error types every command shares, with their exit codes (CLI conventions)."""
+"""The error types every command shares, with their exit codes (CLI conventions).
+
+A library message names an input by its field, in backquotes (```max_episode_steps` 0: must be at least 1``),
+never by a command-line flag: the library has no flags. The ``demokit`` command shows each such field as the
+flag of the command that was run (``--max-episode-steps 0: must be at least 1``); see ``cli_util.flag_message``.
+"""
 
 from __future__ import annotations
 
