@@ -9,10 +9,10 @@ success_once (mean ± sd over the seeds that reached it, and how many did).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 from pathlib import Path
 
+from demokit.manifest_types import StudyManifest
 from demokit.study.metrics import saturation, steps_to_threshold
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,17 +36,17 @@ def table(name: str) -> str:
     path = ROOT / "studies" / "results" / name / "study.json"
     if not path.is_file():
         return f"### {name}\n\nNo results yet (studies/results/{name}/study.json is missing).\n"
-    data = json.loads(path.read_text())
+    study = StudyManifest.read(path)
     lines = [
         f"### {name}",
         "",
-        f"{data['metric']}, 50 unseen evaluation seeds per checkpoint; mean ± sd over seeds (how many seeds).",
+        f"{study.metric}, 50 unseen evaluation seeds per checkpoint; mean ± sd over seeds (how many seeds).",
         "",
         "| condition | seeds | checkpoints | saturation | steps to 50% | steps to 80% |",
         "|---|---|---|---|---|---|",
     ]
-    for cond, by_seed in data["curves"].items():
-        curves = [[(int(s), float(r)) for s, r in c] for c in by_seed.values()]
+    for cond in study.curves:
+        curves = study.seed_curves(cond)
         sats = [x for x in (saturation(c) for c in curves) if x is not None]
         done = "/".join(str(len(c)) for c in curves)
         lines.append(

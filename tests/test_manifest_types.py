@@ -100,3 +100,28 @@ def test_optional_fields_are_left_out_not_written_as_null():
 def test_dataset_env_ids_from_the_export_table():
     m = _read("export-zarr-union.manifest.json")
     assert dataset_env_ids(m) == EXPECTED["export-zarr-union.manifest.json"]["card"]["env_ids"]
+
+
+def test_study_manifest_round_trips_the_committed_study_json(tmp_path):
+    from demokit.manifest_types import StudyManifest
+
+    path = Path(__file__).parents[1] / "studies" / "results" / "cpu_transfer" / "study.json"
+    study = StudyManifest.read(path)
+    assert study.to_json() == path.read_text()  # the writer's bytes, field for field
+    assert study.name == "cpu_transfer" and study.metric == "success_once"
+    first = next(iter(study.curves))
+    curves = study.seed_curves(first)
+    assert curves and all(isinstance(s, int) and 0.0 <= v <= 1.0 for c in curves for s, v in c)
+    assert study.reserved_seeds() == set()
+
+
+def test_study_manifest_refuses_a_file_that_is_not_one(tmp_path):
+    from demokit.manifest_types import StudyManifest
+
+    bad = tmp_path / "study.json"
+    bad.write_text('{"name": "x"}')  # no config, metric, ...
+    with pytest.raises(BadInput, match=r"study\.json: not a demokit study\.json"):
+        StudyManifest.read(bad)
+    bad.write_text("{not json")
+    with pytest.raises(BadInput, match="not a demokit study.json"):
+        StudyManifest.read(bad)

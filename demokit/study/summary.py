@@ -13,6 +13,7 @@ from typing import Any
 from demokit.atomic import atomic_file
 from demokit.hashing import sha256_file
 from demokit.manifest import current_command, stack_versions
+from demokit.manifest_types.study_kind import StudyManifest
 from demokit.study.config import StudyConfig
 from demokit.study.metrics import condition_metrics, fmt
 from demokit.study.plan import plan_study
@@ -125,24 +126,19 @@ def _write_summary(cfg: StudyConfig, out: Path, metrics, curves) -> dict[str, Pa
             curves, tmp, cfg.metric, f"{cfg.name}: {cfg.metric} vs. training step", cfg.success_threshold
         )
     paths["study_json"] = out / "study.json"
+    manifest = StudyManifest(
+        name=cfg.name,
+        config=cfg.path.name,
+        config_sha256=sha256_file(cfg.path),
+        command=current_command(),
+        versions=stack_versions(),
+        metric=cfg.metric,
+        success_threshold=cfg.success_threshold,
+        metrics=metrics,
+        curves={c: {str(s): v for s, v in by.items()} for c, by in curves.items()},
+    )
     with atomic_file(paths["study_json"], force=True) as tmp:
-        tmp.write_text(
-            json.dumps(
-                {
-                    "name": cfg.name,
-                    "config": cfg.path.name,
-                    "config_sha256": sha256_file(cfg.path),
-                    "command": current_command(),
-                    "versions": stack_versions(),
-                    "metric": cfg.metric,
-                    "success_threshold": cfg.success_threshold,
-                    "metrics": metrics,
-                    "curves": {c: {str(s): v for s, v in by.items()} for c, by in curves.items()},
-                },
-                indent=2,
-            )
-            + "\n"
-        )
+        tmp.write_text(manifest.to_json())
     return paths
 
 
