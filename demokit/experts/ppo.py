@@ -21,7 +21,6 @@ from demokit.errors import BadInput
 from demokit.experts.base import Expert
 from demokit.experts.ppo_env import (
     DEFAULT_CONTROL_MODE,
-    make_cpu_env,
     pad_index,
     padded_size,
 )
@@ -136,44 +135,28 @@ KEEP_CHOICES = ("best", "final")
 
 
 # --- evaluation -------------------------------------------------------------------------------
-def evaluate_policy(
-    model,
-    env_id: str,
-    layout: Layout,
-    control_mode: str,
-    seeds: list[int],
-    deterministic: bool = True,
-    env: Any = None,
-) -> list[dict[str, Any]]:
-    """Roll the policy out once per seed (full episodes); per-seed return, success_once, success_at_end.
-
-    ``env`` (from ``make_cpu_env``) is reused when given, and then left open.
-    """
-    own = env is None
-    env = make_cpu_env(env_id, layout, control_mode) if own else env
+def evaluate_policy(model, env: Any, seeds: list[int], deterministic: bool = True) -> list[dict[str, Any]]:
+    """Roll the policy out once per seed in ``env`` (from ``make_cpu_env``, left open), full episodes;
+    per-seed return, length, success_once and success_at_end."""
     rows = []
-    try:
-        for seed in seeds:
-            obs, _ = env.reset(seed=int(seed))
-            ret, done, info = 0.0, False, {}
-            while not done:
-                action, _ = model.predict(obs, deterministic=deterministic)
-                obs, rew, terminated, truncated, info = env.step(action)
-                ret += float(rew)
-                done = bool(terminated or truncated)
-            ep = info.get("episode", {})
-            rows.append(
-                {
-                    "seed": int(seed),
-                    "return": round(ret, 6),
-                    "length": int(ep.get("episode_len", 0)),
-                    "success": bool(ep.get("success_once", False)),
-                    "success_at_end": bool(ep.get("success_at_end", False)),
-                }
-            )
-    finally:
-        if own:
-            env.close()
+    for seed in seeds:
+        obs, _ = env.reset(seed=int(seed))
+        ret, done, info = 0.0, False, {}
+        while not done:
+            action, _ = model.predict(obs, deterministic=deterministic)
+            obs, rew, terminated, truncated, info = env.step(action)
+            ret += float(rew)
+            done = bool(terminated or truncated)
+        ep = info.get("episode", {})
+        rows.append(
+            {
+                "seed": int(seed),
+                "return": round(ret, 6),
+                "length": int(ep.get("episode_len", 0)),
+                "success": bool(ep.get("success_once", False)),
+                "success_at_end": bool(ep.get("success_at_end", False)),
+            }
+        )
     return rows
 
 
@@ -255,26 +238,29 @@ def expert_layout(env_id: str, init_from: Path | str | None = None) -> tuple[Lay
     return layout_for([*src[1].env_ids, env_id], "tail"), src
 
 
-def make_model(
-    vec,
-    layout: Layout,
-    seed: int = 0,
-    config: PPOConfig | None = None,
-    device: str = "cpu",
-    init_from: Path | str | None = None,
-    freeze: int = 0,
-):
-    """A PPO model on ``vec`` (untrained, or with ``init_from``'s weights) with the first ``freeze`` layers frozen.
+@dataclasses.dataclass(frozen=True)
+class ModelStart:
+    """How a PPO model starts: its seed, hyperparameters and device, and optionally another expert's
+    weights (``init_from``, a folder or model.zip) with its first ``freeze`` layers frozen."""
+
+    seed: int = 0
+    config: PPOConfig = dataclasses.field(default_factory=PPOConfig)
+    device: str = "cpu"
+    init_from: Path | str | None = None
+    freeze: int = 0
+
+
+def make_model(vec, layout: Layout, start: ModelStart = ModelStart()):
+    """A PPO model on ``vec``, started as ``start`` says.
 
     Returns (model, transferred parameter names, frozen parameter names).
     """
     from stable_baselines3 import PPO
 
-    config = config or PPOConfig()
-    model = PPO("MlpPolicy", vec, seed=seed, device=device, verbose=0, **config.sb3_kwargs())
+    model = PPO("MlpPolicy", vec, seed=start.seed, device=start.device, verbose=0, **start.config.sb3_kwargs())
     loaded: list[str] = []
-    if init_from is not None:
-        src_path, src_layout, _ = read_expert_folder(init_from)
+    if start.init_from is not None:
+        src_path, src_layout, _ = read_expert_folder(start.init_from)
         src_model = load_model(src_path)
         want = int(vec.action_space.shape[-1])
         if src_model.action_space.shape[-1] != want:
@@ -283,9 +269,9 @@ def make_model(
             )
         model.policy.load_state_dict(transfer_state_dict(src_model.policy, src_layout, model.policy, layout))
         loaded = list(model.policy.state_dict())
-    if freeze and init_from is None:
+    if start.freeze and start.init_from is None:
         raise BadInput("--freeze-layers needs --init-from (freezing random weights transfers nothing)")
-    frozen = freeze_layers(model.policy, freeze)
+    frozen = freeze_layers(model.policy, start.freeze)
     return model, loaded, frozen
 
 

@@ -23,6 +23,7 @@ from demokit.experts.ppo import (
     FINAL_EVAL_CSV,
     KEEP_CHOICES,
     MODEL_FILE,
+    ModelStart,
     PPOConfig,
     _summarize,
     evaluate_policy,
@@ -224,10 +225,11 @@ def _train(cfg: TrainConfig, layout: Layout, seeds: _Seeds, log: Callable[[str],
         )
         act_dim = int(vec.action_space.shape[-1])
         device = "cpu" if cfg.sim_backend == "physx_cpu" else "auto"
-        model, loaded, frozen = make_model(vec, layout, cfg.seed, cfg.ppo, device, cfg.init_from, cfg.freeze)
+        start = ModelStart(cfg.seed, cfg.ppo, device, cfg.init_from, cfg.freeze)
+        model, loaded, frozen = make_model(vec, layout, start)
 
         def curve_eval() -> dict[str, float]:
-            rows = evaluate_policy(model, cfg.env_id, layout, cfg.control_mode, seeds.curve, env=eval_env)
+            rows = evaluate_policy(model, eval_env, seeds.curve)
             return _summarize(rows)
 
         snapshot = Path(cfg.snapshot) if cfg.snapshot else None
@@ -239,7 +241,7 @@ def _train(cfg: TrainConfig, layout: Layout, seeds: _Seeds, log: Callable[[str],
             curve.record(model)
         kept = curve.keep(model)
         log(f"[ppo] final evaluation over {len(seeds.final)} seeds")
-        final_rows = evaluate_policy(model, cfg.env_id, layout, cfg.control_mode, seeds.final, env=eval_env)
+        final_rows = evaluate_policy(model, eval_env, seeds.final)
     finally:
         eval_env.close()
         if vec is not None:

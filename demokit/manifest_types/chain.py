@@ -4,35 +4,10 @@ from __future__ import annotations
 
 from demokit.manifest import Manifest
 from demokit.manifest_types.base import T, TypedManifest
-from demokit.manifest_types.data_kinds import (
-    ExportManifest,
-    GenerationManifest,
-    MergeManifest,
-    ReplayManifest,
-    SourceManifest,
-    SplitManifest,
-)
-from demokit.manifest_types.run_kinds import (
-    EvaluationManifest,
-    ExpertManifest,
-    OtherManifest,
-    TrainingManifest,
-)
+from demokit.manifest_types.data_kinds import DATA_KINDS, GenerationManifest, ReplayManifest, SourceManifest
+from demokit.manifest_types.run_kinds import RUN_KINDS, EvaluationManifest, ExpertManifest, OtherManifest
 
-KINDS: dict[str, type[TypedManifest]] = {
-    c.KIND: c
-    for c in (
-        GenerationManifest,
-        ReplayManifest,
-        MergeManifest,
-        SplitManifest,
-        ExportManifest,
-        TrainingManifest,
-        EvaluationManifest,
-        ExpertManifest,
-        SourceManifest,
-    )
-}
+KINDS: dict[str, type[TypedManifest]] = {c.KIND: c for c in (*DATA_KINDS, *RUN_KINDS)}
 
 # the kinds whose step ran on one task (their ``env_id``)
 ONE_TASK = (GenerationManifest, ReplayManifest, EvaluationManifest, ExpertManifest, SourceManifest)

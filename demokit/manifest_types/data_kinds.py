@@ -180,3 +180,6 @@ class SourceManifest(TypedManifest):
 
     def reserved_seeds(self) -> set[int]:
         return set(_row_seeds(self.episode_table))
+
+
+DATA_KINDS = (GenerationManifest, ReplayManifest, MergeManifest, SplitManifest, ExportManifest, SourceManifest)

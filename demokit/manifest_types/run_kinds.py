@@ -122,3 +122,6 @@ class OtherManifest(TypedManifest):
 
     def reserved_seeds(self) -> set[int]:
         return set(ints(list(self.seeds.values())))
+
+
+RUN_KINDS = (TrainingManifest, EvaluationManifest, ExpertManifest)  # OtherManifest: every other kind

@@ -14,6 +14,7 @@ import torch
 from demokit.errors import BadInput
 from demokit.experts import make_expert
 from demokit.experts.ppo import (
+    ModelStart,
     PPOConfig,
     expert_layout,
     load_model,
@@ -141,8 +142,8 @@ def test_init_from_loads_source_weights_across_padded_tasks(pick_expert):
     vec = make_train_vec_env(PUSH_ID, layout, "pd_joint_delta_pos", 1, max_episode_steps=16)
     try:
         assert vec.observation_space.shape == (42,)
-        model, loaded, frozen = make_model(vec, layout, seed=1, config=TINY, init_from=pick_expert)
-        fresh, _, _ = make_model(vec, layout, seed=1, config=TINY)
+        model, loaded, frozen = make_model(vec, layout, ModelStart(seed=1, config=TINY, init_from=pick_expert))
+        fresh, _, _ = make_model(vec, layout, ModelStart(seed=1, config=TINY))
         obs = vec.reset()
     finally:
         vec.close()
@@ -275,8 +276,8 @@ def test_keep_best_writes_and_evaluates_the_best_curve_points_weights(tmp_path, 
     real = ppo.evaluate_policy
     seen: list[dict[str, torch.Tensor]] = []
 
-    def first_point_succeeds(model, env_id, layout, control_mode, seeds, deterministic=True, env=None):
-        rows = real(model, env_id, layout, control_mode, seeds[:1], deterministic, env)
+    def first_point_succeeds(model, env, seeds, deterministic=True):
+        rows = real(model, env, seeds[:1], deterministic)
         seen.append({k: v.detach().clone() for k, v in model.policy.state_dict().items()})
         return [dict(r, success=len(seen) == 1, success_at_end=len(seen) == 1) for r in rows]
 
