@@ -9,6 +9,16 @@ from demokit.sources import open_source
 from demokit.validation import validate
 
 
+def _trained_on(ws, env: str) -> str:
+    """The demo folder a task's policy learned from, read from its training data's manifest chain."""
+    data = ws / "runs" / "train-data" / env / "lerobot-n3-seed0"
+    train = json.loads((ws / "runs" / f"train-{env}" / "manifest.json").read_text())
+    assert train["inputs"][0]["path"].startswith(f"runs/train-data/{env}/lerobot-n3-seed0/")
+    split = json.loads((data / "manifest.json").read_text())["parents"][0]
+    assert split["kind"] == "split"
+    return split["inputs"][0]["path"].rsplit("/", 2)[-2]
+
+
 def _check_main_job(ws, err: str) -> None:
     """What the tiny main job promises, whichever demos it started from."""
     assert "main job finished: 12 steps" in err
@@ -42,6 +52,8 @@ def test_main_job_tiny(tmp_path, run_cli):
     assert rc == 0, err
     _check_main_job(ws, err)
     assert "demos: fixtures" in err and "fixtures + scripted experts" in out
+    for env in ("PickCube-v1", "PushCube-v1"):  # one demonstrator's demos: the recorded ones, not the mix
+        assert _trained_on(ws, env) == "motionplanning.state.pd_ee_delta_pos"
 
     rc, _, err = run_cli(
         "pipeline", "--workspace", ws, "--fixtures", FIXTURES, "--tiny", "--only", "subsample"
@@ -67,6 +79,7 @@ def test_main_job_tiny_without_fixtures(tmp_path, monkeypatch, run_cli):
     assert not any(tomllib.loads((ws / "demokit.toml").read_text()).get("sources", {}).values())
     _check_main_job(ws, err)
     for env in ("PickCube-v1", "PushCube-v1"):
+        assert _trained_on(ws, env) == "scripted"
         with open_source(ws / "demos" / env / "merged" / "trajectory.h5") as src:
             train_seeds = {r.episode_seed for r in src.records}
         assert len(train_seeds) == 6 and min(train_seeds) >= GENERATION_SEED_BASE

@@ -18,7 +18,8 @@ MERGED = "merged"  # demos/<env>/merged: replayed fixtures + generated demos
 
 PROFILES: dict[str, dict[str, Any]] = {
     # replay: fixture episodes replayed per task (None: all); generate: scripted demos per task
-    # train_steps None: the preset's own (cpu: 2,000); eval_max_steps: the peer baselines' 100-step limit
+    # train_steps: a count, a count per task, or None (the preset's own; cpu: 2,000). PickCube needs about
+    # 4,000 (65% at 2,000, 85% at 4,000: BENCHMARKS.md); eval_max_steps: the peer baselines' 100-step limit
     "tiny": {
         "replay": 4,
         "generate": 2,
@@ -30,12 +31,12 @@ PROFILES: dict[str, dict[str, Any]] = {
         "eval_max_steps": None,
     },
     "small": {
-        "replay": 100,
+        "replay": None,
         "generate": 10,
         "sizes": [25, 100],
         "seeds": [0],
         "preset": "cpu",
-        "train_steps": None,
+        "train_steps": {"PickCube-v1": 4000, "PushCube-v1": 2000},
         "eval_episodes": 50,
         "eval_max_steps": 100,
     },
@@ -45,7 +46,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         "sizes": [25, 50, 100],
         "seeds": [0, 1, 2, 3, 4],
         "preset": "cpu",
-        "train_steps": None,
+        "train_steps": {"PickCube-v1": 4000, "PushCube-v1": 2000},
         "eval_episodes": 100,
         "eval_max_steps": 100,
     },

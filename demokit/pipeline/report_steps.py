@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from demokit.pipeline.config import MERGED, TASKS, PipelineConfig, StepResult
+from demokit.pipeline.config import MERGED, PipelineConfig, StepResult
 from demokit.pipeline.data_steps import exports
+from demokit.pipeline.train_data import source_kind, train_dataset
 from demokit.workspace import Workspace
 
 
@@ -53,39 +54,39 @@ def step_viz(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     return StepResult("viz", 0.0, made, f"{len(made)} Rerun recordings")
 
 
-def _train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
-    sizes, seeds = list(cfg.value("sizes", ws)), list(cfg.value("seeds", ws))
-    from demokit.workspace import split_dirname
-
-    name = f"{MERGED}/{split_dirname(max(sizes), seeds[0])}"
-    return ws.export_dir("lerobot", env_id, name)
-
-
 def step_train(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    """A diffusion policy per task on its largest split (the profile's preset)."""
+    """A diffusion policy per task on its largest split of one demonstrator's demos (``train_data``)."""
     from demokit.training.trainer import TrainConfig, train_policy
 
     made, notes = [], []
-    for env_id in TASKS:
+    for env_id in ws.tasks:
         run = ws.dir("runs") / f"train-{env_id}"
         made.append(str(run))
         if (run / "manifest.json").is_file() and not cfg.force:
             notes.append(f"{env_id}: up to date")
             continue
-        steps = cfg.value("train_steps", ws)
+        steps = task_steps(cfg.value("train_steps", ws), env_id)
         r = train_policy(
             TrainConfig(
-                dataset=_train_dataset(ws, cfg, env_id),
+                dataset=train_dataset(ws, cfg, env_id),
                 out=run,
                 preset=str(cfg.value("preset", ws)),
-                steps=int(steps) if steps is not None else None,
+                steps=steps,
                 device="cpu",
                 force=True,
             )
         )
         loss = f", loss {r.final_loss:.3f}" if r.final_loss is not None else ""
-        notes.append(f"{env_id}: {r.steps} steps in {r.seconds / 60:.1f} min{loss}")
+        notes.append(f"{env_id}: {r.steps} steps on its {source_kind(ws, env_id)} in {r.seconds / 60:.1f} min{loss}")
     return StepResult("train", 0.0, made, "; ".join(notes))
+
+
+def task_steps(value: Any, env_id: str) -> int | None:
+    """Training steps of one task: ``value`` is a count for every task, a table of counts by task, or None
+    (the preset's own)."""
+    if isinstance(value, dict):
+        value = value.get(env_id)
+    return int(value) if value is not None else None
 
 
 def step_eval(ws: Workspace, cfg: PipelineConfig) -> StepResult:
@@ -95,7 +96,7 @@ def step_eval(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     made, notes = [], []
     n = int(cfg.value("eval_episodes", ws))
     limit = cfg.value("eval_max_steps", ws)
-    for env_id in TASKS:
+    for env_id in ws.tasks:
         out = ws.dir("runs") / f"eval-{env_id}"
         made.append(str(out))
         if not (out / "report.json").is_file() or cfg.force:

@@ -1,0 +1,62 @@
+"""What each task's policy learns from in the main job: one demonstrator's demos, with their own statistics.
+
+Not the merged set. The scripted experts finish a task in 8-20 steps with saturated actions; the recorded
+(motion-planning) demos take about 70 steps with actions within +-0.35. Mixed, the min-max action range
+widens to +-1 and the policy sees two speeds: measured on 100 + 10 demos at 2,000 steps, PushCube fell from
+84% to 62% and PickCube from 65% to 36% success (BENCHMARKS.md, "Main job"). So a task learns from its
+replayed recorded demos when it has any, else from its generated ones, as its largest split, exported with
+union statistics over the same kind of demos of every task.
+
+    runs/train-data/<env>/n<size>-seed<seed>/          the split (demokit subsample)
+    runs/train-data/<env>/lerobot-n<size>-seed<seed>/  its LeRobot export (what `train` reads)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from demokit.pipeline.config import CONTROL_MODE, GENERATED, OBS_MODE, PipelineConfig
+from demokit.workspace import TRAJECTORY_STEM, Workspace
+
+TRAIN_DATA = "train-data"
+
+
+def train_source(ws: Workspace, env_id: str) -> Path:
+    """The trajectory file a task's policy learns from: its first replayed recorded file, else its
+    generated demos."""
+    from demokit.replay.paths import default_out
+
+    recorded = [default_out(ws, p, OBS_MODE, CONTROL_MODE) for p in ws.sources.get(env_id, [])]
+    folder = recorded[0] if recorded else ws.demo_dir(env_id, GENERATED)
+    return folder / f"{TRAJECTORY_STEM}.h5"
+
+
+def source_kind(ws: Workspace, env_id: str) -> str:
+    return "recorded demos" if ws.sources.get(env_id) else "scripted demos"
+
+
+def train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
+    """The LeRobot export a task trains on, made (split, then export) when missing or with ``force``."""
+    from demokit.export import export_dataset
+    from demokit.splits.subsample import SplitGrid, subsample
+    from demokit.workspace import split_dirname
+
+    size, seed = max(cfg.value("sizes", ws)), list(cfg.value("seeds", ws))[0]
+    root = ws.dir("runs") / TRAIN_DATA / env_id
+    name = split_dirname(size, seed)
+    export = root / f"lerobot-{name}"
+    if (export / "manifest.json").is_file() and not cfg.force:
+        return export
+    subsample(train_source(ws, env_id), root, SplitGrid.of([size], [seed]), force=True)
+    export_dataset(
+        [root / name / f"{TRAJECTORY_STEM}.h5"],
+        "lerobot",
+        export,
+        pad_to=list(ws.layout.get("pad_to", ws.tasks)),
+        align=ws.layout.get("align", "fields"),
+        stats="union",
+        stats_from=[train_source(ws, e) for e in ws.tasks if e != env_id],
+        repo_id=f"demokit/train-{env_id}-{name}",
+        force=True,
+    )
+    return export
