@@ -190,17 +190,18 @@ class LeRobotWriter:
         self.episodes = 0
         self.frames = 0
 
-    def write(self, frames: Frames) -> None:
+    def write(self, frames: Frames, encoded: dict | None = None) -> None:
+        """One episode; ``encoded``: its camera videos already encoded (``converters.video_prefetch``)."""
         import warnings
 
         with warnings.catch_warnings(), lean_save_episode(self.dataset, self.features):
             # LeRobot's stats note that bool flags are histogrammed as uint8
             warnings.filterwarnings("ignore", "Converting input from bool", RuntimeWarning)
-            self._write_whole(frames)
+            self._write_whole(frames, encoded)
         self.episodes += 1
         self.frames += frames.length
 
-    def _write_whole(self, frames: Frames) -> None:
+    def _write_whole(self, frames: Frames, encoded: dict | None) -> None:
         ds, T = self.dataset, frames.length
         buf = ds.create_episode_buffer()
         buf["size"] = T
@@ -222,7 +223,7 @@ class LeRobotWriter:
                 buf[key] = [None] * T  # a placeholder, as LeRobot's streaming path keeps (no parquet column)
                 videos[key] = arr
         if self.encoder is not None:
-            self.encoder.set_episode(videos)
+            self.encoder.set_episode(videos, encoded)
         try:
             ds.save_episode(episode_data=buf)
         finally:

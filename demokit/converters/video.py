@@ -26,6 +26,9 @@ import numpy as np
 
 QUANTILES = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}
 GOP, CRF, PIX_FMT = 2, 30, "yuv420p"  # what LeRobotDataset.create gives its StreamingVideoEncoder
+# LeRobot's _get_codec_options("h264", GOP, CRF) (tests/export/test_video_prefetch.py checks they agree):
+# known here so that encoding can start before LeRobot (torch, torchvision) has been imported
+H264_OPTIONS = {"g": str(GOP), "crf": str(CRF)}
 STATS_NOTE = (
     "camera statistics: exact per-channel min, max, mean, std and quantiles over every pixel of every frame "
     "(256-bin histograms of the uint8 frames), per episode, aggregated over episodes by LeRobot"
@@ -67,11 +70,9 @@ def _quantile(cum: np.ndarray, q: float) -> float:
 def encode(frames: np.ndarray, path: Path, fps: int, vcodec: str) -> None:
     """(T, H, W, 3) uint8 frames -> an mp4 at ``path``, with LeRobot's encoder settings."""
     import av
-    from lerobot.datasets.video_utils import _get_codec_options, resolve_vcodec
 
-    vcodec = resolve_vcodec(vcodec)
     with av.open(str(path), "w") as container:
-        stream = container.add_stream(vcodec, fps, options=_get_codec_options(vcodec, GOP, CRF, None))
+        stream = container.add_stream(vcodec, fps, options=codec_options(vcodec))
         stream.pix_fmt = PIX_FMT
         stream.height, stream.width = int(frames.shape[1]), int(frames.shape[2])
         stream.time_base = Fraction(1, fps)
@@ -83,6 +84,29 @@ def encode(frames: np.ndarray, path: Path, fps: int, vcodec: str) -> None:
         container.mux(stream.encode())
 
 
+def codec_options(vcodec: str) -> dict[str, str]:
+    """The encoder options LeRobot's own encoder uses for ``vcodec``."""
+    if vcodec == "h264":
+        return dict(H264_OPTIONS)
+    from lerobot.datasets.video_utils import _get_codec_options
+
+    return _get_codec_options(vcodec, GOP, CRF, None)
+
+
+Encoded = dict[str, tuple[Path, dict[str, np.ndarray]]]  # video key -> (temporary mp4, statistics)
+
+
+def encode_episode(videos: dict[str, np.ndarray], folder: Path, fps: int, vcodec: str) -> Encoded:
+    """Each camera's frames encoded into a temporary folder under ``folder``, with its statistics."""
+    out: Encoded = {}
+    for key, frames in videos.items():
+        tmp = Path(tempfile.mkdtemp(dir=folder, prefix=".video-"))
+        path = tmp / f"{key.replace('/', '_')}.mp4"
+        encode(frames, path, fps, vcodec)
+        out[key] = (path, image_stats(frames))
+    return out
+
+
 class EpisodeVideoEncoder:
     """What ``LeRobotDataset.save_episode`` asks of its streaming encoder, for whole episodes:
     ``set_episode`` hands over the frames, ``finish_episode`` encodes them and returns
@@ -91,11 +115,16 @@ class EpisodeVideoEncoder:
     def __init__(self, root: Path, fps: int, vcodec: str):
         self.root, self.fps, self.vcodec = Path(root), int(fps), vcodec
         self._frames: dict[str, np.ndarray] = {}
+        self._encoded: Encoded | None = None
         self._dirs: list[Path] = []
         self._pool = ThreadPoolExecutor(max_workers=2)
 
-    def set_episode(self, frames: dict[str, np.ndarray]) -> None:
+    def set_episode(self, frames: dict[str, np.ndarray], encoded: Encoded | None = None) -> None:
+        """The episode's camera frames; ``encoded``: their videos already made (``VideoPrefetch``)."""
         self._frames = frames
+        self._encoded = encoded
+        if encoded:
+            self._dirs.extend(path.parent for path, _ in encoded.values())
 
     def _one(self, key: str, frames: np.ndarray) -> tuple[Path, dict[str, np.ndarray]]:
         tmp = Path(tempfile.mkdtemp(dir=self.root, prefix=".video-"))
@@ -104,7 +133,10 @@ class EpisodeVideoEncoder:
         encode(frames, path, self.fps, self.vcodec)
         return path, image_stats(frames)
 
-    def finish_episode(self) -> dict[str, tuple[Path, dict[str, np.ndarray]]]:
+    def finish_episode(self) -> Encoded:
+        if self._encoded is not None:
+            done, self._encoded, self._frames = self._encoded, None, {}
+            return done
         futures = {k: self._pool.submit(self._one, k, v) for k, v in self._frames.items()}
         self._frames = {}
         return {k: f.result() for k, f in futures.items()}
@@ -116,7 +148,7 @@ class EpisodeVideoEncoder:
         self._dirs = []
 
     def cancel_episode(self) -> None:
-        self._frames = {}
+        self._frames, self._encoded = {}, None
         self.cleanup()
 
     def close(self) -> None:

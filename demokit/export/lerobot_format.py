@@ -43,21 +43,30 @@ class _ShardJob:
 
 
 def _write_lerobot_shard(job: _ShardJob) -> int:
-    """Worker: write one LeRobot dataset from a slice of the plan (also used in-process)."""
-    from demokit.converters.lerobot import LeRobotWriter
+    """Worker: write one LeRobot dataset from a slice of the plan (also used in-process). Camera videos are
+    encoded ahead in a thread (``VideoPrefetch``), started before LeRobot is imported."""
+    from demokit.converters.frames import is_depth
+    from demokit.converters.lerobot import VIDEO_CODEC, LeRobotWriter
+    from demokit.converters.video_prefetch import VideoPrefetch
     from demokit.sources.maniskill import ManiSkillSource
 
-    _quiet()
     layout = Layout.from_dict(job.layout)
     sources = [ManiSkillSource(p) for p in job.paths]
     try:
-        writer = LeRobotWriter(job.root, job.repo_id, job.fps, layout, job.cameras, job.action_names)
-        try:
-            for _, fr in iter_frames(sources, job.plan, layout):
-                writer.write(fr)
-        finally:
-            writer.close()
-        return writer.frames
+        with contextlib.ExitStack() as stack:
+            frames = (fr for _, fr in iter_frames(sources, job.plan, layout))
+            if any(not is_depth(c) for c in job.cameras):
+                items = iter(stack.enter_context(VideoPrefetch(frames, Path(job.root).parent, job.fps, VIDEO_CODEC)))
+            else:
+                items = ((fr, None) for fr in frames)
+            _quiet()
+            writer = LeRobotWriter(job.root, job.repo_id, job.fps, layout, job.cameras, job.action_names)
+            try:
+                for fr, encoded in items:
+                    writer.write(fr, encoded)
+            finally:
+                writer.close()
+            return writer.frames
     finally:
         for s in sources:
             s.close()

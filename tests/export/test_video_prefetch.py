@@ -1,0 +1,97 @@
+"""Camera videos encoded ahead in a thread: same options as LeRobot's encoder, order kept, nothing left
+behind, errors raised in the consumer, and the same dataset bytes as encoding inside save_episode."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from demokit.converters.frames import ACTION, DONE, REWARD, SUCCESS, Frames
+from demokit.converters.video import CRF, GOP, H264_OPTIONS, image_stats
+from demokit.converters.video_prefetch import VideoPrefetch
+from demokit.layout import ENV_STATE, STATE, Field, Layout, TaskFields
+
+
+def _frames(i: int, T: int = 6) -> Frames:
+    rng = np.random.default_rng(i)
+    arrays = {
+        STATE: rng.standard_normal((T, 2)).astype(np.float32),
+        ENV_STATE: rng.standard_normal((T, 1)).astype(np.float32),
+        ACTION: rng.standard_normal((T, 1)).astype(np.float32),
+        REWARD: np.zeros((T, 1), np.float32),
+        DONE: np.zeros((T, 1), bool),
+        SUCCESS: np.zeros((T, 1), bool),
+    }
+    images = {"cam": rng.integers(0, 256, (T, 16, 16, 3), dtype=np.uint8)}
+    return Frames("Toy-v1", "do it", arrays, images, "reward")
+
+
+def test_h264_options_are_lerobots_own():
+    from lerobot.datasets.video_utils import _get_codec_options
+
+    assert H264_OPTIONS == _get_codec_options("h264", GOP, CRF, None)
+
+
+def test_prefetch_keeps_order_encodes_every_episode_and_leaves_nothing(tmp_path):
+    episodes = [_frames(i) for i in range(5)]
+    with VideoPrefetch(iter(episodes), tmp_path, 20, "h264", ahead=2) as pre:
+        got = list(pre)
+        for (fr, encoded), want in zip(got, episodes, strict=True):
+            assert fr is want
+            path, stats = encoded["observation.images.cam"]
+            assert path.is_file() and path.stat().st_size > 0
+            np.testing.assert_array_equal(stats["mean"], image_stats(want.images["cam"])["mean"])
+    assert len(got) == 5
+    assert list(tmp_path.iterdir()) == []  # its folder is gone, untaken videos with it
+
+
+def test_prefetch_raises_a_readers_error_in_the_consumer_and_stops_early(tmp_path):
+    def broken():
+        yield _frames(0)
+        raise ValueError("episode 1: bad frames")
+
+    with pytest.raises(ValueError, match="episode 1: bad frames"):
+        with VideoPrefetch(broken(), tmp_path, 20, "h264") as pre:
+            list(pre)
+    endless = (_frames(i) for i in range(10_000))
+    with VideoPrefetch(endless, tmp_path, 20, "h264", ahead=1) as pre:
+        next(iter(pre))  # the consumer stops after one; close() must not wait for the rest
+    assert list(tmp_path.iterdir()) == []
+
+
+def _digest(root: Path) -> dict[str, str]:
+    skip = {"lerobot_train.json", "lerobot_train.sh"}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name not in skip
+    }
+
+
+def test_prefetched_videos_give_the_bytes_of_encoding_inside_save_episode(tmp_path):
+    from demokit.converters.lerobot import VIDEO_CODEC, LeRobotWriter
+
+    toy = TaskFields("Toy-v1", (Field("agent/qpos", 2), Field("extra/e", 1)))
+    layout = Layout.build([toy], "fields", {"Toy-v1": 1})
+    episodes = [_frames(i) for i in range(3)]
+    cams = {"cam": (16, 16, 3)}
+    roots = []
+    for name, prefetch in (("inline", False), ("prefetched", True)):
+        root = tmp_path / name
+        w = LeRobotWriter(root, f"t/{name}", 20, layout, cams)
+        try:
+            if prefetch:
+                with VideoPrefetch(iter(episodes), tmp_path, 20, VIDEO_CODEC) as pre:
+                    for fr, encoded in pre:
+                        w.write(fr, encoded)
+            else:
+                for fr in episodes:
+                    w.write(fr)
+        finally:
+            w.close()
+        roots.append(root)
+    a, b = (_digest(r) for r in roots)
+    assert a and a == b
