@@ -37,11 +37,13 @@ def test_old_manifest_loads_as_its_kind(name):
     assert m.schema == 1
     t = typed(m)
     assert type(t) is KINDS[EXPECTED[name]["kind"]]
-    # what the file holds comes back through the fields, key for key
-    sections = t.sections()
+    # what the file holds comes back through the fields, key for key; a field newer than the file (e.g. the
+    # evaluation's `precision`) takes its default
+    sections, defaults = t.sections(), type(t)().sections()
     for section in ("parameters", "seeds", "results"):
+        held = getattr(m, section)
         for key, value in sections[section].items():
-            assert getattr(m, section)[key] == value, (section, key)
+            assert value == (held[key] if key in held else defaults[section][key]), (section, key)
 
 
 @pytest.mark.parametrize("name", OLD)
@@ -60,8 +62,13 @@ def test_typed_round_trip_keeps_every_key(name):
     m = _read(name)
     again = typed(m).to_manifest()
     assert again.schema == MANIFEST_SCHEMA
+    defaults = type(typed(m))().sections()
     for section in ("parameters", "seeds", "results"):
-        assert getattr(again, section) == getattr(m, section), section
+        old, new = getattr(m, section), getattr(again, section)
+        assert {k: new[k] for k in old} == old, section  # every key the file held, unchanged
+        assert {k: v for k, v in new.items() if k not in old} == {
+            k: defaults[section][k] for k in new if k not in old
+        }, section  # and only defaults added
 
 
 def test_a_newer_schema_is_refused():

@@ -4,6 +4,12 @@ each one: its reserved seeds (``training.dataset.manifest_seeds``) and its data 
 
     PYTHONPATH=/path/to/old/demokit python tests/data/manifests_v1/make_expected.py
 
+training, evaluation and expert manifests were written by demokit 6fe86c2 (schema 1, before the typed
+classes) on a PushCube n25 export of studies/prepare_data.sh: `demokit train --dataset data --preset small
+--steps 2 --seed 3`, `demokit eval --policy train-small --env PushCube-v1 --episodes 2 --max-episode-steps 4
+--record eval-1`, `demokit expert train --env PushCube-v1 --timesteps 64 --n-envs 1 --n-steps 32
+--batch-size 32 --eval-every 64 --eval-episodes 1 --final-eval-episodes 1 --max-episode-steps 16 --seed 5`.
+
 The card facts later gained ``camera_stats`` (how camera exports store and normalize images), added to
 ``expected.json`` by hand as "" (these exports have no cameras).
 """
