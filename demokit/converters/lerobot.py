@@ -78,7 +78,7 @@ def action_names(layout: Layout, names: list[str] | None = None) -> list[str]:
 
 
 @contextlib.contextmanager
-def lean_save_episode(dataset: Any, features: dict[str, dict]) -> Iterator[None]:
+def lean_save_episode(dataset: Any, features: dict[str, dict], appends: Any = None) -> Iterator[None]:
     """Skip three passes of LeRobot's ``save_episode`` whose results never reach the files it writes.
 
     - The per-row ``embed_images`` map, for a dataset without ``image`` features: there it is an identity
@@ -89,6 +89,8 @@ def lean_save_episode(dataset: Any, features: dict[str, dict]) -> Iterator[None]
       registered before the lookups).
     - Rewriting ``meta/info.json`` and ``meta/stats.json`` after every episode: deferred to
       ``write_deferred_meta``, which writes the same in-memory ``info`` and ``stats`` once at the end.
+    - With ``appends`` (a ``video_appends.DeferredAppends``): re-muxing a camera's whole video file to append
+      each episode; the file is concatenated once at the end instead.
 
     The files hold the same columns, types, values, metadata and stats (only the fingerprint that
     ``datasets.map`` stamps is absent; tests/test_export.py compares every file).
@@ -101,11 +103,15 @@ def lean_save_episode(dataset: Any, features: dict[str, dict]) -> Iterator[None]
         "fingerprint": hf_arrow.generate_fingerprint,
         "info": lrd.write_info,
         "stats": lrd.write_stats,
+        "concat": lrd.concatenate_video_files,
+        "size": lrd.get_file_size_in_mb,
     }
     if not any(f["dtype"] == "image" for f in features.values()):
         lrd.embed_images = _identity
     hf_arrow.generate_fingerprint = _episode_buffer_fingerprint
     lrd.write_info = lrd.write_stats = _deferred
+    if appends is not None:
+        lrd.concatenate_video_files, lrd.get_file_size_in_mb = appends.concatenate, appends.size_in_mb
     meta = dataset.meta
     lookup = meta.get_task_index
     known: dict[str, int] = {}
@@ -125,6 +131,7 @@ def lean_save_episode(dataset: Any, features: dict[str, dict]) -> Iterator[None]
         lrd.embed_images = saved["embed"]
         hf_arrow.generate_fingerprint = saved["fingerprint"]
         lrd.write_info, lrd.write_stats = saved["info"], saved["stats"]
+        lrd.concatenate_video_files, lrd.get_file_size_in_mb = saved["concat"], saved["size"]
         del meta.get_task_index  # the instance attribute; the class's method is back
 
 
@@ -180,9 +187,12 @@ class LeRobotWriter:
             use_videos=self.has_video,
             vcodec=VIDEO_CODEC,
         )
-        self.encoder = None
+        self.encoder = self.appends = None
         if self.has_video:
             from demokit.converters.video import EpisodeVideoEncoder
+            from demokit.converters.video_appends import DeferredAppends
+
+            self.appends = DeferredAppends(self.root)
 
             # save_episode takes each camera's video and statistics from its streaming encoder: ours
             self.encoder = EpisodeVideoEncoder(self.root, int(fps), VIDEO_CODEC)
@@ -194,7 +204,7 @@ class LeRobotWriter:
         """One episode; ``encoded``: its camera videos already encoded (``converters.video_prefetch``)."""
         import warnings
 
-        with warnings.catch_warnings(), lean_save_episode(self.dataset, self.features):
+        with warnings.catch_warnings(), lean_save_episode(self.dataset, self.features, self.appends):
             # LeRobot's stats note that bool flags are histogrammed as uint8
             warnings.filterwarnings("ignore", "Converting input from bool", RuntimeWarning)
             self._write_whole(frames, encoded)
@@ -232,6 +242,8 @@ class LeRobotWriter:
 
     def close(self) -> None:
         try:
+            if self.appends is not None:
+                self.appends.flush()
             if self.episodes:
                 write_deferred_meta(self.dataset)
         finally:

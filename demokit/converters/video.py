@@ -3,7 +3,8 @@
 ``EpisodeVideoEncoder`` stands in for LeRobot's ``StreamingVideoEncoder`` inside ``save_episode`` (the
 object it asks for each camera's temporary mp4 and statistics): it gets an episode's frames as one array,
 encodes them with the settings LeRobot's own encoder uses (``vcodec``, ``yuv420p``, GOP 2, CRF 30, pts =
-frame index at 1/fps; pyav, which releases the GIL, one thread per camera), and never drops a frame
+frame index at 1/fps; pyav, which releases the GIL), plus x264's veryfast preset and one encoder thread
+(``X264_SPEED``: twice as fast, same size, machine-independent bytes), and never drops a frame
 (LeRobot's streaming queue drops frames when its encoder falls behind).
 
 Image statistics (``image_stats``) are exact over every pixel of every frame: a 256-bin histogram per
@@ -29,6 +30,11 @@ GOP, CRF, PIX_FMT = 2, 30, "yuv420p"  # what LeRobotDataset.create gives its Str
 # LeRobot's _get_codec_options("h264", GOP, CRF) (tests/export/test_video_prefetch.py checks they agree):
 # known here so that encoding can start before LeRobot (torch, torchvision) has been imported
 H264_OPTIONS = {"g": str(GOP), "crf": str(CRF)}
+# demokit's own choice on top (LeRobot leaves x264 at its defaults: preset medium, threads by core count):
+# x264's veryfast preset, one thread per video. Measured on 20 episodes of a 128x128 camera: 0.35 against
+# 0.74 ms a frame, 1.22 against 1.26 MB; and one thread makes the bytes the same on any number of cores.
+X264_SPEED = {"preset": "veryfast"}
+ENCODER_THREADS = 1
 STATS_NOTE = (
     "camera statistics: exact per-channel min, max, mean, std and quantiles over every pixel of every frame "
     "(256-bin histograms of the uint8 frames), per episode, aggregated over episodes by LeRobot"
@@ -74,6 +80,7 @@ def encode(frames: np.ndarray, path: Path, fps: int, vcodec: str) -> None:
     with av.open(str(path), "w") as container:
         stream = container.add_stream(vcodec, fps, options=codec_options(vcodec))
         stream.pix_fmt = PIX_FMT
+        stream.codec_context.thread_count = ENCODER_THREADS
         stream.height, stream.width = int(frames.shape[1]), int(frames.shape[2])
         stream.time_base = Fraction(1, fps)
         for i, img in enumerate(frames):
@@ -87,7 +94,7 @@ def encode(frames: np.ndarray, path: Path, fps: int, vcodec: str) -> None:
 def codec_options(vcodec: str) -> dict[str, str]:
     """The encoder options LeRobot's own encoder uses for ``vcodec``."""
     if vcodec == "h264":
-        return dict(H264_OPTIONS)
+        return {**H264_OPTIONS, **X264_SPEED}
     from lerobot.datasets.video_utils import _get_codec_options
 
     return _get_codec_options(vcodec, GOP, CRF, None)

@@ -371,7 +371,7 @@ def test_lean_save_episode_writes_the_files_lerobots_plain_save_writes(tmp_path,
     eps = [frames(7, "pick"), frames(5, "push"), frames(6, "pick")]
     for name, lean in (("lean", True), ("plain", False)):
         if not lean:
-            monkeypatch.setattr(lr, "lean_save_episode", lambda _d, _f: contextlib.nullcontext())
+            monkeypatch.setattr(lr, "lean_save_episode", lambda _d, _f, _a=None: contextlib.nullcontext())
         with lr.LeRobotWriter(tmp_path / name, "t/x", 20, layout) as w:
             for f in eps:
                 w.write(f)

@@ -95,3 +95,49 @@ def test_prefetched_videos_give_the_bytes_of_encoding_inside_save_episode(tmp_pa
         roots.append(root)
     a, b = (_digest(r) for r in roots)
     assert a and a == b
+
+
+def _packets(mp4: Path) -> list[tuple]:
+    import av
+
+    with av.open(str(mp4)) as c:
+        return [(p.pts, p.dts, bytes(p)) for p in c.demux(video=0) if p.dts is not None]
+
+
+def test_deferred_appends_give_the_packets_and_files_of_appending_episode_by_episode(tmp_path, monkeypatch):
+    """Each video file concatenated once at the end holds what LeRobot's per-episode appends give: the same
+    packets; every other file (parquet, meta, stats) byte for byte."""
+    from demokit.converters.lerobot import LeRobotWriter
+
+    layout = Layout.build([TaskFields("Toy-v1", (Field("agent/qpos", 2), Field("extra/e", 1)))], "fields", {"Toy-v1": 1})
+    episodes = [_frames(i, T=5 + i) for i in range(4)]
+    roots = {}
+    for name in ("deferred", "per-episode"):
+        if name == "per-episode":
+            monkeypatch.setattr("demokit.converters.video_appends.DeferredAppends.__init__", _no_hold)
+        root = roots[name] = tmp_path / name
+        with LeRobotWriter(root, f"t/{name}", 20, layout, {"cam": (16, 16, 3)}) as w:
+            for fr in episodes:
+                w.write(fr)
+        assert not (root / lr_hold()).exists()  # nothing held is left in the dataset
+    (a, b) = (sorted(r.rglob("*.mp4")) for r in roots.values())
+    assert len(a) == len(b) == 1 and _packets(a[0]) == _packets(b[0])
+    da, db = (_digest(r) for r in roots.values())
+    videos = {k for k in da if k.endswith(".mp4")}
+    assert {k: v for k, v in da.items() if k not in videos} == {k: v for k, v in db.items() if k not in videos}
+
+
+def lr_hold() -> str:
+    from demokit.converters.video_appends import HOLD
+
+    return HOLD
+
+
+def _no_hold(self, root):
+    """A DeferredAppends that appends at once (LeRobot's own per-episode path)."""
+    from demokit.converters.video_appends import HOLD
+
+    self.hold, self.pending, self._held = Path(root) / HOLD, {}, 0
+    from lerobot.datasets.video_utils import concatenate_video_files
+
+    self.concatenate = concatenate_video_files
