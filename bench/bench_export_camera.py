@@ -161,13 +161,13 @@ def main() -> None:
         ' `video_backend="pyav"`), with the padded layout\'s state and environment state, reward/done/success,'
         " fps 20, LeRobot stats and a manifest.",
         "- Frame counts differ by design: demokit keeps T frames per episode (one per action).",
-        "- Where demokit's time goes: each episode is handed to LeRobot's `save_episode` as whole arrays; its"
-        " camera frames are encoded by demokit's whole-episode encoder (LeRobot's settings: h264, yuv420p, GOP 2,"
-        " CRF 30; pyav) and their statistics are exact per-channel 256-bin histograms over every pixel (LeRobot's"
-        " streaming path spends about 4.3 ms a 128x128 frame on running quantile histograms). ManiSkill's"
-        " converter takes mean, std, min and max over at most 50,000 sampled pixels an episode (no quantiles)."
-        " `--workers 2` writes two shards in parallel (forked after the imports) and joins them with LeRobot's"
-        " `aggregate_datasets`.",
+        "- How demokit writes: each episode goes to LeRobot's `save_episode` as whole arrays; its camera"
+        " frames are read and encoded ahead in a thread (h264 with LeRobot's settings, yuv420p, GOP 2, CRF 30,"
+        " plus x264 `veryfast` on one thread; pyav), each camera's video file is concatenated once at the end"
+        " (LeRobot re-muxes the whole file per episode), and the image statistics are exact per-channel 256-bin"
+        " histograms over every pixel. ManiSkill's converter takes mean, std, min and max over at most 50,000"
+        " sampled pixels an episode (no quantiles). `--workers 2` writes two shards in parallel (forked after"
+        " the imports) and joins them with LeRobot's `aggregate_datasets`. See BENCHMARKS.md for the profile.",
         "",
     ]
     Path(a.out).write_text("\n".join(lines))
