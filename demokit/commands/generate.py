@@ -2,7 +2,15 @@ from __future__ import annotations
 
 import click
 
-from demokit.cli_util import force_option, json_option, out_dir_option, print_json, summary, workers_option
+from demokit.cli_util import (
+    flagged,
+    force_option,
+    json_option,
+    out_dir_option,
+    print_json,
+    summary,
+    workers_option,
+)
 
 
 @click.command("generate")
@@ -57,8 +65,9 @@ def command(
     res = generate_demos(req, out, RunOptions(workers=workers, resume=resume, force=force))
     if as_json:
         print_json(res.to_dict())
+    line = flagged(res.line())  # its stop reason names fields (`max_attempts`): shown as this command's flags
     if res.exit_code == 0:
-        summary(res.line())
+        summary(line)
     else:
-        click.secho(res.line(), fg="yellow", err=True)
+        click.secho(line, fg="yellow", err=True)
     return res.exit_code

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import click
 
-from demokit.cli_util import force_option, print_table, summary
+from demokit.cli_util import flagged, force_option, print_table, summary
 from demokit.pipeline import (
     PROFILES,
     SOURCE_CHOICES,
@@ -91,7 +91,7 @@ def command(
         source=source,
         report=Reporter(
             heading=lambda text: click.secho(text, bold=True, err=True),
-            line=lambda text: click.echo(text, err=True),
+            line=lambda text: click.echo(flagged(text), err=True),
             table=lambda rows, headers, title: print_table(rows, headers, title=title),
         ),
     )
@@ -112,7 +112,7 @@ def _print_run(run: PipelineRun, profile: str) -> None:
             r.name,
             f"{r.seconds:.1f}s",
             "\n".join(map(short, r.made[:4])) + (f"\n(+{len(r.made) - 4} more)" if len(r.made) > 4 else ""),
-            short(r.note),
+            flagged(short(r.note)),
         )
         for r in results
     ]

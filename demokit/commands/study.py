@@ -4,7 +4,7 @@ from pathlib import Path
 
 import click
 
-from demokit.cli_util import force_option, json_option, print_json, print_table, summary
+from demokit.cli_util import flagged, force_option, json_option, print_json, print_table, summary
 
 
 @click.command("study")
@@ -38,7 +38,7 @@ def command(
         return _dry_run(config, out, as_json)
     if summarize:
         return _summarize(config, out, results)
-    r = run_study(config, out, force=force, log=lambda m: click.echo(m, err=True))
+    r = run_study(config, out, force=force, log=lambda m: click.echo(flagged(m), err=True))
     if results:
         copy_results(r.out, Path(results))
     if as_json:
