@@ -120,7 +120,7 @@ class Layout:
                 elif slot[1] - slot[0] != f.size:
                     raise BadInput(
                         f"field {f.name} has size {f.size} in {t.env_id} but {slot[1] - slot[0]} elsewhere: "
-                        "use --align tail"
+                        "use `align` tail"
                     )
         self.sizes = ends
         for t in self.tasks.values():

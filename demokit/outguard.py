@@ -73,7 +73,7 @@ def _make_parents(folder: Path, out: Path) -> list[Path]:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise BadInput(
-            f"--out {shown(out)}: cannot create its folder {shown(folder)} ({e.strerror})"
+            f"`out` {shown(out)}: cannot create its folder {shown(folder)} ({e.strerror})"
         ) from None
     return missing
 
@@ -86,21 +86,21 @@ def _lock(out: Path) -> int:
             fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
         except OSError as e:
             raise BadInput(
-                f"--out {shown(out)}: cannot write in {shown(out.parent)} ({e.strerror})"
+                f"`out` {shown(out)}: cannot write in {shown(out.parent)} ({e.strerror})"
             ) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
             raise OutputBusy(
-                f"{shown(out)}: another process is writing it; wait for it or choose another --out"
+                f"{shown(out)}: another process is writing it; wait for it or choose another `out`"
             ) from None
         mine = os.fstat(fd)
         now = os.stat(path) if os.path.exists(path) else None
         if now is not None and (now.st_dev, now.st_ino) == (mine.st_dev, mine.st_ino):
             return fd
         os.close(fd)  # the holder before us removed that file as it finished: lock the new one
-    raise OutputBusy(f"{shown(out)}: another process is writing it; wait for it or choose another --out")
+    raise OutputBusy(f"{shown(out)}: another process is writing it; wait for it or choose another `out`")
 
 
 def claim_output(
@@ -127,7 +127,7 @@ def claim_output(
     claim.force, claim.start = force, state(out)
     if claim.start is not None and not force:
         release(claim)
-        raise OutputExists(f"{shown(out)}: already exists; pass --force to replace it")
+        raise OutputExists(f"{shown(out)}: already exists; pass `force` to replace it")
     return claim
 
 

@@ -22,7 +22,7 @@ def check_path_text(out: PathLike) -> None:
     try:
         str(out).encode("utf-8")
     except UnicodeEncodeError:
-        raise BadInput(f"--out {shown(out)}: the path is not valid UTF-8; choose a UTF-8 name") from None
+        raise BadInput(f"`out` {shown(out)}: the path is not valid UTF-8; choose a UTF-8 name") from None
 
 
 def real_path(p: PathLike) -> Path:
@@ -68,8 +68,8 @@ def check_disjoint(
             how = _overlap(ro, ri)
             if how and not (how == "lies inside" and ro in allowed):
                 raise BadInput(
-                    f"--out {shown(o)}: {how} the input {shown(i)}; choose another output "
-                    "(demokit never writes into or over an input, even with --force)"
+                    f"`out` {shown(o)}: {how} the input {shown(i)}; choose another output "
+                    "(demokit never writes into or over an input, even with `force`)"
                 )
     for a, b in combinations(outs, 2):
         how = _overlap(real_path(a), real_path(b))

@@ -36,11 +36,11 @@ def take_seeds(start: int, n: int, reserved: Iterable[int] = ()) -> list[int]:
     from demokit.errors import BadInput
 
     if int(start) < 0:
-        raise BadInput(f"--seed {start}: reset seeds must be between 0 and {MAX_SEED}")
+        raise BadInput(f"`seed` {start}: reset seeds must be between 0 and {MAX_SEED}")
     it = free_seeds(start, reserved)
     seeds = [next(it) for _ in range(n)]
     if seeds and seeds[-1] > MAX_SEED:
-        raise BadInput(f"--seed {start}: {n} seeds from it pass {MAX_SEED}, the largest reset seed")
+        raise BadInput(f"`seed` {start}: {n} seeds from it pass {MAX_SEED}, the largest reset seed")
     return seeds
 
 

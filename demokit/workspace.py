@@ -112,7 +112,7 @@ def init_workspace(
 
     root = Path(root).resolve()
     if (root / WORKSPACE_FILE).exists() and not force:
-        raise OutputExists(f"{root / WORKSPACE_FILE}: a workspace already exists; pass --force to rewrite it")
+        raise OutputExists(f"{root / WORKSPACE_FILE}: a workspace already exists; pass `force` to rewrite it")
     if root.exists() and not root.is_dir():
         raise BadInput(f"{root}: exists and is not a directory")
     by_env: dict[str, list[str]] = {e: [] for e in envs}
@@ -123,9 +123,9 @@ def init_workspace(
         by_env.setdefault(env_id, []).append(str(sp))
     tasks = list(by_env)
     if not tasks:
-        raise BadInput("demokit init: name at least one --env or --source")
+        raise BadInput("demokit init: name at least one `envs` or `sources`")
     for env_id in envs:
-        check_env_id(env_id, "demokit init --env")
+        check_env_id(env_id, "demokit init `envs`")
     root.mkdir(parents=True, exist_ok=True)
     for d in SUBDIRS:
         (root / d).mkdir(exist_ok=True)

@@ -175,7 +175,7 @@ def test_eval_and_generate_seeds_are_checked_where_they_are_drawn():
     from demokit.errors import BadInput
     from demokit.seeds import MAX_SEED, eval_seeds, take_seeds
 
-    with pytest.raises(BadInput, match=r"--seed -1: reset seeds must be between 0 and 4294967295"):
+    with pytest.raises(BadInput, match=r"`seed` -1: reset seeds must be between 0 and 4294967295"):
         eval_seeds(3, start=-1)
     with pytest.raises(BadInput, match="pass 4294967295"):
         take_seeds(MAX_SEED - 1, 3)

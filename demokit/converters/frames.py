@@ -120,7 +120,7 @@ def flat_task_state(ep: Episode, layout: Layout, env_id: str, where: str) -> np.
         if missing:
             raise BadInput(
                 f"{where}: observations lack task state {', '.join(missing)} that the layout's {env_id} "
-                "fields name; export with the layout these files hold (no --layout), or replay them with "
+                "fields name; export with the layout these files hold (no `layout_file`), or replay them with "
                 "`demokit replay --obs-mode state` (or rgb+state for cameras)"
             )
         flat = np.concatenate(parts, axis=1)

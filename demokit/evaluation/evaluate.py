@@ -55,9 +55,9 @@ class EvalConfig:
 
 def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
     """Control mode, layout, seeds and step limit for this evaluation, each with where it came from."""
-    check_env_id(cfg.env_id, "--env")
+    check_env_id(cfg.env_id, "`env_id`")
     if cfg.episodes < 1:
-        raise BadInput(f"--episodes {cfg.episodes}: need at least one episode")
+        raise BadInput(f"`episodes` {cfg.episodes}: need at least one episode")
     if ckpt.layout is None or ckpt.manifest is None:
         raise BadInput(
             f"{ckpt.pretrained}: neither a demokit training run around this checkpoint nor a demokit export at "
@@ -71,7 +71,7 @@ def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
     seeds = eval_seeds(cfg.episodes, reserved, start=cfg.seed)
     if cfg.max_episode_steps is not None:
         if cfg.max_episode_steps < 1:
-            raise BadInput(f"--max-episode-steps {cfg.max_episode_steps}: must be at least 1")
+            raise BadInput(f"`max_episode_steps` {cfg.max_episode_steps}: must be at least 1")
         max_steps, why = cfg.max_episode_steps, "--max-episode-steps"
     else:
         longest = nearest_value(ckpt.manifest, "max_episode_length") or _longest_episode(ckpt.manifest)
@@ -103,9 +103,9 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
     ckpt = resolve_checkpoint(cfg.policy)
     plan = eval_plan(ckpt, cfg)
     if cfg.video and cfg.record is None:
-        raise BadInput("--video saves the videos beside the recorded rollouts: add --record DIR")
+        raise BadInput("`video` saves the videos beside the recorded rollouts: add `record` DIR")
     if cfg.envs < 1:
-        raise BadInput(f"--envs {cfg.envs}: need at least one env")
+        raise BadInput(f"`envs` {cfg.envs}: need at least one env")
     guard_outputs([cfg.record, cfg.rrd], [cfg.policy], cfg.force)
     seeds: list[int] = plan["seeds"]
     t0 = time.perf_counter()

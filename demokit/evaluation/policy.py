@@ -21,7 +21,7 @@ class LoadedPolicy:
         from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
         if device == "cuda" and not torch.cuda.is_available():
-            raise Unavailable("--device cuda: torch finds no CUDA GPU on this machine; use --device cpu")
+            raise Unavailable("`device` cuda: torch finds no CUDA GPU on this machine; use `device` cpu")
         try:
             cfg = PreTrainedConfig.from_pretrained(str(pretrained))
         except Exception as e:  # draccus/json errors of a foreign or broken config

@@ -86,24 +86,24 @@ def parse_spec(spec: str) -> tuple[str, str | None]:
     spec = (spec or "").strip()
     name, sep, arg = spec.partition(":")
     if not name:
-        raise BadInput(f"--expert: empty expert spec {spec!r} (known: {', '.join(sorted(EXPERTS))})")
+        raise BadInput(f"`expert`: empty expert spec {spec!r} (known: {', '.join(sorted(EXPERTS))})")
     return name, (arg if sep else None)
 
 
 def _resolve(name: str):
     target = EXPERTS.get(name)
     if target is None:
-        raise BadInput(f"--expert: unknown expert {name!r} (known: {', '.join(sorted(EXPERTS))})")
+        raise BadInput(f"`expert`: unknown expert {name!r} (known: {', '.join(sorted(EXPERTS))})")
     module_name, _, attr = target.partition(":")
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as e:
         if e.name and (module_name == e.name or module_name.startswith(e.name + ".")):
-            raise BadInput(f"--expert: expert {name!r} is not available in this build ({target})") from e
+            raise BadInput(f"`expert`: expert {name!r} is not available in this build ({target})") from e
         raise
     factory = getattr(module, attr, None)
     if factory is None:
-        raise BadInput(f"--expert: expert {name!r} is not available in this build ({target} missing)")
+        raise BadInput(f"`expert`: expert {name!r} is not available in this build ({target} missing)")
     return factory
 
 
@@ -113,7 +113,7 @@ def make_expert(spec: str, env_id: str) -> Expert:
     factory = _resolve(name)
     expert = factory(arg, env_id)
     if not isinstance(expert, Expert):
-        raise BadInput(f"--expert: {spec!r} did not produce an Expert (got {type(expert).__name__})")
+        raise BadInput(f"`expert`: {spec!r} did not produce an Expert (got {type(expert).__name__})")
     return expert
 
 

@@ -89,10 +89,10 @@ def _default_out(env_id: str | None, expert: str | None) -> Path:
     from demokit.experts.base import parse_spec
 
     if not (env_id and expert):
-        raise BadInput("--out is required (or give --env and --expert inside a workspace)")
+        raise BadInput("`out` is required (or give `env_id` and `expert` inside a workspace)")
     ws = find_workspace()
     if ws is None:
-        raise BadInput("--out is required outside a demokit workspace")
+        raise BadInput("`out` is required outside a demokit workspace")
     return ws.demo_dir(env_id, parse_spec(expert)[0])
 
 
@@ -101,7 +101,7 @@ def _read_previous(out: Path, req: GenerationRequest) -> PreviousRun | None:
     if previous is None and not (req.env_id and req.expert):
         raise BadInput(
             f"{out}: nothing to resume (no earlier run was written there); "
-            "run without --resume, giving --env and --expert"
+            "run without `resume`, giving `env_id` and `expert`"
         )
     return previous
 

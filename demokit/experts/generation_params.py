@@ -86,10 +86,10 @@ class PreviousRun:
         if not out.exists():
             return None
         if not mpath.is_file():
-            raise BadInput(f"{out}: --resume needs {MANIFEST_FILE} from an earlier `demokit generate` there")
+            raise BadInput(f"{out}: `resume` needs {MANIFEST_FILE} from an earlier `demokit generate` there")
         m = Manifest.read(mpath)
         if m.kind != "generation":
-            raise BadInput(f"{mpath}: a {m.kind} manifest, not a generation manifest; cannot --resume")
+            raise BadInput(f"{mpath}: a {m.kind} manifest, not a generation manifest; cannot `resume`")
         run = GenerationManifest.from_manifest(m)
         log = tuple(LoggedAttempt.from_dict(a) for a in run.attempt_log)
         return cls(dict(m.parameters), log, float(run.wall_time_s))
@@ -113,7 +113,7 @@ def _merge_previous(req: GenerationRequest, prev: PreviousRun) -> GenerationRequ
         given = getattr(req, k)
         if given is not None and given != p[k]:
             raise BadInput(
-                f"--resume: {k} {given!r} differs from the earlier run's {p[k]!r} (use --force to start over)"
+                f"`resume`: {k} {given!r} differs from the earlier run's {p[k]!r} (use `force` to start over)"
             )
         fixed[k] = p[k]
     max_attempts = req.max_attempts
@@ -140,14 +140,14 @@ def _check_counts(req: GenerationRequest) -> tuple[int, int, int]:
     from demokit.seeds import GENERATION_SEED_BASE
 
     if req.n is None or int(req.n) < 1:
-        raise BadInput(f"--n must be at least 1 (got {req.n})")
+        raise BadInput(f"`n` must be at least 1 (got {req.n})")
     n = int(req.n)
     seed = GENERATION_SEED_BASE if req.seed is None else int(req.seed)
     if seed < 0:
-        raise BadInput(f"--seed must be >= 0 (got {seed})")
+        raise BadInput(f"`seed` must be >= 0 (got {seed})")
     max_attempts = default_max_attempts(n) if req.max_attempts is None else int(req.max_attempts)
     if max_attempts < n:
-        raise BadInput(f"--max-attempts {max_attempts} is below --n {n}: --n can never be reached")
+        raise BadInput(f"`max_attempts` {max_attempts} is below `n` {n}: `n` can never be reached")
     return n, seed, max_attempts
 
 
@@ -156,10 +156,10 @@ def _step_limit(env_id: str, given: int | None) -> tuple[int, int | None]:
     env_steps = env_default_steps(env_id)
     if given is None:
         if env_steps is None:
-            raise BadInput(f"{env_id} has no registered step limit: give --max-episode-steps")
+            raise BadInput(f"{env_id} has no registered step limit: give `max_episode_steps`")
         return int(env_steps), env_steps
     if int(given) < 1:
-        raise BadInput(f"--max-episode-steps must be at least 1 (got {given})")
+        raise BadInput(f"`max_episode_steps` must be at least 1 (got {given})")
     return int(given), env_steps
 
 
@@ -170,12 +170,12 @@ def _settle_modes(ex: Expert, req: GenerationRequest) -> tuple[str, str]:
         control_mode = ex.control_mode
     elif control_mode not in ex.control_modes:
         raise BadInput(
-            f"--control-mode {control_mode}: expert {req.expert!r} acts in {', '.join(ex.control_modes)}"
+            f"`control_mode` {control_mode}: expert {req.expert!r} acts in {', '.join(ex.control_modes)}"
         )
     ex.control_mode = control_mode
     obs_mode = req.obs_mode if req.obs_mode is not None else ex.obs_mode or "state"
     if ex.obs_mode not in (None, obs_mode, "state"):
-        raise BadInput(f"--obs-mode {obs_mode}: expert {req.expert!r} needs obs mode {ex.obs_mode}")
+        raise BadInput(f"`obs_mode` {obs_mode}: expert {req.expert!r} needs obs mode {ex.obs_mode}")
     return control_mode, obs_mode
 
 
@@ -188,10 +188,10 @@ def resolve_params(req: GenerationRequest, prev: PreviousRun | None) -> tuple[Ge
     if prev is not None:
         req = _merge_previous(req, prev)
     if not req.env_id:
-        raise BadInput("--env is required")
+        raise BadInput("`env_id` is required")
     if not req.expert:
-        raise BadInput("--expert is required (scripted or ppo:CHECKPOINT)")
-    check_env_id(req.env_id, "--env")
+        raise BadInput("`expert` is required (scripted or ppo:CHECKPOINT)")
+    check_env_id(req.env_id, "`env_id`")
     n, seed, max_attempts = _check_counts(req)
     max_steps, env_steps = _step_limit(req.env_id, req.max_episode_steps)
     ex = make_expert(req.expert, req.env_id)

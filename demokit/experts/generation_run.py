@@ -40,8 +40,8 @@ class GenerationResult:
         tail = {
             DONE: "",
             ALREADY_COMPLETE: " (already complete; nothing to do)",
-            MAX_ATTEMPTS: f" - stopped at --max-attempts {self.attempts} with fewer than --n",
-            INTERRUPTED: " - interrupted; the finished episodes are written, rerun with --resume",
+            MAX_ATTEMPTS: f" - stopped at `max_attempts` {self.attempts} with fewer than `n`",
+            INTERRUPTED: " - interrupted; the finished episodes are written, rerun with `resume`",
         }[self.stopped]
         return f"{head} ({rate:.0%} success, {self.wall_time_s:.1f} s){tail}"
 
@@ -109,9 +109,9 @@ class GenerationRun:
         logged = self.log[att.index]
         if (att.success, att.steps) != (logged.success, logged.steps):
             raise BadInput(
-                f"--resume: seed {att.seed} did not reproduce the earlier run's episode "
+                f"`resume`: seed {att.seed} did not reproduce the earlier run's episode "
                 f"(success {att.success} / {att.steps} steps, logged {logged.success} / {logged.steps}); "
-                "the simulator or expert changed: start over with --force"
+                "the simulator or expert changed: start over with `force`"
             )
 
     def record(self, att: Attempt) -> None:

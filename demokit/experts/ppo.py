@@ -83,9 +83,7 @@ def freeze_layers(policy, k: int) -> list[str]:
     """Freeze the first ``k`` layers (actor and critic); returns the names of the frozen parameters."""
     layers = policy_layers(policy)
     if not 0 <= k <= len(layers):
-        raise BadInput(
-            f"--freeze-layers: {k} is not in 0..{len(layers)} (this network has {len(layers)} layers)"
-        )
+        raise BadInput(f"`freeze`: {k} is not in 0..{len(layers)} (this network has {len(layers)} layers)")
     frozen_ids = set()
     for layer in layers[:k]:
         for module in layer:
@@ -111,7 +109,7 @@ def transfer_state_dict(src_policy, src_layout: Layout, dst_policy, dst_layout: 
     src_sd = src_policy.state_dict()
     dst_sd = dst_policy.state_dict()
     if set(src_sd) != set(dst_sd):
-        raise BadInput("--init-from: the checkpoint's network differs from this run's (other net_arch?)")
+        raise BadInput("`init_from`: the checkpoint's network differs from this run's (other net_arch?)")
     out = {}
     first = set(_first_layer_keys(dst_policy))
     for key, value in src_sd.items():
@@ -124,7 +122,7 @@ def transfer_state_dict(src_policy, src_layout: Layout, dst_policy, dst_layout: 
             out[key] = mapped
         elif value.shape != dst_sd[key].shape:
             raise BadInput(
-                f"--init-from: parameter {key} has shape {tuple(value.shape)}, expected "
+                f"`init_from`: parameter {key} has shape {tuple(value.shape)}, expected "
                 f"{tuple(dst_sd[key].shape)} (different action size?)"
             )
         else:
@@ -279,12 +277,12 @@ def make_model(
         want = int(vec.action_space.shape[-1])
         if src_model.action_space.shape[-1] != want:
             raise BadInput(
-                f"--init-from: checkpoint acts in {src_model.action_space.shape[-1]} dims, this env in {want}"
+                f"`init_from`: checkpoint acts in {src_model.action_space.shape[-1]} dims, this env in {want}"
             )
         model.policy.load_state_dict(transfer_state_dict(src_model.policy, src_layout, model.policy, layout))
         loaded = list(model.policy.state_dict())
     if freeze and init_from is None:
-        raise BadInput("--freeze-layers needs --init-from (freezing random weights transfers nothing)")
+        raise BadInput("`freeze` needs `init_from` (freezing random weights transfers nothing)")
     frozen = freeze_layers(model.policy, freeze)
     return model, loaded, frozen
 
@@ -351,12 +349,12 @@ def load_ppo_expert(arg: str | None, env_id: str) -> Expert:
     """``--expert ppo:PATH`` (PATH: an expert folder or its model.zip; ``PATH#stochastic`` samples actions)."""
     if not arg:
         raise BadInput(
-            "--expert ppo needs a checkpoint: ppo:PATH (a `demokit expert train` folder or its model.zip)"
+            "`expert` ppo needs a checkpoint: ppo:PATH (a `demokit expert train` folder or its model.zip)"
         )
     path, _, flag = arg.partition("#")
     if flag not in ("", "stochastic", "deterministic"):
-        raise BadInput(f"--expert ppo:{arg}: unknown option #{flag} (use #stochastic)")
+        raise BadInput(f"`expert` ppo:{arg}: unknown option #{flag} (use #stochastic)")
     model_path, layout, manifest = read_expert_folder(path)
     if env_id not in layout.env_ids:
-        raise BadInput(f"--expert ppo:{path}: trained for {', '.join(layout.env_ids)}, not {env_id}")
+        raise BadInput(f"`expert` ppo:{path}: trained for {', '.join(layout.env_ids)}, not {env_id}")
     return PPOExpert(model_path, layout, manifest, env_id, deterministic=flag != "stochastic")

@@ -130,13 +130,13 @@ def _worker_env(env_id: str, layout_dict: dict, control_mode: str, max_episode_s
 
 def check_sim_backend(sim_backend: str) -> None:
     if sim_backend not in SIM_BACKENDS:
-        raise BadInput(f"--sim-backend: unknown backend {sim_backend!r} (choose {', '.join(SIM_BACKENDS)})")
+        raise BadInput(f"`sim_backend`: unknown backend {sim_backend!r} (choose {', '.join(SIM_BACKENDS)})")
     if sim_backend == "physx_cuda":
         import torch
 
         if not torch.cuda.is_available():
             raise Unavailable(
-                "--sim-backend physx_cuda needs a CUDA GPU and this machine has none; use physx_cpu"
+                "`sim_backend` physx_cuda needs a CUDA GPU and this machine has none; use physx_cpu"
             )
 
 

@@ -174,34 +174,32 @@ def _check(cfg: TrainConfig) -> None:
     from demokit.experts.ppo_env import check_sim_backend
     from demokit.sim import check_env_id
 
-    check_env_id(cfg.env_id, "--env")
+    check_env_id(cfg.env_id, "`env_id`")
     check_writable(Path(cfg.out), cfg.force, [cfg.init_from])
     check_sim_backend(cfg.sim_backend)
     ppo = cfg.ppo
     for name, v, lo in (
-        ("--timesteps", cfg.timesteps, 1),
-        ("--n-envs", cfg.n_envs, 1),
-        ("--seed", cfg.seed, 0),
-        ("--eval-every", cfg.eval_every, 1),
-        ("--eval-episodes", cfg.eval_episodes, 1),
-        ("--final-eval-episodes", cfg.final_eval_episodes, 1),
-        ("--n-steps", ppo.n_steps, 1),
-        ("--batch-size", ppo.batch_size, 2),  # SB3 asserts on a batch of 1 (normalized advantages)
+        ("`timesteps`", cfg.timesteps, 1),
+        ("`n_envs`", cfg.n_envs, 1),
+        ("`seed`", cfg.seed, 0),
+        ("`eval_every`", cfg.eval_every, 1),
+        ("`eval_episodes`", cfg.eval_episodes, 1),
+        ("`final_eval_episodes`", cfg.final_eval_episodes, 1),
+        ("`n_steps`", ppo.n_steps, 1),
+        ("`batch_size`", ppo.batch_size, 2),  # SB3 asserts on a batch of 1 (normalized advantages)
     ):
         if v < lo:
             raise BadInput(f"{name}: {v} must be at least {lo}")
     if ppo.n_steps * cfg.n_envs < 2:
-        raise BadInput(f"--n-steps {ppo.n_steps} x --n-envs {cfg.n_envs}: a rollout needs at least 2 steps")
+        raise BadInput(f"`n_steps` {ppo.n_steps} x `n_envs` {cfg.n_envs}: a rollout needs at least 2 steps")
     if ppo.batch_size > ppo.n_steps * cfg.n_envs:
         raise BadInput(f"batch size {ppo.batch_size} exceeds a rollout ({ppo.n_steps} x {cfg.n_envs} envs)")
     if cfg.keep not in KEEP_CHOICES:
-        raise BadInput(f"--keep: {cfg.keep!r} is not one of {', '.join(KEEP_CHOICES)}")
+        raise BadInput(f"`keep`: {cfg.keep!r} is not one of {', '.join(KEEP_CHOICES)}")
     if cfg.freeze and cfg.init_from is None:
-        raise BadInput("--freeze-layers needs --init-from (freezing random weights transfers nothing)")
+        raise BadInput("`freeze` needs `init_from` (freezing random weights transfers nothing)")
     if not 0 <= cfg.freeze <= len(ppo.net_arch) + 1:
-        raise BadInput(
-            f"--freeze-layers: {cfg.freeze} is not in 0..{len(ppo.net_arch) + 1} (hidden layers + heads)"
-        )
+        raise BadInput(f"`freeze`: {cfg.freeze} is not in 0..{len(ppo.net_arch) + 1} (hidden layers + heads)")
 
 
 def _seeds(cfg: TrainConfig) -> _Seeds:

@@ -153,7 +153,7 @@ class ScriptedExpert(Expert):
     def __init__(self, env_id: str, control_mode: str = "pd_ee_delta_pos"):
         if env_id not in PLANS:
             raise BadInput(
-                f"--expert scripted: no scripted controller for {env_id!r} (have: {', '.join(sorted(PLANS))})"
+                f"`expert` scripted: no scripted controller for {env_id!r} (have: {', '.join(sorted(PLANS))})"
             )
         self.env_id = env_id
         self.control_mode = control_mode
@@ -168,7 +168,7 @@ class ScriptedExpert(Expert):
     def reset(self, env: Any, seed: int) -> None:
         if env.unwrapped.control_mode not in self.control_modes:
             raise BadInput(
-                f"--expert scripted acts in {' or '.join(self.control_modes)}, "
+                f"`expert` scripted acts in {' or '.join(self.control_modes)}, "
                 f"not {env.unwrapped.control_mode!r}"
             )
         self.phase = 0
@@ -202,5 +202,5 @@ class ScriptedExpert(Expert):
 def make_scripted_expert(arg: str | None, env_id: str) -> ScriptedExpert:
     """Registry entry for ``--expert scripted`` (no argument)."""
     if arg:
-        raise BadInput(f"--expert scripted takes no argument (got 'scripted:{arg}')")
+        raise BadInput(f"`expert` scripted takes no argument (got 'scripted:{arg}')")
     return ScriptedExpert(env_id)

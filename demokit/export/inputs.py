@@ -57,14 +57,14 @@ def resolve_layout(
     if align not in ALIGNMENTS:
         raise BadInput(f"unknown alignment {align!r}: choose one of {', '.join(ALIGNMENTS)}")
     if layout is not None and pad_to:
-        raise BadInput("give --pad-to or --layout, not both")
+        raise BadInput("give `pad_to` or `layout_file`, not both")
     if layout is not None:
         lay = layout if isinstance(layout, Layout) else Layout.read(layout)
     else:
         tasks = _split_envs(pad_to) if pad_to else list(env_ids)
         for e in env_ids:
             if e not in tasks:
-                raise BadInput(f"--pad-to {','.join(tasks)} does not include {e}, the env of an input")
+                raise BadInput(f"`pad_to` {','.join(tasks)} does not include {e}, the env of an input")
         action_dims = {e: env_facts(e, control_mode)[0] for e in tasks}
         lay = layout_for(tasks, align, action_dims, own)
     missing = [e for e in env_ids if e not in lay.tasks]

@@ -48,9 +48,9 @@ def mixture_repeats(base_frames: int, target_lengths: list[int], share: float, s
     """Copies of each target episode so target frames make up ``share`` of all frames (as near as whole
     episodes allow). Every target episode appears at least once; base data is never cut."""
     if not 0.0 < share < 1.0:
-        raise BadInput(f"--mix {share}: the target share must be between 0 and 1 (exclusive)")
+        raise BadInput(f"`mix` {share}: the target share must be between 0 and 1 (exclusive)")
     if not target_lengths:
-        raise BadInput("--mix needs target episodes")
+        raise BadInput("`mix` needs target episodes")
     want = share * base_frames / (1.0 - share)
     total = float(sum(target_lengths))
     k = max(1, int(math.floor(want / total)))
@@ -77,7 +77,7 @@ def plan_episodes(
     if mix is None:
         return plan, None
     if len(sources) < 2:
-        raise BadInput("--mix needs at least two inputs: BASE [BASE ...] TARGET")
+        raise BadInput("`mix` needs at least two inputs: BASE [BASE ...] TARGET")
     base = [p for p in plan if p.role == "base"]
     target = [p for p in plan if p.role == "target"]
     base_frames = sum(p.length for p in base)
@@ -206,10 +206,10 @@ def _check_common(sources: list, common: Common, overrides: dict[str, str]) -> i
     unknown = [e for e in overrides if e != "*" and e not in lay.env_ids]
     if unknown:
         raise BadInput(
-            f"--task {unknown[0]}=...: {unknown[0]} is not a task of this export ({', '.join(lay.env_ids)})"
+            f"`task` {unknown[0]}=...: {unknown[0]} is not a task of this export ({', '.join(lay.env_ids)})"
         )
     if common.stats not in STATS_CHOICES:
-        raise BadInput(f"unknown --stats {common.stats!r}: choose one of {', '.join(STATS_CHOICES)}")
+        raise BadInput(f"unknown `stats` {common.stats!r}: choose one of {', '.join(STATS_CHOICES)}")
     return next(iter(fps_by_env.values()))
 
 
@@ -260,7 +260,7 @@ def _union(
     lacking = [e for e in common.layout.env_ids if e not in acc.env_ids]
     if lacking:
         raise BadInput(
-            f"--stats union needs data of every task in the layout; none for {', '.join(lacking)}: "
-            "export all tasks' inputs together, pass --stats-from PATH, or use --stats own"
+            f"`stats` union needs data of every task in the layout; none for {', '.join(lacking)}: "
+            "export all tasks' inputs together, pass `stats_from` PATH, or use `stats` own"
         )
     return acc, paths

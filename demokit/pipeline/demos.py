@@ -41,10 +41,10 @@ def choose_source(fixtures: Path | None, choice: str = "auto") -> DemoSource:
     from demokit.sources.demo_folder import PIPELINE_KIND, maniskill_demo_root, pipeline_demos
 
     if choice not in SOURCE_CHOICES:
-        raise BadInput(f"--source {choice}: choose one of {', '.join(SOURCE_CHOICES)}")
+        raise BadInput(f"`source` {choice}: choose one of {', '.join(SOURCE_CHOICES)}")
     wanted = f"<env>/{PIPELINE_KIND}/trajectory.h5 and .json for {' and '.join(TASKS)}"
     if choice == "fixtures" and fixtures is None:
-        raise BadInput("--source fixtures: name the folder with --fixtures DIR")
+        raise BadInput("`source` fixtures: name the folder with `fixtures` DIR")
     if (
         choice in ("auto", "fixtures")
         and fixtures is not None
@@ -52,7 +52,7 @@ def choose_source(fixtures: Path | None, choice: str = "auto") -> DemoSource:
     ):
         files = pipeline_demos(fixtures, TASKS)
         if files is None:
-            raise BadInput(f"--fixtures {fixtures}: must hold {wanted}")
+            raise BadInput(f"`fixtures` {fixtures}: must hold {wanted}")
         return DemoSource("fixtures", Path(fixtures), files)
     ms = maniskill_demo_root()
     if choice in ("auto", "maniskill"):
@@ -60,9 +60,9 @@ def choose_source(fixtures: Path | None, choice: str = "auto") -> DemoSource:
         if files is not None:
             return DemoSource("maniskill", ms, files)
         if choice == "maniskill":
-            raise BadInput(f"--source maniskill: {ms} lacks {wanted}; `demokit fetch ENV` downloads them")
+            raise BadInput(f"`source` maniskill: {ms} lacks {wanted}; `demokit fetch ENV` downloads them")
     if choice == "scripted":
-        return DemoSource("scripted", why="--source scripted")
+        return DemoSource("scripted", why="`source` scripted")
     where = f" at {fixtures}" if fixtures is not None else ""
     return DemoSource(
         "scripted", why=f"no fixtures folder{where} and no ManiSkill demos of both tasks in {ms}"

@@ -149,9 +149,9 @@ class ReplayOptions:
 
     def check(self) -> None:
         if self.count is not None and self.count < 1:
-            raise BadInput(f"--count {self.count}: give a positive number of episodes to replay")
+            raise BadInput(f"`count` {self.count}: give a positive number of episodes to replay")
         if self.workers < 1:
-            raise BadInput(f"--workers {self.workers}: give at least 1 worker")
+            raise BadInput(f"`workers` {self.workers}: give at least 1 worker")
 
     def maniskill_args(self) -> dict[str, Any]:
         return maniskill_args(
@@ -224,7 +224,7 @@ def _replay_shards(run: _Run, tmp: Path) -> _Assembler:
     if not asm.id_map:
         raise BadInput(
             f"{run.source.h5_path}: none of the {len(run.records)} episodes replayed successfully to "
-            f"{run.control_mode} + {run.obs_mode}; nothing written (--keep-failed keeps failed replays)"
+            f"{run.control_mode} + {run.obs_mode}; nothing written (`keep_failed` keeps failed replays)"
         )
     shutil.rmtree(shard_root)
     return asm

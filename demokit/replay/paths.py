@@ -40,7 +40,7 @@ def replay_paths(
     opts = _with_defaults(opts, ws)
     control_mode, obs_mode = opts.control_mode, opts.obs_mode
     if not control_mode and not obs_mode:
-        raise BadInput("demokit replay: give --control-mode and/or --obs-mode")
+        raise BadInput("demokit replay: give `control_mode` and/or `obs_mode`")
     if path is None:
         if ws is None:
             raise BadInput("demokit replay: give PATH (or run inside a workspace to replay its sources)")
@@ -49,7 +49,7 @@ def replay_paths(
             raise BadInput(f"{ws.root}: the workspace lists no sources; give PATH")
         if out is not None and len(sources) > 1:
             raise BadInput(
-                "demokit replay: --out names one folder; give PATH too (the workspace has several)"
+                "demokit replay: `out` names one folder; give PATH too (the workspace has several)"
             )
     else:
         sources = [Path(path)]
@@ -63,7 +63,7 @@ def replay_paths(
             kw_om = obs_mode or info["env_kwargs"].get("obs_mode", "none")
             o = default_out(ws, s, kw_om, kw_cm)
         else:
-            raise BadInput("demokit replay: give --out DIR (or run inside a workspace)")
+            raise BadInput("demokit replay: give `out` DIR (or run inside a workspace)")
         jobs.append((s, o))
     return [replay_file(s, o, opts, force=force) for s, o in jobs]
 

@@ -85,7 +85,7 @@ def expand_source(spec: str, envs: Sequence[str] = ()) -> list[str]:
     if not found:
         which = f" of {', '.join(envs)}" if envs else ""
         raise BadInput(
-            f"--source {spec}: no ManiSkill demos{which} in {root} (<env>/<kind>/trajectory.h5 and .json); "
+            f"`sources` {spec}: no ManiSkill demos{which} in {root} (<env>/<kind>/trajectory.h5 and .json); "
             "`demokit fetch ENV` downloads them"
         )
     return [str(d.path) for d in found]

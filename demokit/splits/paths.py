@@ -48,10 +48,10 @@ def subsample_jobs(path: str | Path | None, out: str | Path | None) -> list[tupl
         if out is not None:
             return [(Path(path), Path(out))]
         if ws is None:
-            raise BadInput("demokit subsample: give --out DIR (or run inside a workspace)")
+            raise BadInput("demokit subsample: give `out` DIR (or run inside a workspace)")
         return [(Path(path), split_root_for(ws, path))]
     if ws is None:
-        raise BadInput("demokit subsample: give PATH and --out (or run inside a workspace)")
+        raise BadInput("demokit subsample: give PATH and `out` (or run inside a workspace)")
     demos = workspace_demos(ws)
     if not demos:
         raise BadInput(
@@ -68,5 +68,5 @@ def merge_out(paths: list[str | Path], out: str | Path | None) -> Path:
         return Path(out)
     ws = find_workspace()
     if ws is None:
-        raise BadInput("demokit merge: give --out DIR (or run inside a workspace)")
+        raise BadInput("demokit merge: give `out` DIR (or run inside a workspace)")
     return ws.demo_dir(read_env_info(paths[0])["env_id"], "merged")

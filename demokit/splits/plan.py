@@ -88,7 +88,7 @@ def val_count(val: int | float | None, n_eligible: int) -> int:
     """Validation episodes for ``--val N`` (a count) or ``--val 0.1`` (a fraction of the eligible)."""
     if val is None:
         return 0
-    bad = BadInput(f"--val {val}: give a count (>= 1) or a fraction between 0 and 1")
+    bad = BadInput(f"`val` {val}: give a count (>= 1) or a fraction between 0 and 1")
     if isinstance(val, float):
         if not 0 < val < 1:
             raise bad
@@ -121,19 +121,19 @@ def plan_seed(
 ) -> SeedPlan:
     """Check the sizes against the eligible episodes and cut the prefixes; raises BadInput when impossible."""
     if seed < 0:
-        raise BadInput(f"--seed {seed}: split seeds must be >= 0")
+        raise BadInput(f"`seed` {seed}: split seeds must be >= 0")
     if not elig.ids:
         raise BadInput(f"no eligible episodes ({elig.describe(total)}); nothing written")
     n_val = val_count(val, len(elig.ids))
     pool = len(elig.ids) - n_val
     if n_val and pool < 1:
-        raise BadInput(f"--val {val} leaves no training episodes ({elig.describe(total)}); nothing written")
+        raise BadInput(f"`val` {val} leaves no training episodes ({elig.describe(total)}); nothing written")
     for n in sizes:
         if n < 1:
-            raise BadInput(f"--n {n}: a subset needs at least 1 episode; nothing written")
+            raise BadInput(f"`n` {n}: a subset needs at least 1 episode; nothing written")
         if n > pool:
-            what = f"{pool} eligible episodes left after --val {n_val}" if n_val else elig.describe(total)
-            raise BadInput(f"--n {n} is larger than the {what}; nothing written")
+            what = f"{pool} eligible episodes left after `val` {n_val}" if n_val else elig.describe(total)
+            raise BadInput(f"`n` {n} is larger than the {what}; nothing written")
     order = permutation(elig.ids, seed)
     return SeedPlan(seed, order, n_val, {n: order[:n] for n in sorted(set(sizes))})
 
@@ -149,14 +149,14 @@ def parse_int_list(text: str, what: str) -> list[int]:
             continue
         m = _RANGE.match(part)
         if m is None:
-            raise BadInput(f"--{what} {text!r}: expected numbers and ranges like 25,50,100 or 0-4")
+            raise BadInput(f"`{what}` {text!r}: expected numbers and ranges like 25,50,100 or 0-4")
         a = int(m.group(1))
         b = int(m.group(2)) if m.group(2) is not None else a
         if b < a:
-            raise BadInput(f"--{what} {text!r}: range {a}-{b} runs backwards")
+            raise BadInput(f"`{what}` {text!r}: range {a}-{b} runs backwards")
         out.extend(x for x in range(a, b + 1) if x not in out)
     if not out:
-        raise BadInput(f"--{what} {text!r}: no values")
+        raise BadInput(f"`{what}` {text!r}: no values")
     return out
 
 
@@ -167,7 +167,7 @@ def parse_val(text: str | None) -> int | float | None:
     try:
         v = float(text)
     except ValueError as e:
-        raise BadInput(f"--val {text!r}: give a count (>= 1) or a fraction between 0 and 1") from e
+        raise BadInput(f"`val` {text!r}: give a count (>= 1) or a fraction between 0 and 1") from e
     if "." not in str(text) and v.is_integer():
         return int(v)
     return v

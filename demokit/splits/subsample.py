@@ -144,7 +144,7 @@ def subsample_many(
         seen: set[Path] = set()
         for _, folder, *_ in targets:
             if folder.resolve() in seen:
-                raise BadInput(f"{folder}: two sources would write the same split; give --out per source")
+                raise BadInput(f"{folder}: two sources would write the same split; give `out` per source")
             seen.add(folder.resolve())
         guard_outputs([t[1] for t in targets], [job.src.h5_path for job in planned], force)
         results = []

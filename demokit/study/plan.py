@@ -55,7 +55,7 @@ def check_config(cfg: StudyConfig, out: Path, force: bool) -> None:
     text = cfg.path.read_text()
     if copy.is_file() and copy.read_text() != text and not force:
         raise OutputExists(
-            f"{out}: holds a study run with a different config; pass another --out, or --force to continue "
+            f"{out}: holds a study run with a different config; pass another `out`, or `force` to continue "
             "this folder with the new config"
         )
     out.mkdir(parents=True, exist_ok=True)

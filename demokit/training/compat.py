@@ -35,7 +35,7 @@ def check_init_compatible(ckpt: Checkpoint, data: DatasetFacts) -> None:
     ]
     if diffs:
         raise BadInput(
-            f"--init-from {ckpt.pretrained}: shapes differ ({'; '.join(diffs)}); checkpoint has the "
+            f"`init_from` {ckpt.pretrained}: shapes differ ({'; '.join(diffs)}); checkpoint has the "
             f"{_layout_desc(ckpt.layout)}, the dataset the {_layout_desc(data.layout)}: {hint}"
         )
     if ckpt.layout is not None and data.layout is not None:
@@ -44,7 +44,7 @@ def check_init_compatible(ckpt: Checkpoint, data: DatasetFacts) -> None:
         )
         if mismatched:
             raise BadInput(
-                f"--init-from {ckpt.pretrained}: same shapes but the dimensions mean different things "
+                f"`init_from` {ckpt.pretrained}: same shapes but the dimensions mean different things "
                 f"({', '.join(mismatched)} differ: checkpoint {_layout_desc(ckpt.layout)}, dataset "
                 f"{_layout_desc(data.layout)}): {hint}"
             )

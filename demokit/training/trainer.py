@@ -131,12 +131,12 @@ def _override(args: list[str], extra: list[str]) -> list[str]:
 
 def _check_device(device: str) -> None:
     if device not in DEVICES:
-        raise BadInput(f"--device {device}: choose one of {', '.join(DEVICES)}")
+        raise BadInput(f"`device` {device}: choose one of {', '.join(DEVICES)}")
     if device == "cuda":
         import torch
 
         if not torch.cuda.is_available():
-            raise Unavailable("--device cuda: torch finds no CUDA GPU on this machine; use --device cpu")
+            raise Unavailable("`device` cuda: torch finds no CUDA GPU on this machine; use `device` cpu")
 
 
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -196,16 +196,16 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     """Train a policy on a LeRobot export with LeRobot's trainer and write the run folder atomically."""
     check_writable(cfg.out, cfg.force, [cfg.dataset, cfg.init_from])  # demokit.outguard, before any work
     if cfg.policy not in POLICIES:
-        raise BadInput(f"--policy {cfg.policy}: demokit trains {', '.join(POLICIES)}")
+        raise BadInput(f"`policy` {cfg.policy}: demokit trains {', '.join(POLICIES)}")
     _check_device(cfg.device)
     p = preset(cfg.preset_name)
     steps = cfg.steps if cfg.steps is not None else p["steps"]
     if steps < 1:
-        raise BadInput(f"--steps {steps}: need at least one gradient step")
+        raise BadInput(f"`steps` {steps}: need at least one gradient step")
     from demokit.seeds import MAX_SEED
 
     if not 0 <= cfg.seed <= MAX_SEED:
-        raise BadInput(f"--seed {cfg.seed}: a training seed must be between 0 and {MAX_SEED}")
+        raise BadInput(f"`seed` {cfg.seed}: a training seed must be between 0 and {MAX_SEED}")
     check_dataset(cfg.dataset)  # the gate every command passes: info.json, parquet, each episode's schema
     data = read_dataset(cfg.dataset)
     check_finite_dataset(data.root)

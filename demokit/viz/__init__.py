@@ -40,7 +40,7 @@ def write_recording(
         out = default_out(path)
     out = Path(out)
     if out.suffix != ".rrd":
-        raise BadInput(f"--out {out}: a Rerun recording must end in .rrd")
+        raise BadInput(f"`out` {out}: a Rerun recording must end in .rrd")
     check_writable(out, force, [path])
     view, eps, findings = _open(path, episodes, with_findings, load)
     try:

@@ -21,9 +21,9 @@ def parse_episodes(spec: str) -> list[int]:
             else:
                 out.append(int(part))
         except ValueError:
-            raise BadInput(f"--episodes {spec!r}: {part!r} is not an id or a range like 0-9") from None
+            raise BadInput(f"`spec` {spec!r}: {part!r} is not an id or a range like 0-9") from None
     if not out:
-        raise BadInput(f"--episodes {spec!r}: names no episode")
+        raise BadInput(f"`spec` {spec!r}: names no episode")
     return list(dict.fromkeys(out))
 
 
@@ -35,5 +35,5 @@ def select(available: list[int], spec: str | None) -> list[int]:
     have = set(available)
     missing = [i for i in want if i not in have]
     if missing:
-        raise BadInput(f"--episodes: no episode {missing[0]} in this dataset ({len(available)} episodes)")
+        raise BadInput(f"`spec`: no episode {missing[0]} in this dataset ({len(available)} episodes)")
     return want

@@ -177,9 +177,9 @@ def test_frozen_layers_unchanged_after_training(pick_expert, tmp_path):
 
 
 def test_freeze_layers_bad_values(pick_expert, tmp_path):
-    with pytest.raises(BadInput, match="freeze-layers"):
+    with pytest.raises(BadInput, match="`freeze`"):
         _tiny(PUSH_ID, tmp_path / "a", init_from=pick_expert, freeze=4)
-    with pytest.raises(BadInput, match="needs --init-from"):
+    with pytest.raises(BadInput, match="needs `init_from`"):
         _tiny(PUSH_ID, tmp_path / "b", freeze=1)
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
@@ -294,7 +294,7 @@ def test_keep_best_writes_and_evaluates_the_best_curve_points_weights(tmp_path, 
 
 
 def test_keep_refuses_unknown_choice(tmp_path):
-    with pytest.raises(BadInput, match="--keep: 'middle'"):
+    with pytest.raises(BadInput, match="`keep`: 'middle'"):
         _tiny(PUSH_ID, tmp_path / "e", keep="middle")
 
 

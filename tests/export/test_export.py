@@ -299,7 +299,7 @@ def test_bad_inputs_are_refused_with_one_line(tmp_path_factory, tmp_path, run_cl
     with pytest.raises(BadInput, match="union needs data of every task"):
         export_dataset([state_replay(tmp_path_factory, "PickCube-v1")], "zarr", tmp_path / "u", pad_to=UNION)
     existing = union_export(tmp_path_factory, "PickCube-v1", "zarr")
-    with pytest.raises(OutputExists, match="--force"):
+    with pytest.raises(OutputExists, match="`force`"):
         export_dataset([state_replay(tmp_path_factory, "PickCube-v1")], "zarr", existing)
     rc, _, err = run_cli(
         "export", state_replay(tmp_path_factory, "PickCube-v1"), "--format", "zarr", "--out", existing
