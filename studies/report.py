@@ -40,15 +40,18 @@ def table(name: str) -> str:
     lines = [
         f"### {name}",
         "",
-        f"{study.metric}, 50 unseen evaluation seeds per checkpoint; mean ± sd over seeds (how many seeds).",
+        f"{study.metric}, 50 unseen evaluation seeds per checkpoint; mean ± sd over the seeds whose runs are "
+        "evaluated at every checkpoint (how many; the checkpoints column also shows runs still in progress).",
         "",
         "| condition | seeds | checkpoints | saturation | steps to 50% | steps to 80% |",
         "|---|---|---|---|---|---|",
     ]
     for cond in study.curves:
-        curves = study.seed_curves(cond)
+        every = study.seed_curves(cond)
+        full = max(len(c) for c in every)  # a run with fewer checkpoints is still being evaluated
+        curves = [c for c in every if len(c) == full]
         sats = [x for x in (saturation(c) for c in curves) if x is not None]
-        done = "/".join(str(len(c)) for c in curves)
+        done = "/".join(str(len(c)) for c in every)
         lines.append(
             f"| {cond} | {len(curves)} | {done} | {_mean_sd(sats, 2)} | {_steps(curves, 0.5)} | "
             f"{_steps(curves, 0.8)} |"
