@@ -159,7 +159,7 @@ def cpu_threads(jobs: int = 1) -> int:
 
 
 def _run_lerobot(
-    args: list[str], log_path: Path, total: int, ema: float, threads: int
+    args: list[str], log_path: Path, total: int, ema: float, threads: int, label: str = "train"
 ) -> tuple[int, deque[str], float | None, float]:
     """Run LeRobot's trainer (with demokit's EMA and finiteness guard around it); its output goes to the log,
     a progress bar follows its step counter."""
@@ -174,7 +174,7 @@ def _run_lerobot(
     tail: deque[str] = deque(maxlen=30)
     loss, done = None, 0
     t0 = time.perf_counter()
-    with log_path.open("w") as log, bar(total, "train", "steps") as steps_bar:
+    with log_path.open("w") as log, bar(total, label, "steps") as steps_bar:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         assert proc.stdout is not None
         for raw in proc.stdout:
@@ -216,7 +216,7 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     with atomic_dir(out, force=cfg.force) as tmp:
         args = lerobot_args(cfg, data, tmp / LEROBOT_DIR, source.pretrained if source else None)
         rc, tail, loss, seconds = _run_lerobot(
-            args, tmp / LOG_FILE, steps, ema_power(p), cpu_threads(cfg.jobs)
+            args, tmp / LOG_FILE, steps, ema_power(p), cpu_threads(cfg.jobs), f"train {out.name}"
         )
         if rc == NONFINITE_EXIT:
             line = next((ln for ln in reversed(tail) if NONFINITE_MARK in ln), "non-finite loss")
