@@ -195,3 +195,21 @@ def test_rgb_file_in_a_union_layout_pads_the_fields_it_lacks(replayed, tmp_path_
 
     ep = next(iter(ZarrSource(r.out)))
     assert not ep.obs[ENV_STATE][:, pads].any()
+
+
+@pytest.mark.slow
+def test_an_rgbd_export_trains_with_depth_as_a_state_feature(replayed, tmp_path):
+    """LeRobot types `observation.depth.<cam>` as STATE (any observation.* that is not an image or the
+    environment state): training runs, the camera is VISUAL, depth is carried but not fed to the network."""
+    import json
+
+    from demokit.export import export_dataset
+    from demokit.training.trainer import TrainConfig, train_policy
+
+    export_dataset([replayed("rgbd")], "lerobot", tmp_path / "rgbd")
+    r = train_policy(TrainConfig(dataset=tmp_path / "rgbd", out=tmp_path / "run", preset="small", steps=2))
+    assert r.steps == 2 and r.final_loss is not None
+    config = tmp_path / "run" / "lerobot" / "checkpoints" / "000002" / "pretrained_model" / "config.json"
+    features = json.loads(config.read_text())["input_features"]
+    assert features["observation.images.base_camera"]["type"] == "VISUAL"
+    assert features["observation.depth.base_camera"] == {"type": "STATE", "shape": [128, 128, 1]}
