@@ -85,3 +85,11 @@ def test_main_job_tiny_without_fixtures(tmp_path, monkeypatch, run_cli):
         assert len(train_seeds) == 6 and min(train_seeds) >= GENERATION_SEED_BASE
         report = json.loads((ws / "runs" / f"eval-{env}" / "report.json").read_text())
         assert not train_seeds & set(report["seeds"]) and min(report["seeds"]) >= EVAL_SEED_BASE
+
+
+def test_a_task_trains_on_as_many_eligible_demos_as_there_are_up_to_the_largest_size():
+    from demokit.pipeline.train_data import train_size
+
+    assert train_size([25, 100], 120) == 100
+    assert train_size([25, 100], 98) == 98  # e.g. 100 replayed demos, two of them repeating a seed
+    assert train_size([3], 2) == 2

@@ -35,13 +35,21 @@ def source_kind(ws: Workspace, env_id: str) -> str:
     return "recorded demos" if ws.sources.get(env_id) else "scripted demos"
 
 
+def train_size(sizes: list[int], available: int) -> int:
+    """The profile's largest split size, or all the source's eligible episodes when it has fewer."""
+    return min(max(sizes), available)
+
+
 def train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
-    """The LeRobot export a task trains on, made (split, then export) when missing or with ``force``."""
+    """The LeRobot export a task trains on, made (split, then export) when missing or with ``force``: the
+    profile's largest size, or fewer when the demos have fewer eligible episodes (e.g. ``--replay-count 100``
+    of demos with two repeated seeds trains on n98)."""
     from demokit.export import export_dataset
-    from demokit.splits.subsample import SplitGrid, subsample
+    from demokit.splits.subsample import SplitGrid, eligible_episodes, subsample
     from demokit.workspace import split_dirname
 
-    size, seed = max(cfg.value("sizes", ws)), list(cfg.value("seeds", ws))[0]
+    seed = list(cfg.value("seeds", ws))[0]
+    size = train_size(list(cfg.value("sizes", ws)), eligible_episodes(train_source(ws, env_id)))
     root = ws.dir("runs") / TRAIN_DATA / env_id
     name = split_dirname(size, seed)
     export = root / f"lerobot-{name}"

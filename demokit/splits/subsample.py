@@ -90,6 +90,12 @@ def _as_list(x: int | Sequence[int], what: str) -> list[int]:
     return [int(v) for v in vals]
 
 
+def eligible_episodes(source: Path | str) -> int:
+    """How many episodes of ``source`` a split may draw from by default (successful, first of each seed)."""
+    with open_for_copy(source) as src:
+        return len(eligible(src.records, success=_final_success(src)).ids)
+
+
 def _final_success(src: ManiSkillSource) -> list[bool | None]:
     """Per record: the ``.json``'s success, else the last step of the ``.h5``'s success array, else None."""
     out: list[bool | None] = []
