@@ -38,6 +38,11 @@ def stream_key(stream: str) -> str:
     return DEPTH_PREFIX + stream.removesuffix(DEPTH_SUFFIX) if is_depth(stream) else IMAGE_PREFIX + stream
 
 
+def video_streams(frames: Frames) -> dict[str, np.ndarray]:
+    """An episode's LeRobot video features: {video key: (T, H, W, 3) frames}; depth stays a parquet feature."""
+    return {stream_key(s): a for s, a in frames.images.items() if not is_depth(s)}
+
+
 def lerobot_features(
     layout: Layout, cameras: dict[str, tuple[int, ...]] | None = None, names: list[str] | None = None
 ) -> dict[str, dict]:
@@ -224,14 +229,11 @@ class LeRobotWriter:
             buf[key] = frames.arrays[key]
         for key in (REWARD, DONE, SUCCESS):
             buf[key] = frames.arrays[key].reshape(T)
-        videos = {}
+        videos = video_streams(frames)
         for stream, arr in frames.images.items():
             key = stream_key(stream)
-            if is_depth(stream):
-                buf[key] = arr
-            else:
-                buf[key] = [None] * T  # a placeholder, as LeRobot's streaming path keeps (no parquet column)
-                videos[key] = arr
+            # a video gets a placeholder, as LeRobot's streaming path keeps (no parquet column)
+            buf[key] = [None] * T if key in videos else arr
         if self.encoder is not None:
             self.encoder.set_episode(videos, encoded)
         try:

@@ -103,15 +103,17 @@ def codec_options(vcodec: str) -> dict[str, str]:
 Encoded = dict[str, tuple[Path, dict[str, np.ndarray]]]  # video key -> (temporary mp4, statistics)
 
 
+def encode_video(key: str, frames: np.ndarray, folder: Path, fps: int, vcodec: str) -> tuple[Path, dict]:
+    """One camera's frames encoded into a new temporary folder under ``folder``, with their statistics."""
+    tmp = Path(tempfile.mkdtemp(dir=folder, prefix=".video-"))
+    path = tmp / f"{key.replace('/', '_')}.mp4"
+    encode(frames, path, fps, vcodec)
+    return path, image_stats(frames)
+
+
 def encode_episode(videos: dict[str, np.ndarray], folder: Path, fps: int, vcodec: str) -> Encoded:
-    """Each camera's frames encoded into a temporary folder under ``folder``, with its statistics."""
-    out: Encoded = {}
-    for key, frames in videos.items():
-        tmp = Path(tempfile.mkdtemp(dir=folder, prefix=".video-"))
-        path = tmp / f"{key.replace('/', '_')}.mp4"
-        encode(frames, path, fps, vcodec)
-        out[key] = (path, image_stats(frames))
-    return out
+    """Each camera's frames encoded (``encode_video``), one after another."""
+    return {key: encode_video(key, frames, folder, fps, vcodec) for key, frames in videos.items()}
 
 
 class EpisodeVideoEncoder:
@@ -133,20 +135,16 @@ class EpisodeVideoEncoder:
         if encoded:
             self._dirs.extend(path.parent for path, _ in encoded.values())
 
-    def _one(self, key: str, frames: np.ndarray) -> tuple[Path, dict[str, np.ndarray]]:
-        tmp = Path(tempfile.mkdtemp(dir=self.root, prefix=".video-"))
-        self._dirs.append(tmp)
-        path = tmp / f"{key.replace('/', '_')}.mp4"
-        encode(frames, path, self.fps, self.vcodec)
-        return path, image_stats(frames)
-
     def finish_episode(self) -> Encoded:
         if self._encoded is not None:
             done, self._encoded, self._frames = self._encoded, None, {}
             return done
-        futures = {k: self._pool.submit(self._one, k, v) for k, v in self._frames.items()}
+        args = (self.root, self.fps, self.vcodec)
+        futures = {k: self._pool.submit(encode_video, k, v, *args) for k, v in self._frames.items()}
         self._frames = {}
-        return {k: f.result() for k, f in futures.items()}
+        done = {k: f.result() for k, f in futures.items()}
+        self._dirs.extend(path.parent for path, _ in done.values())
+        return done
 
     def cleanup(self) -> None:
         """Remove the temporary folders (``save_episode`` has moved their videos into the dataset)."""

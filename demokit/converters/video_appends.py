@@ -24,6 +24,7 @@ class DeferredAppends:
     def __init__(self, root: Path):
         self.hold = Path(root) / HOLD
         self.pending: dict[Path, list[Path]] = {}
+        self._held_mb: dict[Path, float] = {}  # per file: the size of its held episodes, kept as they come
         self._held = 0
 
     def concatenate(self, inputs: list[Path], output: Path, overwrite: bool = True) -> None:
@@ -36,19 +37,21 @@ class DeferredAppends:
 
             concatenate_video_files(list(inputs), output, overwrite)
             return
+        from lerobot.datasets.utils import get_file_size_in_mb
+
         self.hold.mkdir(exist_ok=True)
         for episode in rest:
             kept = self.hold / f"{self._held:06d}.mp4"
             shutil.move(str(episode), str(kept))
             self._held += 1
             self.pending.setdefault(output, []).append(kept)
+            self._held_mb[output] = self._held_mb.get(output, 0.0) + get_file_size_in_mb(kept)
 
     def size_in_mb(self, path: Path) -> float:
         """``get_file_size_in_mb`` of a file with its held episodes counted in."""
         from lerobot.datasets.utils import get_file_size_in_mb
 
-        held = self.pending.get(Path(path), [])
-        return get_file_size_in_mb(Path(path)) + sum(get_file_size_in_mb(p) for p in held)
+        return get_file_size_in_mb(Path(path)) + self._held_mb.get(Path(path), 0.0)
 
     def flush(self) -> None:
         """Concatenate every file with its held episodes (LeRobot's function, one call a file)."""
@@ -56,5 +59,5 @@ class DeferredAppends:
 
         for output, episodes in self.pending.items():
             concatenate_video_files([output, *episodes], output)
-        self.pending = {}
+        self.pending, self._held_mb = {}, {}
         shutil.rmtree(self.hold, ignore_errors=True)

@@ -15,16 +15,11 @@ import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from demokit.converters.frames import Frames, is_depth
-from demokit.converters.lerobot import stream_key
+from demokit.converters.frames import Frames
+from demokit.converters.lerobot import video_streams
 from demokit.converters.video import Encoded, encode_episode
 
 _DONE = object()
-
-
-def video_streams(frames: Frames) -> dict[str, object]:
-    """The LeRobot video features of an episode: {video key: (T, H, W, 3) frames} (depth stays parquet)."""
-    return {stream_key(s): a for s, a in frames.images.items() if not is_depth(s)}
 
 
 class VideoPrefetch:

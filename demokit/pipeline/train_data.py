@@ -48,14 +48,14 @@ def train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
     from demokit.splits.subsample import SplitGrid, eligible_episodes, subsample
     from demokit.workspace import split_dirname
 
-    seed = list(cfg.value("seeds", ws))[0]
-    size = train_size(list(cfg.value("sizes", ws)), eligible_episodes(train_source(ws, env_id)))
+    source, seed = train_source(ws, env_id), list(cfg.value("seeds", ws))[0]
+    size = train_size(list(cfg.value("sizes", ws)), eligible_episodes(source))
     root = ws.dir("runs") / TRAIN_DATA / env_id
     name = split_dirname(size, seed)
     export = root / f"lerobot-{name}"
     if (export / "manifest.json").is_file() and not cfg.force:
         return export
-    subsample(train_source(ws, env_id), root, SplitGrid.of([size], [seed]), force=True)
+    subsample(source, root, SplitGrid.of([size], [seed]), force=True)
     export_dataset(
         [root / name / f"{TRAJECTORY_STEM}.h5"],
         "lerobot",

@@ -11,6 +11,7 @@ import pytest
 
 from demokit.converters.frames import ACTION, DONE, REWARD, SUCCESS, Frames
 from demokit.converters.video import CRF, GOP, H264_OPTIONS, image_stats
+from demokit.converters.video_appends import HOLD
 from demokit.converters.video_prefetch import VideoPrefetch
 from demokit.layout import ENV_STATE, STATE, Field, Layout, TaskFields
 
@@ -113,31 +114,18 @@ def test_deferred_appends_give_the_packets_and_files_of_appending_episode_by_epi
     episodes = [_frames(i, T=5 + i) for i in range(4)]
     roots = {}
     for name in ("deferred", "per-episode"):
-        if name == "per-episode":
-            monkeypatch.setattr("demokit.converters.video_appends.DeferredAppends.__init__", _no_hold)
+        if name == "per-episode":  # no DeferredAppends: LeRobot's own append per episode
+            monkeypatch.setattr("demokit.converters.video_appends.DeferredAppends", lambda root: None)
         root = roots[name] = tmp_path / name
         with LeRobotWriter(root, f"t/{name}", 20, layout, {"cam": (16, 16, 3)}) as w:
+            assert (w.appends is None) == (name == "per-episode")
             for fr in episodes:
                 w.write(fr)
-        assert not (root / lr_hold()).exists()  # nothing held is left in the dataset
+            held = sum(len(v) for v in w.appends.pending.values()) if w.appends else 0
+            assert held == (3 if name == "deferred" else 0)  # episodes 1-3 wait for the one concatenation
+        assert not (root / HOLD).exists()  # nothing held is left in the dataset
     (a, b) = (sorted(r.rglob("*.mp4")) for r in roots.values())
     assert len(a) == len(b) == 1 and _packets(a[0]) == _packets(b[0])
     da, db = (_digest(r) for r in roots.values())
     videos = {k for k in da if k.endswith(".mp4")}
     assert {k: v for k, v in da.items() if k not in videos} == {k: v for k, v in db.items() if k not in videos}
-
-
-def lr_hold() -> str:
-    from demokit.converters.video_appends import HOLD
-
-    return HOLD
-
-
-def _no_hold(self, root):
-    """A DeferredAppends that appends at once (LeRobot's own per-episode path)."""
-    from demokit.converters.video_appends import HOLD
-
-    self.hold, self.pending, self._held = Path(root) / HOLD, {}, 0
-    from lerobot.datasets.video_utils import concatenate_video_files
-
-    self.concatenate = concatenate_video_files
