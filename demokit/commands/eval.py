@@ -31,6 +31,12 @@ from demokit.evaluation.evaluate import DEFAULT_ENVS, DEFAULT_INFERENCE_STEPS, D
     help="Denoising steps per action chunk (diffusion policies).",
 )
 @click.option(
+    "--action-steps",
+    type=click.IntRange(min=1),
+    help="Actions executed from each predicted chunk before the policy predicts again (default: the "
+    "policy's n_action_steps).",
+)
+@click.option(
     "--sampler",
     type=click.Choice(["ddpm", "ddim"]),
     default=DEFAULT_SAMPLER,
@@ -62,6 +68,7 @@ def command(
     envs: int,
     workers: int | None,
     inference_steps: int,
+    action_steps: int | None,
     sampler: str,
     precision: str,
     max_episode_steps: int | None,
@@ -88,6 +95,7 @@ def command(
         seed=seed,
         envs=workers or envs,
         inference_steps=inference_steps,
+        action_steps=action_steps,
         sampler=sampler,
         precision=precision,
         max_episode_steps=max_episode_steps,

@@ -2,12 +2,15 @@
 
 The encoder (pyav) releases the GIL, so the next episodes' videos are read and encoded while this process
 imports LeRobot (torch, torchvision: about 3 s) and while ``save_episode`` writes the current episode's
-parquet and moves its videos. At most ``ahead`` episodes wait, so memory stays bounded. Episodes come out in
-order, each with its encoded videos; the bytes are those of encoding in ``save_episode`` itself.
+parquet and moves its videos. An encoded episode keeps only what ``save_episode`` still needs: its camera
+pixels are released (a zero-cost placeholder of the same shape stands in), so many episodes can wait while
+the imports run. What waits is bounded in bytes (``max_held_bytes``). Episodes come out in order, each with
+its encoded videos; the bytes are those of encoding in ``save_episode`` itself.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import queue
 import shutil
 import tempfile
@@ -15,20 +18,49 @@ import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from demokit.converters.frames import Frames
+import numpy as np
+
+from demokit.converters.frames import Frames, is_depth
 from demokit.converters.lerobot import video_streams
 from demokit.converters.video import Encoded, encode_episode
 
 _DONE = object()
+MAX_HELD_BYTES = 256 * 2**20
+
+
+def without_video_pixels(frames: Frames) -> Frames:
+    """``frames`` with each video stream's pixels replaced by a read-only zero placeholder of the same shape
+    and dtype (no memory): once encoded, ``save_episode`` needs only their keys and length."""
+    images = {
+        s: a if is_depth(s) else np.broadcast_to(np.zeros((), a.dtype), a.shape)
+        for s, a in frames.images.items()
+    }
+    return dataclasses.replace(frames, images=images)
+
+
+def held_bytes(frames: Frames) -> int:
+    """Memory an encoded episode keeps while it waits (placeholders count nothing)."""
+    arrays = list(frames.arrays.values()) + [a for a in frames.images.values() if a.strides != (0,) * a.ndim]
+    return sum(a.nbytes for a in arrays)
 
 
 class VideoPrefetch:
-    """Iterate ``(frames, encoded videos)`` over ``episodes``, encoding up to ``ahead`` episodes ahead."""
+    """Iterate ``(frames, encoded videos)`` over ``episodes``, encoding ahead while at most
+    ``max_held_bytes`` of encoded episodes wait (always at least one)."""
 
-    def __init__(self, episodes: Iterable[Frames], near: Path, fps: int, vcodec: str, ahead: int = 3):
+    def __init__(
+        self,
+        episodes: Iterable[Frames],
+        near: Path,
+        fps: int,
+        vcodec: str,
+        max_held_bytes: int = MAX_HELD_BYTES,
+    ):
         self._episodes, self._fps, self._vcodec = episodes, int(fps), vcodec
         self._folder = Path(tempfile.mkdtemp(dir=near, prefix=".videos-"))
-        self._queue: queue.Queue = queue.Queue(maxsize=ahead)
+        self._queue: queue.Queue = queue.Queue()
+        self._budget, self._held = int(max_held_bytes), 0
+        self._room = threading.Condition()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._produce, name="demokit-video-prefetch", daemon=True)
         self._thread.start()
@@ -39,18 +71,23 @@ class VideoPrefetch:
                 if self._stop.is_set():
                     return
                 encoded = encode_episode(video_streams(fr), self._folder, self._fps, self._vcodec)
-                self._put((fr, encoded))
-            self._put(_DONE)
+                fr = without_video_pixels(fr)
+                if not self._wait_for_room(held_bytes(fr)):
+                    return
+                self._queue.put((fr, encoded))
+            self._queue.put(_DONE)
         except BaseException as e:  # handed to the consumer, which raises it
-            self._put(e)
+            self._queue.put(e)
 
-    def _put(self, item: object) -> None:
-        while not self._stop.is_set():
-            try:
-                self._queue.put(item, timeout=0.1)
-                return
-            except queue.Full:
-                continue
+    def _wait_for_room(self, nbytes: int) -> bool:
+        with self._room:
+            self._room.wait_for(
+                lambda: self._stop.is_set() or self._held == 0 or self._held + nbytes <= self._budget
+            )
+            if self._stop.is_set():
+                return False
+            self._held += nbytes
+            return True
 
     def __iter__(self) -> Iterator[tuple[Frames, Encoded]]:
         while True:
@@ -59,11 +96,16 @@ class VideoPrefetch:
                 return
             if isinstance(item, BaseException):
                 raise item
+            with self._room:
+                self._held -= held_bytes(item[0])
+                self._room.notify_all()
             yield item
 
     def close(self) -> None:
         """Stop the thread and remove what it encoded that no episode took."""
-        self._stop.set()
+        with self._room:
+            self._stop.set()
+            self._room.notify_all()
         self._thread.join()
         shutil.rmtree(self._folder, ignore_errors=True)
 

@@ -49,6 +49,7 @@ class EvalConfig:
     device: str = "cpu"
     sampler: str = DEFAULT_SAMPLER
     inference_steps: int | None = DEFAULT_INFERENCE_STEPS
+    action_steps: int | None = None  # actions executed per predicted chunk (None: the policy's n_action_steps)
     precision: str = "float32"  # "float64": per-seed results exactly independent of envs, slower policy
     force: bool = False
 
@@ -120,6 +121,7 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
             envs=k,
             sampler=cfg.sampler,
             inference_steps=cfg.inference_steps,
+            action_steps=cfg.action_steps,
             precision=cfg.precision,
             device=cfg.device,
             record_dir=str(rec_tmp) if rec_tmp else None,
@@ -147,7 +149,11 @@ def _sampler_text(ckpt: Checkpoint, cfg: EvalConfig) -> str:
     if ckpt.config.get("type") != "diffusion":
         return "the policy's own"
     steps = cfg.inference_steps or ckpt.config.get("num_inference_steps")
-    return f"{cfg.sampler.upper()}, {steps} denoising steps, noise seeded per episode from its seed"
+    executed = cfg.action_steps or ckpt.config.get("n_action_steps")
+    return (
+        f"{cfg.sampler.upper()}, {steps} denoising steps, {executed} actions executed per predicted chunk, "
+        "noise seeded per episode from its seed"
+    )
 
 
 class _NoRecord:

@@ -75,6 +75,22 @@ class LoadedPolicy:
         episode's noise drawn from its own generator (diffusion policies only)."""
         self.sampler = SeededSampler(self.policy.diffusion, sampler, steps)
 
+    def use_action_steps(self, steps: int | None) -> None:
+        """Execute ``steps`` actions of each predicted chunk before predicting the next (None: the policy's
+        own ``n_action_steps``); a diffusion chunk holds ``horizon - n_obs_steps + 1`` usable actions."""
+        if steps is None:
+            return
+        cfg = self.config
+        usable = cfg.horizon - cfg.n_obs_steps + 1 if cfg.type == "diffusion" else cfg.n_action_steps
+        if not 1 <= steps <= usable:
+            raise BadInput(f"`action_steps` {steps}: must be between 1 and the {usable} actions a chunk holds")
+        cfg.n_action_steps = int(steps)
+        self.policy.reset()  # the action queue's length follows n_action_steps
+
+    @property
+    def action_steps(self) -> int:
+        return int(self.config.n_action_steps)
+
     def reset(self, seeds: list[int] | None = None) -> None:
         """Clear the observation and action queues (call at every episode start); ``seeds`` reseed each
         episode's sampling noise."""

@@ -36,6 +36,7 @@ class EvalSpec:
     envs: int = 1
     sampler: str = "ddpm"
     inference_steps: int | None = None
+    action_steps: int | None = None  # actions executed per predicted chunk (None: the policy's own)
     precision: str = "float32"  # float64: per-seed results independent of K (see LoadedPolicy.use_precision)
     device: str = "cpu"
     record_dir: str | None = None  # per-env folders record_dir/chunk-<i> (ManiSkill RecordEpisode)
@@ -81,6 +82,7 @@ def _load(spec: EvalSpec, env_action_dim: int):
 
     policy = LoadedPolicy(Path(spec.pretrained), spec.device)
     policy.use_precision(spec.precision)
+    policy.use_action_steps(spec.action_steps)
     if policy.action_dim < env_action_dim:
         raise BadInput(
             f"the policy outputs {policy.action_dim}-d actions but {spec.env_id} in {spec.control_mode} "

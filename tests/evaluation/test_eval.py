@@ -204,6 +204,31 @@ def test_ddim_and_ddpm_samplers(run):
         evaluate_policy(EvalConfig(run, "PickCube-v1", episodes=1, inference_steps=101))
 
 
+def test_action_steps_set_how_often_the_policy_predicts(run, monkeypatch):
+    """--action-steps N executes N actions of each predicted chunk: 8 steps take 8 // N predictions."""
+    from demokit.evaluation import evaluate_policy
+    from demokit.evaluation.policy import SeededSampler
+
+    calls = []
+    sample = SeededSampler.sample
+
+    def counted(self, batch_size, *args, **kwargs):
+        calls.append(batch_size)
+        return sample(self, batch_size, *args, **kwargs)
+
+    monkeypatch.setattr(SeededSampler, "sample", counted)
+    reports = {}
+    for n in (None, 2):
+        calls.clear()
+        cfg = EvalConfig(run, "PickCube-v1", episodes=1, seed=0, max_episode_steps=8, action_steps=n)
+        reports[n] = (evaluate_policy(cfg), len(calls))
+    (default, predicted_default), (two, predicted_two) = reports[None], reports[2]
+    assert "8 actions executed per predicted chunk" in default["sampler"] and predicted_default == 1
+    assert "2 actions executed per predicted chunk" in two["sampler"] and predicted_two == 4
+    with pytest.raises(BadInput, match="`action_steps` 16: must be between 1 and the 15 actions"):
+        evaluate_policy(EvalConfig(run, "PickCube-v1", episodes=1, action_steps=16))
+
+
 def test_plain_lerobot_checkpoint_uses_its_exports_manifest(run, pick_export, tmp_path):
     """A checkpoint outside a demokit run (e.g. from lerobot-train directly) is read with its dataset root's
     layout.json and manifest (train_config.json names the root)."""

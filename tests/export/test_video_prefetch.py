@@ -12,7 +12,7 @@ import pytest
 from demokit.converters.frames import ACTION, DONE, REWARD, SUCCESS, Frames
 from demokit.converters.video import CRF, GOP, H264_OPTIONS, image_stats
 from demokit.converters.video_appends import HOLD
-from demokit.converters.video_prefetch import VideoPrefetch
+from demokit.converters.video_prefetch import VideoPrefetch, held_bytes, without_video_pixels
 from demokit.layout import ENV_STATE, STATE, Field, Layout, TaskFields
 
 
@@ -38,10 +38,14 @@ def test_h264_options_are_lerobots_own():
 
 def test_prefetch_keeps_order_encodes_every_episode_and_leaves_nothing(tmp_path):
     episodes = [_frames(i) for i in range(5)]
-    with VideoPrefetch(iter(episodes), tmp_path, 20, "h264", ahead=2) as pre:
+    with VideoPrefetch(iter(episodes), tmp_path, 20, "h264", max_held_bytes=1) as pre:
         got = list(pre)
         for (fr, encoded), want in zip(got, episodes, strict=True):
-            assert fr is want
+            for key in want.arrays:
+                assert fr.arrays[key] is want.arrays[key]
+            # the pixels are released once encoded: a placeholder of the same shape, holding no memory
+            assert fr.images["cam"].shape == want.images["cam"].shape and held_bytes(fr) < held_bytes(want)
+            assert not fr.images["cam"].any() and fr.images["cam"].strides == (0, 0, 0, 0)
             path, stats = encoded["observation.images.cam"]
             assert path.is_file() and path.stat().st_size > 0
             np.testing.assert_array_equal(stats["mean"], image_stats(want.images["cam"])["mean"])
@@ -58,9 +62,24 @@ def test_prefetch_raises_a_readers_error_in_the_consumer_and_stops_early(tmp_pat
         with VideoPrefetch(broken(), tmp_path, 20, "h264") as pre:
             list(pre)
     endless = (_frames(i) for i in range(10_000))
-    with VideoPrefetch(endless, tmp_path, 20, "h264", ahead=1) as pre:
+    with VideoPrefetch(endless, tmp_path, 20, "h264", max_held_bytes=1) as pre:
         next(iter(pre))  # the consumer stops after one; close() must not wait for the rest
     assert list(tmp_path.iterdir()) == []
+
+
+def test_prefetch_holds_encoded_episodes_within_its_byte_budget(tmp_path):
+    """The producer runs ahead while what waits fits the budget (one episode always may)."""
+    import time
+
+    episodes = [_frames(i) for i in range(8)]
+    one = held_bytes(without_video_pixels(episodes[0]))
+    with VideoPrefetch(iter(episodes), tmp_path, 20, "h264", max_held_bytes=3 * one) as pre:
+        deadline = time.monotonic() + 30
+        while pre._queue.qsize() < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.3)  # room for a fourth, were the budget not kept
+        assert pre._queue.qsize() == 3 and pre._held == 3 * one
+        assert len(list(pre)) == 8
 
 
 def _digest(root: Path) -> dict[str, str]:
@@ -110,7 +129,9 @@ def test_deferred_appends_give_the_packets_and_files_of_appending_episode_by_epi
     packets; every other file (parquet, meta, stats) byte for byte."""
     from demokit.converters.lerobot import LeRobotWriter
 
-    layout = Layout.build([TaskFields("Toy-v1", (Field("agent/qpos", 2), Field("extra/e", 1)))], "fields", {"Toy-v1": 1})
+    layout = Layout.build(
+        [TaskFields("Toy-v1", (Field("agent/qpos", 2), Field("extra/e", 1)))], "fields", {"Toy-v1": 1}
+    )
     episodes = [_frames(i, T=5 + i) for i in range(4)]
     roots = {}
     for name in ("deferred", "per-episode"):
@@ -128,4 +149,6 @@ def test_deferred_appends_give_the_packets_and_files_of_appending_episode_by_epi
     assert len(a) == len(b) == 1 and _packets(a[0]) == _packets(b[0])
     da, db = (_digest(r) for r in roots.values())
     videos = {k for k in da if k.endswith(".mp4")}
-    assert {k: v for k, v in da.items() if k not in videos} == {k: v for k, v in db.items() if k not in videos}
+    assert {k: v for k, v in da.items() if k not in videos} == {
+        k: v for k, v in db.items() if k not in videos
+    }
