@@ -15,7 +15,7 @@ success_threshold = 0.5   # for "steps to threshold"
 metric = "success_once"   # or success_at_end
 seeds = [0, 1]            # training seeds; {seed} in the dataset template too
 eval_envs = 8             # eval envs in lockstep (demokit eval --envs)
-inference_steps = 8       # denoising steps at evaluation (demokit eval --inference-steps; DDPM strided)
+inference_steps = 4       # denoising steps at evaluation (demokit eval --inference-steps; DDPM strided)
 jobs = 2                  # runs trained/evaluated at once (each in its own processes)
 
 [datasets]

@@ -29,21 +29,23 @@ EMA_APPLIED = (
 
 PRESETS: dict[str, dict[str, Any]] = {
     # The CPU preset (the default without CUDA): Diffusion Policy's U-Net widths with a smaller step
-    # embedding, batch 64, cosine schedule with a warm-up of 10% of the run, EMA of weights. Chosen by the
-    # sweep in BENCHMARKS.md ("cpu preset").
+    # embedding, batch 64, learning rate 3e-4 on a cosine schedule with a warm-up of 10% of the run, EMA of
+    # weights, 4 of each chunk's 16 predicted actions executed before the next prediction. Chosen by the
+    # sweeps in BENCHMARKS.md ("cpu preset"; session 7: lr 3e-4 and 4 actions took PushCube from 84-85% to
+    # 92-94% and PickCube from 82% to 89-91% on 100 seeds).
     "cpu": {
         "policy": {
             "down_dims": [64, 128, 256],
             "horizon": 16,
             "n_obs_steps": 2,
-            "n_action_steps": 8,
+            "n_action_steps": 4,
             "kernel_size": 5,
             "n_groups": 8,
             "diffusion_step_embed_dim": 64,
             "noise_scheduler_type": "DDPM",
             "num_train_timesteps": 100,
             "num_inference_steps": 100,
-            "optimizer_lr": 1e-4,
+            "optimizer_lr": 3e-4,
             "scheduler_name": "cosine",
         },
         "warmup_fraction": 0.1,
