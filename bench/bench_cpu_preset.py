@@ -1,6 +1,7 @@
 """The cpu preset's targets, measured: success vs. training step on 100 unseen seeds, for PushCube-v1 and
 PickCube-v1 trained on 100 replayed fixture demos each (pd_ee_delta_pos, state, Pick+Push union layout and
-stats), plus PushCube's success against the denoising steps of evaluation (DDPM 100, DDIM 100/16/8).
+stats), plus PushCube's success against the denoising steps of evaluation (DDPM 16/8/4/2, DDIM 4). Evaluations use
+``demokit eval``'s defaults (8 envs, the policy's executed actions per chunk, DDPM strided to 4 steps).
 
 Resumable: each training run and each evaluation is kept under --work (default studies/data/bench-cpu) and
 skipped when present. Writes bench/results/cpu_preset.md, cpu_preset_curve.csv and cpu_preset_curve.png.
@@ -28,7 +29,8 @@ DEMOKIT = str(Path(sys.executable).parent / "demokit")
 EPISODES, MAX_STEPS = 100, 100
 # (task, steps, checkpoint every): the preset's default 2,000 steps, and longer runs
 RUNS = [("PushCube-v1", 2000, 500), ("PickCube-v1", 4000, 1000), ("PushCube-v1", 4000, 1000)]
-SAMPLERS = [("ddpm", 100), ("ddpm", 25), ("ddpm", 16), ("ddpm", 8), ("ddim", 100), ("ddim", 16)]
+PRESET_NOTE = "learning rate 3e-4, 4 executed actions a chunk (session 7; commit 4b41c87)"
+SAMPLERS = [("ddpm", 16), ("ddpm", 8), ("ddpm", 4), ("ddpm", 2), ("ddim", 4)]
 
 
 def sh(cmd: list[str]) -> float:
@@ -45,7 +47,7 @@ def train(work: Path, task: str, steps: int = 2000, every: int = 500) -> Path:
     return run
 
 
-def evaluate(ckpt: Path, task: str, out: Path, sampler: str = "ddpm", steps: int = 16, envs: int = 8) -> dict:
+def evaluate(ckpt: Path, task: str, out: Path, sampler: str = "ddpm", steps: int = 4, envs: int = 8) -> dict:
     if not out.is_file():
         sh([DEMOKIT, "eval", "--policy", str(ckpt), "--env", task, "--episodes", str(EPISODES),
             "--max-episode-steps", str(MAX_STEPS), "--envs", str(envs), "--sampler", sampler,
@@ -94,7 +96,8 @@ def report(curves: list[dict], sweep: list[dict]) -> None:
     _plot(curves, RESULTS / "cpu_preset_curve.png")
     lines = ["# cpu preset: success vs. training step", "",
              f"100 replayed fixture demos per task, union layout and stats; {EPISODES} evaluation seeds "
-             f"disjoint from training, {MAX_STEPS}-step limit, DDPM strided to 16 steps, 8 envs; 95% Wilson intervals.", "",
+             f"disjoint from training, {MAX_STEPS}-step limit, DDPM strided to 4 steps, the policy's 4 actions a chunk, "
+             f"8 envs; 95% Wilson intervals. Preset: {PRESET_NOTE}.", "",
              "| task | run | step | training wall (whole run) | success_once | success_at_end |",
              "|---|---|---|---|---|---|"]  # fmt: skip
     for r in curves:
@@ -141,12 +144,14 @@ def _plot(rows: list[dict], path: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tasks", default="PushCube-v1,PickCube-v1", help="runs of these tasks (of RUNS)")
-    ap.add_argument("--work", type=Path, default=ROOT / "studies" / "data" / "bench-cpu")
+    ap.add_argument("--work", type=Path, default=ROOT / "studies" / "data" / "bench-cpu-s7")
     ap.add_argument("--no-sweep", action="store_true")
+    ap.add_argument("--runs", default="", help="only these runs of RUNS, as TASK:STEPS[,TASK:STEPS]")
     a = ap.parse_args()
     (a.work / "evals").mkdir(parents=True, exist_ok=True)
     tasks = a.tasks.split(",")
-    curves = [r for task, steps, every in RUNS if task in tasks for r in curve(a.work, task, steps, every)]
+    runs = [r for r in RUNS if r[0] in tasks and (not a.runs or f"{r[0]}:{r[1]}" in a.runs.split(","))]
+    curves = [r for task, steps, every in runs for r in curve(a.work, task, steps, every)]
     sweep = [] if a.no_sweep or "PushCube-v1" not in a.tasks else sampler_sweep(a.work)
     report(curves, sweep)
 
