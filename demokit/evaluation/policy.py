@@ -87,10 +87,6 @@ class LoadedPolicy:
         cfg.n_action_steps = int(steps)
         self.policy.reset()  # the action queue's length follows n_action_steps
 
-    @property
-    def action_steps(self) -> int:
-        return int(self.config.n_action_steps)
-
     def reset(self, seeds: list[int] | None = None) -> None:
         """Clear the observation and action queues (call at every episode start); ``seeds`` reseed each
         episode's sampling noise."""
