@@ -77,6 +77,7 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResul
         log(f"partial run removed, will redo: {p}")
     work = StudyWork(cfg, out, log)
     runs = seed_major(plan_study(cfg, out))
+    work.check_finished(runs)
     if cfg.jobs > 1:
         import_before_threads()
         with ThreadPoolExecutor(cfg.jobs) as pool:

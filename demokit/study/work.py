@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_file
-from demokit.errors import DemokitError
+from demokit.errors import BadInput, DemokitError
 from demokit.study.config import StudyConfig
 from demokit.workspace import MANIFEST_FILE
 
@@ -43,6 +43,15 @@ class StudyWork:
         with self._guard:
             return self._locks.setdefault(key, threading.Lock())
 
+    def check_finished(self, runs: list[dict[str, Any]]) -> None:
+        """Refuse at the start, not run by run, when a finished stage was trained with other options."""
+        for run in runs:
+            cond = next(c for c in self.cfg.conditions if c.name == run["condition"])
+            for st, key in zip(cond.stages, run["stages"], strict=True):
+                d = self.out / "stages" / key
+                if (d / MANIFEST_FILE).is_file():
+                    check_stage_options(d, self.cfg.preset, st.steps, self.cfg.batch_size)
+
     def run_logged(self, run: dict[str, Any]) -> None:
         """``run``, with a failure logged and kept (the other runs go on) instead of raised."""
         try:
@@ -65,7 +74,7 @@ class StudyWork:
         from demokit.training import TrainConfig, train_policy
 
         d = self.out / "stages" / key
-        if (d / MANIFEST_FILE).is_file():
+        if (d / MANIFEST_FILE).is_file():  # trained as it would be now: check_finished
             self.skipped += 1
             return
         self.log(f"train {key}")
@@ -100,6 +109,42 @@ class StudyWork:
             else:
                 _eval_here(self.cfg, ck, env_id, f)
             self.evaluated += 1
+
+
+def check_stage_options(stage: Path, preset_name: str, steps: int, batch_size: int | None) -> None:
+    """A finished stage is reused only if it was trained as it would be now: the same preset values, steps
+    and batch size (a preset changed since, or an edited config, must not mix old runs into the results)."""
+    from demokit.manifest import Manifest
+    from demokit.manifest_types.run_kinds import TrainingManifest
+    from demokit.training.presets import preset
+
+    done = TrainingManifest.from_manifest(Manifest.read(stage / MANIFEST_FILE))
+    now = preset(preset_name)
+    wanted = {"preset": preset_name, "steps": steps, "batch_size": batch_size or now["batch_size"]}
+    recorded = {"preset": done.preset, "steps": done.steps, "batch_size": done.batch_size}
+    recorded_values, now_values = _flat(done.preset_values), _flat(json.loads(json.dumps(now)))
+    diffs = [f"{k}: {recorded[k]} there, {v} now" for k, v in wanted.items() if recorded[k] != v]
+    keys = sorted(set(recorded_values) | set(now_values))
+    diffs += [
+        f"{k}: {recorded_values.get(k)} there, {now_values.get(k)} now"
+        for k in keys
+        if recorded_values.get(k) != now_values.get(k)
+    ]
+    if diffs:
+        raise BadInput(
+            f"{stage}: this finished stage was trained with other options ({'; '.join(diffs[:3])}); "
+            "give the study a new `out` folder, or remove the stage to retrain it"
+        )
+
+
+def _flat(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in values.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
 
 
 def _eval_args(cfg: StudyConfig, env_id: str) -> dict[str, Any]:

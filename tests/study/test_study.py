@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -153,6 +154,17 @@ modes = ["scratch"]
     assert (out / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     r = run_study(cfg_path, out)  # resume: nothing left to do
     assert (r.trained, r.evaluated, r.skipped) == (0, 0, 1)
+    # a finished stage trained with other preset values (a preset changed since) is refused, not reused
+    manifest = out / "stages" / key / "manifest.json"
+    original = manifest.read_text()
+    changed = json.loads(original)
+    changed["parameters"]["preset_values"]["policy"]["optimizer_lr"] = 0.5
+    manifest.unlink()  # a copy of the fixture's file, never the fixture itself
+    manifest.write_text(json.dumps(changed))
+    rc, _, err = run_cli("study", "--config", cfg_path, "--out", out)
+    assert rc == 2 and len(err.strip().splitlines()) == 1
+    assert f"{key}: this finished stage was trained with other options (policy.optimizer_lr: 0.5 there" in err
+    manifest.write_text(original)
     cfg_path.write_text(cfg_path.read_text().replace("eval_episodes = 1", "eval_episodes = 2"))
     rc, _, err = run_cli("study", "--config", cfg_path, "--out", out)
     assert rc == 2 and "different config" in err
