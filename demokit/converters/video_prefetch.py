@@ -72,9 +72,10 @@ class VideoPrefetch:
                     return
                 encoded = encode_episode(video_streams(fr), self._folder, self._fps, self._vcodec)
                 fr = without_video_pixels(fr)
-                if not self._wait_for_room(held_bytes(fr)):
+                nbytes = held_bytes(fr)
+                if not self._wait_for_room(nbytes):
                     return
-                self._queue.put((fr, encoded))
+                self._queue.put((fr, encoded, nbytes))
             self._queue.put(_DONE)
         except BaseException as e:  # handed to the consumer, which raises it
             self._queue.put(e)
@@ -96,10 +97,11 @@ class VideoPrefetch:
                 return
             if isinstance(item, BaseException):
                 raise item
+            fr, encoded, nbytes = item
             with self._room:
-                self._held -= held_bytes(item[0])
+                self._held -= nbytes
                 self._room.notify_all()
-            yield item
+            yield fr, encoded
 
     def close(self) -> None:
         """Stop the thread and remove what it encoded that no episode took."""
