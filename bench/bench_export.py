@@ -29,7 +29,7 @@ from results_md import write_result
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURE = (
-    ROOT.parent / "shared" / "fixtures" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
+    ROOT / "demos" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
 )
 CASES = ("lerobot_docs_loop", "demokit_lerobot", "demokit_lerobot_w2", "zarr_direct", "demokit_zarr")
 

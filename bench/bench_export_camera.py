@@ -31,7 +31,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 FIXTURE = (
-    ROOT.parent / "shared" / "fixtures" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
+    ROOT / "demos" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
 )
 OBS = "rgb+state"
 # runs a command; prints its wall time and the peak RSS (KiB) of its largest process

@@ -1,7 +1,7 @@
 """Benchmark: `demokit replay --workers 2` vs ManiSkill's replay CLI at -n 1 and -n 2, on the same file.
 
 Each tool runs as its own process, one after the other, timed from the shell's point of view (imports and
-worker start-up included), converting the shared PushCube fixture to pd_ee_delta_pos + state obs.
+worker start-up included), converting the embedded PushCube demos to pd_ee_delta_pos + state obs.
 
     .venv/bin/python bench/bench_replay.py [--count 120] [--out bench/results/replay.md]
 """
@@ -19,8 +19,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("DEMOKIT_SHARED", REPO.parent / "shared"))
-PUSH = SHARED / "fixtures" / "maniskill" / "PushCube-v1" / "motionplanning" / "trajectory.h5"
+PUSH = REPO / "demos" / "maniskill" / "PushCube-v1" / "motionplanning" / "trajectory.h5"
 PY = sys.executable
 CONTROL, OBS = "pd_ee_delta_pos", "state"
 DROPPED: dict[int, list[int]] = {}  # ManiSkill -n -> episode ids it reported as not replayed successfully
@@ -152,7 +151,7 @@ def main() -> None:
     lines = [
         "# Replay benchmark (`bench/bench_replay.py`)",
         "",
-        f"{a.count} PushCube-v1 motion-planning episodes (shared fixture), pd_joint_pos -> {CONTROL}, "
+        f"{a.count} PushCube-v1 motion-planning episodes (embedded demos), pd_joint_pos -> {CONTROL}, "
         f"obs {OBS}, CPU sim. Wall-clock seconds per process, imports and worker start-up included, "
         "run one after the other on the same file.",
         "",

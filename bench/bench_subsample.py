@@ -29,8 +29,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-SHARED = Path(os.environ.get("DEMOKIT_SHARED", REPO.parent / "shared"))
-PICK = SHARED / "fixtures" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
+PICK = REPO / "demos" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
 PY = sys.executable
 N = 25
 

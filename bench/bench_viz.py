@@ -25,7 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 FIXTURE = (
-    ROOT.parent / "shared" / "fixtures" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
+    ROOT / "demos" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
 )
 
 

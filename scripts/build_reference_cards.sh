@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Build the six reference datasets from the shared fixtures and write their data cards to data_cards/:
+# Build the six reference datasets from the embedded demos (demos/maniskill) and write their data cards to data_cards/:
 # PickCube-v1 and PushCube-v1, replayed to pd_ee_delta_pos (state observations), nested splits of
 # 25/50/100 episodes with split seed 0, exported to LeRobot v3.0 padded to the two tasks' union layout
 # (union normalization stats over both tasks' splits of the same size), audited, then carded.
@@ -8,7 +8,6 @@
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 DK="$ROOT/.venv/bin/demokit"
-SHARED=${DEMOKIT_SHARED:-$ROOT/../shared}
 WS=${1:-$ROOT/build/reference}
 WORKERS=${WORKERS:-2}
 ENVS=(PickCube-v1 PushCube-v1)
@@ -18,7 +17,7 @@ export HF_HUB_OFFLINE=1
 [ -f "$WS/demokit.toml" ] || "$DK" init "$WS" --env PickCube-v1 --env PushCube-v1
 cd "$WS"
 for env in "${ENVS[@]}"; do
-  src="$SHARED/fixtures/maniskill/$env/motionplanning/trajectory.h5"
+  src="$ROOT/demos/maniskill/$env/motionplanning/trajectory.h5"
   [ -f "demos/$env/replayed/manifest.json" ] ||
     "$DK" replay "$src" -c pd_ee_delta_pos -o state --workers "$WORKERS" --out "demos/$env/replayed"
   [ -f "splits/$env/replayed/n100-seed0/manifest.json" ] ||

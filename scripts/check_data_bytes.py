@@ -28,11 +28,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-FIXTURES = (
-    Path(os.environ.get("DEMOKIT_SHARED", Path(__file__).resolve().parents[2] / "shared"))
-    / "fixtures"
-    / "maniskill"
-)
+FIXTURES = Path(__file__).resolve().parents[1] / "demos" / "maniskill"
 TRAJECTORY_FILES = ["trajectory.h5", "trajectory.json", "failed/trajectory.h5", "failed/trajectory.json"]
 NOT_DATA = ("manifest.json", "README.md")  # file names that are not data (manifests, cards)
 ALL_FILES = "**"
@@ -88,7 +84,7 @@ CASES: list[tuple[str, list[str], list[str]]] = [
 
 
 def fixture(env: str) -> str:
-    """The shared motion-planning demos of ``env`` (``DEMOKIT_FIXTURES`` overrides their folder)."""
+    """The embedded motion-planning demos of ``env`` (``DEMOKIT_FIXTURES`` overrides their folder)."""
     root = Path(os.environ.get("DEMOKIT_FIXTURES", FIXTURES))
     return str(root / env / "motionplanning" / "trajectory.h5")
 

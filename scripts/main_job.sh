@@ -6,8 +6,6 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1 PYTHONUNBUFFERED=1
 export DEMOKIT_PROGRESS=${DEMOKIT_PROGRESS-1}  # progress lines in logs too (a bar on a terminal)
-# Recorded demos: the shared fixtures when that folder exists, else ManiSkill's demo folder ($MS_ASSET_DIR/demos
-# or ~/.maniskill/demos, see `demokit fetch`), else none: the pipeline then generates every demo with demokit's
-# scripted experts and says so (a machine that has only this repository).
-SHARED=${DEMOKIT_SHARED:-$(cd .. && pwd)/shared}
-exec .venv/bin/demokit pipeline --workspace "${WORKSPACE:-workspace}" --fixtures "$SHARED/fixtures/maniskill" "$@"
+# Recorded demos: the repository's embedded ManiSkill demos (demos/maniskill); `--source scripted` generates
+# every demo with demokit's scripted experts instead, `--fixtures DIR` reads another folder of that layout.
+exec .venv/bin/demokit pipeline --workspace "${WORKSPACE:-workspace}" "$@"

@@ -1,14 +1,13 @@
-"""Paths of the read-only ManiSkill fixtures in ../shared and small files made from them (importable from
+"""Paths of the repository's embedded ManiSkill demos (demos/maniskill, read-only for the tests) and small
+files made from them (importable from
 every test folder: pytest's ``pythonpath`` holds tests/)."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("DEMOKIT_SHARED", REPO.parent / "shared"))
-FIXTURES = SHARED / "fixtures" / "maniskill"
+FIXTURES = REPO / "demos" / "maniskill"
 PUSH = FIXTURES / "PushCube-v1" / "motionplanning" / "trajectory.h5"
 PICK = FIXTURES / "PickCube-v1" / "motionplanning" / "trajectory.h5"
 FIXTURE = {"PushCube-v1": PUSH, "PickCube-v1": PICK}

@@ -182,4 +182,11 @@ class SourceManifest(TypedManifest):
         return set(_row_seeds(self.episode_table))
 
 
-DATA_KINDS = (GenerationManifest, ReplayManifest, MergeManifest, SplitManifest, ExportManifest, SourceManifest)
+DATA_KINDS = (
+    GenerationManifest,
+    ReplayManifest,
+    MergeManifest,
+    SplitManifest,
+    ExportManifest,
+    SourceManifest,
+)

@@ -29,6 +29,9 @@ class StudyManifest:
     success_threshold: float
     metrics: list[dict[str, Any]] = dataclasses.field(default_factory=list)  # one row per condition
     curves: Curves = dataclasses.field(default_factory=dict)
+    commit: str = ""  # demokit's git commit ("" outside a checkout; "+dirty" when it had local changes)
+    preset_values: dict[str, Any] = dataclasses.field(default_factory=dict)  # the training preset as run
+    evaluation: dict[str, Any] = dataclasses.field(default_factory=dict)  # sampler, action steps, seed sets
 
     def to_json(self) -> str:
         """The file's text: the fields in order, indented, one final newline."""

@@ -14,10 +14,10 @@ TASKS = ("PickCube-v1", "PushCube-v1")
 CONTROL_MODE = "pd_ee_delta_pos"
 OBS_MODE = "state"
 GENERATED = "scripted"  # demos/<env>/scripted
-MERGED = "merged"  # demos/<env>/merged: replayed fixtures + generated demos
+MERGED = "merged"  # demos/<env>/merged: replayed recorded demos + generated demos
 
 PROFILES: dict[str, dict[str, Any]] = {
-    # replay: fixture episodes replayed per task (None: all); generate: scripted demos per task
+    # replay: recorded episodes replayed per task (None: all); generate: scripted demos per task
     # train_steps: a count, a count per task, or None (the preset's own; cpu: 2,000). PickCube needs about
     # 4,000 (65% at 2,000, 85% at 4,000: BENCHMARKS.md); eval_max_steps: the peer baselines' 100-step limit
     "tiny": {
@@ -53,7 +53,13 @@ PROFILES: dict[str, dict[str, Any]] = {
 }
 
 
-SOURCE_CHOICES = ("auto", "fixtures", "maniskill", "scripted")  # --source: where recorded demos come from
+SOURCE_CHOICES = (
+    "auto",
+    "embedded",
+    "fixtures",
+    "maniskill",
+    "scripted",
+)  # --source: where recorded demos come from
 
 
 def _stderr(text: str) -> None:

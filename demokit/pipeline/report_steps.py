@@ -77,7 +77,9 @@ def step_train(ws: Workspace, cfg: PipelineConfig) -> StepResult:
             )
         )
         loss = f", loss {r.final_loss:.3f}" if r.final_loss is not None else ""
-        notes.append(f"{env_id}: {r.steps} steps on its {source_kind(ws, env_id)} in {r.seconds / 60:.1f} min{loss}")
+        notes.append(
+            f"{env_id}: {r.steps} steps on its {source_kind(ws, env_id)} in {r.seconds / 60:.1f} min{loss}"
+        )
     return StepResult("train", 0.0, made, "; ".join(notes))
 
 

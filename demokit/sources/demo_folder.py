@@ -3,7 +3,8 @@
 ManiSkill 3 keeps demos in ``mani_skill.DEMO_DIR``: ``$MS_ASSET_DIR/demos``, by default
 ``~/.maniskill/demos``. ``python -m mani_skill.utils.download_demo ENV`` (and ``demokit fetch ENV``) unpacks
 each env's archive there as ``<env_id>/<kind>/trajectory.{h5,json}``, ``kind`` being how the demos were made
-(``motionplanning``, ``teleop``, ``rl``). The shared fixtures folder has the same layout.
+(``motionplanning``, ``teleop``, ``rl``). The repository's embedded demos (``demos/maniskill``) have the same
+layout.
 
 ManiSkill reads ``MS_ASSET_DIR`` once, when it is imported; here it is read at each call, so a command and its
 tests see the folder the environment names now.
@@ -21,7 +22,8 @@ from demokit.workspace import TRAJECTORY_STEM
 
 MANISKILL = "maniskill"  # `--source maniskill`: ManiSkill's demo folder
 KINDS = ("motionplanning", "teleop", "rl")  # preferred first; other kind folders follow in name order
-PIPELINE_KIND = "motionplanning"  # what the main job replays (as the fixtures hold)
+PIPELINE_KIND = "motionplanning"  # what the main job replays (as the embedded demos hold)
+EMBEDDED = "embedded"  # `--source embedded`: the demos the repository carries (demos/maniskill)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,6 +39,12 @@ def maniskill_demo_root() -> Path:
     """ManiSkill's demo folder as ManiSkill names it: ``$MS_ASSET_DIR/demos`` or ``~/.maniskill/demos``."""
     base = os.environ.get("MS_ASSET_DIR") or os.path.join(os.path.expanduser("~"), ".maniskill")
     return Path(base) / "demos"
+
+
+def embedded_demo_root() -> Path:
+    """The repository's own ManiSkill demo folder (``demos/maniskill`` beside the ``demokit`` package):
+    ManiSkill 3.0.1 motion-planning demos of PickCube-v1 and PushCube-v1, see ``demos/README.md``."""
+    return Path(__file__).resolve().parents[2] / "demos" / "maniskill"
 
 
 def _demo_file(folder: Path) -> Path | None:

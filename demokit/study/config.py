@@ -17,6 +17,11 @@ seeds = [0, 1]            # training seeds; {seed} in the dataset template too
 eval_envs = 8             # eval envs in lockstep (demokit eval --envs)
 inference_steps = 4       # denoising steps at evaluation (demokit eval --inference-steps; DDPM strided)
 jobs = 2                  # runs trained/evaluated at once (each in its own processes)
+test_seed = 1000000       # first test seed (eval_episodes of them; training seeds are always skipped)
+val_episodes = 25         # optional: validation episodes per checkpoint (choose the checkpoint on these)
+val_seed = 2000000        # first validation seed (disjoint from the test seeds)
+eval_step0 = true         # transfer: also score the source checkpoint on the target task (zero-shot, step 0)
+source_eval = true        # score each source on its own task, and each transfer run's last checkpoint there
 
 [datasets]
 template = "exports/lerobot/{task}/n{size}-seed{seed}"   # relative to this file (or to `root`)
@@ -26,7 +31,7 @@ mix_template = "exports/lerobot-mix50/{task}/n{size}-seed{seed}"   # transfer_mi
 targets = ["PushCube-v1"]
 target_sizes = [25, 50, 100]
 sources = ["PickCube-v1"]
-source_sizes = [100]
+source_sizes = [100]      # or ["target"]: a source of the target's own size (one per size and seed)
 modes = ["scratch", "transfer", "transfer_mix"]   # transfer_mix: fine-tune on [datasets] mix_template
 source_checkpoint = ""    # optional: a trained source checkpoint to fine-tune instead of a source stage
 
@@ -44,9 +49,12 @@ from pathlib import Path
 from typing import Any
 
 from demokit.errors import BadInput
+from demokit.seeds import EVAL_SEED_BASE, MAX_SEED
 
 MODES = ("scratch", "transfer", "transfer_mix")
 METRICS = ("success_once", "success_at_end")
+SAME_AS_TARGET = "target"  # [grid] source_sizes = ["target"]: the source has the target's size
+VAL_SEED_BASE = 2_000_000  # validation seeds: far from the test seeds (EVAL_SEED_BASE upward)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,6 +96,11 @@ class StudyConfig:
     inference_steps: int | None
     jobs: int
     batch_size: int | None
+    test_seed: int
+    val_episodes: int
+    val_seed: int
+    eval_step0: bool
+    source_eval: bool
     template: str
     mix_template: str | None
     root: Path
@@ -123,6 +136,14 @@ def _size_tag(size: int) -> str:
     return f"n{size}"
 
 
+def _source_sizes(grid: dict[str, Any], target_size: int, path: Path) -> list[int]:
+    sizes = list(grid.get("source_sizes", []))
+    bad = [s for s in sizes if not isinstance(s, int) and s != SAME_AS_TARGET]
+    if bad:
+        raise BadInput(f"{path}: [grid].source_sizes {bad}: give sizes or {SAME_AS_TARGET!r}")
+    return [target_size if s == SAME_AS_TARGET else int(s) for s in sizes]
+
+
 def _conditions(
     grid: dict[str, Any], chains: list[dict[str, Any]], steps: int, source_steps: int, path: Path
 ):
@@ -147,7 +168,7 @@ def _conditions(
                     out.append(Condition(f"{label} ckpt->{t} {_size_tag(ts)}", (mixed,), init=str(init)))
                     continue
                 for s in grid.get("sources", []):
-                    for ss in grid.get("source_sizes", []):
+                    for ss in _source_sizes(grid, int(ts), path):
                         first = Stage(s, int(ss), source_steps)
                         name = f"{label} {s} {_size_tag(ss)}->{t} {_size_tag(ts)}"
                         out.append(Condition(name, (first, mixed)))
@@ -193,6 +214,7 @@ def load_study(path: Path | str) -> StudyConfig:
     root = Path(ds.get("root", ".")).expanduser()
     root = root if root.is_absolute() else (path.parent / root).resolve()
     source_steps = _get(st, "source_steps", int, steps, w)
+    seeds = _eval_seed_starts(st, path)
     return StudyConfig(
         path=path.resolve(),
         name=_get(st, "name", str, path.stem, w),
@@ -210,9 +232,30 @@ def load_study(path: Path | str) -> StudyConfig:
         inference_steps=_get(st, "inference_steps", int, None, w),
         jobs=_get(st, "jobs", int, 1, w),
         batch_size=_get(st, "batch_size", int, None, w),
+        test_seed=seeds[0],
+        val_episodes=_get(st, "val_episodes", int, 0, w),
+        val_seed=seeds[1],
+        eval_step0=_get(st, "eval_step0", bool, False, w),
+        source_eval=_get(st, "source_eval", bool, False, w),
         template=str(ds["template"]),
         mix_template=_get(ds, "mix_template", str, None, "[datasets]"),
         root=root,
         conditions=_conditions(raw.get("grid", {}), raw.get("chains", []), steps, source_steps, path),
         raw=raw,
     )
+
+
+def _eval_seed_starts(st: dict[str, Any], path: Path) -> tuple[int, int]:
+    """First test and validation seeds; the two ranges must not overlap."""
+    test = _get(st, "test_seed", int, EVAL_SEED_BASE, "[study]")
+    val = _get(st, "val_seed", int, VAL_SEED_BASE, "[study]")
+    n_test = _get(st, "eval_episodes", int, 10, "[study]")
+    n_val = _get(st, "val_episodes", int, 0, "[study]")
+    for name, start in (("test_seed", test), ("val_seed", val)):
+        if not 0 <= start <= MAX_SEED:
+            raise BadInput(f"{path}: [study].{name} {start}: reset seeds are 0 .. {MAX_SEED}")
+    if n_val and test < val + 2 * n_val and val < test + 2 * n_test:
+        raise BadInput(
+            f"{path}: [study] test seeds from {test} and validation seeds from {val} overlap; move one"
+        )
+    return test, val

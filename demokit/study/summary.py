@@ -15,9 +15,11 @@ from demokit.hashing import sha256_file
 from demokit.manifest import current_command, stack_versions
 from demokit.manifest_types.study_kind import StudyManifest
 from demokit.study.config import StudyConfig
+from demokit.study.episodes import EPISODE_COLUMNS, run_episode_rows
 from demokit.study.metrics import condition_metrics, fmt
 from demokit.study.plan import plan_study
 from demokit.study.plot import plot_curves
+from demokit.study.provenance import study_provenance
 
 CSV_COLUMNS = (
     "step",
@@ -38,8 +40,12 @@ def summarize(cfg: StudyConfig, out: Path) -> tuple[list[dict[str, Any]], dict, 
     are left out), e.g. to look at or commit a study that is still running."""
     curves: dict[str, dict[int, list[tuple[int, float]]]] = {}
     files: dict[str, Path] = {}
+    conditions = {c.name: c for c in cfg.conditions}
     for run in plan_study(cfg, out):
         key = run["stages"][-1]
+        episodes = run_episode_rows(cfg, out, conditions[run["condition"]], run["seed"], run["stages"])
+        if episodes:
+            files[f"episodes {key}"] = _write_csv(out / "episodes" / f"{key}.csv", episodes, EPISODE_COLUMNS)
         rows = _curve_rows(out, key)
         if not rows:
             continue
@@ -82,11 +88,15 @@ def _csv_text(rows: list[dict[str, Any]], columns) -> str:
     return buf.getvalue()
 
 
-def _write_curve(path: Path, rows: list[dict[str, Any]]) -> Path:
+def _write_csv(path: Path, rows: list[dict[str, Any]], columns) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path, force=True) as tmp:
-        tmp.write_text(_csv_text(rows, CSV_COLUMNS))
+        tmp.write_text(_csv_text(rows, columns))
     return path
+
+
+def _write_curve(path: Path, rows: list[dict[str, Any]]) -> Path:
+    return _write_csv(path, rows, CSV_COLUMNS)
 
 
 METRIC_COLUMNS = (
@@ -136,6 +146,7 @@ def _write_summary(cfg: StudyConfig, out: Path, metrics, curves) -> dict[str, Pa
         success_threshold=cfg.success_threshold,
         metrics=metrics,
         curves={c: {str(s): v for s, v in by.items()} for c, by in curves.items()},
+        **study_provenance(cfg),
     )
     with atomic_file(paths["study_json"], force=True) as tmp:
         tmp.write_text(manifest.to_json())
@@ -148,13 +159,14 @@ RESULT_FILES = ("metrics.csv", "metrics.md", "curves.png", "study.json")
 def copy_results(out: Path, dest: Path) -> list[Path]:
     """The small results of a study folder (no checkpoints) copied to ``dest``, e.g. to commit them."""
     dest.mkdir(parents=True, exist_ok=True)
-    (dest / "curves").mkdir(exist_ok=True)
     copied = []
     for name in RESULT_FILES:
         if (out / name).is_file():
             shutil.copyfile(out / name, dest / name)
             copied.append(dest / name)
-    for f in sorted((out / "curves").glob("*.csv")):
-        shutil.copyfile(f, dest / "curves" / f.name)
-        copied.append(dest / "curves" / f.name)
+    for sub in ("curves", "episodes"):
+        (dest / sub).mkdir(exist_ok=True)
+        for f in sorted((out / sub).glob("*.csv")):
+            shutil.copyfile(f, dest / sub / f.name)
+            copied.append(dest / sub / f.name)
     return copied

@@ -6,13 +6,15 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tempfile
 import threading
 from pathlib import Path
 from typing import Any
 
-from demokit.atomic import atomic_file
 from demokit.errors import BadInput, DemokitError
 from demokit.study.config import StudyConfig
+from demokit.study.eval_child import run_spec, spec_entry
+from demokit.study.evals import EvalJob, run_evals, run_is_done, splits
 from demokit.workspace import MANIFEST_FILE
 
 
@@ -63,12 +65,16 @@ class StudyWork:
     def run(self, run: dict[str, Any]) -> None:
         cond = next(c for c in self.cfg.conditions if c.name == run["condition"])
         seed, keys = run["seed"], run["stages"]
+        jobs = run_evals(self.cfg, self.out, cond, keys)
+        if run_is_done(jobs):  # every evaluation is there: no stage needs training again
+            self.skipped += 1
+            return
         init: Path | None = Path(cond.init) if cond.init else None
         for j, (st, key) in enumerate(zip(cond.stages, keys, strict=True)):
             with self._lock(key):
                 self._train(st, key, seed, init, final=j == len(keys) - 1)
             init = self.out / "stages" / key
-        self._evaluate(keys[-1], cond.target.task)
+        self._evaluate(jobs)
 
     def _train(self, st, key: str, seed: int, init: Path | None, final: bool) -> None:
         from demokit.training import TrainConfig, train_policy
@@ -95,20 +101,38 @@ class StudyWork:
         )
         self.trained += 1
 
-    def _evaluate(self, key: str, env_id: str) -> None:
+    def _evaluate(self, jobs: list[EvalJob]) -> None:
+        """The run's missing evaluations; a source's own (shared by the runs fine-tuned from it) under that
+        source's lock, so two runs never score it twice."""
+        shared = [j for j in jobs if j.step is None]
+        for stage in dict.fromkeys(j.stage for j in shared):
+            with self._lock(f"evaluate {stage}"):
+                self._score([j for j in shared if j.stage == stage])
+        self._score([j for j in jobs if j.step is not None])
+
+    def _score(self, jobs: list[EvalJob]) -> None:
+        """``jobs`` not done yet, all in one child process (the policy code imported once)."""
+        entries = []
+        for job in (j for j in jobs if not j.out.is_file()):
+            step = "last" if job.step is None else job.step
+            self.log(f"eval {job.stage} step {step} on {job.env_id} ({job.split})")
+            entries.append(spec_entry(eval_config(self.cfg, self._checkpoint(job), job), job.out))
+        if not entries:
+            return
+        if self.cfg.jobs > 1:
+            _eval_in_child(entries)
+        else:
+            run_spec(entries)
+        self.evaluated += len(entries)
+
+    def _checkpoint(self, job: EvalJob) -> Path:
         from demokit.training import checkpoint_dirs
 
-        for step, ck in checkpoint_dirs(self.out / "stages" / key):
-            f = self.out / "evals" / key / f"step_{step:06d}.json"
-            if f.is_file():
-                continue
-            self.log(f"eval {key} step {step}")
-            f.parent.mkdir(parents=True, exist_ok=True)
-            if self.cfg.jobs > 1:
-                _eval_in_child(self.cfg, ck, env_id, f)
-            else:
-                _eval_here(self.cfg, ck, env_id, f)
-            self.evaluated += 1
+        found = dict(checkpoint_dirs(self.out / "stages" / job.stage))
+        step = max(found) if job.step is None and found else job.step
+        if step not in found:
+            raise DemokitError(f"{self.out / 'stages' / job.stage}: no checkpoint at step {step}")
+        return found[step]
 
 
 def check_stage_options(stage: Path, preset_name: str, steps: int, batch_size: int | None) -> None:
@@ -147,36 +171,33 @@ def _flat(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def _eval_args(cfg: StudyConfig, env_id: str) -> dict[str, Any]:
+def eval_config(cfg: StudyConfig, checkpoint: Path, job: EvalJob):
+    """The evaluation of ``checkpoint`` for ``job``: the study's episodes, seeds, step limit and sampler."""
+    from demokit.evaluation import EvalConfig
     from demokit.evaluation.evaluate import DEFAULT_INFERENCE_STEPS
 
-    return {
-        "env_id": env_id,
-        "episodes": cfg.eval_episodes,
-        "max_episode_steps": cfg.max_episode_steps,
-        "envs": cfg.eval_envs,
-        "inference_steps": cfg.inference_steps or DEFAULT_INFERENCE_STEPS,
-        "device": cfg.device,
-    }
+    _, first_seed, episodes = next(s for s in splits(cfg) if s[0] == job.split)
+    return EvalConfig(
+        policy=checkpoint,
+        env_id=job.env_id,
+        episodes=episodes,
+        seed=first_seed,
+        envs=cfg.eval_envs,
+        max_episode_steps=cfg.max_episode_steps,
+        device=cfg.device,
+        inference_steps=cfg.inference_steps or DEFAULT_INFERENCE_STEPS,
+    )
 
 
-def _eval_here(cfg: StudyConfig, ck: Path, env_id: str, f: Path) -> None:
-    from demokit.evaluation import EvalConfig, evaluate_policy
-
-    rep = evaluate_policy(EvalConfig(policy=ck, **_eval_args(cfg, env_id)))
-    with atomic_file(f) as tmp:
-        tmp.write_text(json.dumps(rep, indent=2) + "\n")
-
-
-def _eval_in_child(cfg: StudyConfig, ck: Path, env_id: str, f: Path) -> None:
-    """``demokit eval`` in its own process: a study thread must not fork env workers itself."""
-    a = _eval_args(cfg, env_id)
-    cmd = [sys.executable, "-m", "demokit", "eval", "--policy", str(ck), "--env", env_id]
-    cmd += ["--episodes", str(a["episodes"]), "--envs", str(a["envs"]), "--device", a["device"]]
-    cmd += ["--inference-steps", str(a["inference_steps"]), "--out", str(f)]
-    if a["max_episode_steps"] is not None:
-        cmd += ["--max-episode-steps", str(a["max_episode_steps"])]
-    p = subprocess.run(cmd, capture_output=True, text=True)
+def _eval_in_child(entries: list[dict[str, Any]]) -> None:
+    """The evaluations in their own process (``demokit.study.eval_child``): a study thread must not fork
+    env workers itself. The spec travels as a JSON file, never as CLI flags."""
+    with tempfile.TemporaryDirectory(prefix="demokit-study-eval-") as tmp:
+        spec = Path(tmp) / "spec.json"
+        spec.write_text(json.dumps(entries))
+        p = subprocess.run(
+            [sys.executable, "-m", "demokit.study.eval_child", str(spec)], capture_output=True, text=True
+        )
     if p.returncode != 0:
         last = (p.stderr.strip().splitlines() or ["no output"])[-1]
-        raise DemokitError(f"evaluation of {ck} failed (exit {p.returncode}): {last}")
+        raise DemokitError(f"evaluation of {entries[0]['policy']} failed (exit {p.returncode}): {last}")

@@ -1,5 +1,5 @@
 """Demos where users keep them: ManiSkill's own demo folder ($MS_ASSET_DIR/demos), `demokit fetch`, and the
-main job's choice of source when the shared fixtures folder is absent."""
+main job's choice of source: a named fixtures folder, the embedded demos, ManiSkill's folder, or none."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ from fixture_files import FIXTURES, PICK, PUSH, write_subset
 
 from demokit.errors import BadInput
 from demokit.pipeline import TASKS, choose_source
-from demokit.sources.demo_folder import find_demos, maniskill_demo_root
+from demokit.sources import demo_folder
+from demokit.sources.demo_folder import embedded_demo_root, find_demos, maniskill_demo_root
 
 
 def _demo_folder(root: Path, envs: dict[str, Path], kind: str = "motionplanning") -> Path:
@@ -79,8 +80,17 @@ def test_init_source_maniskill_empty_is_one_line(tmp_path, monkeypatch, run_cli)
 
 
 def test_pipeline_source_choice(asset_dir, tmp_path, monkeypatch):
-    assert choose_source(FIXTURES).kind == "fixtures"  # the fixtures folder wins when it exists
-    s = choose_source(tmp_path / "no-such-folder")  # absent: ManiSkill's demo folder
+    named = _demo_folder(tmp_path / "mine", {"PickCube-v1": PICK, "PushCube-v1": PUSH})
+    assert choose_source(named).kind == "fixtures"  # a named fixtures folder wins when it exists
+    s = choose_source(tmp_path / "no-such-folder")  # absent: the repository's embedded demos
+    assert (
+        s.kind == "embedded" and s.root == embedded_demo_root() == FIXTURES and list(s.files) == list(TASKS)
+    )
+    assert choose_source(None, "embedded").files == s.files
+    monkeypatch.setattr(demo_folder, "embedded_demo_root", lambda: tmp_path / "no-embedded")  # a bare package
+    with pytest.raises(BadInput, match="must hold"):
+        choose_source(None, "embedded")
+    s = choose_source(tmp_path / "no-such-folder")  # then ManiSkill's demo folder
     assert s.kind == "maniskill" and s.root == asset_dir / "demos" and list(s.files) == list(TASKS)
     assert "ManiSkill demo folder" in s.line()
     assert choose_source(None, "scripted").kind == "scripted"
@@ -139,9 +149,11 @@ def test_fetch_unpacks_into_maniskill_layout(asset_dir, tmp_path, monkeypatch, r
 
 
 def test_pipeline_finds_maniskill_demo_folder(asset_dir, tmp_path, run_cli):
-    """No fixtures folder, but ManiSkill's demo folder holds both tasks: the workspace reads it."""
+    """`--source maniskill`: the workspace reads ManiSkill's demo folder (both tasks)."""
     ws = tmp_path / "ws"
-    rc, out, err = run_cli("pipeline", "--workspace", ws, "--tiny", "--only", "inspect")
+    rc, out, err = run_cli(
+        "pipeline", "--workspace", ws, "--source", "maniskill", "--tiny", "--only", "inspect"
+    )
     assert rc == 0, err
     assert f"demos: ManiSkill demo folder {asset_dir / 'demos'} (replayed)" in err
     assert "ManiSkill demo folder + scripted experts" in out

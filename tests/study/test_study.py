@@ -202,3 +202,62 @@ modes = ["scratch", "transfer"]
         "scratch PushCube-v1 n2",
         "transfer PickCube-v1 n2->PushCube-v1 n2",
     ]
+
+
+def test_study_scores_validation_zero_shot_source_and_forgetting(tmp_path_factory, tmp_path):
+    """The v2 protocol: test and validation seed sets, the source scored on the target before fine-tuning
+    (step 0) and on its own task, the transfer run's last checkpoint on the source task; one source per
+    target size; per-episode CSVs and study.json's provenance."""
+    for env in ("PickCube-v1", "PushCube-v1"):
+        (tmp_path / "ex" / env).mkdir(parents=True)
+        (tmp_path / "ex" / env / "n2").symlink_to(lerobot_export(tmp_path_factory, env))
+    cfg_path = _config(
+        tmp_path,
+        """
+[study]
+steps = 2
+source_steps = 1
+eval_every = 2
+eval_episodes = 2
+test_seed = 1000000
+val_episodes = 1
+val_seed = 2000000
+eval_step0 = true
+source_eval = true
+max_episode_steps = 3
+seeds = [0]
+jobs = 2
+[datasets]
+template = "ex/{task}/n{size}"
+[grid]
+targets = ["PushCube-v1"]
+target_sizes = [2]
+sources = ["PickCube-v1"]
+source_sizes = ["target"]
+modes = ["transfer"]
+""",
+    )
+    out = tmp_path / "out"
+    r = run_study(cfg_path, out)
+    # step 0 (test, val) + step 2 (test, val) + the source on PickCube + the last checkpoint on PickCube
+    assert (r.trained, r.evaluated) == (2, 6)
+    key = stage_keys(load_study(cfg_path).conditions[0], 0, 2)[-1]
+    rows = list(csv.DictReader((out / "episodes" / f"{key}.csv").open()))
+    seen = sorted({(r["phase"], r["env_id"], r["split"], r["step"], r["total_step"]) for r in rows})
+    assert seen == [
+        ("curve", "PushCube-v1", "test", "0", "1"),
+        ("curve", "PushCube-v1", "test", "2", "3"),
+        ("curve", "PushCube-v1", "val", "0", "1"),
+        ("curve", "PushCube-v1", "val", "2", "3"),
+        ("forgetting", "PickCube-v1", "test", "2", "3"),
+        ("source", "PickCube-v1", "test", "0", "1"),
+    ]
+    test_seeds = {int(r["eval_seed"]) for r in rows if r["split"] == "test"}
+    val_seeds = {int(r["eval_seed"]) for r in rows if r["split"] == "val"}
+    assert test_seeds == {1000000, 1000001} and val_seeds == {2000000}
+    study = json.loads((out / "study.json").read_text())
+    assert study["preset_values"]["policy"]["n_action_steps"] == study["evaluation"]["action_steps"]
+    assert study["evaluation"]["seed_sets"]["val"]["first_seed"] == 2000000
+    assert len(study["commit"].removesuffix("+dirty")) in (0, 40)
+    r = run_study(cfg_path, out)  # resume: every evaluation is there, nothing trains
+    assert (r.trained, r.evaluated, r.skipped) == (0, 0, 1)

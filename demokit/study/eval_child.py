@@ -1,0 +1,51 @@
+"""A study's evaluations in a child process: ``python -m demokit.study.eval_child SPEC.json``.
+
+The spec is a JSON list of ``EvalConfig`` fields plus ``out`` (the report's file). The child imports the
+policy and simulator code once and scores every entry in order, each report written to a temporary sibling
+and renamed, so a killed child leaves only finished reports. A study thread must not fork env workers
+itself, and the child gets a serialized typed config, never CLI flags.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from demokit.atomic import atomic_file
+
+
+def spec_entry(cfg: Any, out: Path) -> dict[str, Any]:
+    """One entry of the spec: an ``EvalConfig``'s fields (paths as text) and the report's file."""
+    fields = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
+    return {**{k: str(v) if isinstance(v, Path) else v for k, v in fields.items()}, "out": str(out)}
+
+
+def run_spec(entries: list[dict[str, Any]]) -> None:
+    from demokit.evaluation import EvalConfig, evaluate_policy
+
+    path_fields = {"policy", "record", "rrd"}
+    for entry in entries:
+        fields = {k: (Path(v) if k in path_fields and v is not None else v) for k, v in entry.items()}
+        out = Path(fields.pop("out"))
+        report = evaluate_policy(EvalConfig(**fields))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(out, force=True) as tmp:
+            tmp.write_text(json.dumps(report, indent=2) + "\n")
+
+
+def main(argv: list[str]) -> int:
+    from demokit.errors import DemokitError
+
+    try:
+        run_spec(json.loads(Path(argv[0]).read_text()))
+    except DemokitError as e:
+        print(f"demokit: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
