@@ -48,6 +48,13 @@ from demokit.layout import ALIGNMENTS
 @click.option("--task", multiple=True, help="Task text: TEXT for every task, or ENV=TEXT (repeatable).")
 @click.option("--mix", type=float, help="BASE... TARGET: repeat TARGET episodes to this share of frames.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the mixture's repeat choice.")
+@click.option(
+    "--hold",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Append N frames of each episode's final state with the action that holds still (marked in the manifest).",
+)
 @out_dir_option(help="Export folder (default in a workspace: exports/<format>/<env>/<split>).")
 @force_option
 @workers_option
@@ -64,6 +71,7 @@ def command(
     task,
     mix,
     seed,
+    hold,
     out,
     force,
     workers,
@@ -77,7 +85,7 @@ def command(
     from demokit.export import quiet_env
 
     quiet_env()
-    opts = dict(pad_to=pad_to, layout=layout_file, stats=stats, task=list(task))
+    opts = dict(pad_to=pad_to, layout=layout_file, stats=stats, task=list(task), hold=hold)
     if paths:
         opts.update(align=align or "fields", repo_id=repo_id, mix=mix, seed=seed, stats_from=list(stats_from))
         results = [_export_paths(list(paths), fmt, out, force=force, workers=workers, **opts)]

@@ -56,7 +56,9 @@ def _write_lerobot_shard(job: _ShardJob) -> int:
         with contextlib.ExitStack() as stack:
             frames = (fr for _, fr in iter_frames(sources, job.plan, layout))
             if any(not is_depth(c) for c in job.cameras):
-                items = iter(stack.enter_context(VideoPrefetch(frames, Path(job.root).parent, job.fps, VIDEO_CODEC)))
+                items = iter(
+                    stack.enter_context(VideoPrefetch(frames, Path(job.root).parent, job.fps, VIDEO_CODEC))
+                )
             else:
                 items = ((fr, None) for fr in frames)
             _quiet()

@@ -16,6 +16,7 @@ import numpy as np
 from demokit.converters.frames import Frames, episode_frames, task_text
 from demokit.converters.stats import STATS_CHOICES, StatsAccumulator
 from demokit.errors import BadInput
+from demokit.export.hold import check_hold, with_hold
 from demokit.export.inputs import (
     _cameras,
     env_facts,
@@ -41,7 +42,8 @@ class PlannedEpisode:
     role: str  # "data", "base" or "target"
     copy: int = 0  # 0-based copy number
     copies: int = 1
-    length: int = 0
+    length: int = 0  # frames written: the episode's steps plus its held frames
+    hold: int = 0  # frames of the final state appended (demokit.export.hold)
 
 
 def mixture_repeats(base_frames: int, target_lengths: list[int], share: float, seed: int) -> list[int]:
@@ -66,14 +68,17 @@ def mixture_repeats(base_frames: int, target_lengths: list[int], share: float, s
 
 
 def plan_episodes(
-    sources: list, tasks: dict[str, str], mix: float | None, seed: int
+    sources: list, tasks: dict[str, str], mix: float | None, seed: int, hold: int = 0
 ) -> tuple[list[PlannedEpisode], float | None]:
     """Episodes in write order: all inputs, or with ``mix`` the base inputs then the repeated target."""
     plan: list[PlannedEpisode] = []
     for i, src in enumerate(sources):
         role = "data" if mix is None else ("target" if i == len(sources) - 1 else "base")
         for r, n in zip(src.records, src.lengths(), strict=True):
-            plan.append(PlannedEpisode(i, r.episode_id, src.env_id, tasks[src.env_id], role, length=int(n)))
+            task = tasks[src.env_id]
+            plan.append(
+                PlannedEpisode(i, r.episode_id, src.env_id, task, role, length=int(n) + hold, hold=hold)
+            )
     if mix is None:
         return plan, None
     if len(sources) < 2:
@@ -101,6 +106,7 @@ def iter_frames(
             src = sources[p.source]
             ep = next(src.episodes([p.episode_id], with_states=False))
             fr = episode_frames(ep, p.env_id, layout, p.task, str(src.h5_path))
+            fr = with_hold(fr, ep, layout, src.control_mode, p.hold, f"{src.h5_path} episode {p.episode_id}")
             if p.copies > 1:
                 cache[key] = fr
         if p.copy == p.copies - 1:
@@ -128,6 +134,7 @@ class ExportRequest:
     stats_from: Sequence[Path | str] | None = None
     union: StatsAccumulator | None = None  # union statistics shared by several exports of one layout
     card: bool = True
+    hold: int = 0  # frames of each episode's final state appended, holding still (demokit.export.hold)
 
 
 @dataclasses.dataclass
@@ -217,7 +224,8 @@ def resolve(request: ExportRequest, sources: list) -> ExportPlan:
     """Check ``request`` against its open ``sources`` and plan the export."""
     common, overrides = resolve_common(sources, request)
     fps = _check_common(sources, common, overrides)
-    episodes, share = plan_episodes(sources, common.tasks, request.mix, request.seed)
+    hold = check_hold(request.hold)
+    episodes, share = plan_episodes(sources, common.tasks, request.mix, request.seed, hold)
     if not episodes:
         raise BadInput("the inputs hold no episodes")
     cameras = _cameras(sources)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from demokit.converters.frames import TIME_PADDING
+from demokit.export.hold import HOLD_RULE
 from demokit.export.plan import ExportPlan
 from demokit.export.writers import WriteResult
 from demokit.manifest import Manifest, manifest_beside
@@ -31,6 +32,8 @@ def export_manifest(plan: ExportPlan, result: WriteResult) -> ExportManifest:
         mix=req.mix,
         workers=req.workers,
         mix_seed=req.seed if req.mix is not None else None,
+        hold=req.hold or None,
+        hold_rule=HOLD_RULE if req.hold else None,
         episodes=len(plan.episodes),
         frames=result.frames,
         distinct_episodes=sum(1 for p in plan.episodes if p.copy == 0),
@@ -58,9 +61,13 @@ def _camera_notes(plan: ExportPlan) -> dict[str, str]:
         return {}
     from demokit.converters.video import STATS_NOTE
 
-    lerobot = "rgb as h264 video (LeRobot's encoder settings), depth as int16 parquet `observation.depth.<cam>`"
+    lerobot = (
+        "rgb as h264 video (LeRobot's encoder settings), depth as int16 parquet `observation.depth.<cam>`"
+    )
     zarr = "rgb as uint8 `data/<cam>`, depth as int16 `data/<cam>_depth`"
-    notes = {"camera_storage": (lerobot if plan.fmt == "lerobot" else zarr) + "; depth in millimetres, lossless"}
+    notes = {
+        "camera_storage": (lerobot if plan.fmt == "lerobot" else zarr) + "; depth in millimetres, lossless"
+    }
     if plan.fmt == "lerobot":
         notes["camera_stats"] = STATS_NOTE
     return notes

@@ -69,5 +69,8 @@ def _zarr_array_attrs(lay: Layout, names: list[str], cameras: list[str]) -> dict
     }
     for cam in cameras:
         what = "depth, int16 millimetres" if is_depth(cam) else "rgb"
-        out[f"data/{cam}"] = {"names": ["height", "width", "channels"], "description": f"camera {cam}, {what}"}
+        out[f"data/{cam}"] = {
+            "names": ["height", "width", "channels"],
+            "description": f"camera {cam}, {what}",
+        }
     return out

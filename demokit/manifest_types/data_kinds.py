@@ -138,6 +138,8 @@ class ExportManifest(TypedManifest):
     mix: float | None = _p()
     workers: int = _p(1)
     mix_seed: int | None = _s(omit_none=True)
+    hold: int | None = _p(omit_none=True)  # frames of the final state appended to each episode (--hold)
+    hold_rule: str | None = _r(omit_none=True)  # what the held frames hold (demokit.export.hold.HOLD_RULE)
     episodes: int = _r(0)
     frames: int = _r(0)
     distinct_episodes: int | None = _r()
