@@ -29,7 +29,7 @@ DEMOKIT = str(Path(sys.executable).parent / "demokit")
 EPISODES, MAX_STEPS = 100, 100
 # (task, steps, checkpoint every): the preset's default 2,000 steps, and longer runs
 RUNS = [("PushCube-v1", 2000, 500), ("PickCube-v1", 4000, 1000), ("PushCube-v1", 4000, 1000)]
-PRESET_NOTE = "learning rate 3e-4, 4 executed actions a chunk (session 7; commit 4b41c87)"
+PRESET_NOTE = "learning rate 3e-4, 4 executed actions a chunk (commit 4b41c87, 2026-12-15)"
 SAMPLERS = [("ddpm", 16), ("ddpm", 8), ("ddpm", 4), ("ddpm", 2), ("ddim", 4)]
 
 

@@ -109,7 +109,7 @@ def reading(rows: list[dict]) -> list[str]:
         "  loose approach tolerances): PushCube/PullCube 15.5 -> 9-10 steps, PickCube 24 -> 17.",
         "- PullCube is the tightest: 3x its planner figure is 7.0 s. 120 episodes of ~9 steps are ~1,100 steps,",
         "  2-2.5 s on 2 busy cores at ManiSkill's own step cost, after 3-4 s of start-up (imports took 2.4-3.3 s",
-        "  in this session's runs), so a run on a slow phase of this VM misses it (7.6 s in one run).",
+        "  in these runs), so a run on a slow phase of this VM misses it (7.6 s in one run).",
         "- Determinism costs a scene rebuild (`reconfigure`) per block of 8 seeds (~45 ms each), the price of",
         "  byte-identical files for any worker count and across --resume.",
         "- The planner figures were measured at another time (quoted in issue 3); the planner cannot run on this",

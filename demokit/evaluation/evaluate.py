@@ -30,7 +30,7 @@ REPORT_FILE = "report.json"
 # Measured on cpu-preset PushCube policies over the same 100 seeds (BENCHMARKS.md, "cpu preset"): DDPM
 # strided to 8 steps scores what DDPM with 100 does (87% vs. 85% success_once; 25 steps 90%, 16 steps 84%) at
 # an eighth of the policy time; DDIM loses (100 steps 78%, 16 steps 49-59%, 8 steps 39%). With 4 actions
-# executed per chunk (session 7), 4 steps scored 92-94% against 8 steps' 88-91% on three checkpoints, and
+# executed per chunk (commit 4b41c87), 4 steps scored 92-94% against 8 steps' 88-91% on three checkpoints, and
 # keep 100 episodes within a minute.
 DEFAULT_SAMPLER = "ddpm"
 DEFAULT_INFERENCE_STEPS = 4

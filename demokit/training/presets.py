@@ -31,8 +31,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The CPU preset (the default without CUDA): Diffusion Policy's U-Net widths with a smaller step
     # embedding, batch 64, learning rate 3e-4 on a cosine schedule with a warm-up of 10% of the run, EMA of
     # weights, 4 of each chunk's 16 predicted actions executed before the next prediction. Chosen by the
-    # sweeps in BENCHMARKS.md ("cpu preset"; session 7: lr 3e-4 and 4 actions took PushCube from 84-85% to
-    # 92-94% and PickCube from 82% to 89-91% on 100 seeds).
+    # sweeps in BENCHMARKS.md ("cpu preset"; commit 4b41c87: lr 3e-4 and 4 actions took PushCube from
+    # 84-85% to 92-94% and PickCube from 82% to 89-91% on 100 seeds).
     "cpu": {
         "policy": {
             "down_dims": [64, 128, 256],
