@@ -11,6 +11,10 @@ Union alignments over several tasks:
   state to PickCube's 42-d).
 
 This is the only place padding is decided. Padded dimensions are named ``pad``.
+
+The reference work is the research demokit started from: a study of PickCube-v1 -> PushCube-v1 transfer with
+Diffusion Policy (Chi et al., RSS 2023, arXiv:2303.04137) on ManiSkill3 tasks (Tao et al., arXiv:2410.00425).
+The repository names no publication of it, so none is cited (README, "The reference work").
 """
 
 from __future__ import annotations
