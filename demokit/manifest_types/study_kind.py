@@ -17,6 +17,9 @@ from demokit.errors import BadInput
 Curves = dict[str, dict[str, list[list[float]]]]
 
 
+OPTIONAL = ("commit", "preset_values", "evaluation")
+
+
 @dataclasses.dataclass(kw_only=True)
 class StudyManifest:
     KIND: ClassVar[str] = "study"
@@ -34,8 +37,10 @@ class StudyManifest:
     evaluation: dict[str, Any] = dataclasses.field(default_factory=dict)  # sampler, action steps, seed sets
 
     def to_json(self) -> str:
-        """The file's text: the fields in order, indented, one final newline."""
-        return json.dumps(dataclasses.asdict(self), indent=2) + "\n"
+        """The file's text: the fields in order, indented, one final newline; the provenance fields added
+        since the first studies (``OPTIONAL``) only when set, so an older study.json keeps its bytes."""
+        data = dataclasses.asdict(self)
+        return json.dumps({k: v for k, v in data.items() if k not in OPTIONAL or v}, indent=2) + "\n"
 
     @classmethod
     def read(cls, path: Path) -> StudyManifest:
