@@ -74,10 +74,10 @@ def set_cli_argv(argv: list[str] | None) -> None:
 
 
 def current_command() -> str:
-    """The command line that is running, as a user would retype it."""
-    argv = list(_CLI_ARGV) if _CLI_ARGV is not None else list(sys.argv)
-    if argv and Path(argv[0]).name in ("demokit", "__main__.py"):
-        argv[0] = "demokit"
+    """The command line that is running, as a user would retype it. The program is always ``demokit``:
+    the path it was started from (a console script, ``python -m``, a script calling the library) is the
+    machine's, and a shortened form of it would still name the checkout's folders."""
+    argv = list(_CLI_ARGV) if _CLI_ARGV is not None else ["demokit", *sys.argv[1:]]
     return shlex.join(argv)
 
 

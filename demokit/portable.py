@@ -74,8 +74,10 @@ class PathBase:
             tokens = shlex.split(cmd)
         except ValueError:
             return self.text(cmd)
-        out, prev = [], ""
-        for tok in tokens:
+        if not tokens:
+            return cmd
+        out, prev = [tokens[0]], tokens[0]  # the program (``demokit``) is a name, never a path to re-base
+        for tok in tokens[1:]:
             opt, eq, val = tok.partition("=") if tok.startswith("--") else ("", "", tok)
             out.append(opt + eq + self._arg(val, prev if not eq else opt, typed_here))
             prev = tok

@@ -160,3 +160,48 @@ def test_card_of_a_raw_maniskill_file_says_what_the_file_says(run_cli, tmp_path)
     assert "`PushCube-v1`" in text and "`pd_joint_pos`" in text and "| episodes | 120 |" in text
     assert "Provenance unknown" in text and "seed 60: episodes 58, 60" in text
     assert str(FIXTURES) not in text and "`motionplanning/trajectory.h5`" in text
+
+
+def _path_parts(*paths: Path) -> set[str]:
+    """The folder names of these absolute paths (as written and resolved), each a part of the machine's."""
+    return {p for path in paths for q in (path, path.resolve()) for p in q.parts[1:]}
+
+
+def _part_hits(folder: Path, parts: set[str]) -> list[str]:
+    """Text files under ``folder`` naming one of ``parts`` as a path component (``x/`` or ``/x``)."""
+    import re
+
+    alt = "|".join(re.escape(p) for p in sorted(parts, key=len, reverse=True))
+    pattern = re.compile(rf"(?<![\w.-])(?:{alt})/|/(?:{alt})(?![\w.-])")
+    found = []
+    for f in sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix in (".json", ".md", ".sh")):
+        found += [f"{f.relative_to(folder)}: {m.group(0)}" for m in pattern.finditer(f.read_text())]
+    return found
+
+
+def test_no_part_of_a_machine_path_in_library_outputs(tmp_path_factory):
+    """A replay, split and exports made by a script in the checkout: no manifest, card, info.json or other
+    JSON names a folder of the workspace's, the checkout's or the input folder's absolute path (the program
+    is recorded as ``demokit``)."""
+    from chain_data import chain
+    from fixture_files import REPO
+
+    c = chain(tmp_path_factory)
+    parts = _path_parts(c["root"], REPO, c["raw"]) - {"given"}  # given/: the input, relative to the root
+    files = [f for f in c["root"].rglob("*") if f.suffix in (".json", ".md")]
+    assert any(f.name == "info.json" for f in files) and len(files) > 10
+    assert _part_hits(c["root"], parts) == []
+    commands = {
+        Manifest.read(c[k] / "manifest.json").command.split()[0] for k in ("replayed", "split", "zarr")
+    }
+    assert commands == {"demokit"}
+
+
+def test_the_program_is_never_rebased(tmp_path):
+    """Run from the checkout (which holds a ``demokit/`` folder), the program stays ``demokit``."""
+    from fixture_files import REPO
+
+    from demokit.portable import PathBase
+
+    b = PathBase(tmp_path / "out", DATASET_BASE, REPO)
+    assert b.command("demokit card demokit", typed_here=True).split()[0] == "demokit"

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 from demokit.layout import GROUPS, Layout
@@ -132,6 +133,7 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
         "env_ids": env_ids,
         "pad_to": layout.env_ids if layout else [],
         "repo_id": export.repo_id if export else "",
+        "h5_name": _h5_name(m),
     }
     ctx.update(_what(data, replay, steps, env_ids))
     ctx["stats"] = _data_stats(data, steps)
@@ -150,6 +152,14 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
     ctx["audit"] = _audit(audit)
     ctx["limitations"] = _limitations(ctx, steps, audit)
     return ctx
+
+
+def _h5_name(m: Manifest) -> str:
+    """The trajectory file's name in the dataset's folder (a raw file keeps its own name)."""
+    if m.kind == "source":
+        names = [Path(i["path"]).name for i in m.inputs if i.get("role") == "trajectory"]
+        return names[0] if names else "trajectory.h5"
+    return "trajectory.h5"
 
 
 def _typed(m: Manifest | None, kind: type[T]) -> T | None:

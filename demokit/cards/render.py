@@ -11,8 +11,19 @@ from demokit.manifest import Manifest
 
 TEMPLATE = Path(__file__).with_name("TEMPLATE.md")
 DEFAULT_LICENSE = "apache-2.0"  # ManiSkill3's license; the fixtures are generated with it
-# what `datasets.load_dataset` reads (parquet, hdf5); a zarr store has no `datasets` builder: no config
-_DATA_FILES = {"lerobot": "data/*/*.parquet", "maniskill": "*.h5"}
+# The configs a card declares are only those `datasets.load_dataset` loads (tests/cards/test_card_loading.py):
+# a LeRobot export's parquet frames. A zarr store has no `datasets` builder, and `datasets`' hdf5 builder
+# cannot read ManiSkill's layout (one group per episode, T+1 observations beside T actions): those cards
+# declare no config, turn the Hub's viewer off and say how to read the data.
+_DATA_FILES = {"lerobot": "data/*/*.parquet"}
+_NOT_FOR_DATASETS = (
+    "The Hugging Face `datasets` library has no reader for this format (`datasets.load_dataset` fails on "
+    "{what}), so this card declares no `configs` and turns the Hub's dataset viewer off; read it as below."
+)
+_WHAT = {
+    "zarr": "a zarr store",
+    "maniskill": "ManiSkill's `.h5`: one group per episode, with one more observation than actions",
+}
 _FORMAT_LINE = {
     "lerobot": "LeRobot dataset v3.0 (parquet frames, `meta/` info, stats and episodes)",
     "zarr": "Diffusion Policy zarr replay buffer (`data/*` arrays, `meta/episode_ends`)",
@@ -52,6 +63,7 @@ def _how_to(ctx: dict[str, Any]) -> str:
         )
     if ctx["format"] == "zarr":
         return (
+            _NOT_FOR_DATASETS.format(what=_WHAT["zarr"]) + "\n\n"
             "```python\n"
             "import zarr\n\n"
             f'root = zarr.open("./{name}", mode="r")\n'
@@ -62,6 +74,13 @@ def _how_to(ctx: dict[str, Any]) -> str:
             "`observation.state` followed by `observation.environment_state`, padded as in the layout below."
         )
     return (
+        _NOT_FOR_DATASETS.format(what=_WHAT["maniskill"]) + "\n\n"
+        "```python\n"
+        "import h5py\n\n"
+        f'with h5py.File("./{name}/{ctx["h5_name"]}", "r") as f:  # the .json beside it: seeds, env kwargs\n'
+        '    actions = f["traj_0/actions"][:]  # (T, action dims); "traj_0/obs", if recorded: T + 1 rows\n'
+        "```\n\n"
+        "or with demokit, as episodes:\n\n"
         "```python\n"
         "from demokit.sources import open_source\n\n"
         f'with open_source("./{name}") as src:\n'
@@ -80,15 +99,15 @@ def render_card(
 
     ctx = card_context(manifest, audit, name)
     tags = ["demokit", "ManiSkill3", "simulation", *ctx["env_ids"], ctx["control_mode"], ctx["format"]]
+    loadable = ctx["format"] in _DATA_FILES
     data = DatasetCardData(
         license=license,
         task_categories=["robotics"],
         tags=list(dict.fromkeys(t for t in tags if t and t != "unknown")),
-        configs=[{"config_name": "default", "data_files": _DATA_FILES[ctx["format"]]}]
-        if ctx["format"] in _DATA_FILES
-        else None,
+        configs=[{"config_name": "default", "data_files": _DATA_FILES[ctx["format"]]}] if loadable else None,
         size_categories=[_size_category(ctx["stats"]["frames"])],
         pretty_name=name,
+        **({} if loadable else {"viewer": False}),
     )
     kind_line = (
         f"Demonstrations of {', '.join(ctx['env_ids']) or 'ManiSkill tasks'} for robot learning, "
