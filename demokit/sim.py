@@ -58,31 +58,6 @@ def check_env_id(env_id: str, where: str = "") -> None:
         raise BadInput(f"{where + ': ' if where else ''}unknown ManiSkill env id {env_id!r}{hint}")
 
 
-def _derive_control_modes(env_id: str) -> list[str]:
-    env = make_env(env_id, obs_mode="none")
-    try:
-        return sorted(env.unwrapped.agent._controller_configs)
-    finally:
-        env.close()
-
-
-@lru_cache(maxsize=32)
-def control_modes(env_id: str) -> frozenset[str]:
-    """The control modes ``env_id``'s robot has, read from the env once per ManiSkill version."""
-    check_env_id(env_id)
-    return frozenset(_cached(f"control_modes-{env_id}", lambda: _derive_control_modes(env_id)))
-
-
-def check_control_mode(env_id: str, mode: str, where: str = "") -> None:
-    """BadInput unless ManiSkill's ``env_id`` has the control mode ``mode``."""
-    modes = control_modes(env_id)
-    if mode not in modes:
-        raise BadInput(
-            f"{where + ': ' if where else ''}control mode {mode!r} is not one of {env_id}'s "
-            f"({', '.join(sorted(modes))})"
-        )
-
-
 def env_spec(env_id: str) -> dict[str, Any]:
     """max_episode_steps and control frequency of a registered env (no sim created)."""
     check_env_id(env_id)

@@ -51,7 +51,8 @@ def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Pr
 
 def env_problems(src: ManiSkillSource) -> list[Problem]:
     """The env id is ManiSkill's, and its robot has the file's control mode (remembered per version)."""
-    from demokit.sim import check_control_mode, check_env_id
+    from demokit.envmodes import check_control_mode
+    from demokit.sim import check_env_id
 
     try:
         check_env_id(src.env_id)

@@ -177,6 +177,7 @@ class LeRobotWriter:
         layout: Layout,
         cameras: dict[str, tuple[int, ...]] | None = None,
         action_names: list[str] | None = None,
+        robot_type: str = "",
     ):
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -189,6 +190,7 @@ class LeRobotWriter:
             fps=int(fps),
             root=self.root,
             features=self.features,
+            robot_type=robot_type or None,
             use_videos=self.has_video,
             vcodec=VIDEO_CODEC,
         )

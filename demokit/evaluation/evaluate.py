@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_dir, atomic_file
+from demokit.envmodes import check_modes
 from demokit.errors import BadInput
 from demokit.evaluation.observation import layout_for_env
 from demokit.evaluation.record import merge_chunks, write_rrd
@@ -70,6 +71,7 @@ def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
     control_mode = nearest_value(ckpt.manifest, "control_mode")
     if not control_mode:
         raise BadInput(f"{ckpt.run_dir}: the training manifests record no control mode; cannot evaluate")
+    check_modes(cfg.env_id, control_mode, "state", source="the policy's training data are in that mode")
     reserved = reserved_seeds(ckpt.manifest)
     seeds = eval_seeds(cfg.episodes, reserved, start=cfg.seed)
     if cfg.max_episode_steps is not None:

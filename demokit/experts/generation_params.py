@@ -181,6 +181,7 @@ def _settle_modes(ex: Expert, req: GenerationRequest) -> tuple[str, str]:
 
 def resolve_params(req: GenerationRequest, prev: PreviousRun | None) -> tuple[GenerationParams, Expert]:
     """The run's parameters and its expert (built once here: bad input fails before any worker starts)."""
+    from demokit.envmodes import check_modes
     from demokit.experts.base import make_expert
     from demokit.sim import check_env_id
 
@@ -194,8 +195,10 @@ def resolve_params(req: GenerationRequest, prev: PreviousRun | None) -> tuple[Ge
     check_env_id(req.env_id, "`env_id`")
     n, seed, max_attempts = _check_counts(req)
     max_steps, env_steps = _step_limit(req.env_id, req.max_episode_steps)
+    check_modes(req.env_id, req.control_mode, req.obs_mode)  # before the expert is loaded
     ex = make_expert(req.expert, req.env_id)
     control_mode, obs_mode = _settle_modes(ex, req)
+    check_modes(req.env_id, control_mode, obs_mode)  # the expert's own, where none was given
     params = GenerationParams(
         env_id=req.env_id,
         expert=req.expert,

@@ -172,10 +172,12 @@ def _make_callback(curve: _Curve, eval_every: int, total_updates: int):
 def _check(cfg: TrainConfig) -> None:
     """Refuse bad parameters before anything is built."""
     from demokit.atomic import check_writable
+    from demokit.envmodes import check_modes
     from demokit.experts.ppo_env import check_sim_backend
     from demokit.sim import check_env_id
 
     check_env_id(cfg.env_id, "`env_id`")
+    check_modes(cfg.env_id, cfg.control_mode)
     check_writable(Path(cfg.out), cfg.force, [cfg.init_from])
     check_sim_backend(cfg.sim_backend)
     ppo = cfg.ppo

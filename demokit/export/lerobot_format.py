@@ -40,6 +40,7 @@ class _ShardJob:
     fps: int
     cameras: dict[str, tuple[int, ...]]
     action_names: list[str] = dataclasses.field(default_factory=list)
+    robot_type: str = ""
 
 
 def _write_lerobot_shard(job: _ShardJob) -> int:
@@ -60,7 +61,9 @@ def _write_lerobot_shard(job: _ShardJob) -> int:
             else:
                 items = ((fr, None) for fr in frames)
             _quiet()
-            writer = LeRobotWriter(job.root, job.repo_id, job.fps, layout, job.cameras, job.action_names)
+            writer = LeRobotWriter(
+                job.root, job.repo_id, job.fps, layout, job.cameras, job.action_names, job.robot_type
+            )
             try:
                 for fr, encoded in items:
                     writer.write(fr, encoded)
@@ -112,11 +115,15 @@ def _write_frames(plan: ExportPlan, tmp: Path) -> None:
     from demokit.pool import fork_is_safe, ordered_map
 
     paths = [str(s.h5_path) for s in sources]
+
+    def job(part: list[PlannedEpisode], root: Path) -> _ShardJob:
+        return _ShardJob(
+            paths, part, layout.to_dict(), str(root), repo_id, fps, cameras, names, plan.robot_type
+        )
+
     tmp.rmdir()  # LeRobotDataset.create makes the root itself
     if workers <= 1 or len(episodes) < 2:
-        _write_lerobot_shard(
-            _ShardJob(paths, episodes, layout.to_dict(), str(tmp), repo_id, fps, cameras, names)
-        )
+        _write_lerobot_shard(job(episodes, tmp))
         return
     from lerobot.datasets.aggregate import aggregate_datasets
 
@@ -126,12 +133,7 @@ def _write_frames(plan: ExportPlan, tmp: Path) -> None:
     shard_dir.mkdir()
     try:
         parts = _shards(episodes, workers)
-        jobs = [
-            _ShardJob(
-                paths, part, layout.to_dict(), str(shard_dir / f"shard-{i:03d}"), repo_id, fps, cameras, names
-            )
-            for i, part in enumerate(parts)
-        ]
+        jobs = [job(part, shard_dir / f"shard-{i:03d}") for i, part in enumerate(parts)]
         # this process imported LeRobot and built no simulator: forked shard writers skip the imports
         start = "fork" if fork_is_safe() else "spawn"
         list(ordered_map(_write_lerobot_shard, jobs, min(workers, len(jobs)), start_method=start))

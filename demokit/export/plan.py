@@ -158,6 +158,7 @@ class ExportPlan:
     stat_paths: list[str]
     request: ExportRequest
     share: float | None = None
+    robot_type: str = ""  # LeRobot's info.json robot_type (``panda``)
 
     @property
     def layout(self) -> Layout:
@@ -239,7 +240,20 @@ def resolve(request: ExportRequest, sources: list) -> ExportPlan:
         stat_paths=stat_paths,
         request=request,
         share=share,
+        robot_type=robot_type(sources),
     )
+
+
+def robot_type(sources: list) -> str:
+    """The robot of the inputs' episodes: each file's ``robot_uids``, else its env's default robot
+    (``demokit.envmodes``); several robots joined by ``,``."""
+    from demokit.envmodes import robot_of
+
+    robots = []
+    for s in sources:
+        given = s.env_kwargs.get("robot_uids")
+        robots.append(given if isinstance(given, str) and given else robot_of(s.env_id))
+    return ",".join(dict.fromkeys(r for r in robots if r))
 
 
 def _union(

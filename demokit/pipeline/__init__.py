@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from demokit.envmodes import check_modes
 from demokit.errors import BadInput
 from demokit.pipeline.config import (
     CONTROL_MODE,
@@ -108,6 +109,8 @@ def run_pipeline(cfg: PipelineConfig, only: list[str] | None = None) -> Pipeline
     if cfg.profile not in PROFILES:
         raise BadInput(f"unknown profile {cfg.profile!r}: choose one of {', '.join(PROFILES)}")
     ws, demos = open_workspace(cfg)
+    for env_id in ws.tasks:  # every task's robot and env take the pipeline's modes, before any step runs
+        check_modes(env_id, CONTROL_MODE, OBS_MODE)
     cfg.report.line(demos.line())
     results = []
     for name, fn in STEPS:

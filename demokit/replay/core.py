@@ -24,6 +24,7 @@ from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
 from demokit.converters.maniskill import ManiSkillWriter
+from demokit.envmodes import check_modes
 from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
 from demokit.lengths import length_summary
@@ -33,6 +34,7 @@ from demokit.outguard import releases_claims
 from demokit.pool import ordered_map
 from demokit.progress import progress
 from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
+from demokit.sim import check_env_id
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, output_entries
 from demokit.validation import open_checked
@@ -216,7 +218,7 @@ def _replay_shards(run: _Run, tmp: Path) -> _Assembler:
     )
     try:
         for res in progress(results, total=len(tasks), desc="replay", unit="shard"):
-            _check(res, run.shard(res.index), run.source)
+            _check(res, run.shard(res.index), run.source, run.control_mode)
             asm.add(res, run.shard(res.index))
     finally:
         results.close()
@@ -244,6 +246,10 @@ def replay_file(
     check_writable(out, force, [src])
     opts.check()
     with open_checked(src, check_env=False) as source:
+        cm, om = source.control_mode or "?", source.obs_mode or "none"
+        where = f"the source {source.h5_path} is in {cm} (obs {om})"
+        check_env_id(source.env_id, str(source.h5_path))
+        check_modes(source.env_id, opts.control_mode, opts.obs_mode, source=where)  # before any simulator
         run = _plan(source, opts)
         with atomic_dir(out, force=force) as tmp:
             asm = _replay_shards(run, tmp)
@@ -333,12 +339,12 @@ def _drop(
     }
 
 
-def _check(res: ShardResult, shard_records: list[EpisodeRecord], source: ManiSkillSource) -> None:
+def _check(res: ShardResult, shard_records: list[EpisodeRecord], source: ManiSkillSource, target: str) -> None:
     if res.error is not None or res.out_h5 is None:
         first, last = shard_records[0].episode_id, shard_records[-1].episode_id
         raise BadInput(
             f"{source.h5_path}: ManiSkill's replay failed on episodes {first}-{last} ({source.env_id}, "
-            f"{source.control_mode} source): {res.error}"
+            f"from {source.control_mode} to {target}): {res.error}"
         )
 
 

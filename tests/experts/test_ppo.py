@@ -132,7 +132,7 @@ def test_expert_train_refuses_existing_output_and_missing_cuda(push_cli_expert, 
     rc, _, err = run_cli(
         "expert", "train", "--env", PUSH_ID, "--control-mode", "bogus", "--out", tmp_path / "cm"
     )
-    assert rc == 2 and "bogus not in supported modes" in err and len(err.strip().splitlines()) == 1
+    assert rc == 2 and "'bogus' is not a control mode" in err and len(err.strip().splitlines()) == 1
     assert not any((tmp_path / d).exists() for d in ("gpu", "bad", "cm"))
 
 

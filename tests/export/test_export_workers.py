@@ -49,3 +49,9 @@ def test_stats_json_is_sorted_and_equal(exports):
     assert list(stats[0]) == sorted(stats[0]) and all(list(v) == sorted(v) for v in stats[0].values())
     assert stats[0].keys() == stats[1].keys()
     assert stats[0]["index"] == stats[1]["index"] and stats[0]["episode_index"] == stats[1]["episode_index"]
+
+
+def test_info_json_names_the_robot_with_any_worker_count(exports):
+    """LeRobot's ``robot_type``, set through ``LeRobotDataset.create`` (and kept by ``aggregate_datasets``)."""
+    for w in (1, 2):
+        assert json.loads((exports[w] / "meta" / "info.json").read_text())["robot_type"] == "panda"

@@ -123,7 +123,8 @@ def test_no_successful_replay_writes_nothing_unless_kept(tmp_path):
 def test_bad_target_mode_is_one_line_and_writes_nothing(run_cli, tmp_path):
     out = tmp_path / "out"
     rc, _, err = run_cli("replay", PUSH, "--control-mode", "pd_nonsense", "--count", "1", "--out", out)
-    assert rc == 2 and "ManiSkill's replay failed" in err and len(err.strip().splitlines()) == 1, err
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err  # refused before ManiSkill's replay starts
+    assert "--control-mode 'pd_nonsense' is not a control mode of PushCube-v1" in err and "in pd_joint_pos" in err
     assert not out.exists()
 
 
