@@ -33,3 +33,14 @@ def length_summary(lengths: Iterable[int]) -> LengthSummary:
     if not xs:
         return LengthSummary(0, 0, None, None, None, None)
     return LengthSummary(len(xs), sum(xs), min(xs), max(xs), sum(xs) / len(xs), statistics.median(xs))
+
+
+def horizon_warning(s: LengthSummary, horizon: int, of: str = "the policy horizon") -> str | None:
+    """One line when the median episode is shorter than a policy's ``horizon`` (``of`` names it): most of
+    a diffusion policy's training windows then run past an episode's end, into padding."""
+    if not s.count or s.median is None or s.median >= horizon:
+        return None
+    return (
+        f"median episode length {s.median:g} steps is shorter than {of} {horizon} "
+        f"({s.count} episodes, {s.min}-{s.max} steps): most training windows are padding"
+    )

@@ -48,7 +48,6 @@ def with_short_episode(factory: pytest.TempPathFactory) -> Path:
     """The PickCube replay plus a third episode cut to SHORT steps (T+1 observations kept consistent)."""
     if "short" not in _MEMO:
         from demokit.converters.maniskill import ManiSkillWriter
-        from demokit.episode import slice_tree
         from demokit.sources.maniskill import ManiSkillSource
 
         out = base(factory) / "short" / "trajectory.h5"
@@ -60,20 +59,38 @@ def with_short_episode(factory: pytest.TempPathFactory) -> Path:
             eps = list(src.episodes())
             for ep in eps:
                 w.write(ep)
-            first = eps[0]
-            cut = dataclasses.replace(
-                first,
-                record=dataclasses.replace(first.record, episode_id=99, elapsed_steps=SHORT),
-                actions=first.actions[:SHORT],
-                obs=first.obs[: SHORT + 1],
-                env_states=slice_tree(first.env_states, slice(0, SHORT + 1)),
-                success=first.success[:SHORT],
-                terminated=first.terminated[:SHORT],
-                truncated=first.truncated[:SHORT],
-            )
-            w.write(cut)
+            w.write(cut_episode(eps[0], SHORT, episode_id=99))
         _MEMO["short"] = out
     return _MEMO["short"]
+
+
+def cut_episode(ep, steps: int, episode_id: int | None = None):
+    """``ep`` cut to its first ``steps`` steps (T+1 observations and states kept consistent)."""
+    from demokit.episode import slice_tree
+
+    rid = ep.record.episode_id if episode_id is None else episode_id
+    return dataclasses.replace(
+        ep,
+        record=dataclasses.replace(ep.record, episode_id=rid, elapsed_steps=steps),
+        actions=ep.actions[:steps],
+        obs=ep.obs[: steps + 1],
+        env_states=slice_tree(ep.env_states, slice(0, steps + 1)),
+        success=ep.success[:steps],
+        terminated=ep.terminated[:steps],
+        truncated=ep.truncated[:steps],
+    )
+
+
+def cut_copy(src: Path, out: Path, steps: int) -> Path:
+    """A copy of ``src`` with every episode cut to ``steps`` steps."""
+    from demokit.converters.maniskill import ManiSkillWriter
+    from demokit.sources.maniskill import ManiSkillSource
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with ManiSkillSource(src) as s, ManiSkillWriter(out, s.env_info, "test", "episodes cut short") as w:
+        for ep in s.episodes():
+            w.write(cut_episode(ep, steps))
+    return out
 
 
 def with_nan(factory: pytest.TempPathFactory) -> Path:

@@ -13,11 +13,13 @@ import numpy as np
 from demokit.audit.findings import Finding, runs
 from demokit.audit.spec import ActionSpec
 from demokit.audit.view import ENV_STATES, EpisodeView
+from demokit.training.presets import HORIZON_PRESET, policy_horizon
 
 CHECKS = (
     "nan",
     "step_limit",
     "short",
+    "median_short",
     "length_outlier",
     "success",
     "idle",
@@ -35,7 +37,7 @@ CHECKS = (
 class AuditConfig:
     """Thresholds of the checks (recorded in the audit report)."""
 
-    horizon: int = 16  # policy horizon (Diffusion Policy's default): shorter episodes fill no window
+    horizon: int = policy_horizon()  # the cpu preset's (Diffusion Policy's 16): shorter episodes fill no window
     outlier_iqr: float = 3.0  # Tukey's far-out fences on episode lengths
     min_episodes_for_outliers: int = 8
     idle_frames: int = 10  # shortest idle run reported
@@ -236,6 +238,18 @@ def check_gripper_chatter(ep: EpisodeView, spec: ActionSpec | None, cfg: AuditCo
 
 
 # --- dataset checks ---------------------------------------------------------------------------
+def check_median_short(eps: list[EpisodeView], horizon: int) -> list[Finding]:
+    """The dataset's median episode shorter than the policy horizon: most training windows are padding."""
+    from demokit.lengths import horizon_warning, length_summary
+
+    of = f"the {HORIZON_PRESET} preset's policy horizon" if horizon == policy_horizon() else "the policy horizon"
+    msg = horizon_warning(length_summary(e.num_steps for e in eps), horizon, of)
+    if msg is None:
+        return []
+    ids = tuple(e.episode_id for e in eps)
+    return [Finding("median_short", "warning", msg, ids, details={"horizon": horizon})]
+
+
 def check_length_outliers(eps: list[EpisodeView], cfg: AuditConfig) -> list[Finding]:
     """Tukey's far-out fences on episode lengths: beyond ``outlier_iqr`` interquartile ranges of the quartiles.
 

@@ -114,6 +114,7 @@ def audit_views(
         findings += C.check_saturated(e, spec, cfg)
         findings += C.check_action_jump(e, spec, thresh)
         findings += C.check_gripper_chatter(e, spec, cfg)
+    findings += C.check_median_short(eps, cfg.horizon)
     findings += C.check_length_outliers(eps, cfg)
     findings += C.check_constant_dims(eps)
     findings += C.check_duplicate_seeds(eps)

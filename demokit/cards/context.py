@@ -24,6 +24,7 @@ from demokit.manifest_types import (
     table_env_ids,
     typed,
 )
+from demokit.training.presets import horizon_note
 
 _BIG_RESULTS = ("id_map", "episode_table", "layout", "dropped", "per_episode", "ids", "episodes_list")
 
@@ -212,6 +213,7 @@ def _data_stats(data: ExportManifest | None, steps: list[Manifest]) -> dict[str,
         "distinct_episodes": data.distinct_episodes if data else None,
         "frames": data.frames if data else (sum(lengths) if lengths else None),
         "lengths": _length_stats(lengths),
+        "horizon_note": horizon_note(lengths),
         "success_rate": (f"{sum(map(bool, succ)) / len(succ):.1%}" if succ else "unknown"),
         "seeds": id_ranges(sorted(seeds)),
         "ids": id_ranges([int(r["episode_id"]) for r in table if "episode_id" in r], most=10_000),
@@ -345,6 +347,8 @@ def _limitations(ctx: dict[str, Any], steps: list[Manifest], audit: dict[str, An
             f"Episodes run up to {lengths['max']} steps: compare with the step limit you evaluate with "
             "(`demokit audit` reports episodes past the env's limit)."
         )
+    if ctx["stats"]["horizon_note"]:
+        out.append(ctx["stats"]["horizon_note"][0].upper() + ctx["stats"]["horizon_note"][1:] + ".")
     if ctx["n_padded"]:
         out.append(
             f"{ctx['n_padded']} state dimensions are zero padding for some task (see the layout): "

@@ -84,6 +84,9 @@ def command(
     else:
         results = _export_workspace(list(fmt), out, force=force, workers=workers, align=align, **opts)
     rows = [_row(r) for r in progress(results, total=len(results), desc="exports")]
+    for r in results:
+        for w in r.warnings:
+            click.echo(f"demokit: warning: {w}", err=True)
     if as_json:
         print_json(rows)
     for r in rows:
@@ -128,4 +131,5 @@ def _row(r) -> dict:
         "stats": r.stats,
         "target_share": r.target_share,
         "card": str(r.card) if r.card else None,
+        "warnings": r.warnings,
     }

@@ -34,6 +34,7 @@ class ExportResult:
     manifest: Manifest
     target_share: float | None = None
     card: Path | None = None
+    warnings: list[str] = dataclasses.field(default_factory=list)  # one line each, for the user to see
 
 
 @releases_claims
@@ -67,11 +68,19 @@ def run_export(req: ExportRequest) -> ExportResult:
         lay = plan.layout
         result = ExportResult(
             out, plan.fmt, len(plan.episodes), plan.frames, lay.env_ids, plan.fps, plan.common.stats, lay,
-            manifest, plan.share,
+            manifest, plan.share, warnings=_warnings(plan),
         )  # fmt: skip
         if req.card:
             result.card = inside or _write_card(out)
         return result
+
+
+def _warnings(plan: ExportPlan) -> list[str]:
+    """What a user training on the export should know: episodes mostly shorter than the policy horizon."""
+    from demokit.training.presets import horizon_note
+
+    note = horizon_note(p.length for p in plan.episodes)
+    return [f"{plan.out}: {note}"] if note else []
 
 
 def _write(plan: ExportPlan, tmp: Path) -> Manifest:

@@ -9,6 +9,7 @@ share of the run's own step count, replacing ``scheduler_warmup_steps``).
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from typing import Any
 
 from demokit.errors import BadInput
@@ -107,6 +108,22 @@ ARCHITECTURE_KEYS = (
     "num_train_timesteps",
     "noise_scheduler_type",
 )
+
+HORIZON_PRESET = "cpu"  # the default preset without CUDA: export, audit and cards warn against its horizon
+
+
+def policy_horizon(preset: str = HORIZON_PRESET) -> int:
+    """The action horizon (steps per predicted chunk) of a preset's diffusion policy."""
+    return int(PRESETS[preset]["policy"]["horizon"])
+
+
+def horizon_note(lengths: Iterable[int]) -> str | None:
+    """The warning line when the median of ``lengths`` is shorter than the cpu preset's horizon, else None."""
+    from demokit.lengths import horizon_warning, length_summary
+
+    return horizon_warning(
+        length_summary(lengths), policy_horizon(), f"the {HORIZON_PRESET} preset's policy horizon"
+    )
 
 
 def preset(name: str) -> dict[str, Any]:

@@ -11,7 +11,8 @@ classes) on a PushCube n25 export of studies/prepare_data.sh: `demokit train --d
 --batch-size 32 --eval-every 64 --eval-episodes 1 --final-eval-episodes 1 --max-episode-steps 16 --seed 5`.
 
 The card facts later gained ``camera_stats`` (how camera exports store and normalize images), added to
-``expected.json`` by hand as "" (these exports have no cameras).
+``expected.json`` by hand as "" (these exports have no cameras); then ``h5_name`` ("trajectory.h5": none is a
+raw file) and ``stats.horizon_note`` (null: no median episode is shorter than the policy horizon).
 """
 
 import json
