@@ -13,7 +13,6 @@ import numpy as np
 from demokit.audit.findings import Finding, runs
 from demokit.audit.spec import ActionSpec
 from demokit.audit.view import ENV_STATES, EpisodeView
-from demokit.training.presets import HORIZON_PRESET, policy_horizon
 
 CHECKS = (
     "nan",
@@ -33,11 +32,18 @@ CHECKS = (
 )
 
 
+def _preset_horizon() -> tuple[str, int]:
+    """(the preset, its policy horizon) the horizon checks use: the cpu preset's, Diffusion Policy's 16."""
+    from demokit.training.presets import HORIZON_PRESET, policy_horizon
+
+    return HORIZON_PRESET, policy_horizon()
+
+
 @dataclasses.dataclass(frozen=True)
 class AuditConfig:
     """Thresholds of the checks (recorded in the audit report)."""
 
-    horizon: int = policy_horizon()  # the cpu preset's (Diffusion Policy's 16): shorter episodes fill no window
+    horizon: int = dataclasses.field(default_factory=lambda: _preset_horizon()[1])  # shorter: fill no window
     outlier_iqr: float = 3.0  # Tukey's far-out fences on episode lengths
     min_episodes_for_outliers: int = 8
     idle_frames: int = 10  # shortest idle run reported
@@ -242,7 +248,8 @@ def check_median_short(eps: list[EpisodeView], horizon: int) -> list[Finding]:
     """The dataset's median episode shorter than the policy horizon: most training windows are padding."""
     from demokit.lengths import horizon_warning, length_summary
 
-    of = f"the {HORIZON_PRESET} preset's policy horizon" if horizon == policy_horizon() else "the policy horizon"
+    preset, preset_horizon = _preset_horizon()
+    of = f"the {preset} preset's policy horizon" if horizon == preset_horizon else "the policy horizon"
     msg = horizon_warning(length_summary(e.num_steps for e in eps), horizon, of)
     if msg is None:
         return []
