@@ -6,7 +6,7 @@ The env class names its default robot (``robot_uids``) and its observation modes
 the robot's agent class lists its controller configs (``_controller_configs``), which for ManiSkill's robots
 is built from class attributes alone, so no env is built. An agent whose configs need a loaded robot is
 read from one env build instead. ``check_modes`` is the one check every command that takes a control or
-observation mode runs (replay, generate, eval, pipeline).
+observation mode runs (replay, generate, eval, pipeline, expert train).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def _registry_modes(env_id: str) -> dict[str, Any]:
     return {
         "robot": robot if isinstance(robot, str) else "+".join(map(str, robot or [])),
         "control_modes": modes,
-        "obs_modes": [m for m in spec.cls.SUPPORTED_OBS_MODES],
+        "obs_modes": list(spec.cls.SUPPORTED_OBS_MODES),
         "textures": list(ALL_VISUAL_TEXTURES),
     }
 

@@ -148,6 +148,8 @@ def step_export(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     if existing and not cfg.force:
         return StepResult("export", 0.0, [str(ws.dir("exports"))], f"up to date ({len(existing)} exports)")
     results = export_workspace(ws, formats=["lerobot", "zarr"], force=True, workers=1)
+    warned = [w for r in results for w in r.warnings]  # episodes shorter than the policy horizon
+    more = f"; {len(warned)} warnings, the first: {warned[0]}" if warned else ""
     return StepResult(
-        "export", 0.0, [str(ws.dir("exports"))], f"{len(results)} exports (LeRobot + zarr), union stats"
+        "export", 0.0, [str(ws.dir("exports"))], f"{len(results)} exports (LeRobot + zarr), union stats{more}"
     )
