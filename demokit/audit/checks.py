@@ -18,6 +18,7 @@ CHECKS = (
     "nan",
     "step_limit",
     "short",
+    "median_short",
     "length_outlier",
     "success",
     "idle",
@@ -31,11 +32,18 @@ CHECKS = (
 )
 
 
+def _preset_horizon() -> tuple[str, int]:
+    """(the preset, its policy horizon) the horizon checks use: the cpu preset's, Diffusion Policy's 16."""
+    from demokit.training.presets import HORIZON_PRESET, policy_horizon
+
+    return HORIZON_PRESET, policy_horizon()
+
+
 @dataclasses.dataclass(frozen=True)
 class AuditConfig:
     """Thresholds of the checks (recorded in the audit report)."""
 
-    horizon: int = 16  # policy horizon (Diffusion Policy's default): shorter episodes fill no window
+    horizon: int = dataclasses.field(default_factory=lambda: _preset_horizon()[1])  # shorter: fill no window
     outlier_iqr: float = 3.0  # Tukey's far-out fences on episode lengths
     min_episodes_for_outliers: int = 8
     idle_frames: int = 10  # shortest idle run reported
@@ -236,6 +244,19 @@ def check_gripper_chatter(ep: EpisodeView, spec: ActionSpec | None, cfg: AuditCo
 
 
 # --- dataset checks ---------------------------------------------------------------------------
+def check_median_short(eps: list[EpisodeView], horizon: int) -> list[Finding]:
+    """The dataset's median episode shorter than the policy horizon: most training windows are padding."""
+    from demokit.lengths import horizon_warning, length_summary
+
+    preset, preset_horizon = _preset_horizon()
+    of = f"the {preset} preset's policy horizon" if horizon == preset_horizon else "the policy horizon"
+    msg = horizon_warning(length_summary(e.num_steps for e in eps), horizon, of)
+    if msg is None:
+        return []
+    ids = tuple(e.episode_id for e in eps)
+    return [Finding("median_short", "warning", msg, ids, details={"horizon": horizon})]
+
+
 def check_length_outliers(eps: list[EpisodeView], cfg: AuditConfig) -> list[Finding]:
     """Tukey's far-out fences on episode lengths: beyond ``outlier_iqr`` interquartile ranges of the quartiles.
 

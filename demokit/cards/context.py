@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 from demokit.layout import GROUPS, Layout
@@ -132,6 +133,7 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
         "env_ids": env_ids,
         "pad_to": layout.env_ids if layout else [],
         "repo_id": export.repo_id if export else "",
+        "h5_name": _h5_name(m),
     }
     ctx.update(_what(data, replay, steps, env_ids))
     ctx["stats"] = _data_stats(data, steps)
@@ -150,6 +152,14 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
     ctx["audit"] = _audit(audit)
     ctx["limitations"] = _limitations(ctx, steps, audit)
     return ctx
+
+
+def _h5_name(m: Manifest) -> str:
+    """The trajectory file's name in the dataset's folder (a raw file keeps its own name)."""
+    if m.kind == "source":
+        names = [Path(i["path"]).name for i in m.inputs if i.get("role") == "trajectory"]
+        return names[0] if names else "trajectory.h5"
+    return "trajectory.h5"
 
 
 def _typed(m: Manifest | None, kind: type[T]) -> T | None:
@@ -193,6 +203,8 @@ def _what(
 
 
 def _data_stats(data: ExportManifest | None, steps: list[Manifest]) -> dict[str, Any]:
+    from demokit.training.presets import horizon_note
+
     table = (data.episode_table if data else None) or []
     lengths = [int(r.get("length", 0)) for r in table]
     succ = [r.get("success") for r in table if r.get("success") is not None]
@@ -202,6 +214,7 @@ def _data_stats(data: ExportManifest | None, steps: list[Manifest]) -> dict[str,
         "distinct_episodes": data.distinct_episodes if data else None,
         "frames": data.frames if data else (sum(lengths) if lengths else None),
         "lengths": _length_stats(lengths),
+        "horizon_note": horizon_note(lengths),
         "success_rate": (f"{sum(map(bool, succ)) / len(succ):.1%}" if succ else "unknown"),
         "seeds": id_ranges(sorted(seeds)),
         "ids": id_ranges([int(r["episode_id"]) for r in table if "episode_id" in r], most=10_000),
@@ -335,6 +348,8 @@ def _limitations(ctx: dict[str, Any], steps: list[Manifest], audit: dict[str, An
             f"Episodes run up to {lengths['max']} steps: compare with the step limit you evaluate with "
             "(`demokit audit` reports episodes past the env's limit)."
         )
+    if ctx["stats"]["horizon_note"]:
+        out.append(ctx["stats"]["horizon_note"][0].upper() + ctx["stats"]["horizon_note"][1:] + ".")
     if ctx["n_padded"]:
         out.append(
             f"{ctx['n_padded']} state dimensions are zero padding for some task (see the layout): "
