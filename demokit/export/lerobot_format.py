@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.export.plan import ExportPlan, PlannedEpisode, iter_frames
-from demokit.export.writers import WriteResult
+from demokit.export.write_result import WriteResult
 from demokit.layout import Layout
 
 STORE = "the export folder is the LeRobot dataset root"

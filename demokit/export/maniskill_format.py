@@ -7,7 +7,7 @@ from pathlib import Path
 
 from demokit.errors import BadInput
 from demokit.export.plan import ExportPlan
-from demokit.export.writers import WriteResult
+from demokit.export.write_result import WriteResult
 
 STORE = "the export folder holds a ManiSkill trajectory (trajectory.h5 + trajectory.json)"
 

@@ -7,7 +7,7 @@ from typing import Any
 from demokit.converters.frames import TIME_PADDING
 from demokit.export.hold import HOLD_RULE
 from demokit.export.plan import ExportPlan
-from demokit.export.writers import WriteResult
+from demokit.export.write_result import WriteResult
 from demokit.manifest import Manifest, manifest_beside
 from demokit.manifest_types import ExportManifest
 

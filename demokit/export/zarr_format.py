@@ -9,7 +9,7 @@ from typing import Any
 from demokit.converters.frames import is_depth
 from demokit.converters.stats import StatsAccumulator, stats_to_json
 from demokit.export.plan import ExportPlan, iter_frames
-from demokit.export.writers import WriteResult
+from demokit.export.write_result import WriteResult
 from demokit.layout import ENV_STATE as ENV_STATE_KEY
 from demokit.layout import STATE as STATE_KEY
 from demokit.layout import Layout
