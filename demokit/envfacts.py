@@ -1,7 +1,7 @@
 """What demokit knows about one ManiSkill env under one control mode, read from one env build.
 
 State fields (from the env's ``state_dict`` observation, whose flattening is ManiSkill's flat ``state``),
-the action space (size, bounds, the controller's parts and their names), the control frequency, the step
+the names of the actors and articulations its env states hold (``get_state_dict``), the action space (size, bounds, the controller's parts and their names), the control frequency, the step
 limit and the robot's kinematics (URDF, TCP link, degrees of freedom). They are read from the simulator,
 never from hand-written tables, and cached once on disk per (env, control mode) and ManiSkill version in
 ``$DEMOKIT_CACHE/envfacts/``. An empty control mode means the env's default one.
@@ -20,7 +20,7 @@ from demokit import diskcache
 from demokit.episode import iter_leaves
 from demokit.sim import env_spec, make_env, versioned_cache
 
-VERSION = 1  # of the cache files' content
+VERSION = 2  # of the cache files' content (2: state_names); in the file name, so versions never overwrite
 DEFAULT_MODE = "default"  # the file name's control mode when none was asked for
 
 
@@ -47,6 +47,12 @@ class EnvFacts:
     control_freq: float
     max_episode_steps: int | None
     kinematics: Kinematics
+    # (kind, names) of the env's state dict: ("actors", ("cube", "goal_region", ...)), ("articulations", ...)
+    state_names: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    def state_names_of(self, kind: str) -> frozenset[str]:
+        """The names of ``kind`` (``actors``, ``articulations``) the env's states hold."""
+        return frozenset(next((names for k, names in self.state_names if k == kind), ()))
 
     @property
     def action_names(self) -> list[str]:
@@ -70,6 +76,7 @@ class EnvFacts:
             control_freq=float(d["control_freq"]),
             max_episode_steps=None if d["max_episode_steps"] is None else int(d["max_episode_steps"]),
             kinematics=Kinematics(str(k["urdf"]), str(k["tcp"]), int(k["dof"])),
+            state_names=tuple((str(kind), tuple(map(str, names))) for kind, names in d["state_names"]),
         )
 
 
@@ -122,6 +129,12 @@ def _kinematics(agent: Any) -> Kinematics:
     return Kinematics(str(agent.urdf_path), tcp, int(agent.robot.get_qpos().shape[-1]))
 
 
+def _state_names(base: Any) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """(kind, sorted names) of the groups of the env's state dict (ManiSkill's recorded ``env_states``)."""
+    state = base.get_state_dict()
+    return tuple((str(k), tuple(sorted(map(str, v)))) for k, v in sorted(state.items()) if isinstance(v, dict))
+
+
 def _derive(env_id: str, control_mode: str) -> EnvFacts:
     """Every fact from one build of the env."""
     env = make_env(env_id, obs_mode="state_dict", control_mode=control_mode or None)
@@ -140,13 +153,14 @@ def _derive(env_id: str, control_mode: str) -> EnvFacts:
             control_freq=float(base.control_freq),
             max_episode_steps=env_spec(env_id)["max_episode_steps"],
             kinematics=_kinematics(base.agent),
+            state_names=_state_names(base),
         )
     finally:
         env.close()
 
 
 def cache_path(env_id: str, control_mode: str) -> Path:
-    return versioned_cache("envfacts", f"{env_id}-{control_mode or DEFAULT_MODE}")
+    return versioned_cache("envfacts", f"{env_id}-{control_mode or DEFAULT_MODE}-v{VERSION}")
 
 
 def _read(path: Path) -> EnvFacts | None:

@@ -1,41 +1,22 @@
-"""Validate a ManiSkill trajectory file: the ``.json`` and ``.h5`` agree, and every episode passes the one
-schema check (``demokit.schema``: dtypes, shapes, lengths, widths, NaN/Inf)."""
+"""Validate a ManiSkill trajectory file: its header fits ManiSkill and its data (``demokit.consistency``),
+the ``.json`` and ``.h5`` agree, and every episode passes the one schema check (``demokit.schema``: dtypes,
+shapes, lengths, widths, NaN/Inf). Every reader opens files through here, so each command runs the same
+file-level checks ``demokit validate`` runs."""
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 from collections.abc import Iterable
 from pathlib import Path
 
+from demokit.consistency import consistency_problems
 from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
+from demokit.problem import Problem, raise_first
 from demokit.schema import episode_problems
 from demokit.sources.maniskill import ManiSkillSource
 
-_REQUIRED_RECORD_KEYS = ("episode_id", "reset_kwargs", "control_mode", "elapsed_steps")
-
-
-@dataclasses.dataclass(frozen=True)
-class Problem:
-    file: str
-    message: str
-    episode_id: int | None = None
-
-    @classmethod
-    def of(cls, path: Path, e: BadInput) -> Problem:
-        """A reader's BadInput as a problem of ``path`` (its message names the file already)."""
-        msg = str(e)
-        for prefix in (f"{path}: ", f"{path.resolve()}: "):
-            if msg.startswith(prefix):
-                return cls(str(path), msg[len(prefix) :])
-        return cls("", msg)
-
-    def line(self) -> str:
-        if not self.file:
-            return self.message
-        where = f" episode {self.episode_id}:" if self.episode_id is not None else ""
-        return f"{self.file}:{where} {self.message}"
+__all__ = ["Problem", "validate", "validate_dataset"]
 
 
 def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Problem]:
@@ -50,16 +31,8 @@ def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Pr
 
 
 def env_problems(src: ManiSkillSource) -> list[Problem]:
-    """The env id is ManiSkill's, and its robot has the file's control mode (remembered per version)."""
-    from demokit.sim import check_control_mode, check_env_id
-
-    try:
-        check_env_id(src.env_id)
-        if src.control_mode:
-            check_control_mode(src.env_id, src.control_mode)
-        return []
-    except BadInput as e:
-        return [Problem(str(src.json_path), str(e))]
+    """The header against ManiSkill and the data (``demokit.consistency``): every command runs it."""
+    return consistency_problems(src)
 
 
 def _file_problems(src: ManiSkillSource, data: bool) -> list[Problem]:
@@ -106,9 +79,8 @@ def sound_episodes_check(src: ManiSkillSource, records: list[EpisodeRecord]) -> 
 
 
 def _listing(src: ManiSkillSource, records: bool) -> list[Problem]:
-    """Unique ids in the ``.json``, each with a group in the ``.h5`` and no ``.h5`` group the ``.json`` lacks;
-    with ``records`` the keys every record needs instead of the missing groups (``episode_check`` names
-    those)."""
+    """Unique ids in the ``.json``, each with a group in the ``.h5`` and no ``.h5`` group the ``.json`` lacks
+    (with ``records``, ``episode_check`` names the missing groups instead)."""
     f = str(src.h5_path)
     probs: list[Problem] = []
     ids = src.ids
@@ -121,15 +93,10 @@ def _listing(src: ManiSkillSource, records: bool) -> list[Problem]:
     names = {src.group_name(i) for i in ids}
     for g in sorted(groups - names, key=_group_order):
         probs.append(Problem(f, f"group {g} is in the .h5 but not in the .json"))
-    for rec, raw in zip(src.records, src.meta["episodes"], strict=True):
+    for rec in [] if records else src.records:
         name = src.group_name(rec.episode_id)
-        if not records:
-            if name not in groups:
-                probs.append(Problem(f, f"in the .json but the .h5 has no group {name}", rec.episode_id))
-            continue
-        missing = [k for k in _REQUIRED_RECORD_KEYS if k not in raw]
-        if missing:
-            probs.append(Problem(f, f"record lacks {', '.join(missing)}", rec.episode_id))
+        if name not in groups:
+            probs.append(Problem(f, f"in the .json but the .h5 has no group {name}", rec.episode_id))
     return probs
 
 
@@ -242,9 +209,7 @@ def check_dataset(path: Path | str) -> bool:
     if not claimed(path):
         return False
     probs = validate_dataset(path)
-    if probs:
-        more = f" (and {len(probs) - 1} more problems; run `demokit validate`)" if len(probs) > 1 else ""
-        raise BadInput(probs[0].line() + more)
+    raise_first(probs)
     return True
 
 
@@ -270,14 +235,14 @@ def open_consistent(path: Path | str) -> ManiSkillSource:
 
 
 def open_listed(path: Path | str) -> ManiSkillSource:
-    """Open a trajectory file whose ``.json`` and ``.h5`` list the same episodes (``listing_problems``)."""
+    """Open a trajectory file whose ``.json`` and ``.h5`` list the same episodes (``listing_problems``) and
+    whose header passes ``env_problems``."""
     src = ManiSkillSource(path)
-    _raise_first(src, listing_problems(src))
+    _raise_first(src, listing_problems(src) or env_problems(src))
     return src
 
 
 def _raise_first(src: ManiSkillSource, probs: list[Problem]) -> None:
     if probs:
         src.close()
-        more = f" (and {len(probs) - 1} more problems; run `demokit validate`)" if len(probs) > 1 else ""
-        raise BadInput(probs[0].line() + more)
+        raise_first(probs)

@@ -46,7 +46,7 @@ def test_one_build_then_the_disk_cache(builds, tmp_path):
     assert env_facts("PushCube-v1", "pd_ee_delta_pos") == first
     assert builds == [("PushCube-v1", "pd_ee_delta_pos")]
     files = sorted(p.name for p in (tmp_path / "envfacts").iterdir())
-    assert len(files) == 1 and files[0].startswith("PushCube-v1-pd_ee_delta_pos-mani_skill-")
+    assert len(files) == 1 and files[0].startswith(f"PushCube-v1-pd_ee_delta_pos-v{envfacts.VERSION}-mani_skill-")
 
 
 def test_the_default_mode_is_also_stored_under_its_name(builds, tmp_path):

@@ -243,7 +243,7 @@ def replay_file(
     opts, out = opts or ReplayOptions(), Path(out)
     check_writable(out, force, [src])
     opts.check()
-    with open_checked(src, check_env=False) as source:
+    with open_checked(src) as source:
         run = _plan(source, opts)
         with atomic_dir(out, force=force) as tmp:
             asm = _replay_shards(run, tmp)

@@ -10,7 +10,6 @@ import h5py
 
 from demokit.converters.maniskill import ManiSkillWriter
 from demokit.episode import EpisodeRecord
-from demokit.errors import BadInput
 from demokit.manifest import file_entry
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.workspace import trajectory_paths
@@ -38,33 +37,27 @@ def copy_episodes(
 def open_for_copy(path: Path | str) -> ManiSkillSource:
     """Open a trajectory to copy episodes from, checking what a copy needs without reading any array.
 
-    The env id and control mode must be ManiSkill's (remembered per version) and the ``.json`` and ``.h5``
-    must list the same episodes with unique ids (``validation.listing_problems``: group names only);
+    The header must fit ManiSkill and the data (``demokit.consistency``: what ``demokit validate`` checks of
+    it, remembered per unchanged file) and the ``.json`` and ``.h5`` must list the same episodes with unique
+    ids (``validation.listing_problems``: group names only);
     ``check_selected`` then runs the schema check on each episode that is copied, and ``demokit validate``
     on them all. Episodes that are not copied cost nothing, so cutting 25 episodes from a 1,000-episode
     file reads 25 episodes, not 1,000.
     """
-    from demokit.validation import env_problems, open_listed
+    from demokit.validation import open_listed
 
-    src = open_listed(path)
-    probs = env_problems(src)
-    if probs:
-        src.close()
-        raise BadInput(probs[0].line())
-    return src
+    return open_listed(path)
 
 
 def check_selected(src: ManiSkillSource, ids: Iterable[int]) -> None:
     """Each episode to copy passes the schema check with its arrays read (``validation.episode_check``:
     dtypes, shapes, lengths against its record, widths against the first episode, NaN/Inf); the first
     problem is raised as BadInput."""
+    from demokit.problem import raise_first
     from demokit.validation import sound_episodes_check
 
     by_id = {r.episode_id: r for r in src.records}
-    probs = sound_episodes_check(src, [by_id[i] for i in ids])
-    if probs:
-        more = f" (and {len(probs) - 1} more problems; run `demokit validate`)" if len(probs) > 1 else ""
-        raise BadInput(probs[0].line() + more)
+    raise_first(sound_episodes_check(src, [by_id[i] for i in ids]))
 
 
 def output_entries(folder: Path, final: Path) -> list[dict[str, str]]:

@@ -1,0 +1,135 @@
+"""Files that lie and still look valid: the header against ManiSkill and the data (demokit.consistency), run
+by validate and by every command that reads the file, before anything is written."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from fixture_files import PICK, PUSH, write_subset
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory) -> Path:
+    return write_subset(PUSH, tmp_path_factory.mktemp("lies") / "base" / "trajectory.h5", [0, 1])
+
+
+def _edit_json(h5: Path, fn: Callable[[dict], None]) -> None:
+    js = h5.with_suffix(".json")
+    meta = json.loads(js.read_text())
+    fn(meta)
+    js.write_text(json.dumps(meta))
+
+
+def _seeds(offset: int) -> Callable[[Path], None]:
+    def edit(h5: Path) -> None:
+        def fn(m: dict) -> None:
+            for i, e in enumerate(m["episodes"]):
+                e["reset_kwargs"]["seed"] = offset + i
+                e["episode_seed"] = offset + i
+
+        _edit_json(h5, fn)
+
+    return edit
+
+
+def other_env(h5: Path) -> None:
+    """The .json says PickCube-v1 over PushCube's data (its states name goal_region, not goal_site)."""
+    _edit_json(h5, lambda m: m["env_info"].update(env_id="PickCube-v1"))
+
+
+def relabelled_mode(h5: Path) -> None:
+    """Absolute joint targets (pd_joint_pos) relabelled as pd_joint_delta_pos (actions in [-1, 1])."""
+
+    def fn(m: dict) -> None:
+        m["env_info"]["env_kwargs"]["control_mode"] = "pd_joint_delta_pos"
+        for e in m["episodes"]:
+            e["control_mode"] = "pd_joint_delta_pos"
+
+    _edit_json(h5, fn)
+
+
+def no_control_mode(h5: Path) -> None:
+    def fn(m: dict) -> None:
+        del m["env_info"]["env_kwargs"]["control_mode"]
+        for e in m["episodes"]:
+            del e["control_mode"]
+
+    _edit_json(h5, fn)
+
+
+LIES = {
+    "seed-2**32": (_seeds(2**32), "outside ManiSkill's seed range"),
+    "seed-2**63": (_seeds(2**63), "outside ManiSkill's seed range"),
+    "env-id-of-other-states": (other_env, "goal_region, which PickCube-v1 does not have"),
+    "control-mode-relabelled": (relabelled_mode, "outside pd_joint_delta_pos's bounds"),
+    "no-control-mode": (no_control_mode, "no control mode"),
+}
+COMMANDS = {
+    "validate": ["validate", "{h5}"],
+    "info": ["info", "{h5}"],
+    "subsample": ["subsample", "{h5}", "--n", "1", "--seed", "0", "--out", "{out}"],
+    "merge": ["merge", "{h5}", "{h5}", "--out", "{out}"],
+    "export": ["export", "{h5}", "--format", "zarr", "--out", "{out}"],
+    "audit": ["audit", "{h5}", "--out", "{out}"],
+    "replay": ["replay", "{h5}", "-c", "pd_ee_delta_pos", "--out", "{out}"],
+}
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+@pytest.mark.parametrize("lie", list(LIES))
+def test_a_lying_header_is_refused_by_every_command(base, tmp_path, run_cli, lie, command):
+    h5 = tmp_path / "in" / "trajectory.h5"
+    shutil.copytree(base.parent, h5.parent)
+    edit, fragment = LIES[lie]
+    edit(h5)
+    out = tmp_path / "out"
+    rc, stdout, err = run_cli(*[a.format(h5=h5, out=out) for a in COMMANDS[command]])
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2, (rc, stdout, err)
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert str(h5.with_suffix("")) in lines[0] and fragment in lines[0], lines[0]
+    assert not out.exists()
+
+
+def test_sound_files_pass_the_consistency_check(tmp_path):
+    """The embedded demos of both tasks, and a seed at the top of the range, are consistent."""
+    from demokit.consistency import consistency_problems
+    from demokit.sources.maniskill import ManiSkillSource
+
+    for src_path in (PUSH, PICK):
+        with ManiSkillSource(src_path) as src:
+            assert consistency_problems(src) == []
+    h5 = write_subset(PUSH, tmp_path / "t" / "trajectory.h5", [0, 1])
+    _seeds(2**32 - 2)(h5)
+    with ManiSkillSource(h5) as src:
+        assert consistency_problems(src) == []
+
+
+def test_state_names_come_from_the_env():
+    from demokit.envfacts import env_facts
+
+    assert "goal_site" in env_facts("PickCube-v1", "pd_joint_pos").state_names_of("actors")
+    push = env_facts("PushCube-v1", "pd_joint_pos")
+    assert "goal_region" in push.state_names_of("actors")
+    assert push.state_names_of("articulations") == {"panda"}
+
+
+def test_actions_just_past_the_bounds_are_accepted(tmp_path):
+    """Planners and clipping leave actions on the bounds: a margin of 5% of each range is allowed."""
+    from demokit.consistency import consistency_problems
+    from demokit.sources.maniskill import ManiSkillSource
+
+    h5 = write_subset(PUSH, tmp_path / "t" / "trajectory.h5", [0, 1])
+    relabelled_mode(h5)
+    with h5py.File(h5, "r+") as f:
+        for name in ("traj_0", "traj_1"):
+            a = f[f"{name}/actions"]
+            a[...] = np.clip(a[()], -1.04, 1.04)
+    with ManiSkillSource(h5) as src:
+        assert consistency_problems(src) == []
