@@ -4,14 +4,16 @@ Every command that copies or reads an episode runs ``episode_problems`` on it (`
 subsample and merge on the episodes they copy, export, audit, viz, card, info and replay on the episodes they
 read. What it checks, per episode:
 
-- ``actions``: float, (T, A), A the file's action size (``FileSchema.action_dim``: the env's own where the
-  simulator is loaded, else the file's first episode); T equals the record's ``elapsed_steps``;
+- ``actions``: float, (T, A), A the file's action size (``FileSchema.action_dim``: from its metadata, the
+  env's controller under the file's control mode, else the width most episodes have); T equals the record's
+  ``elapsed_steps``;
 - ``obs``: present unless the file's obs mode is ``none``; a flat (T+1, D) float array or a tree whose
   leaves hold T+1 steps, float or bool (integers only as camera data under ``sensor_data``);
 - ``env_states``: present, float leaves of T+1 steps, (T+1, k);
 - ``success``/``terminated``/``truncated``/``fail``: bool, (T,); ``rewards``: float, (T,);
-- every leaf has the dtype and per-step shape the file's first episode has, where both have it (widths agree
-  across episodes), and the observation tree has the first episode's leaves (env-state actors may differ:
+- every leaf has the dtype and per-step shape the file's reference episode has (the first whose actions
+  have the file's action size), where both have it (widths agree across episodes), and the observation tree
+  has the reference episode's leaves (env-state actors may differ:
   tasks that build another object per episode; rewards and flags may be absent: merges of several sources);
 - the record's control mode is the file's;
 - no NaN or Inf in any float array (only where the arrays were read: ``Leaf`` metadata skips it).
@@ -47,9 +49,10 @@ class FileSchema:
 
     obs_mode: str
     control_mode: str
-    action_dim: int | None  # None: the first episode has no usable actions (it reports that itself)
-    reference: dict[str, tuple[str, tuple[int, ...]]]  # leaf path -> (dtype, per-step shape), first episode
-    first_id: int | None
+    action_dim: int | None  # None: no usable actions in the reference episode (it reports that itself)
+    reference: dict[str, tuple[str, tuple[int, ...]]]  # leaf path -> (dtype, per-step shape), reference ep.
+    first_id: int | None  # the reference episode
+    action_from: str = ""  # where ``action_dim`` comes from ("PushCube-v1 under pd_joint_pos", a majority)
 
 
 def leaves(tree: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
@@ -81,12 +84,14 @@ def file_schema(
     first: dict[str, Any] | None,
     first_id: int | None,
     action_dim: int | None = None,
+    action_from: str = "",
 ) -> FileSchema:
-    """The schema of a file: ``action_dim`` where the env's is known, else the first episode's width."""
+    """The schema of a file: ``action_dim`` where known (``action_from`` says whence), else the reference
+    episode's width."""
     ref = signature(first) if first is not None else {}
     if action_dim is None and "actions" in ref and len(ref["actions"][1]) == 1:
         action_dim = ref["actions"][1][0]
-    return FileSchema(obs_mode, control_mode, action_dim, ref, first_id)
+    return FileSchema(obs_mode, control_mode, action_dim, ref, first_id, action_from)
 
 
 def _kind(leaf: Any) -> str:
@@ -146,7 +151,10 @@ def _action_problems(schema: FileSchema, rec: EpisodeRecord, a: Any) -> tuple[li
         return probs, (_shape(a)[0] if _shape(a) else None)
     t = _shape(a)[0]
     if schema.action_dim is not None and _shape(a)[1] != schema.action_dim:
-        probs.append(f"actions have {_shape(a)[1]} columns, the file's action size is {schema.action_dim}")
+        whence = f" ({schema.action_from})" if schema.action_from else ""
+        probs.append(
+            f"actions have {_shape(a)[1]} columns, the file's action size is {schema.action_dim}{whence}"
+        )
     if rec.control_mode and schema.control_mode and rec.control_mode != schema.control_mode:
         probs.append(f"control mode {rec.control_mode} differs from the file's {schema.control_mode}")
     if rec.elapsed_steps != t:

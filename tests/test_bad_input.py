@@ -99,3 +99,35 @@ def test_valid_copy_validates(copy, run_cli, tmp_path):
     rc, _, err = run_cli("validate", copy)
     assert rc == 0, err
     shutil.rmtree(copy.parent)
+
+
+def _narrow_first_episode(h5):
+    with h5py.File(h5, "r+") as f:
+        a = f["traj_0/actions"][()]
+        del f["traj_0/actions"]
+        f["traj_0/actions"] = a[:, :3]
+
+
+def test_the_action_size_comes_from_the_controller_not_episode_0(copy, run_cli):
+    """Episode 0 is the odd one: it is blamed, with where the file's action size comes from."""
+    _narrow_first_episode(copy)
+    rc, out, err = run_cli("validate", copy)
+    assert rc == 2
+    assert out.splitlines() == [
+        f"{copy}: episode 0: actions have 3 columns, the file's action size is 8 (PushCube-v1 under pd_joint_pos)"
+    ], out
+
+
+def test_without_a_known_controller_the_majority_sets_the_action_size(copy, run_cli):
+    _narrow_first_episode(copy)
+    js = copy.with_suffix(".json")
+    meta = json.loads(js.read_text())
+    meta["env_info"]["env_id"] = "PushCubeX-v9"
+    js.write_text(json.dumps(meta))
+    rc, out, err = run_cli("validate", copy)
+    assert rc == 2
+    lines = out.splitlines()
+    assert "unknown ManiSkill env id 'PushCubeX-v9'" in lines[0]
+    assert lines[1:] == [
+        f"{copy}: episode 0: actions have 3 columns, the file's action size is 8 (the width of 2 of 3 episodes)"
+    ], out

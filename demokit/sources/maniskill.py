@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections import Counter
 from collections.abc import Iterable, Iterator
 from functools import cached_property
 from pathlib import Path
@@ -203,11 +204,48 @@ class ManiSkillSource:
 
     @cached_property
     def schema(self) -> FileSchema:
-        """What every episode must look like (``demokit.schema``): the header's obs mode, the first
-        episode's action size, dtypes and per-step shapes."""
-        first = self.records[0].episode_id if self.records else None
-        tree = self.read_group(first, data=False) if first is not None else None
-        return file_schema(self.obs_mode, self.control_mode, tree if isinstance(tree, dict) else None, first)
+        """What every episode must look like (``demokit.schema``): the header's obs mode, the file's action
+        size (``action_size``), and the dtypes and per-step shapes of the first episode of that size."""
+        dim, whence = self.action_size()
+        widths = self.action_widths() if dim is not None else {}
+        ref = next((i for i in self.ids if widths.get(i) == dim), self.ids[0] if self.ids else None)
+        tree = self.read_group(ref, data=False) if ref is not None else None
+        tree = tree if isinstance(tree, dict) else None
+        return file_schema(self.obs_mode, self.control_mode, tree, ref, dim, whence)
+
+    def action_size(self) -> tuple[int | None, str]:
+        """(the file's action size, where it comes from): the env's controller under the file's control
+        mode (its metadata, ``demokit.envfacts``), else the width most episodes' actions have (naming the
+        disagreement); (None, "") where neither says."""
+        from demokit.envfacts import env_facts
+        from demokit.sim import check_control_mode, check_env_id
+
+        try:
+            check_env_id(self.env_id)
+            check_control_mode(self.env_id, self.control_mode)
+            return env_facts(
+                self.env_id, self.control_mode
+            ).action_dim, f"{self.env_id} under {self.control_mode}"
+        except BadInput:
+            pass
+        counts = Counter(w for w in self.action_widths().values() if w is not None)
+        if not counts:
+            return None, ""
+        (dim, n), total = counts.most_common(1)[0], sum(counts.values())
+        return dim, (f"the width of {n} of {total} episodes" if n < total else "")
+
+    def action_widths(self) -> dict[int, int | None]:
+        """{episode id: columns of its 2-D ``actions``, or None}, from the ``.h5`` headers alone."""
+        import h5py
+
+        out: dict[int, int | None] = {}
+        for i in self.ids:
+            try:
+                shape = h5py.h5d.open(self.h5.id, f"{self.group_name(i)}/actions".encode()).shape
+            except (KeyError, ValueError, TypeError):
+                shape = None
+            out[i] = int(shape[1]) if shape is not None and len(shape) == 2 else None
+        return out
 
     def expect_action_dim(self, dim: int, what: str) -> None:
         """Pin the schema's action size to the env's own (``what`` names it), BadInput if the file differs."""
