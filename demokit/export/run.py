@@ -75,10 +75,14 @@ def run_export(req: ExportRequest) -> ExportResult:
 
 
 def _write(plan: ExportPlan, tmp: Path) -> Manifest:
-    """The format's files, then ``layout.json`` and ``manifest.json``."""
+    """The format's files, then ``layout.json`` and ``manifest.json`` (with the SHA-256 of every file before
+    it: ``demokit validate`` checks them, demokit.integrity)."""
+    from demokit.integrity import output_entries
+
     written = writer_for(plan.fmt)(plan, tmp)
     plan.layout.write(tmp / LAYOUT_FILE)
     manifest = export_envelope(plan, written)
+    manifest.outputs = output_entries(tmp)
     manifest.write(tmp / MANIFEST_FILE)
     return manifest
 
