@@ -14,7 +14,8 @@ import click
 from demokit import __version__
 from demokit.cli_util import flag_message
 from demokit.errors import EXIT_BAD_INPUT, DemokitError
-from demokit.manifest import set_cli_argv
+from demokit.manifest import cli_argv, set_cli_argv
+from demokit.outpaths import one_line
 
 # name -> (module, short help). Each module defines ``command``, a click command.
 # one-command processes whose own process builds no simulator before its pool: workers are forked
@@ -90,8 +91,10 @@ def invoked_command(args: list[str]) -> click.Command | None:
     return None if cmd is cli else cmd
 
 
-def _one_line(text: str) -> str:
-    """An error message on one line (library messages sometimes span several), printable in UTF-8."""
+def _one_line(text: str, args: list[str] | None = None) -> str:
+    """An error message on one line, printable in UTF-8: the paths given on the command line that hold a
+    character that is not printable (a newline) quoted (``outpaths.one_line``), white space runs as one."""
+    text = one_line(text, cli_argv() if args is None else args)
     try:
         raw = text.encode("utf-8", "surrogateescape")
     except UnicodeEncodeError:
@@ -139,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     except DemokitError as e:
         if debug:
             raise
-        click.echo(_error_line(_one_line(flag_message(str(e), invoked_command(args)))), err=True)
+        click.echo(_error_line(_one_line(flag_message(str(e), invoked_command(args)), args)), err=True)
         return e.exit_code
     except OSError as e:
         if debug:

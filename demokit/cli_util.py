@@ -56,11 +56,13 @@ def print_table(rows: Sequence[Sequence[Any]], headers: Sequence[str], title: st
     from rich.console import Console
     from rich.table import Table
 
+    from demokit.outpaths import printable
+
     t = Table(title=title, show_lines=False)
     for h in headers:
         t.add_column(str(h))
     for r in rows:
-        t.add_row(*[str(c) for c in r])
+        t.add_row(*[printable(str(c)) for c in r])  # a newline in a path would split its row
     Console(width=max(100, Console().width)).print(t)
 
 
@@ -71,5 +73,8 @@ def print_json(obj: Any) -> None:
 
 
 def summary(line: str) -> None:
-    """The short closing line every long command prints."""
-    click.secho(line, fg="green", err=True)
+    """The short closing line every long command prints (on one line: ``outpaths.one_line``)."""
+    from demokit.manifest import cli_argv
+    from demokit.outpaths import one_line
+
+    click.secho(one_line(line, cli_argv()), fg="green", err=True)

@@ -73,6 +73,11 @@ def set_cli_argv(argv: list[str] | None) -> None:
     _CLI_ARGV = None if argv is None else ["demokit", *argv]
 
 
+def cli_argv() -> list[str]:
+    """The arguments of the running command (``sys.argv`` outside ``demokit.cli.main``)."""
+    return list(_CLI_ARGV) if _CLI_ARGV is not None else list(sys.argv)
+
+
 def current_command() -> str:
     """The command line that is running, as a user would retype it."""
     argv = list(_CLI_ARGV) if _CLI_ARGV is not None else list(sys.argv)

@@ -165,13 +165,20 @@ def release_all() -> None:
 
 
 def guard_outputs(
-    outputs: Iterable[PathLike | None], inputs: Iterable[PathLike | None] = (), force: bool = False
+    outputs: Iterable[PathLike | None],
+    inputs: Iterable[PathLike | None] = (),
+    force: bool = False,
+    roots: Iterable[PathLike] = (),
 ) -> list[Claim]:
-    """``check_disjoint`` over all outputs together, then ``claim_output`` of each."""
+    """``check_disjoint`` over all outputs together, then ``claim_output`` of each. ``roots``: the folders
+    the command was given to write them in (``--out`` of subsample's grid), held to the same rule: a root
+    that is, contains or lies inside an input is refused."""
     outs = [Path(o) for o in outputs if o is not None and str(o) != ""]
     inputs = list(inputs)
     for o in outs:
         check_path_text(o)
+    for r in roots:
+        check_disjoint([r], inputs)
     check_disjoint(outs, inputs)
     return [claim_output(o, force, inputs) for o in outs]
 

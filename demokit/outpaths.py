@@ -12,9 +12,33 @@ from demokit.errors import BadInput
 PathLike = Path | str
 
 
+def printable(text: str) -> str:
+    """``text`` with every character that is not printable (a newline, a tab, an escape) as its escape."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def shown(path: PathLike) -> str:
-    """``path`` as printable text (bytes that are not UTF-8 as ``\\xff`` escapes)."""
-    return os.fsencode(path).decode("utf-8", "backslashreplace")
+    """``path`` as printable text on one line: as it is, or quoted with escapes where it holds a character
+    that is not printable (a newline in a folder name must not split a message); bytes that are not UTF-8
+    as ``\\xff`` escapes."""
+    text = os.fsencode(path).decode("utf-8", "backslashreplace")
+    if text.isprintable():
+        return text
+    return "'" + printable(text).replace("'", "\\'") + "'"
+
+
+def one_line(text: str, paths: Iterable[PathLike] = ()) -> str:
+    """A message on one printable line: each of ``paths`` (and its folders) that holds a character that is
+    not printable quoted as ``shown`` does, then every run of white space (library messages sometimes span
+    lines) as one space. The CLI prints every error and summary line through it."""
+    raw = {str(p) for p in paths if str(p) and not str(p).isprintable()}
+    for p in list(raw):
+        raw |= {str(q) for q in Path(p).parents if not str(q).isprintable()}
+    for p in sorted(raw, key=len, reverse=True):
+        text = text.replace(p, shown(p))
+    return " ".join(text.split())
 
 
 def check_path_text(out: PathLike) -> None:

@@ -131,3 +131,19 @@ def test_without_a_known_controller_the_majority_sets_the_action_size(copy, run_
     assert lines[1:] == [
         f"{copy}: episode 0: actions have 3 columns, the file's action size is 8 (the width of 2 of 3 episodes)"
     ], out
+
+
+def test_a_newline_in_a_path_is_quoted_and_stays_on_one_line(tmp_path, run_cli):
+    h5 = write_subset(PUSH, tmp_path / "a\nb" / "trajectory.h5", [0, 1])
+
+    def quoted(p):
+        return "'" + str(p).replace("\n", "\\n") + "'"
+
+    rc, _, err = run_cli("validate", h5)
+    assert rc == 0 and err.count("\n") == 1 and f"{quoted(h5)}: valid" in err, err
+    rc, _, err = run_cli("subsample", h5, "--n", "1", "--seed", "0", "--out", tmp_path / "o\nut")
+    assert rc == 0 and err.count("\n") == 1 and quoted(tmp_path / "o\nut") in err, err
+    h5.with_suffix(".json").write_text("{")
+    for command in ("info", "validate"):
+        rc, _, err = run_cli(command, h5)
+        _assert_one_line_error(rc, "", err, f"{quoted(h5.with_suffix('.json'))}: not valid JSON")

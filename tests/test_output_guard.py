@@ -87,6 +87,8 @@ INSIDE = {
     "card": ["card", "{M}", "--out", "{M}/manifest.json", "--force"],
     "audit": ["audit", "{A}", "--out", "{A.parent}/trajectory.json", "--force"],
     "subsample": ["subsample", "{S}", "--n", "2", "--seed", "0", "--out", "{S.parent.parent}", "--force"],
+    # an output root (one folder per subset) that holds the input: it wrote n2-seed0/ beside it
+    "subsample-root": ["subsample", "{A}", "--n", "2", "--seed", "0", "--out", "{A.parent}"],
     "generate": ["generate", "--env", ENV, "--expert", "ppo:{P}", "--n", "2", "--out", "{P}/gen", "--force"],
     "viz": ["viz", "{A}", "--out", "{link}", "--force"],
     "eval-record": ["eval", "--policy", "{P}", "--env", ENV, "--record", "{P}/rec", "--force"],

@@ -4,7 +4,8 @@ import click
 
 from demokit.cli_util import json_option, print_json, summary
 from demokit.errors import EXIT_BAD_INPUT
-from demokit.outpaths import shown
+from demokit.manifest import cli_argv
+from demokit.outpaths import one_line, shown
 from demokit.validation import validate_dataset
 
 
@@ -24,11 +25,11 @@ def command(path: str, no_data: bool, as_json: bool) -> int:
     if as_json:
         print_json([p.__dict__ for p in problems])
     else:
-        for p in problems:  # the report: every problem, on stdout
-            click.echo(p.line())
+        for p in problems:  # the report: every problem, on stdout, one line each
+            click.echo(one_line(p.line(), cli_argv()))
     if problems:  # and the one line of the bad-input standard on stderr
         more = f" (and {len(problems) - 1} more problems, listed on stdout)" if len(problems) > 1 else ""
-        click.echo(problems[0].line() + more, err=True)
+        click.echo(one_line(problems[0].line() + more, cli_argv()), err=True)
         return EXIT_BAD_INPUT
     summary(f"{shown(path)}: valid" + (" and matches its manifest" if manifest is not None else ""))
     return 0

@@ -13,6 +13,7 @@ from typing import Any
 
 from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
+from demokit.outpaths import shown
 
 _JSON_TYPE = {dict: "an object", list: "a list", str: "a string", bool: "a boolean", type(None): "null"}
 
@@ -122,12 +123,12 @@ class TrajectoryHeader:
 
 def parse_header(js: Path, data: Any) -> TrajectoryHeader:
     """The typed header of a loaded ``.json`` (BadInput naming the file, the record and the field)."""
-    where = str(js)
+    where = shown(js)
     if not isinstance(data, dict) or "env_info" not in data or "episodes" not in data:
-        raise BadInput(f"{js}: not a ManiSkill trajectory .json (needs 'env_info' and 'episodes')")
+        raise BadInput(f"{where}: not a ManiSkill trajectory .json (needs 'env_info' and 'episodes')")
     info = data["env_info"]
     if not isinstance(info, dict) or "env_id" not in info:
-        raise BadInput(f"{js}: 'env_info' has no 'env_id'")
+        raise BadInput(f"{where}: 'env_info' has no 'env_id'")
     env_id = _str(f"{where}: env_info", "env_id", info["env_id"])
     kwargs = info.get("env_kwargs", {})
     if not isinstance(kwargs, dict):
@@ -143,7 +144,7 @@ def parse_header(js: Path, data: Any) -> TrajectoryHeader:
     if not isinstance(data["episodes"], list):
         raise _bad(where, "episodes", data["episodes"], "a list")
     records = tuple(
-        EpisodeRecord.from_json(d) if _record_is_typed(d) else parse_record(f"{js}: episode record {i}", d)
+        EpisodeRecord.from_json(d) if _record_is_typed(d) else parse_record(f"{where}: episode record {i}", d)
         for i, d in enumerate(data["episodes"])
     )
     control_mode = modes.get("control_mode") or (records[0].control_mode if records else "")

@@ -15,6 +15,7 @@ import numpy as np
 from demokit.episode import ArrayTree, Episode, EpisodeRecord
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
+from demokit.outpaths import shown
 from demokit.schema import FileSchema, Leaf, episode_problems, file_schema
 from demokit.sources.header import TrajectoryHeader, parse_header
 
@@ -27,17 +28,17 @@ def trajectory_pair(path: Path | str) -> tuple[Path, Path]:
     if p.is_dir():
         h5s = sorted(p.glob("*.h5"))
         if len(h5s) != 1:
-            raise BadInput(f"{p}: is a directory with {len(h5s)} .h5 files; name the trajectory file")
+            raise BadInput(f"{shown(p)}: is a directory with {len(h5s)} .h5 files; name the trajectory file")
         p = h5s[0]
     if p.suffix not in (".h5", ".json"):
-        raise BadInput(f"{p}: not a ManiSkill trajectory (expected a .h5 file with a .json beside it)")
+        raise BadInput(f"{shown(p)}: not a ManiSkill trajectory (expected a .h5 file with a .json beside it)")
     h5, js = p.with_suffix(".h5"), p.with_suffix(".json")
     if not h5.exists():
-        raise BadInput(f"{h5}: no such file")
+        raise BadInput(f"{shown(h5)}: no such file")
     if not h5.is_file():
-        raise BadInput(f"{h5}: is not a file")
+        raise BadInput(f"{shown(h5)}: is not a file")
     if not js.is_file():
-        raise BadInput(f"{h5}: the .json beside it ({js.name}) is missing")
+        raise BadInput(f"{shown(h5)}: the .json beside it ({js.name}) is missing")
     return h5, js
 
 
@@ -56,7 +57,7 @@ def _load(js: Path) -> tuple[dict[str, Any], TrajectoryHeader]:
     try:
         data = json.loads(js.read_bytes())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise BadInput(f"{js}: not valid JSON ({e.__class__.__name__}: {e})") from e
+        raise BadInput(f"{shown(js)}: not valid JSON ({e.__class__.__name__}: {e})") from e
     return data, parse_header(js, data)
 
 
@@ -67,7 +68,7 @@ def _open_h5(h5: Path):
         return h5py.File(h5, "r")
     except OSError as e:
         msg = str(e).split("(")[0].strip() or "unreadable"
-        raise BadInput(f"{h5}: not a readable HDF5 file, truncated or corrupt ({msg})") from e
+        raise BadInput(f"{shown(h5)}: not a readable HDF5 file, truncated or corrupt ({msg})") from e
 
 
 def _h5py():
@@ -253,7 +254,7 @@ class ManiSkillSource:
         if have is not None and have != dim:
             first = self.schema.first_id
             raise BadInput(
-                f"{self.h5_path}: episode {first}: actions have {have} columns, {what} takes {dim}"
+                f"{shown(self.h5_path)}: episode {first}: actions have {have} columns, {what} takes {dim}"
             )
         self.schema = dataclasses.replace(self.schema, action_dim=dim)
 
@@ -276,19 +277,19 @@ class ManiSkillSource:
         probs = episode_problems(self.schema, record, tree)
         if probs:
             more = f" (and {len(probs) - 1} more; run `demokit validate`)" if len(probs) > 1 else ""
-            raise BadInput(f"{self.h5_path}: episode {record.episode_id}: {probs[0]}{more}")
+            raise BadInput(f"{shown(self.h5_path)}: episode {record.episode_id}: {probs[0]}{more}")
 
     def read(self, record: EpisodeRecord, with_obs: bool = True, with_states: bool = True) -> Episode:
         name = self.group_name(record.episode_id)
         if name not in self.h5:
             raise BadInput(
-                f"{self.h5_path}: episode {record.episode_id} is in the .json but has no group {name}"
+                f"{shown(self.h5_path)}: episode {record.episode_id} is in the .json but has no group {name}"
             )
         g = self.h5[name]
         try:
             data = read_tree(g) if isinstance(g, _h5py().Group) else g
         except (OSError, KeyError, RuntimeError) as e:
-            raise BadInput(f"{self.h5_path}: episode {record.episode_id} cannot be read ({e})") from e
+            raise BadInput(f"{shown(self.h5_path)}: episode {record.episode_id} cannot be read ({e})") from e
         self.check(record, data)
         ep = Episode(
             record=record,
@@ -309,7 +310,7 @@ class ManiSkillSource:
         by_id = {r.episode_id: r for r in self.records}
         for i in self.ids if ids is None else ids:
             if i not in by_id:
-                raise BadInput(f"{self.json_path}: no episode {i}")
+                raise BadInput(f"{shown(self.json_path)}: no episode {i}")
             yield self.read(by_id[i], **kw)
 
     def __iter__(self) -> Iterator[Episode]:

@@ -152,7 +152,8 @@ def subsample_many(
             if folder.resolve() in seen:
                 raise BadInput(f"{folder}: two sources would write the same split; give `out` per source")
             seen.add(folder.resolve())
-        guard_outputs([t[1] for t in targets], [job.src.h5_path for job in planned], force)
+        roots = [job.out for job in planned]
+        guard_outputs([t[1] for t in targets], [job.src.h5_path for job in planned], force, roots)
         results = []
         for job, folder, role, n, plan in progress(
             targets, total=len(targets), desc="subsample", unit="split"
