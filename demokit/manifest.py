@@ -86,6 +86,21 @@ def current_command() -> str:
     return shlex.join(argv)
 
 
+def timestamp() -> str:
+    """Now, as every timestamp demokit writes it (ISO 8601, UTC, seconds); ``SOURCE_DATE_EPOCH`` (the
+    reproducible-builds convention: seconds since 1970) stands for now where it is set, so two runs of a
+    command write the same bytes."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is None or epoch == "":
+        return datetime.now(UTC).isoformat(timespec="seconds")
+    if not epoch.strip().isdigit():
+        raise BadInput(f"SOURCE_DATE_EPOCH {epoch!r}: expected a whole number of seconds since 1970-01-01 UTC")
+    try:
+        return datetime.fromtimestamp(int(epoch), UTC).isoformat(timespec="seconds")
+    except (OverflowError, ValueError, OSError):
+        raise BadInput(f"SOURCE_DATE_EPOCH {epoch!r}: out of range") from None
+
+
 def file_entry(path: Path | str, role: str = "input") -> dict[str, str]:
     """A path (normalized: no ``..``) with its SHA-256 and role."""
     path = Path(os.path.normpath(path))
@@ -105,9 +120,7 @@ class Manifest:
     parents: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     command: str = dataclasses.field(default_factory=current_command)
     versions: dict[str, str] = dataclasses.field(default_factory=stack_versions)
-    created_at: str = dataclasses.field(
-        default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds")
-    )
+    created_at: str = dataclasses.field(default_factory=lambda: timestamp())
     schema: int = MANIFEST_SCHEMA
     paths: str = ""  # what the paths in the file are relative to (demokit.portable); "" in older manifests
 
