@@ -12,7 +12,8 @@ import os
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from demokit.errors import OutputExists
+from demokit.errors import DemokitError, OutputExists
+from demokit.ioerrors import write_error
 from demokit.outguard import (
     Claim,
     PathLike,
@@ -80,12 +81,64 @@ def atomic_path(
         if directory:
             tmp.mkdir()
         try:
-            yield tmp
-            _replace(tmp, claim)
+            with _held_unraisables() as held_back:
+                yield tmp
+                _replace(tmp, claim)
+            held_back.replay()
+        except DemokitError:
+            raise
+        except Exception as e:  # an I/O error of any library becomes one line naming the path
+            err = write_error(e, out, tmp)
+            settle(e)
+            if err is None:
+                raise
+            raise err from None
         finally:
             remove_path(tmp)
     finally:
         release(claim)
+
+
+def settle(e: BaseException) -> None:
+    """Let what a failed write left behind finish now, before its temporary sibling is removed and without
+    a word: objects the traceback kept alive (LeRobot's dataset writers, whose ``__del__`` writes and
+    prints) are finalized with unraisable errors silenced."""
+    import gc
+    import sys
+    import traceback
+
+    hook, sys.unraisablehook = sys.unraisablehook, lambda _unraisable: None
+    try:
+        x: BaseException | None = e
+        while x is not None:
+            traceback.clear_frames(x.__traceback__)
+            x = x.__cause__ or x.__context__
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
+
+
+class _Unraisables(list):
+    """Unraisable errors (``__del__`` of third-party writers) held back while an output is written: shown
+    (``replay``) when it was written, dropped when it failed (the one line says what happened)."""
+
+    def replay(self) -> None:
+        import sys
+
+        for u in self:
+            sys.unraisablehook(u)
+
+
+@contextlib.contextmanager
+def _held_unraisables() -> Iterator[_Unraisables]:
+    import sys
+
+    held_back, hook = _Unraisables(), sys.unraisablehook
+    sys.unraisablehook = held_back.append
+    try:
+        yield held_back
+    finally:
+        sys.unraisablehook = hook
 
 
 def atomic_dir(out: PathLike, force: bool = False, inputs: Iterable[PathLike | None] = ()):

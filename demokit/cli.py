@@ -147,9 +147,11 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as e:
         if debug:
             raise
-        click.echo(
-            f"demokit: error: {_one_line(str(e.filename or ''))}: {_one_line(str(e.strerror or e))}", err=True
-        )
+        from demokit.atomic import settle
+        from demokit.ioerrors import os_error_line
+
+        settle(e)
+        click.echo(f"demokit: error: {_one_line(os_error_line(e), args)}", err=True)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         click.echo("demokit: interrupted", err=True)

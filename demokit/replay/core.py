@@ -216,7 +216,7 @@ def _replay_shards(run: _Run, tmp: Path) -> _Assembler:
     )
     try:
         for res in progress(results, total=len(tasks), desc="replay", unit="shard"):
-            _check(res, run.shard(res.index), run.source)
+            _check(res, run.shard(res.index), run.source, tmp)
             asm.add(res, run.shard(res.index))
     finally:
         results.close()
@@ -333,8 +333,13 @@ def _drop(
     }
 
 
-def _check(res: ShardResult, shard_records: list[EpisodeRecord], source: ManiSkillSource) -> None:
+def _check(res: ShardResult, shard_records: list[EpisodeRecord], source: ManiSkillSource, tmp: Path) -> None:
     if res.error is not None or res.out_h5 is None:
+        from demokit.ioerrors import output_of, write_error
+
+        io = write_error(RuntimeError(res.error), output_of(tmp), tmp) if res.error else None
+        if io is not None:  # the shard could not be written (a full disk): not the source's fault
+            raise io
         first, last = shard_records[0].episode_id, shard_records[-1].episode_id
         raise BadInput(
             f"{source.h5_path}: ManiSkill's replay failed on episodes {first}-{last} ({source.env_id}, "
