@@ -34,7 +34,9 @@ def test_flipped_floats_are_found_by_the_manifest(split, run_cli):
 
 def test_a_file_the_manifest_lists_and_that_is_gone(split, run_cli):
     (split.parent / "manifest.json").write_text(
-        (split.parent / "manifest.json").read_text().replace('"trajectory.json"', '"trajectory-old.json"', 1)
+        (split.parent / "manifest.json")
+        .read_text()
+        .replace('"trajectory.json"', '"trajectory-old.json"', 1)
         .replace("/trajectory.json", "/trajectory-old.json")
     )
     rc, _, err = run_cli("validate", split)
