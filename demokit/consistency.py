@@ -104,38 +104,43 @@ def consistency_problems(src: Any) -> list[Problem]:
 
 
 def data_problems(src: Any) -> list[Problem]:
-    """The state names of the file and the first episode's actions past the bounds, against the env."""
+    """The state names of the file and the first episode's actions past the bounds, against the env (HDF5's
+    low-level calls; the names are read until those every episode so far holds are the env's)."""
     from demokit.envfacts import env_facts
 
     facts = env_facts(src.env_id, src.control_mode)
-    f = str(src.h5_path)
+    low, high = np.asarray(facts.action_low), np.asarray(facts.action_high)
+    margin = np.where(np.isfinite(high - low), MARGIN * (high - low), 0.0)
+    f, fid = str(src.h5_path), src.h5.id
     names: dict[str, set[str]] = {}
     bounds: Problem | None = None
     try:
+        settled = False  # the names every episode so far holds are the env's: so are those of all
         for rec in src.records:
-            g = src.h5.get(src.group_name(rec.episode_id))
-            if g is None or not hasattr(g, "keys"):
-                continue  # the listing check names it
-            for kind, held in _state_names(g).items():
+            group = src.group_name(rec.episode_id)
+            for kind, held in ({} if settled else _state_names(fid, group)).items():
                 names[kind] = names[kind] & held if kind in names else held
-            msg = None if bounds is not None else _action_problem(g, facts, src)
-            bounds = bounds or (Problem(f, msg, rec.episode_id) if msg else None)
-    except (OSError, KeyError, RuntimeError, TypeError, ValueError) as e:
+            settled = settled or (bool(names) and not _names_problems(names, facts))
+            if bounds is None:
+                msg = _action_problem(_actions(fid, group, len(low)), low, high, margin, src)
+                bounds = Problem(f, msg, rec.episode_id) if msg else None
+    except (OSError, RuntimeError) as e:
         return [Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})")]
     probs = [Problem(f, m) for m in _names_problems(names, facts)]
     return probs + ([bounds] if bounds is not None else [])
 
 
-def _state_names(g: Any) -> dict[str, set[str]]:
+def _state_names(fid: Any, group: str) -> dict[str, set[str]]:
     """{kind: names} of one episode's ``env_states`` groups (``actors``, ``articulations``)."""
-    states = g.get("env_states")
-    if states is None or not hasattr(states, "keys"):
-        return {}
+    import h5py
+
     out = {}
     for kind in _STATE_KINDS:
-        node = states.get(kind)
-        if node is not None and hasattr(node, "keys"):
-            out[kind] = set(node.keys())
+        try:
+            gid = h5py.h5g.open(fid, f"{group}/env_states/{kind}".encode())
+        except (KeyError, ValueError, TypeError):  # absent, or not a group: the schema check names it
+            continue
+        out[kind] = {n.decode() for n in gid}
     return out
 
 
@@ -154,18 +159,28 @@ def _names_problems(names: dict[str, set[str]], facts: Any) -> list[str]:
     return probs
 
 
-def _action_problem(g: Any, facts: Any, src: Any) -> str | None:
-    a = g.get("actions")
-    low = np.asarray(facts.action_low, dtype=np.float64)
-    high = np.asarray(facts.action_high, dtype=np.float64)
-    if a is None or not hasattr(a, "dtype") or a.dtype.kind != "f" or a.ndim != 2 or a.shape[1] != len(low):
-        return None  # the schema check names a missing or misshapen actions dataset
-    if a.shape[0] == 0:
+def _actions(fid: Any, group: str, width: int) -> np.ndarray | None:
+    """An episode's (T, width) float actions, None where they are absent or misshapen (the schema check
+    names those)."""
+    import h5py
+
+    try:
+        d = h5py.h5d.open(fid, f"{group}/actions".encode())
+    except (KeyError, ValueError, TypeError):
         return None
-    data = a[()]
-    margin = np.where(np.isfinite(high - low), MARGIN * (high - low), 0.0)
-    with np.errstate(invalid="ignore"):
-        lo, hi = np.nanmin(data, axis=0), np.nanmax(data, axis=0)
+    if d.dtype.kind != "f" or len(d.shape) != 2 or d.shape[1] != width or d.shape[0] == 0:
+        return None
+    arr = np.empty(d.shape, dtype=d.dtype)
+    d.read(h5py.h5s.ALL, h5py.h5s.ALL, arr)
+    return arr
+
+
+def _action_problem(
+    data: np.ndarray | None, low: np.ndarray, high: np.ndarray, margin: np.ndarray, src: Any
+) -> str | None:
+    if data is None:
+        return None
+    lo, hi = data.min(axis=0), data.max(axis=0)  # NaN compares false: the schema check names it
     out = np.nonzero((lo < low - margin) | (hi > high + margin))[0]
     if not len(out):
         return None
