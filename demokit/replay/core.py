@@ -34,7 +34,6 @@ from demokit.outguard import releases_claims
 from demokit.pool import ordered_map
 from demokit.progress import progress
 from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
-from demokit.sim import check_env_id
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, output_entries
 from demokit.validation import open_checked
@@ -218,7 +217,7 @@ def _replay_shards(run: _Run, tmp: Path) -> _Assembler:
     )
     try:
         for res in progress(results, total=len(tasks), desc="replay", unit="shard"):
-            _check(res, run.shard(res.index), run.source, run.control_mode)
+            _check(res, run.shard(res.index), run.source, run.control_mode, tmp)
             asm.add(res, run.shard(res.index))
     finally:
         results.close()
@@ -245,10 +244,9 @@ def replay_file(
     opts, out = opts or ReplayOptions(), Path(out)
     check_writable(out, force, [src])
     opts.check()
-    with open_checked(src, check_env=False) as source:
+    with open_checked(src) as source:
         cm, om = source.control_mode or "?", source.obs_mode or "none"
         where = f"the source {source.h5_path} is in {cm} (obs {om})"
-        check_env_id(source.env_id, str(source.h5_path))
         check_modes(source.env_id, opts.control_mode, opts.obs_mode, source=where)  # before any simulator
         run = _plan(source, opts)
         with atomic_dir(out, force=force) as tmp:
@@ -339,8 +337,15 @@ def _drop(
     }
 
 
-def _check(res: ShardResult, shard_records: list[EpisodeRecord], source: ManiSkillSource, target: str) -> None:
+def _check(
+    res: ShardResult, shard_records: list[EpisodeRecord], source: ManiSkillSource, target: str, tmp: Path
+) -> None:
     if res.error is not None or res.out_h5 is None:
+        from demokit.ioerrors import output_of, write_error
+
+        io = write_error(RuntimeError(res.error), output_of(tmp), tmp) if res.error else None
+        if io is not None:  # the shard could not be written (a full disk): not the source's fault
+            raise io
         first, last = shard_records[0].episode_id, shard_records[-1].episode_id
         raise BadInput(
             f"{source.h5_path}: ManiSkill's replay failed on episodes {first}-{last} ({source.env_id}, "

@@ -1,0 +1,192 @@
+"""The header of a ManiSkill file against ManiSkill and against its own data: the one file-level check every
+command runs before it trusts a file (``demokit validate``, and every reader through ``demokit.validation``:
+subsample, merge, export, replay, info, audit, viz, card...). A file that passes it can still have damaged
+episodes (``demokit.schema`` checks each one read); a file that fails it lies about what it holds.
+
+The ``.json`` alone:
+
+- every episode record has the keys ManiSkill writes (``episode_id``, ``reset_kwargs``, ``control_mode``,
+  ``elapsed_steps``), and a control mode is named (``env_kwargs`` or the records);
+- reset and episode seeds lie in ManiSkill's range, 0..2**32-1 (it seeds numpy's generator with them);
+- the env id is ManiSkill's and its robot has the control mode (``demokit.sim``).
+
+The ``.json`` against the ``.h5`` (the env's own facts, ``demokit.envfacts``: one env build, cached):
+
+- the actors and articulations that every episode's ``env_states`` name are the env's (ManiSkill's replay
+  sets each one by name): a ``.json`` that names another env over these states is refused (an object only
+  some episodes name is left alone: tasks that build another object per episode);
+- every episode's actions lie within the control mode's bounds (the controller's action space, with a
+  margin of ``MARGIN`` of each range): actions relabelled with another controller are refused.
+
+The data part is remembered per unchanged file pair and ManiSkill version while sound (``demokit.filecache``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from demokit.errors import BadInput
+from demokit.problem import Problem
+from demokit.seeds import MAX_SEED
+
+SEED_MAX = MAX_SEED  # numpy's legacy seeding, which ManiSkill's reset uses: 0..2**32-1
+MARGIN = 0.05  # of each action range: planners and clipping leave actions on (or just past) the bounds
+REQUIRED_RECORD_KEYS = ("episode_id", "reset_kwargs", "control_mode", "elapsed_steps")
+_STATE_KINDS = ("actors", "articulations")
+
+
+def header_problems(src: Any) -> list[Problem]:
+    """What is wrong with the ``.json`` alone, against ManiSkill (no ``.h5`` read)."""
+    js = str(src.json_path)
+    probs = []
+    if not src.control_mode:
+        msg = "no control mode: neither env_info.env_kwargs nor the episode records name one"
+        probs.append(Problem(js, msg))
+    probs += _record_problems(src) + _seed_problems(src)
+    return probs + _env_problems(src)
+
+
+def _record_problems(src: Any) -> list[Problem]:
+    probs = []
+    for rec, raw in zip(src.records, src.meta["episodes"], strict=True):
+        missing = [k for k in REQUIRED_RECORD_KEYS if k not in raw]
+        if missing:
+            probs.append(Problem(str(src.json_path), f"record lacks {', '.join(missing)}", rec.episode_id))
+    return probs
+
+
+def _seeds(value: Any) -> list[int]:
+    if isinstance(value, list):
+        return [v for v in value if isinstance(v, int)]
+    return [value] if isinstance(value, int) and not isinstance(value, bool) else []
+
+
+def _seed_problems(src: Any) -> list[Problem]:
+    probs = []
+    for raw in src.meta["episodes"]:
+        for key, value in (("reset_kwargs.seed", (raw.get("reset_kwargs") or {}).get("seed")),
+                           ("episode_seed", raw.get("episode_seed"))):  # fmt: skip
+            bad = [s for s in _seeds(value) if not 0 <= s <= SEED_MAX]
+            if bad:
+                msg = f"{key} {bad[0]} is outside ManiSkill's seed range 0..2**32-1 ({SEED_MAX})"
+                probs.append(Problem(str(src.json_path), msg, raw.get("episode_id")))
+    return probs
+
+
+def _env_problems(src: Any) -> list[Problem]:
+    """The env id is ManiSkill's, and its robot has the file's control mode (remembered per version)."""
+    from demokit.sim import check_control_mode, check_env_id
+
+    try:
+        check_env_id(src.env_id)
+        if src.control_mode:
+            check_control_mode(src.env_id, src.control_mode)
+        return []
+    except BadInput as e:
+        return [Problem(str(src.json_path), str(e))]
+
+
+def consistency_problems(src: Any) -> list[Problem]:
+    """``header_problems``, then (for a sound header) the header against the ``.h5``'s data."""
+    from importlib.metadata import version
+
+    from demokit import envfacts, filecache
+
+    probs = header_problems(src)
+    if probs:
+        return probs
+    kind = f"consistency-v{envfacts.VERSION}-mani_skill-{version('mani-skill')}"
+    return filecache.cached(
+        kind, [src.h5_path, src.json_path], lambda: data_problems(src), keep=lambda p: not p
+    )
+
+
+def data_problems(src: Any) -> list[Problem]:
+    """The state names of the file and the first episode's actions past the bounds, against the env (HDF5's
+    low-level calls; the names are read until those every episode so far holds are the env's)."""
+    from demokit.envfacts import env_facts
+
+    facts = env_facts(src.env_id, src.control_mode)
+    low, high = np.asarray(facts.action_low), np.asarray(facts.action_high)
+    margin = np.where(np.isfinite(high - low), MARGIN * (high - low), 0.0)
+    f, fid = str(src.h5_path), src.h5.id
+    names: dict[str, set[str]] = {}
+    bounds: Problem | None = None
+    try:
+        settled = False  # the names every episode so far holds are the env's: so are those of all
+        for rec in src.records:
+            group = src.group_name(rec.episode_id)
+            for kind, held in ({} if settled else _state_names(fid, group)).items():
+                names[kind] = names[kind] & held if kind in names else held
+            settled = settled or (bool(names) and not _names_problems(names, facts))
+            if bounds is None:
+                msg = _action_problem(_actions(fid, group, len(low)), low, high, margin, src)
+                bounds = Problem(f, msg, rec.episode_id) if msg else None
+    except (OSError, RuntimeError) as e:
+        return [Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})")]
+    probs = [Problem(f, m) for m in _names_problems(names, facts)]
+    return probs + ([bounds] if bounds is not None else [])
+
+
+def _state_names(fid: Any, group: str) -> dict[str, set[str]]:
+    """{kind: names} of one episode's ``env_states`` groups (``actors``, ``articulations``)."""
+    import h5py
+
+    out = {}
+    for kind in _STATE_KINDS:
+        try:
+            gid = h5py.h5g.open(fid, f"{group}/env_states/{kind}".encode())
+        except (KeyError, ValueError, TypeError):  # absent, or not a group: the schema check names it
+            continue
+        out[kind] = {n.decode() for n in gid}
+    return out
+
+
+def _names_problems(names: dict[str, set[str]], facts: Any) -> list[str]:
+    """Names that every episode's states hold and the env lacks (tasks that build another object per
+    episode name it in some episodes only: those are left to the replay)."""
+    probs = []
+    for kind, held in names.items():
+        theirs = facts.state_names_of(kind)
+        extra = sorted(held - theirs)
+        if extra:
+            probs.append(
+                f"env_states/{kind} name {', '.join(extra)}, which {facts.env_id} does not have (its "
+                f"{kind}: {', '.join(sorted(theirs)) or 'none'}): the .json's env id does not fit these states"
+            )
+    return probs
+
+
+def _actions(fid: Any, group: str, width: int) -> np.ndarray | None:
+    """An episode's (T, width) float actions, None where they are absent or misshapen (the schema check
+    names those)."""
+    import h5py
+
+    try:
+        d = h5py.h5d.open(fid, f"{group}/actions".encode())
+    except (KeyError, ValueError, TypeError):
+        return None
+    if d.dtype.kind != "f" or len(d.shape) != 2 or d.shape[1] != width or d.shape[0] == 0:
+        return None
+    arr = np.empty(d.shape, dtype=d.dtype)
+    d.read(h5py.h5s.ALL, h5py.h5s.ALL, arr)
+    return arr
+
+
+def _action_problem(
+    data: np.ndarray | None, low: np.ndarray, high: np.ndarray, margin: np.ndarray, src: Any
+) -> str | None:
+    if data is None:
+        return None
+    lo, hi = data.min(axis=0), data.max(axis=0)  # NaN compares false: the schema check names it
+    out = np.nonzero((lo < low - margin) | (hi > high + margin))[0]
+    if not len(out):
+        return None
+    c = int(out[0])
+    value = lo[c] if lo[c] < low[c] - margin[c] else hi[c]
+    return (
+        f"actions column {c} reaches {value:.4g}, outside {src.control_mode}'s bounds "
+        f"[{low[c]:.4g}, {high[c]:.4g}] for {src.env_id}: the control mode does not fit these actions"
+    )
