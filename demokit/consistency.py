@@ -77,7 +77,8 @@ def _seed_problems(src: Any) -> list[Problem]:
 
 def _env_problems(src: Any) -> list[Problem]:
     """The env id is ManiSkill's, and its robot has the file's control mode (remembered per version)."""
-    from demokit.sim import check_control_mode, check_env_id
+    from demokit.envmodes import check_control_mode
+    from demokit.sim import check_env_id
 
     try:
         check_env_id(src.env_id)

@@ -31,18 +31,8 @@ def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Pr
 
 
 def env_problems(src: ManiSkillSource) -> list[Problem]:
-    """The env id is ManiSkill's and its robot has the file's control mode (``demokit.envmodes``, one line
-    listing the valid ones), then the header against ManiSkill and the data (``demokit.consistency``):
-    every command runs it."""
-    from demokit.envmodes import check_control_mode
-    from demokit.sim import check_env_id
-
-    try:
-        check_env_id(src.env_id)
-        if src.control_mode:
-            check_control_mode(src.env_id, src.control_mode)
-    except BadInput as e:
-        return [Problem(str(src.json_path), str(e))]
+    """The header against ManiSkill and the data (``demokit.consistency``: env id, control mode of the env's
+    robot, seeds, state names, action bounds): every command runs it."""
     return consistency_problems(src)
 
 

@@ -219,7 +219,8 @@ class ManiSkillSource:
         mode (its metadata, ``demokit.envfacts``), else the width most episodes' actions have (naming the
         disagreement); (None, "") where neither says."""
         from demokit.envfacts import env_facts
-        from demokit.sim import check_control_mode, check_env_id
+        from demokit.envmodes import check_control_mode
+        from demokit.sim import check_env_id
 
         try:
             check_env_id(self.env_id)
