@@ -10,6 +10,10 @@ An expert drives ONE single-env CPU ManiSkill env (gymnasium API, batch size 1):
   (``state_obs``), so ``act`` always receives obs in ``obs_mode``.
 - ``reset(env, seed)`` is called right after ``env.reset(seed=seed)``; ``act(env, obs)`` returns one action
   (shape (A,), float32) for the current step.
+- ``episode_done()``: whether a successful episode may end at this step (default: at its first success);
+  an expert that shows holding still at its goal says no until it has held there.
+- ``max_episode_steps``: the step limit its episodes need, or None; when no limit is given the generator
+  raises the env's own to it.
 - ``failure_reason(env, info)`` may name why a finished, unsuccessful episode failed (manifest statistics).
 - ``act`` raises ``ExpertFailure`` when it cannot go on with this episode (the generator records it as the
   episode's failure reason); any other exception is a bug and stops the run.
@@ -46,6 +50,7 @@ class Expert(ABC):
     control_mode: str = "pd_ee_delta_pos"
     obs_mode: str | None = None
     deterministic: bool = True
+    max_episode_steps: int | None = None
 
     @property
     def control_modes(self) -> tuple[str, ...]:
@@ -58,6 +63,10 @@ class Expert(ABC):
     @abstractmethod
     def act(self, env: Any, obs: Any) -> np.ndarray:
         """One action (A,) for the env's current state."""
+
+    def episode_done(self) -> bool:
+        """Whether a successful episode may end after the last action (default: yes, at its first success)."""
+        return True
 
     def failure_reason(self, env: Any, info: dict[str, Any]) -> str | None:
         """Why the finished episode failed, if the expert can tell (e.g. "grasp missed")."""

@@ -151,13 +151,14 @@ def _check_counts(req: GenerationRequest) -> tuple[int, int, int]:
     return n, seed, max_attempts
 
 
-def _step_limit(env_id: str, given: int | None) -> tuple[int, int | None]:
-    """(the step limit, the env's registered one)."""
+def _step_limit(env_id: str, given: int | None, needed: int | None = None) -> tuple[int, int | None]:
+    """(the step limit, the env's registered one); without ``given``, the env's raised to the expert's
+    ``needed``."""
     env_steps = env_default_steps(env_id)
     if given is None:
-        if env_steps is None:
+        if env_steps is None and needed is None:
             raise BadInput(f"{env_id} has no registered step limit: give `max_episode_steps`")
-        return int(env_steps), env_steps
+        return max(int(env_steps or 0), int(needed or 0)), env_steps
     if int(given) < 1:
         raise BadInput(f"`max_episode_steps` must be at least 1 (got {given})")
     return int(given), env_steps
@@ -193,8 +194,9 @@ def resolve_params(req: GenerationRequest, prev: PreviousRun | None) -> tuple[Ge
         raise BadInput("`expert` is required (scripted or ppo:CHECKPOINT)")
     check_env_id(req.env_id, "`env_id`")
     n, seed, max_attempts = _check_counts(req)
-    max_steps, env_steps = _step_limit(req.env_id, req.max_episode_steps)
     ex = make_expert(req.expert, req.env_id)
+    max_steps, env_steps = _step_limit(req.env_id, req.max_episode_steps, ex.max_episode_steps)
+    steps_default = steps_default and max_steps == env_steps  # an expert's longer need is no env default
     control_mode, obs_mode = _settle_modes(ex, req)
     params = GenerationParams(
         env_id=req.env_id,

@@ -1,5 +1,9 @@
 """Scripted experts: privileged-state waypoint controllers acting in an end-effector delta mode.
 
+This module holds the fast profile (``--expert scripted:fast``): saturated proportional steps, 8-20 step
+episodes, for throughput. ``--expert scripted`` is the smooth, planner-paced profile built on it
+(``demokit.experts.scripted_smooth``), whose demos a policy imitates.
+
 Each task is a list of phases; a phase names a TCP target (computed from the env's true state each step), a
 gripper command and a condition that ends it. ``act`` steers the TCP towards the target with a clipped
 proportional step (small enough for the controller's IK to track), so no motion planner is involved.
@@ -199,8 +203,18 @@ class ScriptedExpert(Expert):
         return {**super().describe(), "phases": [p.name for p in self.phases]}
 
 
+PROFILES = ("smooth", "fast")
+
+
 def make_scripted_expert(arg: str | None, env_id: str) -> ScriptedExpert:
-    """Registry entry for ``--expert scripted`` (no argument)."""
-    if arg:
-        raise BadInput(f"`expert` scripted takes no argument (got 'scripted:{arg}')")
-    return ScriptedExpert(env_id)
+    """Registry entry for ``--expert scripted`` (the smooth profile, ``scripted:smooth``) and
+    ``--expert scripted:fast`` (this module's saturated controllers, for throughput)."""
+    if arg not in (None, *PROFILES):
+        raise BadInput(
+            f"`expert` scripted takes a profile, {' or '.join(PROFILES)}, or nothing (got 'scripted:{arg}')"
+        )
+    if arg == "fast":
+        return ScriptedExpert(env_id)
+    from demokit.experts.scripted_smooth import SmoothScriptedExpert
+
+    return SmoothScriptedExpert(env_id)

@@ -161,7 +161,8 @@ def _sim(call: Any, *args: Any, **kwargs: Any) -> Any:
 
 
 def _play(rec: Any, w: _Worker, seed: int) -> dict[str, Any]:
-    """Step the expert's actions until success, termination or the time limit; the last step's info."""
+    """Step the expert's actions until success (once the expert's ``episode_done``), failure or the time
+    limit; the last step's info."""
     from demokit.experts.base import state_obs
 
     obs, info = _sim(rec.reset, seed=seed)
@@ -173,7 +174,8 @@ def _play(rec: Any, w: _Worker, seed: int) -> dict[str, Any]:
             eobs = state_obs(rec)
         action = np.asarray(w.expert.act(rec, eobs), dtype=np.float32)
         obs, _, terminated, truncated, info = _sim(rec.step, action)
-        if bool(info["success"][0]) or bool(terminated) or bool(truncated):
+        success = bool(info["success"][0])  # ManiSkill terminates on success: go on while the expert holds
+        if (success and w.expert.episode_done()) or (bool(terminated) and not success) or bool(truncated):
             return info
 
 

@@ -1,0 +1,148 @@
+"""Scripted demos that teach: generate 100 scripted demos per task, train the cpu preset on them, evaluate.
+
+For each task and expert profile (``scripted``, the default smooth profile, and ``scripted:fast``, the old
+saturated one, as the "before"): ``demokit generate -n 100`` (pd_ee_delta_pos, state, 2 workers, seeds from
+10000), ``demokit export --format lerobot`` (own statistics), ``demokit train --preset cpu --steps S`` (seed 0)
+and ``demokit eval --episodes 100 --max-episode-steps 100`` (the default sampler: DDPM 4, 8 envs, seeds from
+1,000,000, unseen in training). The demos' own figures are read from the generated file: episode lengths, the
+largest arm action, the share of arm action entries beyond 0.35 and the largest step-to-step change.
+
+Resumable: each step's output is kept under --work (default studies/data/bench-scripted) and skipped when
+present. Writes bench/results/scripted.md.
+
+    .venv/bin/python bench/bench_scripted.py [--tasks PickCube-v1,...] [--profiles smooth,fast]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from results_md import write_result
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMOKIT = str(Path(sys.executable).parent / "demokit")
+DATE = "2026-12-19"
+N_DEMOS, EPISODES, MAX_STEPS = 100, 100, 100
+TRAIN_STEPS = {"PickCube-v1": 4000, "PushCube-v1": 2000, "PullCube-v1": 2000, "StackCube-v1": 4000}
+PROFILES = {"smooth": "scripted", "fast": "scripted:fast"}
+BOUND = 0.35  # the recorded motion-planning demos' arm actions stay within about +-0.35
+
+
+def sh(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1"}
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def _timed(times: dict, key: str, done: Path, cmd: list[str]) -> None:
+    if not done.exists():
+        times[key] = sh(cmd)
+
+
+def run(work: Path, task: str, profile: str) -> dict:
+    """Generate, export, train and evaluate one (task, profile); each step skipped when its output exists."""
+    folder = work / f"{task}-{profile}"
+    folder.mkdir(parents=True, exist_ok=True)
+    tfile = folder / "times.json"
+    times = json.loads(tfile.read_text()) if tfile.is_file() else {}
+    steps = TRAIN_STEPS[task]
+    gen, lerobot, train, ev = folder / "demos", folder / "lerobot", folder / f"train-{steps}", folder / "eval.json"
+    _timed(times, "generate", gen / "manifest.json", [
+        DEMOKIT, "generate", "--env", task, "--expert", PROFILES[profile], "--n", str(N_DEMOS),
+        "--control-mode", "pd_ee_delta_pos", "--obs-mode", "state", "--workers", "2", "--out", str(gen)])
+    _timed(times, "export", lerobot / "meta" / "info.json", [
+        DEMOKIT, "export", str(gen / "trajectory.h5"), "--format", "lerobot", "--out", str(lerobot)])
+    _timed(times, "train", train / "manifest.json", [
+        DEMOKIT, "train", "--dataset", str(lerobot), "--preset", "cpu", "--steps", str(steps), "--seed", "0",
+        "--out", str(train)])
+    _timed(times, "eval", ev, [
+        DEMOKIT, "eval", "--policy", str(train), "--env", task, "--episodes", str(EPISODES),
+        "--max-episode-steps", str(MAX_STEPS), "--out", str(ev)])  # fmt: skip
+    tfile.write_text(json.dumps(times, indent=1))
+    rep = json.loads(ev.read_text())
+    gm = json.loads((gen / "manifest.json").read_text())["results"]
+    tm = json.loads((train / "manifest.json").read_text())["results"]
+    return {"task": task, "profile": profile, "steps": steps, "times": times, "eval": rep,
+            "gen_success": gm["success_rate"], "train_s": tm.get("seconds", times.get("train")),
+            **demo_stats(gen / "trajectory.h5")}  # fmt: skip
+
+
+def demo_stats(h5_path: Path) -> dict:
+    """Lengths, the largest arm action, the share beyond BOUND and the largest step-to-step change."""
+    import h5py
+    import numpy as np
+
+    lengths, peak, beyond, jump = [], [], [], []
+    with h5py.File(h5_path) as f:
+        for key in f:
+            arm = f[key]["actions"][()][:, :3]
+            lengths.append(len(arm))
+            peak.append(float(np.abs(arm).max()))
+            beyond.append(float((np.abs(arm) > BOUND + 1e-6).mean()))
+            jump.append(float(np.abs(np.diff(arm, axis=0)).max()) if len(arm) > 1 else 0.0)
+    return {"len_mean": float(np.mean(lengths)), "len_min": min(lengths), "len_max": max(lengths),
+            "peak": max(peak), "beyond": float(np.mean(beyond)), "jump": max(jump)}  # fmt: skip
+
+
+def pct(r: dict) -> str:
+    return f"{100 * r['rate']:.0f}% [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]"
+
+
+def machine() -> str:
+    model = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                  if ln.startswith("model name")), "unknown CPU")  # fmt: skip
+    return f"{model}, {os.cpu_count()} cores"
+
+
+def commit() -> str:
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    return out.stdout.strip() or "unknown"
+
+
+def report(rows: list[dict]) -> None:
+    lines = [
+        "# Scripted demos that teach: the smooth scripted experts against the fast ones", "",
+        f"Measured {DATE} by `bench/bench_scripted.py` at commit {commit()} on {machine()} (a background study "
+        "at nice 19 shared the cores). Per task and profile: "
+        f"{N_DEMOS} `demokit generate` demos (pd_ee_delta_pos, state, seeds from 10000), a LeRobot export with "
+        "its own statistics, `demokit train --preset cpu` (seed 0), `demokit eval --episodes 100 "
+        f"--max-episode-steps {MAX_STEPS}` (DDPM 4, 8 envs, seeds from 1,000,000); 95% Wilson intervals. "
+        "`scripted` is the smooth default, `scripted:fast` the old saturated profile.", "",
+        "| task | expert | demos: generation success, length mean (min-max) | max abs arm action, share > 0.35,"
+        " max step change | training | success_once | success_at_end | eval wall |",
+        "|---|---|---|---|---|---|---|---|",
+    ]  # fmt: skip
+    for r in rows:
+        ev = r["eval"]
+        lines.append(
+            f"| {r['task']} | {PROFILES[r['profile']]} | {100 * r['gen_success']:.0f}%, {r['len_mean']:.1f} "
+            f"({r['len_min']}-{r['len_max']}) | {r['peak']:.2f}, {100 * r['beyond']:.1f}%, {r['jump']:.2f} | "
+            f"{r['steps']:,} steps, {r['train_s'] / 60:.1f} min | {pct(ev['success_once'])} | "
+            f"{pct(ev['success_at_end'])} | {ev.get('seconds', 0):.0f} s |"
+        )
+    write_result("scripted", lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tasks", default=",".join(TRAIN_STEPS))
+    ap.add_argument("--profiles", default="smooth,fast")
+    ap.add_argument("--work", type=Path, default=ROOT / "studies" / "data" / "bench-scripted")
+    args = ap.parse_args()
+    rows = []
+    for task in args.tasks.split(","):
+        for profile in args.profiles.split(","):
+            rows.append(run(args.work, task, profile))
+            print(json.dumps({k: v for k, v in rows[-1].items() if k != "eval"}), flush=True)
+    report(rows)
+
+
+if __name__ == "__main__":
+    main()
