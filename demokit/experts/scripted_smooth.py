@@ -128,14 +128,15 @@ def stack_cube_moves() -> list[Move]:
         return lambda b: pos(b.cubeB) + np.array([0.0, 0.0, 0.04 + dz])
 
     return [
-        Move("reach", _at(cube_a, 0.05), OPEN, tol=0.015, speed=0.35),
-        Move("descend", _at(cube_a), OPEN, tol=0.004, still=0.03, speed=0.2),
+        Move("reach", _at(cube_a, 0.04), OPEN, tol=0.015, speed=0.35),
+        Move("descend", _at(cube_a), OPEN, tol=0.005, still=0.04, speed=0.25),
         Move("grasp", _stay(), CLOSED, steps=5),
-        Move("lift", _up(0.05), CLOSED, tol=0.025, speed=0.25),
-        Move("carry", _carry(cube_a, over_b(0.025)), CLOSED, tol=0.01, speed=0.35),
+        Move("lift", _up(0.045), CLOSED, tol=0.025, speed=0.25),
+        Move("carry", _carry(cube_a, over_b(0.02)), CLOSED, tol=0.01, speed=0.35),
         Move("place", _carry(cube_a, over_b(0.002)), CLOSED, tol=0.003, still=0.02, speed=0.15),
-        Move("release", _stay(), OPEN, steps=4),
-        Move("retreat", _up(0.08), OPEN, speed=0.2),
+        Move("release", _stay(), OPEN, steps=3),
+        Move("retreat", _up(0.04), OPEN, tol=0.015, speed=0.2),
+        Move("hold", _stay(), OPEN, speed=0.05),
     ]
 
 
@@ -143,7 +144,7 @@ MOVES: dict[str, tuple[Callable[[], list[Move]], int]] = {  # the plan and its h
     "PickCube-v1": (pick_cube_moves, 10),
     "PushCube-v1": (lambda: _push_moves(+1.0), 8),
     "PullCube-v1": (lambda: _push_moves(-1.0), 8),
-    "StackCube-v1": (stack_cube_moves, 4),
+    "StackCube-v1": (stack_cube_moves, 3),
 }
 
 

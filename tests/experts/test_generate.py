@@ -48,14 +48,16 @@ def test_generated_file_is_valid_with_ids_seeds_and_manifest(push_gen):
     assert seeds == sorted(seeds) and seeds[0] >= SEED
     assert all(e["reset_kwargs"]["seed"] == e["episode_seed"] for e in eps)
     assert all(e["success"] and e["control_mode"] == "pd_ee_delta_pos" for e in eps)
-    assert data["env_info"]["env_id"] == ENV and data["env_info"]["max_episode_steps"] == 50
+    # the smooth scripted expert needs more than the env's own 50 steps: the generator raises the limit
+    assert data["env_info"]["env_id"] == ENV and data["env_info"]["max_episode_steps"] == 100
     m = Manifest.read(push_gen / "manifest.json")
     assert m.kind == "generation" and m.command and m.versions["mani-skill"] == "3.0.1"
     r = m.results
     assert r["successes"] == N and r["attempts"] == N + r["failures"] and r["complete"]
     assert r["success_rate"] == round(N / r["attempts"], 4)
-    assert r["episode_length"]["count"] == N and 0 < r["episode_length"]["min"] <= 50
-    assert m.parameters["max_episode_steps"] == 50 and m.parameters["max_episode_steps_is_env_default"]
+    assert r["episode_length"]["count"] == N and 45 <= r["episode_length"]["min"] <= 100
+    assert m.parameters["max_episode_steps"] == 100 and not m.parameters["max_episode_steps_is_env_default"]
+    assert m.parameters["env_max_episode_steps"] == 50
     assert m.seeds["successful"] == seeds and m.seeds["attempted"][0] == SEED
     assert {o["path"] for o in m.outputs} >= {"trajectory.h5", "trajectory.json", "failed/trajectory.h5"}
     with __import__("h5py").File(push_gen / "trajectory.h5") as f:
@@ -89,7 +91,7 @@ def test_recorded_actions_replay_from_the_seed(push_gen):
 def test_sigterm_mid_run_then_resume_is_identical(push_gen, tmp_path, monkeypatch):
     """A SIGTERM in the middle of the 3rd episode leaves a valid file of the finished ones; --resume
     completes it to the uninterrupted run's bytes."""
-    from demokit.experts.scripted import ScriptedExpert
+    from demokit.experts.scripted_smooth import SmoothScriptedExpert as ScriptedExpert
 
     log = Manifest.read(push_gen / "manifest.json").results["attempt_log"]
     trigger = log[0]["steps"] + log[1]["steps"] + 3  # the 3rd step of the 3rd attempt
@@ -157,7 +159,7 @@ def test_max_attempts_stops_short_and_says_so(tmp_path, run_cli):
         (["--env", ENV, "--expert", "scripted", "--n", "0"], "--n must be at least 1"),
         (["--env", ENV, "--expert", "scripted", "--n", "5", "--max-attempts", "2"], "can never be reached"),
         (["--env", "PegInsertionSide-v1", "--expert", "scripted", "--n", "2"], "no scripted controller"),
-        (["--env", ENV, "--expert", "scripted:fast", "--n", "2"], "takes no argument"),
+        (["--env", ENV, "--expert", "scripted:slow", "--n", "2"], "takes a profile"),
         (["--env", ENV, "--expert", "scripted", "--n", "2", "--control-mode", "pd_joint_pos"], "acts in"),
         (["--env", ENV, "--expert", "ppo:/nonexistent/ckpt.zip", "--n", "2"], "ppo"),
     ],
@@ -237,7 +239,7 @@ def test_run_inside_a_workspace_with_out_elsewhere_still_skips_its_seeds(tmp_pat
 
 def test_a_bug_in_the_expert_stops_the_run_instead_of_failing_an_episode(tmp_path, monkeypatch):
     """Only the expert's and the simulator's expected failures are an episode's failure; a bug raises."""
-    from demokit.experts.scripted import ScriptedExpert
+    from demokit.experts.scripted_smooth import SmoothScriptedExpert as ScriptedExpert
 
     def buggy_act(self, env, obs):
         return 1 / 0
@@ -251,7 +253,7 @@ def test_a_bug_in_the_expert_stops_the_run_instead_of_failing_an_episode(tmp_pat
 
 def test_an_expert_failure_is_the_episodes_failure_reason(tmp_path, monkeypatch):
     from demokit.experts import ExpertFailure
-    from demokit.experts.scripted import ScriptedExpert
+    from demokit.experts.scripted_smooth import SmoothScriptedExpert as ScriptedExpert
 
     def give_up(self, env, obs):
         raise ExpertFailure("no plan to the cube")
