@@ -1,4 +1,8 @@
-"""Benchmark `demokit generate --expert scripted`: success over 100 unseen seeds and throughput, 2 workers.
+"""Benchmark `demokit generate --expert scripted:fast`: success over 100 unseen seeds and throughput, 2 workers.
+
+The fast profile (the saturated controllers, 8-30 step episodes) is what these throughput targets were set
+and measured on; the default smooth profile (``scripted``) takes the planner's 50-100 steps by design, so
+its demos teach (bench/bench_scripted.py) and it is no throughput benchmark.
 
 For each task, one `generate` run asks for 120 successes with 2 worker processes from seed 500000 (a range
 the controllers were never tuned on: tuning used seeds 0-199). The success rate is read from the first 100
@@ -42,7 +46,7 @@ def run_task(env_id: str, n: int, workers: int, root: Path) -> dict:
     out = root / env_id
     cmd = [
         str(Path(sys.executable).with_name("demokit")),
-        "generate", "--env", env_id, "--expert", "scripted", "--n", str(n), "--seed", str(SEED),
+        "generate", "--env", env_id, "--expert", "scripted:fast", "--n", str(n), "--seed", str(SEED),
         "--workers", str(workers), "--max-attempts", str(3 * n), "--out", str(out),
     ]  # fmt: skip
     load0 = os.getloadavg()[0]
@@ -150,7 +154,7 @@ def main() -> None:
             big = run_task(args.tasks[0], args.scale, args.workers, Path(tmp))
         print(f"{big['env']}: {big['successes']} successes in {big['wall_s']:.1f} s", flush=True)
     lines = [
-        "# demokit generate (scripted experts): success and throughput",
+        "# demokit generate (scripted experts, fast profile `scripted:fast`): success and throughput",
         "",
         f"Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `bench/bench_generate.py` on "
         f"{platform.machine()} with {os.cpu_count()} cores (1-min load average at the",

@@ -53,15 +53,60 @@ def run(work: Path, task: str, profile: str) -> dict:
     tfile = folder / "times.json"
     times = json.loads(tfile.read_text()) if tfile.is_file() else {}
     steps = TRAIN_STEPS[task]
-    gen, lerobot, train, ev = folder / "demos", folder / "lerobot", folder / f"train-{steps}", folder / "eval.json"
-    _timed(times, "generate", gen / "manifest.json", [
-        DEMOKIT, "generate", "--env", task, "--expert", PROFILES[profile], "--n", str(N_DEMOS),
-        "--control-mode", "pd_ee_delta_pos", "--obs-mode", "state", "--workers", "2", "--out", str(gen)])
-    _timed(times, "export", lerobot / "meta" / "info.json", [
-        DEMOKIT, "export", str(gen / "trajectory.h5"), "--format", "lerobot", "--out", str(lerobot)])
-    _timed(times, "train", train / "manifest.json", [
-        DEMOKIT, "train", "--dataset", str(lerobot), "--preset", "cpu", "--steps", str(steps), "--seed", "0",
-        "--out", str(train)])
+    gen, lerobot, train, ev = (
+        folder / "demos",
+        folder / "lerobot",
+        folder / f"train-{steps}",
+        folder / "eval.json",
+    )
+    _timed(
+        times,
+        "generate",
+        gen / "manifest.json",
+        [
+            DEMOKIT,
+            "generate",
+            "--env",
+            task,
+            "--expert",
+            PROFILES[profile],
+            "--n",
+            str(N_DEMOS),
+            "--control-mode",
+            "pd_ee_delta_pos",
+            "--obs-mode",
+            "state",
+            "--workers",
+            "2",
+            "--out",
+            str(gen),
+        ],
+    )
+    _timed(
+        times,
+        "export",
+        lerobot / "meta" / "info.json",
+        [DEMOKIT, "export", str(gen / "trajectory.h5"), "--format", "lerobot", "--out", str(lerobot)],
+    )
+    _timed(
+        times,
+        "train",
+        train / "manifest.json",
+        [
+            DEMOKIT,
+            "train",
+            "--dataset",
+            str(lerobot),
+            "--preset",
+            "cpu",
+            "--steps",
+            str(steps),
+            "--seed",
+            "0",
+            "--out",
+            str(train),
+        ],
+    )
     _timed(times, "eval", ev, [
         DEMOKIT, "eval", "--policy", str(train), "--env", task, "--episodes", str(EPISODES),
         "--max-episode-steps", str(MAX_STEPS), "--out", str(ev)])  # fmt: skip

@@ -34,9 +34,11 @@ NOT_DATA = ("manifest.json", "README.md")  # file names that are not data (manif
 ALL_FILES = "**"
 
 
-def generate_case(env: str, workers: int, *flags: str, tag: str = "") -> tuple[str, list[str], list[str]]:
+def generate_case(
+    env: str, workers: int, *flags: str, tag: str = "", expert: str = "scripted"
+) -> tuple[str, list[str], list[str]]:
     """A scripted ``demokit generate`` case from seed 4200 that keeps its failures."""
-    args = ["generate", "--env", env, "--expert", "scripted", "--seed", "4200", "--keep-failed", *flags]
+    args = ["generate", "--env", env, "--expert", expert, "--seed", "4200", "--keep-failed", *flags]
     return (
         f"generate-{env}{tag}-w{workers}",
         [*args, "--workers", str(workers), "--out", "{out}"],
@@ -54,7 +56,10 @@ EXPORT_FILES = {
 # (case name, demokit arguments ({out}: this case's folder, {case_name}: an earlier case's), data files)
 CASES: list[tuple[str, list[str], list[str]]] = [
     *(generate_case(env, w, "--n", "3") for env in ("PushCube-v1", "PickCube-v1") for w in (1, 2)),
-    # a step limit most attempts miss: episodes in failed/, and a run stopped at --max-attempts (exit 1)
+    # the fast profile (the scripted default before the smooth one): its trajectory.h5 holds the bytes
+    # `--expert scripted` wrote before (its trajectory.json differs only in source_desc, which names the spec)
+    *(generate_case(env, 1, "--n", "3", tag="-fast", expert="scripted:fast") for env in ("PushCube-v1", "PickCube-v1")),
+    # a step limit the attempts miss: episodes in failed/, and a run stopped at --max-attempts (exit 1)
     *(
         generate_case(
             "PickCube-v1", w, "--n", "2", "--max-attempts", "4", "--max-episode-steps", "12", tag="-short"

@@ -115,4 +115,7 @@ def test_profile_step_ramps_bounds_and_slows_down():
     near = profile_step(np.array([0.002, 0.0, 0.0]), np.array([0.02, 0.0, 0.0]), move)
     assert 0 < near[0] <= 0.5 * 0.002 / 0.1 + 1e-9  # the proportional limit near the target
     fast_move = Move("m", lambda b, s: s, 1.0, speed=5.0)
-    assert np.abs(profile_step(np.array([9.0, -9.0, 9.0]), np.array([0.34, -0.34, 0.34]), fast_move)).max() <= BOUND
+    assert (
+        np.abs(profile_step(np.array([9.0, -9.0, 9.0]), np.array([0.34, -0.34, 0.34]), fast_move)).max()
+        <= BOUND
+    )
