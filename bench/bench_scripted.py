@@ -32,6 +32,14 @@ N_DEMOS, EPISODES, MAX_STEPS = 100, 100, 100
 TRAIN_STEPS = {"PickCube-v1": 4000, "PushCube-v1": 2000, "PullCube-v1": 2000, "StackCube-v1": 4000}
 PROFILES = {"smooth": "scripted", "fast": "scripted:fast"}
 BOUND = 0.35  # the recorded motion-planning demos' arm actions stay within about +-0.35
+NOTES = [
+    "",
+    'The fast profile\'s figures from before (BENCHMARKS.md, "Main job", session 6: 100 of 110 fast '
+    "demos, the preset before session 7's lr 3e-4 and 4 actions a chunk, 2,000 steps, 50 seeds, DDPM 8): "
+    "PushCube-v1 96% [87, 99] success_once, 62% [48, 74] at end; PickCube-v1 8% [3, 19], 0% [0, 7]. No "
+    'training on PullCube-v1 or StackCube-v1 scripted demos was measured before. A row "not trained in this '
+    "run\" has its demos' figures only.",
+]
 
 
 def sh(cmd: list[str]) -> float:
@@ -46,8 +54,9 @@ def _timed(times: dict, key: str, done: Path, cmd: list[str]) -> None:
         times[key] = sh(cmd)
 
 
-def run(work: Path, task: str, profile: str) -> dict:
-    """Generate, export, train and evaluate one (task, profile); each step skipped when its output exists."""
+def run(work: Path, task: str, profile: str, demos_only: bool = False) -> dict:
+    """Generate, export, train and evaluate one (task, profile); each step skipped when its output exists.
+    ``demos_only``: generate and export only (a training or evaluation already there is still reported)."""
     folder = work / f"{task}-{profile}"
     folder.mkdir(parents=True, exist_ok=True)
     tfile = folder / "times.json"
@@ -88,35 +97,59 @@ def run(work: Path, task: str, profile: str) -> dict:
         lerobot / "meta" / "info.json",
         [DEMOKIT, "export", str(gen / "trajectory.h5"), "--format", "lerobot", "--out", str(lerobot)],
     )
-    _timed(
-        times,
-        "train",
-        train / "manifest.json",
-        [
-            DEMOKIT,
+    if not demos_only:
+        _timed(
+            times,
             "train",
-            "--dataset",
-            str(lerobot),
-            "--preset",
-            "cpu",
-            "--steps",
-            str(steps),
-            "--seed",
-            "0",
-            "--out",
-            str(train),
-        ],
-    )
-    _timed(times, "eval", ev, [
-        DEMOKIT, "eval", "--policy", str(train), "--env", task, "--episodes", str(EPISODES),
-        "--max-episode-steps", str(MAX_STEPS), "--out", str(ev)])  # fmt: skip
+            train / "manifest.json",
+            [
+                DEMOKIT,
+                "train",
+                "--dataset",
+                str(lerobot),
+                "--preset",
+                "cpu",
+                "--steps",
+                str(steps),
+                "--seed",
+                "0",
+                "--out",
+                str(train),
+            ],
+        )
+        _timed(
+            times,
+            "eval",
+            ev,
+            [
+                DEMOKIT,
+                "eval",
+                "--policy",
+                str(train),
+                "--env",
+                task,
+                "--episodes",
+                str(EPISODES),
+                "--max-episode-steps",
+                str(MAX_STEPS),
+                "--out",
+                str(ev),
+            ],
+        )
     tfile.write_text(json.dumps(times, indent=1))
-    rep = json.loads(ev.read_text())
     gm = json.loads((gen / "manifest.json").read_text())["results"]
-    tm = json.loads((train / "manifest.json").read_text())["results"]
-    return {"task": task, "profile": profile, "steps": steps, "times": times, "eval": rep,
-            "gen_success": gm["success_rate"], "train_s": tm.get("seconds", times.get("train")),
-            **demo_stats(gen / "trajectory.h5")}  # fmt: skip
+    row = {
+        "task": task,
+        "profile": profile,
+        "steps": steps,
+        "times": times,
+        "gen_success": gm["success_rate"],
+        "eval": json.loads(ev.read_text()) if ev.is_file() else None,
+        **demo_stats(gen / "trajectory.h5"),
+    }
+    if (train / "manifest.json").is_file():
+        row["train_s"] = json.loads((train / "manifest.json").read_text())["results"].get("seconds")
+    return row  # fmt: skip
 
 
 def demo_stats(h5_path: Path) -> dict:
@@ -154,8 +187,8 @@ def commit() -> str:
 def report(rows: list[dict]) -> None:
     lines = [
         "# Scripted demos that teach: the smooth scripted experts against the fast ones", "",
-        f"Measured {DATE} by `bench/bench_scripted.py` at commit {commit()} on {machine()} (a background study "
-        "at nice 19 shared the cores). Per task and profile: "
+        f"Measured {DATE} by `bench/bench_scripted.py` at commit {commit()} on {machine()} (other jobs "
+        f"shared the cores: 1-min load average {os.getloadavg()[0]:.1f} when written). Per task and profile: "
         f"{N_DEMOS} `demokit generate` demos (pd_ee_delta_pos, state, seeds from 10000), a LeRobot export with "
         "its own statistics, `demokit train --preset cpu` (seed 0), `demokit eval --episodes 100 "
         f"--max-episode-steps {MAX_STEPS}` (DDPM 4, 8 envs, seeds from 1,000,000); 95% Wilson intervals. "
@@ -166,12 +199,18 @@ def report(rows: list[dict]) -> None:
     ]  # fmt: skip
     for r in rows:
         ev = r["eval"]
-        lines.append(
-            f"| {r['task']} | {PROFILES[r['profile']]} | {100 * r['gen_success']:.0f}%, {r['len_mean']:.1f} "
-            f"({r['len_min']}-{r['len_max']}) | {r['peak']:.2f}, {100 * r['beyond']:.1f}%, {r['jump']:.2f} | "
-            f"{r['steps']:,} steps, {r['train_s'] / 60:.1f} min | {pct(ev['success_once'])} | "
-            f"{pct(ev['success_at_end'])} | {ev.get('seconds', 0):.0f} s |"
+        trained = (
+            f"{r['steps']:,} steps, {(r.get('train_s') or r['times'].get('train', 0)) / 60:.1f} min | "
+            f"{pct(ev['success_once'])} | {pct(ev['success_at_end'])} | {ev.get('seconds', 0):.0f} s"
+            if ev
+            else "not trained in this run | - | - | -"
         )
+        lines.append(
+            f"| {r['task']} | `{PROFILES[r['profile']]}` | {100 * r['gen_success']:.0f}%, {r['len_mean']:.1f} "
+            f"({r['len_min']}-{r['len_max']}) | {r['peak']:.2f}, {100 * r['beyond']:.1f}%, {r['jump']:.2f} | "
+            f"{trained} |"
+        )
+    lines += NOTES
     write_result("scripted", lines)
 
 
@@ -180,11 +219,12 @@ def main() -> None:
     ap.add_argument("--tasks", default=",".join(TRAIN_STEPS))
     ap.add_argument("--profiles", default="smooth,fast")
     ap.add_argument("--work", type=Path, default=ROOT / "studies" / "data" / "bench-scripted")
+    ap.add_argument("--demos-only", action="store_true", help="generate and export only; report what exists")
     args = ap.parse_args()
     rows = []
     for task in args.tasks.split(","):
         for profile in args.profiles.split(","):
-            rows.append(run(args.work, task, profile))
+            rows.append(run(args.work, task, profile, args.demos_only))
             print(json.dumps({k: v for k, v in rows[-1].items() if k != "eval"}), flush=True)
     report(rows)
 

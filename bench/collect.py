@@ -9,7 +9,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 ORDER = [
-    "summary", "main_job", "cpu_preset", "cpu_preset_sweep", "eval_speed", "eval_precision", "train_speed", "generate", "ppo", "replay", "subsample", "export",
+    "summary", "main_job", "scripted", "cpu_preset", "cpu_preset_sweep", "eval_speed", "eval_precision", "train_speed", "generate", "ppo", "replay", "subsample", "export",
     "export_camera", "viz", "train_eval",
 ]
 

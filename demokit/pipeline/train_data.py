@@ -1,8 +1,10 @@
 """What each task's policy learns from in the main job: one demonstrator's demos, with their own statistics.
 
-Not the merged set. The scripted experts finish a task in 8-20 steps with saturated actions; the recorded
-(motion-planning) demos take about 70 steps with actions within +-0.35. Mixed, the min-max action range
-widens to +-1 and the policy sees two speeds: measured on 100 + 10 demos at 2,000 steps, PushCube fell from
+Not the merged set. The fast scripted experts (``scripted:fast``, the default until the smooth profile)
+finish a task in 8-20 steps with saturated actions; the recorded (motion-planning) demos take about 70 steps
+with actions within +-0.35. Mixed, the min-max action range widens to +-1 and the policy sees two speeds
+(the smooth default moves at the planner's pace, but is still another demonstrator): measured on 100 + 10
+fast demos at 2,000 steps, PushCube fell from
 84% to 62% and PickCube from 65% to 36% success (BENCHMARKS.md, "Main job"). So a task learns from its
 replayed recorded demos when it has any, else from its generated ones, as its largest split, exported with
 union statistics over the same kind of demos of every task.
