@@ -49,9 +49,25 @@ def sh(cmd: list[str]) -> float:
     return time.perf_counter() - t0
 
 
-def _timed(times: dict, key: str, done: Path, cmd: list[str]) -> None:
-    if not done.exists():
-        times[key] = sh(cmd)
+# fmt: off
+def _steps(task: str, profile: str, folder: Path) -> list[tuple[str, Path, list[str]]]:
+    """(name, the output that marks it done, command) of each step of one (task, profile)."""
+    steps = TRAIN_STEPS[task]
+    gen, lerobot, train = folder / "demos", folder / "lerobot", folder / f"train-{steps}"
+    return [
+        ("generate", gen / "manifest.json", [
+            DEMOKIT, "generate", "--env", task, "--expert", PROFILES[profile], "--n", str(N_DEMOS),
+            "--control-mode", "pd_ee_delta_pos", "--obs-mode", "state", "--workers", "2", "--out", str(gen)]),
+        ("export", lerobot / "meta" / "info.json", [
+            DEMOKIT, "export", str(gen / "trajectory.h5"), "--format", "lerobot", "--out", str(lerobot)]),
+        ("train", train / "manifest.json", [
+            DEMOKIT, "train", "--dataset", str(lerobot), "--preset", "cpu", "--steps", str(steps),
+            "--seed", "0", "--out", str(train)]),
+        ("eval", folder / "eval.json", [
+            DEMOKIT, "eval", "--policy", str(train), "--env", task, "--episodes", str(EPISODES),
+            "--max-episode-steps", str(MAX_STEPS), "--out", str(folder / "eval.json")]),
+    ]
+# fmt: on
 
 
 def run(work: Path, task: str, profile: str, demos_only: bool = False) -> dict:
@@ -61,95 +77,24 @@ def run(work: Path, task: str, profile: str, demos_only: bool = False) -> dict:
     folder.mkdir(parents=True, exist_ok=True)
     tfile = folder / "times.json"
     times = json.loads(tfile.read_text()) if tfile.is_file() else {}
-    steps = TRAIN_STEPS[task]
-    gen, lerobot, train, ev = (
-        folder / "demos",
-        folder / "lerobot",
-        folder / f"train-{steps}",
-        folder / "eval.json",
-    )
-    _timed(
-        times,
-        "generate",
-        gen / "manifest.json",
-        [
-            DEMOKIT,
-            "generate",
-            "--env",
-            task,
-            "--expert",
-            PROFILES[profile],
-            "--n",
-            str(N_DEMOS),
-            "--control-mode",
-            "pd_ee_delta_pos",
-            "--obs-mode",
-            "state",
-            "--workers",
-            "2",
-            "--out",
-            str(gen),
-        ],
-    )
-    _timed(
-        times,
-        "export",
-        lerobot / "meta" / "info.json",
-        [DEMOKIT, "export", str(gen / "trajectory.h5"), "--format", "lerobot", "--out", str(lerobot)],
-    )
-    if not demos_only:
-        _timed(
-            times,
-            "train",
-            train / "manifest.json",
-            [
-                DEMOKIT,
-                "train",
-                "--dataset",
-                str(lerobot),
-                "--preset",
-                "cpu",
-                "--steps",
-                str(steps),
-                "--seed",
-                "0",
-                "--out",
-                str(train),
-            ],
-        )
-        _timed(
-            times,
-            "eval",
-            ev,
-            [
-                DEMOKIT,
-                "eval",
-                "--policy",
-                str(train),
-                "--env",
-                task,
-                "--episodes",
-                str(EPISODES),
-                "--max-episode-steps",
-                str(MAX_STEPS),
-                "--out",
-                str(ev),
-            ],
-        )
+    steps = _steps(task, profile, folder)
+    for name, done, cmd in steps[:2] if demos_only else steps:
+        if not done.exists():
+            times[name] = sh(cmd)
     tfile.write_text(json.dumps(times, indent=1))
-    gm = json.loads((gen / "manifest.json").read_text())["results"]
+    gen, train, ev = steps[0][1], steps[2][1], steps[3][1]
     row = {
         "task": task,
         "profile": profile,
-        "steps": steps,
+        "steps": TRAIN_STEPS[task],
         "times": times,
-        "gen_success": gm["success_rate"],
+        "gen_success": json.loads(gen.read_text())["results"]["success_rate"],
         "eval": json.loads(ev.read_text()) if ev.is_file() else None,
-        **demo_stats(gen / "trajectory.h5"),
+        **demo_stats(gen.parent / "trajectory.h5"),
     }
-    if (train / "manifest.json").is_file():
-        row["train_s"] = json.loads((train / "manifest.json").read_text())["results"].get("seconds")
-    return row  # fmt: skip
+    if train.is_file():
+        row["train_s"] = json.loads(train.read_text())["results"].get("seconds")
+    return row
 
 
 def demo_stats(h5_path: Path) -> dict:
