@@ -187,7 +187,9 @@ def test_no_part_of_a_machine_path_in_library_outputs(tmp_path_factory):
     from fixture_files import REPO
 
     c = chain(tmp_path_factory)
-    parts = _path_parts(c["root"], REPO, c["raw"]) - {"given"}  # given/: the input, relative to the root
+    # given/: the input, relative to the root; demokit/: the package's own name (repo ids, the program), which
+    # a checkout cloned under its project's name also has; the folders above it still catch a leak
+    parts = _path_parts(c["root"], REPO, c["raw"]) - {"given", "demokit"}
     files = [f for f in c["root"].rglob("*") if f.suffix in (".json", ".md")]
     assert any(f.name == "info.json" for f in files) and len(files) > 10
     assert _part_hits(c["root"], parts) == []
