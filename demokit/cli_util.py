@@ -27,6 +27,41 @@ json_option = click.option("--json", "as_json", is_flag=True, help="Machine-read
 workers_option = click.option(
     "--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Worker processes."
 )
+executor_option = click.option(
+    "--executor",
+    type=click.Choice(["local", "ray"]),
+    default=None,
+    help="Where the workers run: local processes, or Ray tasks on the cluster at RAY_ADDRESS (else a local "
+    "Ray) [default: the workspace's executor, else local]. The output is the same on either.",
+)
+
+
+def executor_spec(name: str | None) -> Any:
+    """The ``ExecutorSpec`` of ``--executor``, else of the workspace's ``executor`` default, else local; the
+    ray executor needs Ray installed (one line, exit 2, without it)."""
+    from demokit.errors import BadInput
+    from demokit.execution import EXECUTORS, ExecutorSpec, require_ray
+    from demokit.workspace import WORKSPACE_FILE, find_workspace
+
+    if name is None:
+        ws = find_workspace()
+        name = str(ws.defaults.get("executor", "local")) if ws is not None else "local"
+        if name not in EXECUTORS:
+            raise BadInput(
+                f"{ws.root / WORKSPACE_FILE}: [defaults] executor {name!r}: choose one of {', '.join(EXECUTORS)}"
+            )
+    spec = ExecutorSpec(name)
+    if spec.kind == "ray":
+        require_ray()
+    return spec
+
+
+def on_executor(line: str, spec: Any) -> str:
+    """A summary line with the executor's label (the node count on Ray); a local run's line as it was."""
+    from demokit.execution import executor_for
+
+    label = executor_for(spec).label() if spec.kind != "local" else ""
+    return f"{line} ({label})" if label else line
 
 
 def out_dir_option(required: bool = False, help: str = "Output directory.") -> Any:

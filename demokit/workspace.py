@@ -38,6 +38,7 @@ DEFAULTS: dict[str, Any] = {
     "split_seeds": [0, 1, 2, 3, 4],
     "formats": ["lerobot", "zarr"],
     "workers": 2,
+    "executor": "local",  # or "ray": generate, replay and export run their workers on Ray (demokit.execution)
 }
 
 

@@ -58,10 +58,10 @@ if [ ! -x .venv/bin/python ]; then
 fi
 stamp=.venv/.demokit-installed
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
-  say "installing demokit and its pinned dependencies into .venv (first time: several GB, pip's cache is kept)"
+  say "installing demokit, its pinned dependencies and the ray extra into .venv (first time: several GB, pip's cache is kept)"
   # (pip's notes about this machine's local wheel folders are noise: filter them, keep real errors)
   set +o pipefail
-  .venv/bin/pip install -q -e '.[dev]' 2>&1 | grep -v "Location 'file:" ; rc=${PIPESTATUS[0]}
+  .venv/bin/pip install -q -e '.[dev,ray]' 2>&1 | grep -v "Location 'file:" ; rc=${PIPESTATUS[0]}
   set -o pipefail
   [ "$rc" -eq 0 ] || fail "pip install failed (exit $rc): is PyPI reachable?"
   touch "$stamp"

@@ -41,3 +41,20 @@ def test_the_check_sees_an_offender(tmp_path):
     bad = tmp_path / "m.py"
     bad.write_text("def f():\n    import click\n    from demokit.cli_util import summary\n")
     assert _imports(bad) == {"click", "demokit.cli_util"}
+
+
+EXECUTION_MAY_IMPORT = ("demokit.errors", "demokit.pool", "demokit.execution")
+
+
+def test_the_execution_layer_imports_nothing_of_the_domain():
+    """``demokit/execution/`` is on the ground floor: demokit's error types and worker pool, nothing else."""
+    offenders = {
+        path.name: sorted(
+            n
+            for n in _imports(path)
+            if n.startswith("demokit")
+            and not any(n == m or n.startswith(m + ".") for m in EXECUTION_MAY_IMPORT)
+        )
+        for path in (PACKAGE / "execution").glob("*.py")
+    }
+    assert {k: v for k, v in offenders.items() if v} == {}

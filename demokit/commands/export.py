@@ -3,8 +3,11 @@ from __future__ import annotations
 import click
 
 from demokit.cli_util import (
+    executor_option,
+    executor_spec,
     force_option,
     json_option,
+    on_executor,
     out_dir_option,
     print_json,
     progress,
@@ -58,6 +61,7 @@ from demokit.layout import ALIGNMENTS
 @out_dir_option(help="Export folder (default in a workspace: exports/<format>/<env>/<split>).")
 @force_option
 @workers_option
+@executor_option
 @json_option
 def command(
     paths,
@@ -75,6 +79,7 @@ def command(
     out,
     force,
     workers,
+    executor,
     as_json,
 ) -> None:
     """Export trajectories (replayed with observations) to LeRobot v3.0 or Diffusion Policy zarr.
@@ -85,7 +90,8 @@ def command(
     from demokit.export import quiet_env
 
     quiet_env()
-    opts = dict(pad_to=pad_to, layout=layout_file, stats=stats, task=list(task), hold=hold)
+    spec = executor_spec(executor)
+    opts = dict(pad_to=pad_to, layout=layout_file, stats=stats, task=list(task), hold=hold, executor=spec)
     if paths:
         opts.update(align=align or "fields", repo_id=repo_id, mix=mix, seed=seed, stats_from=list(stats_from))
         results = [_export_paths(list(paths), fmt, out, force=force, workers=workers, **opts)]
@@ -96,10 +102,11 @@ def command(
         print_json(rows)
     for r in rows:
         share = f", target share {r['target_share']:.3f}" if r["target_share"] is not None else ""
-        summary(
+        line = (
             f"exported {r['episodes']} episodes ({r['frames']} frames, {r['fps']} fps, {r['stats']} stats"
             f"{share}) as {r['format']} to {r['out']}; card {r['card']}"
         )
+        summary(on_executor(line, spec) if workers > 1 else line)
 
 
 def _export_paths(paths: list[str], fmt: tuple[str, ...], out: str | None, **options):

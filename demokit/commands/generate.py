@@ -3,9 +3,12 @@ from __future__ import annotations
 import click
 
 from demokit.cli_util import (
+    executor_option,
+    executor_spec,
     flagged,
     force_option,
     json_option,
+    on_executor,
     out_dir_option,
     print_json,
     summary,
@@ -19,6 +22,7 @@ from demokit.cli_util import (
 @click.option("--n", type=int, help="Successful episodes to write.")
 @click.option("--seed", type=int, help="First seed (default 10000); reserved workspace seeds are skipped.")
 @workers_option
+@executor_option
 @click.option("--control-mode", help="Control mode to act and record in (default: the expert's).")
 @click.option("--obs-mode", help="Observation mode to record (default: state).")
 @click.option("--max-episode-steps", type=int, help="Step limit per episode (default: the env's own).")
@@ -34,6 +38,7 @@ def command(
     n: int | None,
     seed: int | None,
     workers: int,
+    executor: str | None,
     control_mode: str | None,
     obs_mode: str | None,
     max_episode_steps: int | None,
@@ -62,10 +67,12 @@ def command(
         max_attempts=max_attempts,
         keep_failed=keep_failed or None,
     )
-    res = generate_demos(req, out, RunOptions(workers=workers, resume=resume, force=force))
+    spec = executor_spec(executor)
+    res = generate_demos(req, out, RunOptions(workers=workers, resume=resume, force=force, executor=spec))
     if as_json:
         print_json(res.to_dict())
-    line = flagged(res.line())  # its stop reason names fields (`max_attempts`): shown as this command's flags
+    # its stop reason names fields (`max_attempts`): shown as this command's flags
+    line = on_executor(flagged(res.line()), spec)
     if res.exit_code == 0:
         summary(line)
     else:

@@ -2,7 +2,15 @@ from __future__ import annotations
 
 import click
 
-from demokit.cli_util import force_option, json_option, out_dir_option, print_json, summary
+from demokit.cli_util import (
+    executor_option,
+    executor_spec,
+    force_option,
+    json_option,
+    out_dir_option,
+    print_json,
+    summary,
+)
 
 
 @click.command("replay")
@@ -10,6 +18,7 @@ from demokit.cli_util import force_option, json_option, out_dir_option, print_js
 @click.option("--control-mode", "-c", help="Target control mode, e.g. pd_ee_delta_pos, pd_ee_delta_pose.")
 @click.option("--obs-mode", "-o", help="Target observation mode: state, state_dict, rgb, ...")
 @click.option("--workers", type=click.IntRange(min=1), help="Worker processes (output is the same for any).")
+@executor_option
 @click.option("--count", type=int, help="Replay only the first N episodes (as ManiSkill's --count).")
 @click.option("--keep-failed", is_flag=True, help="Keep episodes whose replay does not end in success.")
 @click.option("--use-env-states", is_flag=True, help="Replay by env states (same control mode only).")
@@ -22,6 +31,7 @@ def command(
     control_mode: str | None,
     obs_mode: str | None,
     workers: int | None,
+    executor: str | None,
     count: int | None,
     keep_failed: bool,
     use_env_states: bool,
@@ -47,6 +57,7 @@ def command(
         keep_failed=keep_failed,
         use_env_states=use_env_states,
         record_rewards=record_rewards,
+        executor=executor_spec(executor),
     )
     results = replay_paths(path, out, opts, force=force)
     if as_json:

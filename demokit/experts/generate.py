@@ -3,9 +3,9 @@
 One attempt = one seed = one episode. Each attempt is recorded by a fresh ``RecordEpisode`` into its own
 scratch file (with env states, so the output replays and converts to other modes); the main process copies
 successful episodes, in seed order, into ``DIR/trajectory.h5`` with ``ManiSkillWriter.copy_from`` (and
-failures into ``DIR/failed/trajectory.h5`` with ``keep_failed``). Attempts run in a worker pool
-(``demokit.pool.ordered_map``, workers in ``experts/worker.py``) whose results come back in seed order, so
-the output does not depend on the worker count.
+failures into ``DIR/failed/trajectory.h5`` with ``keep_failed``). Blocks of attempts run on an executor
+(``demokit.execution``: the local worker pool or Ray tasks, workers in ``experts/worker.py``) whose results
+come back in seed order, so the output depends on neither the worker count nor the executor.
 
 Seeds follow demokit.seeds (``generation_run.GenerationRun.plan``); ``n`` counts successes; generation
 stops after ``max_attempts`` attempts.
@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.errors import BadInput
+from demokit.execution import LOCAL, ExecutorSpec, MapOptions, executor_for
 from demokit.experts.generation_manifest import FAILED_SUBDIR, write_generation_manifest
 from demokit.experts.generation_params import (
     GenerationParams,
@@ -59,6 +60,7 @@ class RunOptions:
     resume: bool = False
     force: bool = False
     progress: bool = True
+    executor: ExecutorSpec = LOCAL
 
 
 def env_info_for(cfg: WorkerConfig) -> dict[str, Any]:
@@ -134,9 +136,12 @@ def generate_demos(req: GenerationRequest, out: Path | str | None, opts: RunOpti
     if previous is not None and (finished := _already_finished(out, params, previous)) is not None:
         return finished
     run = GenerationRun.plan(params, previous, reserved_seeds(out))
+    checkpoint = [Path(expert_arg)] if expert_arg and Path(expert_arg).is_file() else []
+    executor_for(opts.executor).check_storage([out.parent], inputs=checkpoint)  # every node sees them
     try:
         with atomic_dir(out, force=True) as tmp:
-            scratch = tmp / SCRATCH_DIR  # inside the temporary sibling: a killed run leaves nothing elsewhere
+            # inside the temporary sibling (a killed run leaves nothing elsewhere); absolute for Ray's workers
+            scratch = tmp.resolve() / SCRATCH_DIR
             scratch.mkdir()
             cfg = WorkerConfig(
                 params.env_id, params.expert, params.control_mode, params.obs_mode,
@@ -222,21 +227,26 @@ def _copy_episodes(folder: Path, writer: Any) -> None:
 
 
 def _simulate(run: GenerationRun, cfg: WorkerConfig, outputs: _Outputs, opts: RunOptions) -> None:
-    """Run the new seeds in the worker pool and copy their episodes in order, until done, spent or stopped."""
-    from demokit.pool import fork_is_safe, ordered_map
+    """Run the new seeds on the executor and copy their episodes in order, until done, spent or stopped."""
+    from demokit.pool import fork_is_safe
     from demokit.progress import progress
 
-    fn = iter_block if opts.workers <= 1 else run_block
+    ex = executor_for(opts.executor)
+    fn = iter_block if ex.in_process(opts.workers) else run_block
+    label = ex.label()
     with SignalStop() as stopper:
         try:
             # this process imported ManiSkill but built no env: forked workers skip the import
             start = "fork" if fork_is_safe() else "spawn"
-            results = ordered_map(fn, run.blocks(), opts.workers, init_worker, (cfg,), start)
+            mapping = MapOptions(
+                workers=opts.workers, initializer=init_worker, initargs=(cfg,), start_method=start
+            )
+            results = ex.map(fn, run.blocks(), mapping)
             bar = progress(
                 (att for blk in results for att in blk),
                 total=run.earlier_attempts + len(run.new_seeds),
                 initial=run.earlier_attempts,
-                desc=f"{cfg.env_id} {cfg.expert}",
+                desc=f"{cfg.env_id} {cfg.expert}" + (f" ({label})" if label else ""),
                 unit="attempt",
                 postfix=run.progress_text if opts.progress else None,
             )

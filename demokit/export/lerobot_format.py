@@ -51,6 +51,8 @@ def _write_lerobot_shard(job: _ShardJob) -> int:
     from demokit.sources.maniskill import ManiSkillSource
 
     layout = Layout.from_dict(job.layout)
+    if Path(job.root).exists():  # a retried shard (its worker died): LeRobot writes a new root
+        shutil.rmtree(job.root)
     sources = [ManiSkillSource(p) for p in job.paths]
     try:
         with contextlib.ExitStack() as stack:
@@ -108,12 +110,14 @@ def _shards(plan: list[PlannedEpisode], n: int) -> list[list[PlannedEpisode]]:
 
 
 def _write_frames(plan: ExportPlan, tmp: Path) -> None:
-    """The LeRobot dataset at ``tmp``: in-process, or shards in ``workers`` processes joined by LeRobot."""
+    """The LeRobot dataset at ``tmp``: in-process, or shards on ``workers`` workers of the executor (local
+    processes or Ray tasks) joined by LeRobot."""
     sources, episodes, layout, repo_id = plan.sources, plan.episodes, plan.layout, plan.repo_id
     fps, cameras, names, workers = plan.fps, plan.cameras, plan.action_names, plan.request.workers
-    from demokit.pool import fork_is_safe, ordered_map
+    from demokit.execution import MapOptions, executor_for
+    from demokit.pool import fork_is_safe
 
-    paths = [str(s.h5_path) for s in sources]
+    paths = [str(Path(s.h5_path).resolve()) for s in sources]  # absolute: Ray workers run elsewhere
     tmp.rmdir()  # LeRobotDataset.create makes the root itself
     if workers <= 1 or len(episodes) < 2:
         _write_lerobot_shard(
@@ -122,7 +126,7 @@ def _write_frames(plan: ExportPlan, tmp: Path) -> None:
         return
     from lerobot.datasets.aggregate import aggregate_datasets
 
-    shard_dir = tmp.parent / f"{tmp.name}.shards"
+    shard_dir = tmp.resolve().parent / f"{tmp.name}.shards"
     if shard_dir.exists():
         shutil.rmtree(shard_dir)
     shard_dir.mkdir()
@@ -136,7 +140,8 @@ def _write_frames(plan: ExportPlan, tmp: Path) -> None:
         ]
         # this process imported LeRobot and built no simulator: forked shard writers skip the imports
         start = "fork" if fork_is_safe() else "spawn"
-        list(ordered_map(_write_lerobot_shard, jobs, min(workers, len(jobs)), start_method=start))
+        mapping = MapOptions(workers=min(workers, len(jobs)), start_method=start)
+        list(executor_for(plan.request.executor).map(_write_lerobot_shard, jobs, mapping))
         _quiet()
         with contextlib.redirect_stderr(io.StringIO()):  # aggregate_datasets' own progress bars
             aggregate_datasets(

@@ -16,6 +16,7 @@ import numpy as np
 from demokit.converters.frames import Frames, episode_frames, task_text
 from demokit.converters.stats import STATS_CHOICES, StatsAccumulator
 from demokit.errors import BadInput
+from demokit.execution import LOCAL, ExecutorSpec
 from demokit.export.hold import check_hold, with_hold
 from demokit.export.inputs import (
     _cameras,
@@ -135,6 +136,7 @@ class ExportRequest:
     union: StatsAccumulator | None = None  # union statistics shared by several exports of one layout
     card: bool = True
     hold: int = 0  # frames of each episode's final state appended, holding still (demokit.export.hold)
+    executor: ExecutorSpec = LOCAL  # where `workers` shards run (demokit.execution); the bytes are the same
 
 
 @dataclasses.dataclass

@@ -11,6 +11,7 @@ from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput
+from demokit.execution import executor_for
 from demokit.export.inputs import open_sources, union_stats
 from demokit.export.plan import DEFAULT_REPO_PREFIX, ExportPlan, ExportRequest, resolve, resolve_common
 from demokit.export.record import export_envelope
@@ -61,6 +62,8 @@ def run_export(req: ExportRequest) -> ExportResult:
         for src in sources:
             stack.callback(src.close)
         plan = resolve(req, sources)
+        if req.workers > 1:  # shards on the executor's workers, who read the inputs: every node sees them
+            executor_for(req.executor).check_storage([out.parent], inputs=[s.h5_path for s in sources])
         with atomic_dir(out, force=req.force) as tmp:
             manifest = _write(plan, tmp)
             inside = _card_inside(tmp, out) if req.card else None

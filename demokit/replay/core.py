@@ -26,12 +26,12 @@ from demokit.atomic import atomic_dir, check_writable
 from demokit.converters.maniskill import ManiSkillWriter
 from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
+from demokit.execution import LOCAL, ExecutorSpec, MapOptions, executor_for
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest, manifest_beside
 from demokit.manifest_types import ReplayManifest
 from demokit.outguard import releases_claims
-from demokit.pool import ordered_map
-from demokit.progress import progress
+from demokit.progress import bar
 from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, output_entries
@@ -57,14 +57,16 @@ class ReplayResult:
     control_mode: str
     obs_mode: str
     seconds: float
+    executor: str = ""  # the executor's label (the node count on Ray), empty for the local pool
 
     def line(self) -> str:
         why = ", ".join(f"{d['source_id']} ({d['reason_code']})" for d in self.dropped[:5])
         more = f" +{len(self.dropped) - 5} more" if len(self.dropped) > 5 else ""
         drop = f"; dropped {len(self.dropped)}: {why}{more}" if self.dropped else ""
+        on = f" ({self.executor})" if self.executor else ""
         return (
             f"replay: {self.converted} of {self.episodes_in} episodes converted to "
-            f"{self.control_mode} + {self.obs_mode}{drop} in {self.seconds:.1f} s -> {self.out}"
+            f"{self.control_mode} + {self.obs_mode}{drop} in {self.seconds:.1f} s{on} -> {self.out}"
         )
 
 
@@ -135,7 +137,8 @@ def _stats(lengths: list[int]) -> dict[str, Any]:
 @dataclasses.dataclass(frozen=True)
 class ReplayOptions:
     """What ``replay_file`` converts to and how: target modes (None keeps the source's), worker processes,
-    the first ``count`` episodes only (as ManiSkill's ``--count``), and ManiSkill's replay switches."""
+    the first ``count`` episodes only (as ManiSkill's ``--count``), ManiSkill's replay switches, and the
+    executor the shards run on (the output bytes are the same on any)."""
 
     control_mode: str | None = None
     obs_mode: str | None = None
@@ -146,6 +149,7 @@ class ReplayOptions:
     record_rewards: bool = False
     shard_size: int | None = None
     sim_backend: str = "physx_cpu"
+    executor: ExecutorSpec = LOCAL
 
     def check(self) -> None:
         if self.count is not None and self.count < 1:
@@ -203,24 +207,28 @@ def _plan(source: ManiSkillSource, opts: ReplayOptions) -> _Run:
 
 
 def _replay_shards(run: _Run, tmp: Path) -> _Assembler:
-    """Every shard replayed by ManiSkill (in worker processes) and assembled into ``tmp``'s trajectory."""
-    shard_root = tmp / ".shards"
+    """Every shard replayed by ManiSkill (on the executor's workers) and assembled into ``tmp``'s trajectory."""
+    shard_root = tmp.resolve() / ".shards"  # absolute: a Ray worker does not run in this process's folder
     args = run.opts.maniskill_args()
     tasks = [
         ShardTask(i, _write_shard(run.source, run.shard(i), shard_root / f"{i:04d}"), args)
         for i in range(len(run.plan))
     ]
     asm = _Assembler(trajectory_paths(tmp)[0], run)
-    results = ordered_map(
-        replay_shard, tasks, workers=min(run.opts.workers, len(tasks)), initializer=init_worker
-    )
-    try:
-        for res in progress(results, total=len(tasks), desc="replay", unit="shard"):
-            _check(res, run.shard(res.index), run.source)
-            asm.add(res, run.shard(res.index))
-    finally:
-        results.close()
-        asm.close()
+    ex = executor_for(run.opts.executor)
+    label = ex.label()
+    with bar(len(tasks), f"replay ({label})" if label else "replay", "shard") as b:
+        opts = MapOptions(
+            workers=min(run.opts.workers, len(tasks)), initializer=init_worker, on_done=lambda _: b.update(1)
+        )
+        results = ex.map(replay_shard, tasks, opts)
+        try:
+            for res in results:
+                _check(res, run.shard(res.index), run.source)
+                asm.add(res, run.shard(res.index))
+        finally:
+            results.close()
+            asm.close()
     if not asm.id_map:
         raise BadInput(
             f"{run.source.h5_path}: none of the {len(run.records)} episodes replayed successfully to "
@@ -245,6 +253,7 @@ def replay_file(
     opts.check()
     with open_checked(src, check_env=False) as source:
         run = _plan(source, opts)
+        executor_for(opts.executor).check_storage([out.parent])  # before any work: every node sees it
         with atomic_dir(out, force=force) as tmp:
             asm = _replay_shards(run, tmp)
             order = {r.episode_id: i for i, r in enumerate(run.records)}
@@ -263,6 +272,7 @@ def replay_file(
         control_mode=run.control_mode,
         obs_mode=run.obs_mode,
         seconds=time.perf_counter() - t0,
+        executor=executor_for(opts.executor).label(),
     )
 
 

@@ -1,0 +1,198 @@
+"""The Ray executor: each task is a Ray task (``num_cpus``/``num_gpus`` as asked, ``max_retries`` when its worker
+dies) on the cluster at ``RAY_ADDRESS``; with none set, a local Ray starts for the run and says so on stderr.
+
+Results come back in task order (tasks finish in any order), at most ``workers`` tasks in flight. A Ray worker
+process is reused across tasks: the initializer runs once per process (one simulator per process, one torch
+thread), as in the local pool. Tasks write only into the temporary sibling the driver made, on storage every
+node sees (``check_storage``), so a retried task rewrites its own files and a stopped run leaves nothing.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
+
+import ray
+from ray import exceptions as rex
+
+from demokit.errors import BadInput, Unavailable
+from demokit.execution.base import ExecutorSpec, MapOptions, TaskFailed
+from demokit.execution.storage import SHARED_HINT, driver_probes, file_stamp, probe_folders
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+# the driver's environment that Ray workers need to import and run demokit the same way
+PASSED_ENV = (
+    "PYTHONPATH",
+    "HF_HUB_OFFLINE",
+    "HF_DATASETS_OFFLINE",
+    "HF_HOME",
+    "HF_LEROBOT_HOME",
+    "MS_ASSET_DIR",
+)
+WAIT_S = 1.0  # ray.wait's timeout: the driver's signal handlers run at least this often
+STOP_WAIT_S = 60.0  # how long a stopped map waits for its cancelled tasks to be gone
+PROBE_WAIT_S = 300.0
+
+_ready: list[bytes] = []  # in a worker process: the pickled (initializer, initargs) that last ran here
+
+
+def demokit_task(
+    fn: Callable[[Any], Any], initializer: Callable[..., None] | None, initargs: tuple, task: Any
+):
+    """One task in a Ray worker (its process title is ``ray::demokit_task`` while it runs)."""
+    import pickle
+
+    key = pickle.dumps((initializer, initargs))
+    if key not in _ready:
+        from demokit.pool import single_thread_worker
+
+        single_thread_worker()
+        if initializer is not None:
+            initializer(*initargs)
+        _ready[:] = [key]
+    return fn(task)
+
+
+def _passed_env() -> dict[str, str]:
+    env = {k: os.environ[k] for k in PASSED_ENV if k in os.environ}
+    env.update({k: v for k, v in os.environ.items() if k.startswith("DEMOKIT_")})
+    return env
+
+
+def connect() -> None:
+    """``ray.init`` on the cluster at ``RAY_ADDRESS``, else a local Ray started now (one line on stderr)."""
+    if ray.is_initialized():
+        return
+    address = os.environ.get("RAY_ADDRESS") or None
+    kw: dict[str, Any] = {
+        "runtime_env": {"env_vars": _passed_env()},
+        "log_to_driver": False,
+        "logging_level": logging.WARNING,
+    }
+    if address is None:
+        # a Ray of our own, like the local pool: workers at this process's priority (Ray's default nice 15
+        # starves them on a busy machine), and Ray's default token authentication, chosen without its warning
+        os.environ.setdefault("RAY_worker_niceness", "0")
+        os.environ.setdefault("RAY_AUTH_MODE", "token")
+        ray.init(address="local", include_dashboard=False, **kw)
+        cpus = int(ray.cluster_resources().get("CPU", 0))
+        print(
+            f"demokit: RAY_ADDRESS is not set: started a local Ray on this machine ({cpus} CPUs); "
+            "set RAY_ADDRESS to run on a cluster",
+            file=sys.stderr,
+        )
+        return
+    try:
+        ray.init(address=address, **kw)
+    except (ConnectionError, RuntimeError) as e:
+        raise Unavailable(
+            f"RAY_ADDRESS {address}: no Ray cluster answers there ({str(e).splitlines()[0] if str(e) else e}); "
+            "start one (`ray start` on each node) or unset RAY_ADDRESS for a local Ray"
+        ) from None
+
+
+def alive_nodes() -> list[dict[str, Any]]:
+    return [n for n in ray.nodes() if n.get("Alive")]
+
+
+class RayExecutor:
+    kind = "ray"
+
+    def __init__(self, spec: ExecutorSpec) -> None:
+        self.spec = spec
+
+    def in_process(self, workers: int) -> bool:
+        return False
+
+    def label(self) -> str:
+        connect()
+        n = len(alive_nodes())
+        return f"ray: {n} node{'s' if n != 1 else ''}"
+
+    def map(self, fn: Callable[[T], R], tasks: Sequence[T], opts: MapOptions) -> Iterator[R]:
+        connect()
+        tasks = list(tasks)
+        remote = ray.remote(demokit_task).options(
+            num_cpus=opts.num_cpus,
+            num_gpus=opts.num_gpus,
+            max_retries=self.spec.max_retries,
+            retry_exceptions=False,  # an exception is the task's own answer (a bug, a refusal): not retried
+        )
+        flight: dict[Any, int] = {}  # object ref -> task index
+        done: dict[int, Any] = {}
+        submitted = finished = 0
+        try:
+            for want in range(len(tasks)):
+                while want not in done:
+                    while submitted < len(tasks) and len(flight) < max(1, opts.workers):
+                        ref = remote.remote(fn, opts.initializer, opts.initargs, tasks[submitted])
+                        flight[ref] = submitted
+                        submitted += 1
+                    ready, _ = ray.wait(list(flight), num_returns=1, timeout=WAIT_S)
+                    for ref in ready:
+                        i = flight.pop(ref)
+                        done[i] = self._result(ref, i)
+                        finished += 1
+                        if opts.on_done is not None:
+                            opts.on_done(finished)
+                yield done.pop(want)
+        finally:
+            _stop(list(flight))
+
+    def _result(self, ref: Any, index: int) -> Any:
+        try:
+            return ray.get(ref)
+        except rex.RayTaskError as e:
+            cause = getattr(e, "cause", None)
+            if isinstance(cause, Exception):
+                raise cause from None
+            raise
+        except (rex.WorkerCrashedError, rex.NodeDiedError, rex.ObjectLostError, rex.ActorDiedError) as e:
+            raise TaskFailed(
+                f"task {index}: its Ray worker died {self.spec.max_retries + 1} times "
+                f"({type(e).__name__}); the output was not written"
+            ) from None
+
+    def check_storage(self, outputs: Iterable[Path], inputs: Iterable[Path] = ()) -> None:
+        """A task on every alive node reads the driver's probe, writes one of its own and finds the inputs
+        (``storage``); the first node that cannot is one line (``BadInput``)."""
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+        connect()
+        nodes = alive_nodes()
+        probe = ray.remote(probe_folders)
+        files = {str(Path(p).resolve()): file_stamp(p) for p in inputs}
+        with driver_probes(outputs) as (paths, token):
+            refs = [
+                probe.options(
+                    num_cpus=0,
+                    max_retries=0,
+                    scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False),
+                ).remote(paths, token, files)
+                for n in nodes
+            ]
+            try:
+                answers = ray.get(refs, timeout=PROBE_WAIT_S)
+            except rex.GetTimeoutError:
+                raise BadInput(f"Ray: the storage check got no answer in {PROBE_WAIT_S:.0f} s") from None
+        for node, why in zip(nodes, answers, strict=True):
+            if why is not None:
+                raise BadInput(f"Ray node {node.get('NodeManagerAddress', '?')}: {why}; {SHARED_HINT}")
+
+
+def _stop(refs: list[Any]) -> None:
+    """Cancel the tasks still in flight (their workers are killed) and wait until none can write."""
+    if not refs:
+        return
+    for ref in refs:
+        try:
+            ray.cancel(ref, force=True)
+        except Exception:  # already finished, or its owner gone: nothing left to stop  # noqa: BLE001
+            pass
+    ray.wait(refs, num_returns=len(refs), timeout=STOP_WAIT_S)
