@@ -21,10 +21,10 @@ from pathlib import Path
 
 RAY = Path(sys.executable).parent / "ray"
 START_S = 180  # a loaded 2-core machine takes a while to bring up two raylets
-CLUSTER_ENV = {
-    "RAY_worker_niceness": "0",  # Ray's default nice 15 starves the workers on a busy machine
-    "RAY_AUTH_MODE": "token",  # Ray's default for new clusters, chosen (no warning); the token is ~/.ray's
-}
+NODE_ENV = {"RAY_worker_niceness": "0"}  # Ray's default nice 15 starves the workers on a busy machine
+# the nodes' and the drivers' (set before Ray is imported): token authentication, with the token Ray keeps in
+# ~/.ray (a driver given an address never turns it on by itself)
+AUTH_ENV = {"RAY_AUTH_MODE": "token"}
 
 
 def free_port() -> int:
@@ -92,7 +92,7 @@ def _node(args: list[str], temp: Path, name: str) -> subprocess.Popen:
     log = open(temp / f"{name}.log", "wb")  # noqa: SIM115 (the node's own output, kept for a failing run)
     common = ["--block", "--num-cpus", "1", "--num-gpus", "0", "--node-ip-address", "127.0.0.1",
               "--object-store-memory", str(100 * 1024**2), "--disable-usage-stats", *_ports()]  # fmt: skip
-    env = {**os.environ, **CLUSTER_ENV}
+    env = {**os.environ, **NODE_ENV, **AUTH_ENV}
     return subprocess.Popen(
         [str(RAY), "start", *args, *common], stdout=log, stderr=subprocess.STDOUT, env=env
     )

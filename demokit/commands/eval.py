@@ -4,7 +4,16 @@ from pathlib import Path
 
 import click
 
-from demokit.cli_util import force_option, json_option, print_json, print_table, summary
+from demokit.cli_util import (
+    executor_option,
+    executor_spec,
+    force_option,
+    json_option,
+    on_executor,
+    print_json,
+    print_table,
+    summary,
+)
 from demokit.evaluation.evaluate import DEFAULT_ENVS, DEFAULT_INFERENCE_STEPS, DEFAULT_SAMPLER
 
 
@@ -57,6 +66,7 @@ from demokit.evaluation.evaluate import DEFAULT_ENVS, DEFAULT_INFERENCE_STEPS, D
 @click.option("--video", is_flag=True, help="Also save videos (with --record).")
 @click.option("--rrd", type=click.Path(dir_okay=False), help="Write a Rerun recording of the rollouts.")
 @click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
+@executor_option
 @click.option("--out", type=click.Path(dir_okay=False), help="Write the report JSON here.")
 @force_option
 @json_option
@@ -76,6 +86,7 @@ def command(
     video: bool,
     rrd: str | None,
     device: str,
+    executor: str | None,
     out: str | None,
     force: bool,
     as_json: bool,
@@ -88,6 +99,7 @@ def command(
     from demokit.outguard import guard_outputs
 
     guard_outputs([out, record, rrd], [policy], force)  # apart, not over the policy, locked
+    spec = executor_spec(executor)
     cfg = EvalConfig(
         policy=Path(policy),
         env_id=env_id,
@@ -104,15 +116,16 @@ def command(
         rrd=Path(rrd) if rrd else None,
         device=device,
         force=force,
+        executor=spec,
     )
     report = evaluate_policy(cfg)
     if out:
         with atomic_file(out, force=force) as tmp:
             tmp.write_text(json.dumps(report, indent=2) + "\n")
-    _print(report, env_id, record, as_json)
+    _print(report, env_id, record, as_json, spec)
 
 
-def _print(report: dict, env_id: str, record: str | None, as_json: bool) -> None:
+def _print(report: dict, env_id: str, record: str | None, as_json: bool, spec=None) -> None:
     """The per-seed table (or the JSON report) and the one-line summary."""
     from demokit.evaluation import report_rows
 
@@ -126,8 +139,9 @@ def _print(report: dict, env_id: str, record: str | None, as_json: bool) -> None
             f"({report['max_episode_steps_source']})",
         )
     so, se = report["success_once"], report["success_at_end"]
-    summary(
+    line = (
         f"{env_id}: success_once {so['rate']:.2f} [{so['ci95'][0]:.2f}, {so['ci95'][1]:.2f}], "
         f"success_at_end {se['rate']:.2f} [{se['ci95'][0]:.2f}, {se['ci95'][1]:.2f}] over {report['episodes']} "
         f"episodes in {report['seconds']:.0f} s" + (f"; rollouts in {record}" if record else "")
     )
+    summary(on_executor(line, spec) if spec is not None else line)

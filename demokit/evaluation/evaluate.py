@@ -16,6 +16,7 @@ from demokit.evaluation.observation import layout_for_env
 from demokit.evaluation.record import merge_chunks, write_rrd
 from demokit.evaluation.rollout import EvalSpec, run_episodes
 from demokit.evaluation.stats import rate
+from demokit.execution import LOCAL, ExecutorSpec, executor_for
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest
 from demokit.manifest_types import EvaluationManifest, ExportManifest, reserved_seeds, typed
@@ -54,6 +55,7 @@ class EvalConfig:
     action_steps: int | None = None  # actions executed per predicted chunk (None: the policy's n_action_steps)
     precision: str = "float32"  # "float64": per-seed results exactly independent of envs, slower policy
     force: bool = False
+    executor: ExecutorSpec = LOCAL  # the envs as local worker processes or as Ray actors
 
 
 def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
@@ -113,6 +115,8 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
     seeds: list[int] = plan["seeds"]
     t0 = time.perf_counter()
     k = max(1, min(cfg.envs, len(seeds)))
+    if cfg.record is not None:  # the envs record there (Ray actors too): every node must see it
+        executor_for(cfg.executor).check_storage([Path(cfg.record).parent])
     with _record_area(cfg) as rec_tmp:
         spec = EvalSpec(
             pretrained=str(ckpt.pretrained),
@@ -126,9 +130,10 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
             action_steps=cfg.action_steps,
             precision=cfg.precision,
             device=cfg.device,
-            record_dir=str(rec_tmp) if rec_tmp else None,
+            record_dir=str(rec_tmp.resolve()) if rec_tmp else None,  # absolute: Ray actors run elsewhere
             video=cfg.video,
             keep_arrays=cfg.rrd is not None,
+            executor=cfg.executor,
         )
         results = run_episodes(spec, seeds, on_episode)
         report = _report(ckpt, cfg, plan, results, time.perf_counter() - t0, k)

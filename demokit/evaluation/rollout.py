@@ -19,6 +19,7 @@ import numpy as np
 
 from demokit.errors import BadInput
 from demokit.evaluation.envpool import EnvSpec, LockstepEnvs
+from demokit.execution import LOCAL, ExecutorSpec
 from demokit.layout import Layout
 
 EpisodeResult = dict[str, Any]
@@ -42,6 +43,16 @@ class EvalSpec:
     record_dir: str | None = None  # per-env folders record_dir/chunk-<i> (ManiSkill RecordEpisode)
     video: bool = False
     keep_arrays: bool = False  # per-step arrays in the results (for Rerun)
+    executor: ExecutorSpec = LOCAL  # where the K envs run: local worker processes or Ray actors
+
+
+def open_envs(spec: EvalSpec, env_spec: EnvSpec, k: int):
+    """The K lockstep envs: worker processes of this machine, or Ray actors (``ray_envs``)."""
+    if spec.executor.kind == "ray":
+        from demokit.evaluation.ray_envs import RayLockstepEnvs
+
+        return RayLockstepEnvs(env_spec, k, record_dirs(spec, k), spec.executor)
+    return LockstepEnvs(env_spec, k, record_dirs(spec, k))
 
 
 def record_dirs(spec: EvalSpec, k: int) -> list[str | None]:
@@ -63,7 +74,7 @@ def run_episodes(
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # measured: the policy and K simulators share 2 cores; more threads contend
     try:
-        with LockstepEnvs(env_spec, k, record_dirs(spec, k)) as envs:
+        with open_envs(spec, env_spec, k) as envs:
             policy, builder = _load(spec, envs.action_dim)
             results: list[EpisodeResult] = []
             for b in range(0, len(seeds), k):
@@ -94,7 +105,7 @@ def _load(spec: EvalSpec, env_action_dim: int):
     return policy, builder
 
 
-def _batch(envs: LockstepEnvs, policy, builder, seeds: list[int], spec: EvalSpec) -> list[EpisodeResult]:
+def _batch(envs: Any, policy, builder, seeds: list[int], spec: EvalSpec) -> list[EpisodeResult]:
     """Run len(seeds) episodes side by side for spec.max_steps steps, in two groups taking turns: while one
     group's envs step, the policy computes the other group's actions (the simulators and the policy overlap
     on two cores instead of waiting for each other)."""

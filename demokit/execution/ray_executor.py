@@ -9,6 +9,7 @@ node sees (``check_storage``), so a retried task rewrites its own files and a st
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import sys
@@ -59,6 +60,14 @@ def demokit_task(
     return fn(task)
 
 
+_AUTH_LOGGER = "ray._private.authentication.authentication_token_setup"
+
+
+def _token_notice(record: logging.LogRecord) -> bool:
+    """Drop Ray's notice that token authentication is on (its default): not news, and not one line."""
+    return not record.getMessage().startswith("Token authentication is enabled")
+
+
 def _passed_env() -> dict[str, str]:
     env = {k: os.environ[k] for k in PASSED_ENV if k in os.environ}
     env.update({k: v for k, v in os.environ.items() if k.startswith("DEMOKIT_")})
@@ -70,6 +79,7 @@ def connect() -> None:
     if ray.is_initialized():
         return
     address = os.environ.get("RAY_ADDRESS") or None
+    logging.getLogger(_AUTH_LOGGER).addFilter(_token_notice)
     kw: dict[str, Any] = {
         "runtime_env": {"env_vars": _passed_env()},
         "log_to_driver": False,
@@ -77,9 +87,8 @@ def connect() -> None:
     }
     if address is None:
         # a Ray of our own, like the local pool: workers at this process's priority (Ray's default nice 15
-        # starves them on a busy machine), and Ray's default token authentication, chosen without its warning
+        # starves them on a busy machine)
         os.environ.setdefault("RAY_worker_niceness", "0")
-        os.environ.setdefault("RAY_AUTH_MODE", "token")
         ray.init(address="local", include_dashboard=False, **kw)
         cpus = int(ray.cluster_resources().get("CPU", 0))
         print(
@@ -159,6 +168,10 @@ class RayExecutor:
                 f"({type(e).__name__}); the output was not written"
             ) from None
 
+    def actors(self, cls: type, args: list[tuple], num_cpus: float = 1, num_gpus: float = 0) -> RayActors:
+        """Long-lived workers: one Ray actor of ``cls`` per ``args`` entry (``start_actors``)."""
+        return start_actors(cls, args, num_cpus, num_gpus)
+
     def check_storage(self, outputs: Iterable[Path], inputs: Iterable[Path] = ()) -> None:
         """A task on every alive node reads the driver's probe, writes one of its own and finds the inputs
         (``storage``); the first node that cannot is one line (``BadInput``)."""
@@ -186,13 +199,53 @@ class RayExecutor:
                 raise BadInput(f"Ray node {node.get('NodeManagerAddress', '?')}: {why}; {SHARED_HINT}")
 
 
+class RayActors:
+    """Ray actors of one class, one per worker process (started once, kept for the whole run), called by
+    index; each actor answers its calls in the order they were made."""
+
+    def __init__(self, handles: list[Any]) -> None:
+        self.handles = handles
+
+    def submit(self, index: int, method: str, *args: Any) -> Any:
+        return getattr(self.handles[index], method).remote(*args)
+
+    def get(self, refs: Sequence[Any]) -> list[Any]:
+        try:
+            return ray.get(list(refs))
+        except rex.RayTaskError as e:
+            cause = getattr(e, "cause", None)
+            if isinstance(cause, Exception):
+                raise cause from None
+            raise
+        except rex.RayActorError as e:
+            raise TaskFailed(f"a Ray actor died ({type(e).__name__}); the run stopped") from None
+
+    def close(self) -> None:
+        for h in self.handles:
+            with contextlib.suppress(Exception):
+                ray.kill(h, no_restart=True)
+        self.handles = []
+
+
+def start_actors(cls: type, args: list[tuple], num_cpus: float = 1, num_gpus: float = 0) -> RayActors:
+    """One actor of ``cls`` per ``args`` entry, each holding ``num_cpus``/``num_gpus`` while it lives; refused in
+    one line where the cluster could never place them all (they would wait for ever)."""
+    connect()
+    cpus = ray.cluster_resources().get("CPU", 0)
+    if len(args) * num_cpus > cpus:
+        raise BadInput(
+            f"`envs` {len(args)}: the Ray cluster has {cpus:g} CPUs, {num_cpus:g} per env; give at most "
+            f"{int(cpus // num_cpus)}"
+        )
+    remote = ray.remote(cls).options(num_cpus=num_cpus, num_gpus=num_gpus, max_restarts=0)
+    return RayActors([remote.remote(*a) for a in args])
+
+
 def _stop(refs: list[Any]) -> None:
     """Cancel the tasks still in flight (their workers are killed) and wait until none can write."""
     if not refs:
         return
     for ref in refs:
-        try:
+        with contextlib.suppress(Exception):  # already finished, or its owner gone: nothing left to stop
             ray.cancel(ref, force=True)
-        except Exception:  # already finished, or its owner gone: nothing left to stop  # noqa: BLE001
-            pass
     ray.wait(refs, num_returns=len(refs), timeout=STOP_WAIT_S)

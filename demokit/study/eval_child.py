@@ -20,15 +20,18 @@ from demokit.atomic import atomic_file
 def spec_entry(cfg: Any, out: Path) -> dict[str, Any]:
     """One entry of the spec: an ``EvalConfig``'s fields (paths as text) and the report's file."""
     fields = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
+    fields["executor"] = dataclasses.asdict(fields["executor"])  # an ExecutorSpec, as its fields
     return {**{k: str(v) if isinstance(v, Path) else v for k, v in fields.items()}, "out": str(out)}
 
 
 def run_spec(entries: list[dict[str, Any]]) -> None:
     from demokit.evaluation import EvalConfig, evaluate_policy
+    from demokit.execution import ExecutorSpec
 
     path_fields = {"policy", "record", "rrd"}
     for entry in entries:
         fields = {k: (Path(v) if k in path_fields and v is not None else v) for k, v in entry.items()}
+        fields["executor"] = ExecutorSpec(**fields.get("executor", {}))
         out = Path(fields.pop("out"))
         report = evaluate_policy(EvalConfig(**fields))
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 
 import pytest
-from ray_cluster import CLUSTER_ENV, start_cluster, wait_nodes
+from ray_cluster import AUTH_ENV, start_cluster, wait_nodes
 
 
 @pytest.fixture(scope="session")
@@ -13,9 +13,9 @@ def ray_cluster():
     """A real local Ray cluster of two nodes (``ray start --head --num-cpus 1`` and ``ray start --address ...
     --num-cpus 1``, each its own raylet, on 127.0.0.1); the tests reach it through ``RAY_ADDRESS``. At the end
     the driver disconnects and both nodes stop."""
-    saved = {k: os.environ.get(k) for k in ("RAY_ADDRESS", *CLUSTER_ENV)}
+    saved = {k: os.environ.get(k) for k in ("RAY_ADDRESS", *AUTH_ENV)}
     cluster = start_cluster()
-    os.environ.update({"RAY_ADDRESS": cluster.address, **CLUSTER_ENV})
+    os.environ.update({"RAY_ADDRESS": cluster.address, **AUTH_ENV})
     try:
         from demokit.execution.ray_executor import connect
 

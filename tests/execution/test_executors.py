@@ -77,3 +77,13 @@ def test_the_storage_probe_sees_the_drivers_files_or_says_why(tmp_path):
         assert "cannot see the driver's probe file" in probe_folders(folders, "other-token")
     assert list((tmp_path / "out_parent").iterdir()) == []  # the driver's probe is gone
     assert "cannot see the input file" in probe_folders([], "t", {str(tmp_path / "gone.h5"): (1, 1)})
+
+
+def test_a_study_evaluation_spec_carries_the_executor_as_json(tmp_path):
+    import json
+
+    from demokit.evaluation import EvalConfig
+    from demokit.study.eval_child import spec_entry
+
+    entry = json.loads(json.dumps(spec_entry(EvalConfig(tmp_path, "PushCube-v1"), tmp_path / "r.json")))
+    assert ExecutorSpec(**entry["executor"]) == LOCAL and entry["out"] == str(tmp_path / "r.json")

@@ -59,14 +59,14 @@ def test_tasks_run_on_both_nodes_in_task_order(ray_cluster):
 # --- replay ---------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def replay_case(tmp_path_factory):
-    """Four PushCube episodes in four shards, replayed by the local pool (2 workers) as the reference."""
+    """Four PushCube episodes in four shards, replayed locally as the reference (in this process: the local
+    pool's output is the same for any worker count, tests/replay)."""
     from demokit.replay import ReplayOptions, replay_file
 
     root = tmp_path_factory.mktemp("ray-replay")
     src = write_subset(PUSH, root / "src" / "trajectory.h5", [0, 1, 2, 3])
-    opts = ReplayOptions(TARGET, "state", workers=2, shard_size=1)
-    replay_file(src, root / "local", opts)
-    return src, opts, root
+    replay_file(src, root / "local", ReplayOptions(TARGET, "state", workers=1, shard_size=1))
+    return src, ReplayOptions(TARGET, "state", workers=2, shard_size=1), root
 
 
 def test_ray_replay_writes_the_local_bytes(ray_cluster, replay_case):
@@ -128,8 +128,9 @@ def _generate(req, out, **opts):
 
 @pytest.fixture(scope="module")
 def generated_local(tmp_path_factory):
+    """The local reference, in this process (the same blocks of seeds, and bytes, for any worker count)."""
     out = tmp_path_factory.mktemp("ray-gen") / "local"
-    assert _generate(_request(), out, workers=2).exit_code == 0
+    assert _generate(_request(), out, workers=1).exit_code == 0
     return out
 
 
@@ -207,3 +208,29 @@ def test_storage_a_node_cannot_see_stops_before_any_work(ray_cluster, run_cli, t
     assert err.startswith("demokit: error: Ray node ") and "cannot see the driver's probe file" in err
     assert "a filesystem every Ray node sees" in err
     assert not out.exists() and (not out.parent.exists() or _leftovers(out.parent) == [])
+
+
+# --- eval -----------------------------------------------------------------------------------------------
+def test_ray_eval_envs_as_actors_give_the_local_results_and_recordings(ray_cluster, run, run_cli, tmp_path):
+    """The K envs as Ray actors (the batched policy call in the driver): the same per-seed results and the
+    same recorded rollouts as local env processes."""
+    from demokit.evaluation import EvalConfig, evaluate_policy
+
+    local = evaluate_policy(
+        EvalConfig(run, "PickCube-v1", episodes=2, max_episode_steps=4, envs=2, record=tmp_path / "local")
+    )
+    rc, _, err = run_cli("eval", "--policy", run, "--env", "PickCube-v1", "--episodes", "2", "--max-episode-steps",
+                         "4", "--envs", "2", "--executor", "ray", "--record", tmp_path / "ray",
+                         "--out", tmp_path / "ray.json")  # fmt: skip
+    assert rc == 0, err
+    assert err.strip().splitlines()[-1].endswith("(ray: 2 nodes)")
+    assert json.loads((tmp_path / "ray.json").read_text())["per_seed"] == local["per_seed"]
+    assert _hashes(tmp_path / "ray", TRAJECTORY) == _hashes(tmp_path / "local", TRAJECTORY)
+
+
+def test_more_envs_than_the_cluster_has_cpus_is_one_line(ray_cluster, run, run_cli, tmp_path):
+    rc, _, err = run_cli("eval", "--policy", run, "--env", "PickCube-v1", "--episodes", "3", "--max-episode-steps",
+                         "4", "--envs", "3", "--executor", "ray")  # fmt: skip
+    assert rc == 2 and err.strip() == (
+        "demokit: error: --envs 3: the Ray cluster has 2 CPUs, 1 per env; give at most 2"
+    ), err
