@@ -4,7 +4,17 @@ from pathlib import Path
 
 import click
 
-from demokit.cli_util import flagged, force_option, json_option, print_json, print_table, summary
+from demokit.cli_util import (
+    executor_option,
+    executor_spec,
+    flagged,
+    force_option,
+    json_option,
+    on_executor,
+    print_json,
+    print_table,
+    summary,
+)
 
 
 @click.command("study")
@@ -25,10 +35,18 @@ from demokit.cli_util import flagged, force_option, json_option, print_json, pri
     help="Only write curves, metrics and plot from the evaluations done so far (a running study too).",
 )
 @click.option("--dry-run", is_flag=True, help="List the runs and what is already done; train nothing.")
+@executor_option
 @force_option
 @json_option
 def command(
-    config: str, out: str | None, results: str | None, summarize: bool, dry_run: bool, force: bool, as_json: bool
+    config: str,
+    out: str | None,
+    results: str | None,
+    summarize: bool,
+    dry_run: bool,
+    executor: str | None,
+    force: bool,
+    as_json: bool,
 ) -> None:
     """Run a grid of train/eval runs (resumable): per-run CSVs, metrics table and plot."""
     from demokit.study import run_study
@@ -38,7 +56,8 @@ def command(
         return _dry_run(config, out, as_json)
     if summarize:
         return _summarize(config, out, results)
-    r = run_study(config, out, force=force, log=lambda m: click.echo(flagged(m), err=True))
+    spec = executor_spec(executor)
+    r = run_study(config, out, force=force, log=lambda m: click.echo(flagged(m), err=True), executor=spec)
     if results:
         copy_results(r.out, Path(results))
     if as_json:
@@ -47,10 +66,11 @@ def command(
         )
     else:
         _print_metrics(r)
-    summary(
+    line = (
         f"study: {r.runs} runs ({r.trained} stages trained, {r.skipped} reused, {r.evaluated} evaluations, "
         f"{len(r.partial_removed)} partial removed) in {r.seconds:.0f} s: {r.files['metrics_md']}, {r.files['plot']}"
     )
+    summary(on_executor(line, spec))
 
 
 def _dry_run(config: str, out: str | None, as_json: bool) -> None:

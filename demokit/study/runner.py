@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.errors import BadInput, DemokitError
+from demokit.execution import LOCAL, ExecutorSpec
 from demokit.outguard import output_lock
 from demokit.study.config import StudyConfig, load_study
 from demokit.study.plan import (
@@ -54,9 +55,14 @@ class StudyResult:
 
 
 def run_study(
-    config: Path | str, out: Path | str | None = None, force: bool = False, log=lambda msg: None
+    config: Path | str,
+    out: Path | str | None = None,
+    force: bool = False,
+    log=lambda msg: None,
+    executor: ExecutorSpec = LOCAL,
 ) -> StudyResult:
-    """Run (or resume) the study described by ``config``: ``jobs`` runs at a time, then curves and metrics."""
+    """Run (or resume) the study described by ``config``: ``jobs`` runs at a time (threads over local child
+    processes, or Ray tasks with ``executor`` ray), then curves and metrics."""
     t0 = time.perf_counter()
     cfg = load_study(config)
     out = Path(out) if out else default_out(cfg)
@@ -67,10 +73,10 @@ def run_study(
             "(demokit export --format lerobot, with one --pad-to layout for transfer) or fix [datasets] template"
         )
     with output_lock(out, [cfg.path, *datasets(cfg)]):  # one study process per run folder
-        return _run(cfg, out, force, log, t0)
+        return _run(cfg, out, force, log, t0, executor)
 
 
-def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResult:
+def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float, executor: ExecutorSpec) -> StudyResult:
     check_config(cfg, out, force)
     partial = remove_partials(out)
     for p in partial:
@@ -78,7 +84,14 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float) -> StudyResul
     work = StudyWork(cfg, out, log)
     runs = seed_major(plan_study(cfg, out))
     work.check_finished(runs)
-    if cfg.jobs > 1:
+    if executor.kind != "local":
+        from demokit.study.ray_runs import run_on_executor
+
+        done = run_on_executor(cfg, out, runs, executor, log)
+        work.trained, work.skipped, work.evaluated, work.failed = (
+            done.trained, done.skipped, done.evaluated, done.failed,
+        )  # fmt: skip
+    elif cfg.jobs > 1:
         import_before_threads()
         with ThreadPoolExecutor(cfg.jobs) as pool:
             list(pool.map(work.run_logged, runs))

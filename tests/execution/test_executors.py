@@ -87,3 +87,21 @@ def test_a_study_evaluation_spec_carries_the_executor_as_json(tmp_path):
 
     entry = json.loads(json.dumps(spec_entry(EvalConfig(tmp_path, "PushCube-v1"), tmp_path / "r.json")))
     assert ExecutorSpec(**entry["executor"]) == LOCAL and entry["out"] == str(tmp_path / "r.json")
+
+
+def test_a_study_task_asks_for_a_gpu_when_the_study_trains_on_cuda():
+    from demokit.study.ray_runs import resources, shared_prefixes
+
+    class Cfg:
+        device = "cuda"
+
+    assert resources(Cfg()) == (1.0, 1.0)
+    Cfg.device = "cpu"
+    assert resources(Cfg()) == (1.0, 0.0)
+    runs = [
+        {"stages": ["src-s0", "a"]},
+        {"stages": ["b"]},
+        {"stages": ["src-s0", "c"]},
+        {"stages": ["src-s1", "d"]},
+    ]
+    assert [r["stages"][-1] for r in shared_prefixes(runs)] == ["a", "d"]  # one task per shared prefix

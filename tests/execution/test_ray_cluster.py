@@ -234,3 +234,50 @@ def test_more_envs_than_the_cluster_has_cpus_is_one_line(ray_cluster, run, run_c
     assert rc == 2 and err.strip() == (
         "demokit: error: --envs 3: the Ray cluster has 2 CPUs, 1 per env; give at most 2"
     ), err
+
+
+# --- study ----------------------------------------------------------------------------------------------
+TINY_STUDY = """
+[study]
+steps = 2
+source_steps = 2
+eval_every = 1
+eval_episodes = 1
+max_episode_steps = 3
+seeds = [0, 1]
+jobs = 2
+[datasets]
+template = "ex/{task}/n{size}"
+[grid]
+targets = ["PushCube-v1"]
+target_sizes = [2]
+sources = ["PickCube-v1"]
+source_sizes = [2]
+modes = ["scratch", "transfer"]
+"""
+
+
+def _reports(folder: Path) -> dict[str, list]:
+    return {
+        str(p.relative_to(folder)): json.loads(p.read_text())["per_seed"]
+        for p in sorted(folder.glob("*evals/**/*.json"))
+    }
+
+
+@pytest.mark.slow
+def test_a_tiny_study_on_ray_gives_the_local_results(ray_cluster, tmp_path_factory, tmp_path):
+    """2 conditions x 2 seeds (a shared source per seed): every training and evaluation a Ray task."""
+    from trainkit_data import lerobot_export
+
+    from demokit.study import run_study
+
+    for env in ("PickCube-v1", "PushCube-v1"):
+        (tmp_path / "ex" / env).mkdir(parents=True)
+        (tmp_path / "ex" / env / "n2").symlink_to(lerobot_export(tmp_path_factory, env))
+    (tmp_path / "study.toml").write_text(TINY_STUDY)
+    local = run_study(tmp_path / "study.toml", tmp_path / "local")
+    ray = run_study(tmp_path / "study.toml", tmp_path / "ray", executor=RAY)
+    assert (ray.trained, ray.skipped, ray.evaluated) == (local.trained, local.skipped, local.evaluated)
+    assert (local.trained, local.evaluated) == (6, 8)
+    assert ray.metrics == local.metrics
+    assert _reports(tmp_path / "ray") == _reports(tmp_path / "local") != {}
