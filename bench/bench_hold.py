@@ -95,7 +95,7 @@ def main() -> None:
         f"PickCube-v1 demos (split {SPLIT}, replayed to pd_ee_delta_pos, state, Pick+Push union layout and "
         f"stats), cpu preset, {STEPS} steps, training seed 0; {EPISODES} evaluation seeds disjoint from "
         f"training, {MAX_STEPS}-step limit, eval's defaults (DDPM 4, the policy's 4 actions a chunk); 95% "
-        "Wilson intervals. Both policies trained and scored in one run.",
+        "Wilson intervals. The policies listed were trained and scored in this run.",
         "",
         "| held frames | frames trained on | success_once | success_at_end | training | evaluation |",
         "|---|---|---|---|---|---|",
