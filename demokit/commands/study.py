@@ -27,7 +27,8 @@ from demokit.cli_util import (
 @click.option(
     "--results",
     type=click.Path(file_okay=False),
-    help="Also copy the small results (metrics, curves, plot, study.json; no checkpoints) here.",
+    help="Small results folder (metrics, curves, plot, study.json, evaluation reports; no checkpoints): "
+    "copied there after every run, and its evaluations restored first, so a committed study resumes anywhere.",
 )
 @click.option(
     "--summarize",
@@ -50,16 +51,14 @@ def command(
 ) -> None:
     """Run a grid of train/eval runs (resumable): per-run CSVs, metrics table and plot."""
     from demokit.study import run_study
-    from demokit.study.runner import copy_results
 
     if dry_run:
         return _dry_run(config, out, as_json)
     if summarize:
         return _summarize(config, out, results)
     spec = executor_spec(executor)
-    r = run_study(config, out, force=force, log=lambda m: click.echo(flagged(m), err=True), executor=spec)
-    if results:
-        copy_results(r.out, Path(results))
+    log = lambda m: click.echo(flagged(m), err=True)  # noqa: E731
+    r = run_study(config, out, force=force, log=log, executor=spec, results=results)
     if as_json:
         print_json(
             {"out": str(r.out), "metrics": r.metrics, "files": {k: str(v) for k, v in r.files.items()}}
@@ -100,8 +99,10 @@ def _summarize(config: str, out: str | None, results: str | None) -> None:
     folder = Path(out) if out else default_out(cfg)
     _, curves, _ = write_summary(cfg, folder)
     if results:
-        copy_results(folder, Path(results))
-    summary(f"study {cfg.name}: {sum(len(c) for c in curves.values())} runs with evaluations summarized in {folder}")
+        copy_results(folder, Path(results), cfg)
+    summary(
+        f"study {cfg.name}: {sum(len(c) for c in curves.values())} runs with evaluations summarized in {folder}"
+    )
 
 
 def _print_metrics(r) -> None:
@@ -117,4 +118,8 @@ def _print_metrics(r) -> None:
         )
         for m in r.metrics
     ]
-    print_table(rows, ["condition", "seeds", "saturation", "steps to threshold", "reached"], title=f"study {r.out.name}")
+    print_table(
+        rows,
+        ["condition", "seeds", "saturation", "steps to threshold", "reached"],
+        title=f"study {r.out.name}",
+    )

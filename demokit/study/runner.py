@@ -16,6 +16,7 @@ Layout of a study folder::
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -35,7 +36,8 @@ from demokit.study.plan import (
     seed_major,
     stage_keys,
 )
-from demokit.study.summary import copy_results, summarize
+from demokit.study.results import copy_results, restore_results
+from demokit.study.summary import summarize
 from demokit.study.work import StudyWork, import_before_threads
 
 __all__ = ["StudyResult", "copy_results", "default_out", "plan_study", "run_study", "stage_keys", "summarize"]
@@ -60,9 +62,12 @@ def run_study(
     force: bool = False,
     log=lambda msg: None,
     executor: ExecutorSpec = LOCAL,
+    results: Path | str | None = None,
 ) -> StudyResult:
     """Run (or resume) the study described by ``config``: ``jobs`` runs at a time (threads over local child
-    processes, or Ray tasks with ``executor`` ray), then curves and metrics."""
+    processes, or Ray tasks with ``executor`` ray), then curves and metrics. With ``results``, the
+    evaluations committed there are restored first (those runs are done) and the small results are copied
+    there after every finished run."""
     t0 = time.perf_counter()
     cfg = load_study(config)
     out = Path(out) if out else default_out(cfg)
@@ -73,15 +78,21 @@ def run_study(
             "(demokit export --format lerobot, with one --pad-to layout for transfer) or fix [datasets] template"
         )
     with output_lock(out, [cfg.path, *datasets(cfg)]):  # one study process per run folder
-        return _run(cfg, out, force, log, t0, executor)
+        return _run(cfg, out, force, log, t0, executor, Path(results) if results else None)
 
 
-def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float, executor: ExecutorSpec) -> StudyResult:
+def _run(
+    cfg: StudyConfig, out: Path, force: bool, log, t0: float, executor: ExecutorSpec, results: Path | None
+) -> StudyResult:
     check_config(cfg, out, force)
     partial = remove_partials(out)
     for p in partial:
         log(f"partial run removed, will redo: {p}")
-    work = StudyWork(cfg, out, log)
+    if results and results.is_dir():
+        restored = restore_results(results, cfg, out)
+        if restored:
+            log(f"{restored} evaluation reports restored from {results}")
+    work = StudyWork(cfg, out, log, after_run=_results_writer(cfg, out, results))
     runs = seed_major(plan_study(cfg, out))
     work.check_finished(runs)
     if executor.kind != "local":
@@ -99,6 +110,8 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float, executor: Exe
         for run in runs:
             work.run_logged(run)
     metrics, curves, files = summarize(cfg, out)
+    if results:
+        copy_results(out, results, cfg)
     if work.failed:
         raise DemokitError(
             f"{len(work.failed)} of {len(runs)} runs failed (the others are done and summarized; re-run to "
@@ -116,3 +129,17 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float, executor: Exe
         files,
         time.perf_counter() - t0,
     )
+
+
+def _results_writer(cfg: StudyConfig, out: Path, results: Path | None):
+    """After each finished run: the summary so far, copied to ``results`` (one writer at a time)."""
+    if results is None:
+        return None
+    lock = threading.Lock()
+
+    def write() -> None:
+        with lock:
+            summarize(cfg, out)
+            copy_results(out, results, cfg)
+
+    return write

@@ -6,7 +6,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -151,22 +150,3 @@ def _write_summary(cfg: StudyConfig, out: Path, metrics, curves) -> dict[str, Pa
     with atomic_file(paths["study_json"], force=True) as tmp:
         tmp.write_text(manifest.to_json())
     return paths
-
-
-RESULT_FILES = ("metrics.csv", "metrics.md", "curves.png", "study.json")
-
-
-def copy_results(out: Path, dest: Path) -> list[Path]:
-    """The small results of a study folder (no checkpoints) copied to ``dest``, e.g. to commit them."""
-    dest.mkdir(parents=True, exist_ok=True)
-    copied = []
-    for name in RESULT_FILES:
-        if (out / name).is_file():
-            shutil.copyfile(out / name, dest / name)
-            copied.append(dest / name)
-    for sub in ("curves", "episodes"):
-        (dest / sub).mkdir(exist_ok=True)
-        for f in sorted((out / sub).glob("*.csv")):
-            shutil.copyfile(f, dest / sub / f.name)
-            copied.append(dest / sub / f.name)
-    return copied

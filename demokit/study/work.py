@@ -34,8 +34,9 @@ class StudyWork:
     """Trains and evaluates one run (condition x seed) at a time per calling thread; a stage shared by runs
     is trained once (a lock per stage folder), every checkpoint of a final stage is evaluated once."""
 
-    def __init__(self, cfg: StudyConfig, out: Path, log):
+    def __init__(self, cfg: StudyConfig, out: Path, log, after_run=None):
         self.cfg, self.out, self.log = cfg, out, log
+        self.after_run = after_run  # called after each run trained and evaluated here (not after a skip)
         self.trained = self.skipped = self.evaluated = 0
         self.failed: list[str] = []
         self._locks: dict[str, threading.Lock] = {}
@@ -57,24 +58,27 @@ class StudyWork:
     def run_logged(self, run: dict[str, Any]) -> None:
         """``run``, with a failure logged and kept (the other runs go on) instead of raised."""
         try:
-            self.run(run)
+            if self.run(run) and self.after_run:
+                self.after_run()
         except DemokitError as e:
             self.failed.append(f"{run['condition']} seed {run['seed']}: {e}")
             self.log(f"FAILED {run['condition']} seed {run['seed']}: {e}")
 
-    def run(self, run: dict[str, Any]) -> None:
+    def run(self, run: dict[str, Any]) -> bool:
+        """Train and evaluate what ``run`` lacks; False when it was done already."""
         cond = next(c for c in self.cfg.conditions if c.name == run["condition"])
         seed, keys = run["seed"], run["stages"]
         jobs = run_evals(self.cfg, self.out, cond, keys)
         if run_is_done(jobs):  # every evaluation is there: no stage needs training again
             self.skipped += 1
-            return
+            return False
         init: Path | None = Path(cond.init) if cond.init else None
         for j, (st, key) in enumerate(zip(cond.stages, keys, strict=True)):
             with self._lock(key):
                 self._train(st, key, seed, init, final=j == len(keys) - 1)
             init = self.out / "stages" / key
         self._evaluate(jobs)
+        return True
 
     def _train(self, st, key: str, seed: int, init: Path | None, final: bool) -> None:
         from demokit.training import TrainConfig, train_policy

@@ -237,8 +237,8 @@ source_sizes = ["target"]
 modes = ["transfer"]
 """,
     )
-    out = tmp_path / "out"
-    r = run_study(cfg_path, out)
+    out, res = tmp_path / "out", tmp_path / "results"
+    r = run_study(cfg_path, out, results=res)
     # step 0 (test, val) + step 2 (test, val) + the source on PickCube + the last checkpoint on PickCube
     assert (r.trained, r.evaluated) == (2, 6)
     key = stage_keys(load_study(cfg_path).conditions[0], 0, 2)[-1]
@@ -261,3 +261,14 @@ modes = ["transfer"]
     assert len(study["commit"].removesuffix("+dirty")) in (0, 40)
     r = run_study(cfg_path, out)  # resume: every evaluation is there, nothing trains
     assert (r.trained, r.evaluated, r.skipped) == (0, 0, 1)
+    # the committed results: every report, no machine path in them; a fresh folder resumes from them alone
+    reports = sorted(p.relative_to(res) for p in res.rglob("*.json") if p.name != "study.json")
+    assert len(reports) == 6 and reports == sorted(p.relative_to(out) for p in out.glob("*evals/**/*.json"))
+    assert not any(
+        str(tmp_path) in p.read_text() for p in res.rglob("*") if p.is_file() and p.suffix != ".png"
+    )
+    assert json.loads((res / reports[-1]).read_text())["policy"].startswith("stages/")
+    fresh = tmp_path / "fresh"
+    r = run_study(cfg_path, fresh, results=res)
+    assert (r.trained, r.evaluated, r.skipped) == (0, 0, 1) and not (fresh / "stages").exists()
+    assert (fresh / "episodes" / f"{key}.csv").read_text() == (out / "episodes" / f"{key}.csv").read_text()
