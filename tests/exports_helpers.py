@@ -111,3 +111,13 @@ def union_export(factory: pytest.TempPathFactory, env_id: str, fmt: str = "lerob
         )  # fmt: skip
         _MEMO[key] = out
     return _MEMO[key]
+
+
+def short_export(factory: pytest.TempPathFactory, fmt: str = "lerobot") -> Path:
+    """The PickCube replay with its SHORT-frame third episode, exported (no padding, its own stats)."""
+    from demokit.export import export_dataset
+
+    out = base(factory) / f"short-{fmt}"
+    if not out.exists():  # tests/export/test_export.py's short_exports writes the same folders
+        export_dataset([with_short_episode(factory)], fmt, out)
+    return out

@@ -22,6 +22,14 @@ from demokit.cli_util import force_option, json_option, print_json, summary
 @click.option("--save-every", type=click.IntRange(min=1), help="Checkpoint every N steps (default: last).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Training seed (init, shuffling).")
 @click.option(
+    "--data-path",
+    type=click.Choice(["memory", "lerobot"]),
+    default="memory",
+    show_default=True,
+    help="Training items: cut from in-memory arrays (LeRobot's items exactly; datasets with cameras keep "
+    "LeRobot's path), or read by LeRobot's dataset as lerobot-train does.",
+)
+@click.option(
     "--out",
     type=click.Path(file_okay=False),
     help="Run folder (default in a workspace: runs/train-<dataset>-...).",
@@ -40,6 +48,7 @@ def command(
     batch_size: int | None,
     save_every: int | None,
     seed: int,
+    data_path: str,
     out: str | None,
     force: bool,
     as_json: bool,
@@ -73,6 +82,7 @@ def command(
         seed=seed,
         save_every=save_every,
         extra_args=tuple(lerobot_options),
+        data_path=data_path,
         force=force,
     )
     r = train_policy(cfg)

@@ -20,6 +20,7 @@ class TrainingManifest(TypedManifest):
     extra_lerobot_options: list[str] = _p([])
     device: str = _p("")
     torch_cpu_threads: int | None = _p()
+    data_path: str = _p("")  # training items asked for: "memory" (demokit.training.frames) or "lerobot"
     save_every: int | None = _p()
     normalization_mapping: dict[str, Any] | None = _p()
     normalization_stats: dict[str, Any] = _p({})
@@ -32,6 +33,8 @@ class TrainingManifest(TypedManifest):
     training_seed: int | None = _s()
     checkpoints: list[int] = _r([])
     final_loss: float | None = _r()
+    data_path_used: str = _r("")  # the path the trainer took ("lerobot" where memory cannot hold the data)
+    data_path_note: str = _r("")  # why, or what was held in memory
     seconds: float = _r(0.0)
     dataset: dict[str, Any] = _r({})
     max_episode_length: int | None = _r()

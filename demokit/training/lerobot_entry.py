@@ -1,16 +1,19 @@
-"""The child process of ``demokit train``: LeRobot's own trainer (``lerobot.scripts.lerobot_train``), with two
-things LeRobot 0.4.4 lacks kept around it, not inside it:
+"""The child process of ``demokit train``: LeRobot's own trainer (``lerobot.scripts.lerobot_train``), with
+three things LeRobot 0.4.4 lacks kept around it, not inside it:
 
 - an exponential moving average of the weights (Diffusion Policy's: diffusers' ``EMAModel``, warm-up power
   0.75), updated after every optimizer step; every checkpoint LeRobot saves holds the EMA weights;
 - a guard on each step's loss and gradient norm: a NaN or Inf stops training with exit code 3 and one line
   ``demokit: non-finite loss ... at step N`` (LeRobot itself trains on and saves NaN weights);
-- a memo of ``LeRobotDataset.__getitem__`` for datasets without cameras: an item (a frame with its
-  observation and action windows) is the same every epoch, and LeRobot's per-item Arrow queries cost as much
-  as the gradient step itself on a CPU (measured: 0.19 s of 0.35 s per batch of 64).
+- for datasets without cameras, items cut from in-memory arrays (``demokit.training.frames``): the same
+  tensors as ``LeRobotDataset.__getitem__``, without its per-item Arrow queries, which cost about as much as
+  the gradient step on a CPU.
 
 Run as ``python -m demokit.training.lerobot_entry <lerobot-train options>``; the EMA is set by the environment
-variable ``DEMOKIT_EMA_POWER`` (``0`` turns it off) and torch's threads by ``DEMOKIT_TORCH_THREADS``.
+variable ``DEMOKIT_EMA_POWER`` (``0`` turns it off), torch's threads by ``DEMOKIT_TORCH_THREADS``, the item
+path by ``DEMOKIT_DATA_PATH`` (``memory``, the default, or ``lerobot``: LeRobot's own ``__getitem__``,
+untouched), and ``DEMOKIT_STEP_LOSSES=FILE`` appends each step's loss to FILE as ``step repr(loss)`` (exact,
+for comparisons).
 """
 
 from __future__ import annotations
@@ -28,10 +31,11 @@ class TrainingGuard:
     """Wraps LeRobot's ``update_policy`` and ``save_checkpoint``: EMA updates, the finiteness check, and
     checkpoints written with the averaged weights (the raw ones are restored right after)."""
 
-    def __init__(self, ema_power: float):
+    def __init__(self, ema_power: float, loss_file: str | None = None):
         self.ema_power = ema_power
         self.ema = None
         self.step = 0
+        self.losses = open(loss_file, "a") if loss_file else None  # open for the whole run
 
     def wrap_update(self, update_policy):
         def update(train_metrics, policy, *args, **kwargs):
@@ -41,6 +45,9 @@ class TrainingGuard:
             if not (math.isfinite(loss) and math.isfinite(grad)):
                 print(f"{NONFINITE_MARK} loss {loss} / gradient norm {grad} at step {self.step}", flush=True)
                 os._exit(NONFINITE_EXIT)
+            if self.losses is not None:
+                self.losses.write(f"{self.step} {loss!r}\n")
+                self.losses.flush()
             if self.ema_power > 0:
                 self._ema_step(policy)
             return train_metrics, out
@@ -70,22 +77,6 @@ class TrainingGuard:
         return save
 
 
-def memoize_items(dataset_cls) -> None:
-    """Keep each item of a camera-free, transform-free dataset after its first read (same values)."""
-    read = dataset_cls.__getitem__
-
-    def getitem(self, idx):
-        if self.meta.camera_keys or self.image_transforms is not None:
-            return read(self, idx)
-        memo = self.__dict__.setdefault("_demokit_items", {})
-        key = int(idx)
-        if key not in memo:
-            memo[key] = read(self, key)
-        return memo[key]
-
-    dataset_cls.__getitem__ = getitem
-
-
 def main(argv: list[str]) -> None:
     import torch
 
@@ -93,9 +84,16 @@ def main(argv: list[str]) -> None:
     import lerobot.scripts.lerobot_train as lerobot_train
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    memoize_items(LeRobotDataset)
+    from demokit.training import frames
 
-    guard = TrainingGuard(float(os.environ.get("DEMOKIT_EMA_POWER", "0")))
+    if os.environ.get("DEMOKIT_DATA_PATH", frames.MEMORY) == frames.LEROBOT:
+        print(f"{frames.DATA_PATH_MARK} {frames.LEROBOT}: asked for (`data_path` lerobot)", flush=True)
+    else:
+        frames.install(LeRobotDataset)
+        lerobot_train.make_dataset = frames.wrap_make_dataset(lerobot_train.make_dataset)
+    guard = TrainingGuard(
+        float(os.environ.get("DEMOKIT_EMA_POWER", "0")), os.environ.get("DEMOKIT_STEP_LOSSES") or None
+    )
     lerobot_train.update_policy = guard.wrap_update(lerobot_train.update_policy)
     lerobot_train.save_checkpoint = guard.wrap_save(lerobot_train.save_checkpoint)
     sys.argv = ["lerobot-train", *argv]

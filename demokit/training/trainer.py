@@ -31,6 +31,7 @@ from demokit.training.checkpoint import (
 )
 from demokit.training.compat import check_init_compatible
 from demokit.training.dataset import DatasetFacts, check_finite_dataset, read_dataset
+from demokit.training.frames import DATA_PATH_MARK, DATA_PATHS, MEMORY
 from demokit.training.lerobot_entry import NONFINITE_EXIT, NONFINITE_MARK
 from demokit.training.presets import (
     ARCHITECTURE_KEYS,
@@ -65,6 +66,7 @@ class TrainConfig:
     num_workers: int | None = None
     extra_args: tuple[str, ...] = ()  # more lerobot-train options, appended last (they win)
     jobs: int = 1  # trainings running at once on this machine (a study's jobs): they share the cores
+    data_path: str = MEMORY  # training items: "memory" (demokit.training.frames) or "lerobot" (LeRobot's own)
     force: bool = False
 
     @property
@@ -158,21 +160,35 @@ def cpu_threads(jobs: int = 1) -> int:
         return default
 
 
-def _run_lerobot(
-    args: list[str], log_path: Path, total: int, ema: float, threads: int, label: str = "train"
-) -> tuple[int, deque[str], float | None, float]:
+@dataclasses.dataclass
+class _Child:
+    """What the trainer's child process gave: exit code, last lines, last logged loss, time, item path."""
+
+    rc: int
+    tail: deque[str]
+    loss: float | None
+    seconds: float
+    data_path: tuple[str, str]  # (path taken, note), from the child's DATA_PATH_MARK line
+
+
+def child_env(threads: int, ema: float, data_path: str) -> dict[str, str]:
+    """The environment of the trainer's child: offline, its threads, demokit's EMA power and item path."""
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled"}
+    env.update(dict.fromkeys(THREAD_VARS, str(threads)))
+    env.update(DEMOKIT_TORCH_THREADS=str(threads), DEMOKIT_EMA_POWER=str(ema), DEMOKIT_DATA_PATH=data_path)
+    return env
+
+
+def _run_lerobot(args: list[str], log_path: Path, total: int, env: dict[str, str], label: str) -> _Child:
     """Run LeRobot's trainer (with demokit's EMA and finiteness guard around it); its output goes to the log,
     a progress bar follows its step counter."""
     import time
 
     from demokit.progress import bar
 
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled"}
-    env.update(dict.fromkeys(THREAD_VARS, str(threads)))
-    env.update(DEMOKIT_TORCH_THREADS=str(threads), DEMOKIT_EMA_POWER=str(ema))
     cmd = [sys.executable, "-m", "demokit.training.lerobot_entry", *args]
     tail: deque[str] = deque(maxlen=30)
-    loss, done = None, 0
+    loss, done, data_path = None, 0, ("", "")
     t0 = time.perf_counter()
     with log_path.open("w") as log, bar(total, label, "steps") as steps_bar:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
@@ -188,8 +204,11 @@ def _run_lerobot(
                 lm = re.search(r"\bloss:([0-9.eE+-]+)", line)
                 if lm:
                     loss = float(lm.group(1))
+                if line.startswith(DATA_PATH_MARK):
+                    path, _, note = line[len(DATA_PATH_MARK) :].strip().partition(": ")
+                    data_path = (path, note.strip())
         rc = proc.wait()
-    return rc, tail, loss if rc == 0 else None, time.perf_counter() - t0
+    return _Child(rc, tail, loss if rc == 0 else None, time.perf_counter() - t0, data_path)
 
 
 def train_policy(cfg: TrainConfig) -> TrainResult:
@@ -206,6 +225,8 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
 
     if not 0 <= cfg.seed <= MAX_SEED:
         raise BadInput(f"`seed` {cfg.seed}: a training seed must be between 0 and {MAX_SEED}")
+    if cfg.data_path not in DATA_PATHS:
+        raise BadInput(f"`data_path` {cfg.data_path}: choose one of {', '.join(DATA_PATHS)}")
     check_dataset(cfg.dataset)  # the gate every command passes: info.json, parquet, each episode's schema
     data = read_dataset(cfg.dataset)
     check_finite_dataset(data.root)
@@ -215,25 +236,30 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     out = Path(cfg.out)
     with atomic_dir(out, force=cfg.force) as tmp:
         args = lerobot_args(cfg, data, tmp / LEROBOT_DIR, source.pretrained if source else None)
-        rc, tail, loss, seconds = _run_lerobot(
-            args, tmp / LOG_FILE, steps, ema_power(p), cpu_threads(cfg.jobs), f"train {out.name}"
-        )
-        if rc == NONFINITE_EXIT:
-            line = next((ln for ln in reversed(tail) if NONFINITE_MARK in ln), "non-finite loss")
-            raise BadInput(f"{cfg.dataset}: training stopped: {line.removeprefix('demokit: ')}")
-        if rc != 0:
-            errors = [ln for ln in tail if "Error" in ln or "error" in ln] or list(tail)[-3:]
-            kept = out.parent / f"{out.name}.failed-{LOG_FILE}"  # the temp run folder is removed
-            shutil.copyfile(tmp / LOG_FILE, kept)
-            raise DemokitError(
-                f"lerobot-train failed (exit {rc}): {errors[-1].strip() if errors else 'no output'} "
-                f"(full log: {kept})"
-            )
+        env = child_env(cpu_threads(cfg.jobs), ema_power(p), cfg.data_path)
+        child = _run_lerobot(args, tmp / LOG_FILE, steps, env, f"train {out.name}")
+        _check_child(child, cfg, out, tmp)
         ckpts = [s for s, _ in checkpoint_dirs(tmp)]
         final_args = [a.replace(str(tmp), str(out.resolve())) for a in args]
-        _write_run_files(tmp, cfg, data, source, _Outcome(final_args, steps, ckpts, seconds, loss))
+        outcome = _Outcome(final_args, steps, ckpts, child.seconds, child.loss, child.data_path)
+        _write_run_files(tmp, cfg, data, source, outcome)
         _rewrite_paths(tmp, str(tmp.resolve()), str(out.resolve()))
-    return TrainResult(out, steps, ckpts, seconds, loss)
+    return TrainResult(out, steps, ckpts, child.seconds, child.loss)
+
+
+def _check_child(child: _Child, cfg: TrainConfig, out: Path, tmp: Path) -> None:
+    """A non-finite loss or a failed trainer, as one line (the failed run's log kept beside ``out``)."""
+    if child.rc == NONFINITE_EXIT:
+        line = next((ln for ln in reversed(child.tail) if NONFINITE_MARK in ln), "non-finite loss")
+        raise BadInput(f"{cfg.dataset}: training stopped: {line.removeprefix('demokit: ')}")
+    if child.rc != 0:
+        errors = [ln for ln in child.tail if "Error" in ln or "error" in ln] or list(child.tail)[-3:]
+        kept = out.parent / f"{out.name}.failed-{LOG_FILE}"  # the temp run folder is removed
+        shutil.copyfile(tmp / LOG_FILE, kept)
+        raise DemokitError(
+            f"lerobot-train failed (exit {child.rc}): {errors[-1].strip() if errors else 'no output'} "
+            f"(full log: {kept})"
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -245,6 +271,7 @@ class _Outcome:
     checkpoints: list[int]
     seconds: float
     loss: float | None
+    data_path: tuple[str, str] = ("", "")  # (path taken, note)
 
 
 def _write_run_files(run: Path, cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome) -> None:
@@ -270,6 +297,7 @@ def _manifest(cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome, l
         "extra_lerobot_options": list(cfg.extra_args),
         "device": cfg.device,
         "torch_cpu_threads": cpu_threads(cfg.jobs),
+        "data_path": cfg.data_path,
         "save_every": cfg.save_every or steps,
         "normalization_mapping": NORMALIZATION_MAPPING
         if source is None
@@ -291,6 +319,8 @@ def _manifest(cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome, l
         training_seed=cfg.seed,
         checkpoints=outcome.checkpoints,
         final_loss=outcome.loss,
+        data_path_used=outcome.data_path[0],
+        data_path_note=outcome.data_path[1],
         seconds=round(outcome.seconds, 2),
         dataset=data.summary(),
         max_episode_length=data.max_episode_length,
