@@ -27,7 +27,7 @@ from results_md import write_result
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMOKIT = str(Path(sys.executable).parent / "demokit")
-DATE = "2026-12-19"
+DATE = "2026-12-22"
 N_DEMOS, EPISODES, MAX_STEPS = 100, 100, 100
 TRAIN_STEPS = {"PickCube-v1": 4000, "PushCube-v1": 2000, "PullCube-v1": 2000, "StackCube-v1": 4000}
 PROFILES = {"smooth": "scripted", "fast": "scripted:fast"}

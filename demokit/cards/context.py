@@ -134,6 +134,7 @@ def card_context(m: Manifest, audit: dict[str, Any] | None = None, name: str = "
         "pad_to": layout.env_ids if layout else [],
         "repo_id": export.repo_id if export else "",
         "h5_name": _h5_name(m),
+        "hold": _hold(export),
     }
     ctx.update(_what(data, replay, steps, env_ids))
     ctx["stats"] = _data_stats(data, steps)
@@ -200,6 +201,13 @@ def _what(
         "reward": data.reward if data else "",
         "time_padding": sorted(tp.items()) if isinstance(tp, dict) else ([("rule", str(tp))] if tp else []),
     }
+
+
+def _hold(export: ExportManifest | None) -> str:
+    """The card's line on held frames (``export --hold N``), empty when the export holds none."""
+    if not export or not export.hold:
+        return ""
+    return f"each episode ends with {export.hold} added frames (`--hold {export.hold}`): {export.hold_rule}"
 
 
 def _data_stats(data: ExportManifest | None, steps: list[Manifest]) -> dict[str, Any]:

@@ -53,6 +53,11 @@ from demokit.splits.plan import parse_int_list
 @click.option("--sizes", help="Split sizes, e.g. 25,50,100.")
 @click.option("--seeds", help="Split seeds, e.g. 0-4.")
 @click.option("--train-steps", type=click.IntRange(min=1))
+@click.option(
+    "--hold",
+    type=click.IntRange(min=0),
+    help="Frames of the final state appended to each training episode (export --hold; default: profile, small 20).",
+)
 @click.option("--eval-episodes", type=click.IntRange(min=1))
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True)
 @click.option("--only", multiple=True, type=click.Choice([n for n, _ in STEPS]), help="Run only these steps.")
@@ -68,6 +73,7 @@ def command(
     sizes: str | None,
     seeds: str | None,
     train_steps: int | None,
+    hold: int | None,
     eval_episodes: int | None,
     workers: int,
     only: tuple[str, ...],
@@ -80,6 +86,7 @@ def command(
         "sizes": parse_int_list(sizes, "sizes") if sizes else None,
         "seeds": parse_int_list(seeds, "seeds") if seeds else None,
         "train_steps": train_steps,
+        "hold": hold,
         "eval_episodes": eval_episodes,
     }
     cfg = PipelineConfig(

@@ -19,7 +19,9 @@ MERGED = "merged"  # demos/<env>/merged: replayed recorded demos + generated dem
 PROFILES: dict[str, dict[str, Any]] = {
     # replay: recorded episodes replayed per task (None: all); generate: scripted demos per task
     # train_steps: a count, a count per task, or None (the preset's own; cpu: 2,000). PickCube needs about
-    # 4,000 (65% at 2,000, 85% at 4,000: BENCHMARKS.md); eval_max_steps: the peer baselines' 100-step limit
+    # 4,000 (65% at 2,000, 85% at 4,000: BENCHMARKS.md); eval_max_steps: the peer baselines' 100-step limit;
+    # hold: frames of the final state appended to each training episode (export --hold; on 100 recorded PickCube
+    # demos, 20 took success_at_end from 39% to 82%: BENCHMARKS.md, "export --hold")
     "tiny": {
         "replay": 4,
         "generate": 2,
@@ -27,6 +29,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         "seeds": [0],
         "preset": "small",
         "train_steps": 2,
+        "hold": 0,
         "eval_episodes": 1,
         "eval_max_steps": None,
     },
@@ -37,6 +40,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         "seeds": [0],
         "preset": "cpu",
         "train_steps": {"PickCube-v1": 4000, "PushCube-v1": 2000},
+        "hold": 20,
         "eval_episodes": 50,
         "eval_max_steps": 100,
     },
@@ -47,6 +51,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         "seeds": [0, 1, 2, 3, 4],
         "preset": "cpu",
         "train_steps": {"PickCube-v1": 4000, "PushCube-v1": 2000},
+        "hold": 20,
         "eval_episodes": 100,
         "eval_max_steps": 100,
     },

@@ -67,6 +67,7 @@ def train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
         stats="union",
         stats_from=[train_source(ws, e) for e in ws.tasks if e != env_id],
         repo_id=f"demokit/train-{env_id}-{name}",
+        hold=int(cfg.value("hold", ws)),
         force=True,
     )
     return export

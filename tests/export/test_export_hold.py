@@ -47,6 +47,9 @@ def test_hold_appends_the_final_state_with_a_still_action(tmp_path_factory, tmp_
     m = json.loads((held / "manifest.json").read_text())
     assert m["parameters"]["hold"] == HOLD and "holds still" in m["results"]["hold_rule"]
     assert "hold" not in json.loads((plain / "manifest.json").read_text())["parameters"]
+    # the card says so
+    assert f"**Held final state:** each episode ends with {HOLD} added frames" in (held / "README.md").read_text()
+    assert "Held final state" not in (plain / "README.md").read_text()
     # own statistics describe the file, held frames included
     stats = json.loads((held / "stats.json").read_text())
     assert stats != json.loads((plain / "stats.json").read_text())
