@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -22,9 +23,10 @@ from pathlib import Path
 RAY = Path(sys.executable).parent / "ray"
 START_S = 180  # a loaded 2-core machine takes a while to bring up two raylets
 NODE_ENV = {"RAY_worker_niceness": "0"}  # Ray's default nice 15 starves the workers on a busy machine
-# the nodes' and the drivers' (set before Ray is imported): token authentication, with the token Ray keeps in
-# ~/.ray (a driver given an address never turns it on by itself)
-AUTH_ENV = {"RAY_AUTH_MODE": "token"}
+# the nodes' and the drivers' (set before Ray is imported): token authentication with a token of the test
+# cluster's own (a fresh machine has no ~/.ray/auth_token, and `ray start` makes none; a driver given an
+# address never turns authentication on by itself)
+AUTH_ENV = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
 
 
 def free_port() -> int:
