@@ -10,6 +10,10 @@ from fixture_files import PUSH, write_subset
 from trainkit_data import lerobot_export, trained_run
 from vizaudit_data import state_obs_file
 
+# Every process a test starts runs the checkout under test too, not an editable install made from another
+# checkout (git worktrees sharing one .venv): pyproject's pythonpath covers this process only.
+_CHECKOUT = str(Path(__file__).resolve().parent.parent)
+os.environ["PYTHONPATH"] = os.pathsep.join([_CHECKOUT, *filter(None, [os.environ.get("PYTHONPATH")])])
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
 
