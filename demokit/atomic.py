@@ -87,6 +87,9 @@ def atomic_path(
             held_back.replay()
         except DemokitError:
             raise
+        except KeyboardInterrupt as e:  # SIGINT or SIGTERM (demokit.children): what the run started ends
+            settle(e)  # first (a pool's generator the traceback kept alive), then the sibling goes
+            raise
         except Exception as e:  # an I/O error of any library becomes one line naming the path
             err = write_error(e, out, tmp)
             settle(e)

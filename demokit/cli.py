@@ -127,8 +127,11 @@ def main(argv: list[str] | None = None) -> int:
     from demokit.pool import allow_fork
 
     allow_fork(next((a for a in args if not a.startswith("-")), "") in FORKING_COMMANDS)
+    from demokit import children
+
     try:
-        rv = cli.main(args=args, prog_name="demokit", standalone_mode=False)
+        with children.stop_on_signals():  # SIGTERM as SIGINT; every child ends with this command
+            rv = cli.main(args=args, prog_name="demokit", standalone_mode=False)
     except click.exceptions.Exit as e:
         return int(e.exit_code)
     except click.ClickException as e:
@@ -136,9 +139,9 @@ def main(argv: list[str] | None = None) -> int:
             raise
         click.echo(_usage_line(e), err=True)
         return EXIT_BAD_INPUT
-    except click.Abort:
+    except click.Abort as e:  # click's word for a KeyboardInterrupt: SIGINT, or SIGTERM (demokit.children)
         click.echo("demokit: aborted", err=True)
-        return 130
+        return children.exit_code(e)
     except DemokitError as e:
         if debug:
             raise
@@ -153,9 +156,9 @@ def main(argv: list[str] | None = None) -> int:
         settle(e)
         click.echo(f"demokit: error: {_one_line(os_error_line(e), args)}", err=True)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        click.echo("demokit: interrupted", err=True)
-        return 130
+    except KeyboardInterrupt as e:  # one raised outside click's own handler
+        click.echo("demokit: aborted", err=True)
+        return children.exit_code(e)
     finally:
         from demokit.outguard import release_all
 

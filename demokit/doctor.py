@@ -7,6 +7,7 @@ import subprocess
 import sys
 from typing import Any
 
+from demokit import children
 from demokit.manifest import stack_versions
 
 _PROBE_RENDER = "import sapien.render as r; print(r.get_device_summary())"
@@ -14,9 +15,7 @@ _PROBE_RENDER = "import sapien.render as r; print(r.get_device_summary())"
 
 def _render_device() -> tuple[str, str]:
     try:
-        out = subprocess.run(
-            [sys.executable, "-c", _PROBE_RENDER], capture_output=True, text=True, timeout=60
-        )
+        out = children.run([sys.executable, "-c", _PROBE_RENDER], timeout=60)
     except subprocess.TimeoutExpired:
         return "none", "probing SAPIEN's Vulkan devices timed out"
     text = out.stdout + out.stderr
@@ -76,7 +75,7 @@ def diagnose() -> list[dict[str, Any]]:
 
 def _ffmpeg_libs() -> bool:
     try:
-        out = subprocess.run(["ldconfig", "-p"], capture_output=True, text=True, timeout=10).stdout
+        out = children.run(["ldconfig", "-p"], timeout=10).stdout
     except (OSError, subprocess.TimeoutExpired):
         return False
     return "libavcodec.so" in out

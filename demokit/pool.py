@@ -59,7 +59,10 @@ def fork_is_safe() -> bool:
     return torch is None or not torch.cuda.is_initialized()
 
 
-def _init(user_init: Callable[..., None] | None, args: tuple[Any, ...]) -> None:
+def _init(parent: int, user_init: Callable[..., None] | None, args: tuple[Any, ...]) -> None:
+    from demokit.children import die_with_parent
+
+    die_with_parent(parent)  # a worker ends with this process, also when it is SIGKILLed
     # a forked worker inherits the parent's Python signal handlers (generate's clean-stop handler):
     # workers must die on SIGTERM and leave SIGINT to the parent, as spawned ones do
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -90,7 +93,7 @@ def ordered_map(
             yield fn(t)
         return
     ctx = mp.get_context(start_method)
-    pool = ctx.Pool(workers, initializer=_init, initargs=(initializer, initargs))
+    pool = ctx.Pool(workers, initializer=_init, initargs=(os.getpid(), initializer, initargs))
     done = False
     try:
         yield from pool.imap(fn, tasks, chunksize=1)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing as mp
+import os
 import signal
 import traceback
 from typing import Any
@@ -76,10 +77,12 @@ def _flag(info: dict[str, Any], key: str) -> bool:
     return bool(_flat(v)[0]) if hasattr(v, "reshape") or hasattr(v, "cpu") else bool(v)
 
 
-def _serve(conn, spec: EnvSpec) -> None:
+def _serve(conn, spec: EnvSpec, parent: int) -> None:
     """Worker loop: ("reset", seed) -> obs; ("step", action) -> (obs, reward, success); ("close", None)."""
+    from demokit.children import die_with_parent
     from demokit.pool import single_thread_worker
 
+    die_with_parent(parent)  # ends with the evaluating process, also when it is SIGKILLed
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     single_thread_worker()
@@ -125,7 +128,7 @@ class LockstepEnvs:
         for i in range(k):
             wspec = dataclasses.replace(spec, record_dir=(record_dirs or [None] * k)[i])
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_serve, args=(child, wspec), daemon=True)
+            p = ctx.Process(target=_serve, args=(child, wspec, os.getpid()), daemon=True)
             p.start()
             child.close()
             self.conns.append(parent)
@@ -168,6 +171,7 @@ class LockstepEnvs:
         )
 
     def close(self) -> None:
+        """Each worker closes its env (RecordEpisode writes its last episode) and exits."""
         for c in self.conns:
             try:
                 c.send(("close", None))
@@ -181,8 +185,21 @@ class LockstepEnvs:
                 p.kill()
         self.conns, self.procs = [], []
 
+    def kill(self) -> None:
+        """Stop every worker now (the evaluation failed or was stopped: nothing it would write is kept)."""
+        for p in self.procs:
+            p.kill()
+        for p in self.procs:
+            p.join(timeout=30)
+        for c in self.conns:
+            c.close()
+        self.conns, self.procs = [], []
+
     def __enter__(self) -> LockstepEnvs:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        if isinstance(exc_type, type) and issubclass(exc_type, KeyboardInterrupt):
+            self.kill()
+        else:
+            self.close()

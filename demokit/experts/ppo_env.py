@@ -120,10 +120,21 @@ def make_cpu_env(
     return env
 
 
-def _worker_env(env_id: str, layout_dict: dict, control_mode: str, max_episode_steps: int | None) -> gym.Env:
-    """Subprocess env factory: one torch/BLAS thread per worker (module level, so it pickles)."""
+def _worker_env(
+    env_id: str,
+    layout_dict: dict,
+    control_mode: str,
+    max_episode_steps: int | None,
+    parent: int | None = None,
+) -> gym.Env:
+    """Subprocess env factory: one torch/BLAS thread per worker (module level, so it pickles); a worker
+    ends with the process that started it (``parent``)."""
     from demokit.pool import single_thread_worker
 
+    if parent is not None and parent != os.getpid():  # DummyVecEnv builds it in this process
+        from demokit.children import die_with_parent
+
+        die_with_parent(parent)
     single_thread_worker()
     return make_cpu_env(env_id, Layout.from_dict(layout_dict), control_mode, max_episode_steps, monitor=True)
 
@@ -167,7 +178,9 @@ def make_train_vec_env(
         return ManiSkillSB3VectorEnv(PadObservation(IgnoreTerminations(env), layout, env_id))
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    fn = functools.partial(_worker_env, env_id, layout.to_dict(), control_mode, max_episode_steps)
+    fn = functools.partial(
+        _worker_env, env_id, layout.to_dict(), control_mode, max_episode_steps, os.getpid()
+    )
     if n_envs == 1:
         return DummyVecEnv([fn])
     with _quiet_env():

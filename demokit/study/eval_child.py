@@ -40,7 +40,10 @@ def run_spec(entries: list[dict[str, Any]]) -> None:
 
 
 def main(argv: list[str]) -> int:
+    from demokit.children import adopt
     from demokit.errors import DemokitError
+
+    adopt()  # dies with the study process; its env workers die with it
 
     try:
         run_spec(json.loads(Path(argv[0]).read_text()))

@@ -7,6 +7,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+from demokit import children
 from demokit.study.config import StudyConfig
 from demokit.study.evals import splits
 
@@ -16,15 +17,9 @@ CHECKOUT = Path(__file__).resolve().parents[2]
 def demokit_commit() -> str:
     """The checkout's commit, with ``+dirty`` when tracked files differ from it ("" outside git)."""
     try:
-        head = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=CHECKOUT, capture_output=True, text=True, timeout=30
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=CHECKOUT,
-            capture_output=True,
-            text=True,
-            timeout=30,
+        head = children.run(["git", "rev-parse", "HEAD"], cwd=CHECKOUT, timeout=30)
+        dirty = children.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=CHECKOUT, timeout=30
         )
     except (OSError, subprocess.SubprocessError):
         return ""

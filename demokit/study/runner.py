@@ -93,8 +93,11 @@ def _run(cfg: StudyConfig, out: Path, force: bool, log, t0: float, executor: Exe
         )  # fmt: skip
     elif cfg.jobs > 1:
         import_before_threads()
-        with ThreadPoolExecutor(cfg.jobs) as pool:
+        pool = ThreadPoolExecutor(cfg.jobs)
+        try:
             list(pool.map(work.run_logged, runs))
+        finally:  # stopped (demokit.children): the runs not started never start
+            pool.shutdown(wait=True, cancel_futures=True)
     else:
         for run in runs:
             work.run_logged(run)

@@ -4,13 +4,13 @@ processes when ``jobs`` > 1."""
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 import threading
 from pathlib import Path
 from typing import Any
 
+from demokit import children
 from demokit.errors import BadInput, DemokitError
 from demokit.study.config import StudyConfig
 from demokit.study.eval_child import run_spec, spec_entry
@@ -24,6 +24,12 @@ def import_before_threads() -> None:
     import pyarrow.compute  # noqa: F401
     import pyarrow.parquet  # noqa: F401
     import torch  # noqa: F401
+    import tqdm
+
+    # tqdm.contrib.concurrent's thread_map (datasets loads a LeRobot dataset with it) deletes a lock it made
+    # itself, and two threads that both made one delete it twice (AttributeError: '_lock'): one made here is
+    # never deleted
+    tqdm.tqdm.get_lock()
 
     import demokit.evaluation  # noqa: F401
     import demokit.training  # noqa: F401
@@ -195,9 +201,7 @@ def _eval_in_child(entries: list[dict[str, Any]]) -> None:
     with tempfile.TemporaryDirectory(prefix="demokit-study-eval-") as tmp:
         spec = Path(tmp) / "spec.json"
         spec.write_text(json.dumps(entries))
-        p = subprocess.run(
-            [sys.executable, "-m", "demokit.study.eval_child", str(spec)], capture_output=True, text=True
-        )
+        p = children.run([sys.executable, "-m", "demokit.study.eval_child", str(spec)])
     if p.returncode != 0:
         last = (p.stderr.strip().splitlines() or ["no output"])[-1]
         raise DemokitError(f"evaluation of {entries[0]['policy']} failed (exit {p.returncode}): {last}")

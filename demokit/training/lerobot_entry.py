@@ -87,6 +87,9 @@ def memoize_items(dataset_cls) -> None:
 
 
 def main(argv: list[str]) -> None:
+    from demokit.children import adopt
+
+    adopt()  # this trainer dies with the demokit process that started it
     import torch
 
     torch.set_num_threads(max(1, int(os.environ.get("DEMOKIT_TORCH_THREADS", "1"))))

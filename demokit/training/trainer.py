@@ -18,6 +18,7 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
+from demokit import children
 from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput, DemokitError, Unavailable
 from demokit.manifest import stack_versions
@@ -174,8 +175,11 @@ def _run_lerobot(
     tail: deque[str] = deque(maxlen=30)
     loss, done = None, 0
     t0 = time.perf_counter()
-    with log_path.open("w") as log, bar(total, label, "steps") as steps_bar:
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    with (
+        log_path.open("w") as log,
+        bar(total, label, "steps") as steps_bar,
+        children.popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env) as proc,
+    ):  # demokit.children: the trainer (and its data loaders) end with this process, however it ends
         assert proc.stdout is not None
         for raw in proc.stdout:
             log.write(raw)
