@@ -15,7 +15,7 @@ import errno as errnos
 import os
 import re
 import shutil
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from demokit.errors import BadInput
@@ -57,15 +57,46 @@ def io_filename(e: BaseException) -> str | None:
     return None
 
 
-def free_space(path: Path | str) -> str:
-    """`` (N MB free)`` on the filesystem that holds ``path`` (its nearest existing folder)."""
+def _existing(path: Path | str) -> Path:
     p = Path(path)
     while not p.exists() and p != p.parent:
         p = p.parent
+    return p
+
+
+def free_space(path: Path | str) -> str:
+    """`` (N MB free)`` on the filesystem that holds ``path`` (its nearest existing folder)."""
     try:
-        return f" ({shutil.disk_usage(p).free // 1_000_000} MB free)"
+        return f" ({shutil.disk_usage(_existing(path)).free // 1_000_000} MB free)"
     except OSError:
         return ""
+
+
+def megabytes(n: int) -> str:
+    """``0.4 MB``, ``12 MB``: one decimal below 10 MB."""
+    mb = n / 1_000_000
+    return f"{mb:.1f} MB" if mb < 10 else f"{mb:.0f} MB"
+
+
+def check_space(outputs: Iterable[tuple[Path | str, int]]) -> None:
+    """Refuse, before anything is written, outputs of about so many bytes each where their disk has less
+    free: one line naming the (first) output, the estimate and the free space. Outputs on one disk add up;
+    a disk whose free space cannot be read is not checked."""
+    disks: dict[int, tuple[Path | str, int, int]] = {}
+    for out, need in outputs:
+        where = _existing(Path(out).absolute().parent)
+        try:
+            dev, free = os.stat(where).st_dev, shutil.disk_usage(where).free
+        except OSError:
+            continue
+        first, total, _ = disks.get(dev, (out, 0, free))
+        disks[dev] = (first, total + need, free)
+    for out, need, free in disks.values():
+        if free < need:
+            raise BadInput(
+                f"{shown(out)}: needs about {megabytes(need)} and its disk has {megabytes(free)} free; "
+                "free some space or write it elsewhere"
+            )
 
 
 def reason(code: int, where: Path | str) -> str:

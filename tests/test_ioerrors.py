@@ -70,3 +70,46 @@ def test_a_failed_write_removes_the_temporary_sibling_and_says_so(tmp_path, mode
             Path(tmp if mode == "file" else tmp / "f").write_text("x")
             raise OSError(errno.ENOSPC, "No space left on device")
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+SIZED = {  # the writing commands whose output's size is known before they write
+    "subsample": ["subsample", "{h5}", "--sizes", "2,3", "--seeds", "0-1", "--out", "{out}"],
+    "merge": ["merge", "{h5}", "{h5}", "--out", "{out}"],
+    "export-zarr": ["export", "{h5}", "--format", "zarr", "--out", "{out}"],
+    "export-lerobot": ["export", "{h5}", "--format", "lerobot", "--out", "{out}"],
+}
+
+
+@pytest.fixture(scope="module")
+def small_state_file(tmp_path_factory) -> Path:
+    from test_fuzz_inputs import state_obs_file
+
+    return state_obs_file(tmp_path_factory.mktemp("space") / "in" / "trajectory.h5")
+
+
+@pytest.mark.parametrize("command", list(SIZED))
+def test_a_disk_too_small_is_refused_before_writing_with_the_estimate(
+    command, small_state_file, tmp_path, run_cli, monkeypatch
+):
+    """Refused in one line naming the output and the estimate when the disk has less free than the output
+    needs; written when it has 10% more than the output takes (the estimate is not far above it)."""
+    import collections
+    import shutil
+
+    def args(out: Path) -> list[str]:
+        return [a.format(h5=small_state_file, out=out) for a in SIZED[command]]
+
+    rc, _, err = run_cli(*args(tmp_path / "real"))
+    assert rc == 0, err
+    size = sum(p.stat().st_size for p in (tmp_path / "real").rglob("*") if p.is_file())
+    usage = collections.namedtuple("usage", "total used free")
+    real = shutil.disk_usage
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(real(p).total, real(p).used, 1000))
+    out = tmp_path / "small"
+    rc, _, err = run_cli(*args(out))
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"{out}: needs about " in err and " MB and its disk has 0.0 MB free" in err, err
+    assert not out.exists() and not list(tmp_path.glob(".small*"))
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(real(p).total, real(p).used, size * 11 // 10))
+    rc, _, err = run_cli(*args(tmp_path / "fits"))
+    assert rc == 0, err

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -16,7 +17,8 @@ from demokit.export.inputs import open_sources, union_stats
 from demokit.export.plan import DEFAULT_REPO_PREFIX, ExportPlan, ExportRequest, resolve, resolve_common
 from demokit.export.record import export_envelope
 from demokit.export.writers import FORMATS, writer_for
-from demokit.layout import Layout
+from demokit.ioerrors import check_space
+from demokit.layout import GROUPS, Layout
 from demokit.manifest import Manifest
 from demokit.outguard import releases_claims
 from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
@@ -65,6 +67,7 @@ def run_export(req: ExportRequest) -> ExportResult:
         plan = resolve(req, sources)
         if req.workers > 1:  # shards on the executor's workers, who read the inputs: every node sees them
             executor_for(req.executor).check_storage([out.parent], inputs=[s.h5_path for s in sources])
+        check_space([(out, estimated_bytes(plan))])
         with atomic_dir(out, force=req.force) as tmp:
             manifest = _write(plan, tmp)
             inside = _card_inside(tmp, out) if req.card else None
@@ -76,6 +79,25 @@ def run_export(req: ExportRequest) -> ExportResult:
         if req.card:
             result.card = inside or _write_card(out)
         return result
+
+
+VIDEO_RATIO = 200  # camera bytes per byte of LeRobot video (a guess on the low side: renders compress well)
+ZARR_IMAGE_RATIO = 10  # the same for zarr's lz4-compressed image arrays
+
+
+def estimated_bytes(plan: ExportPlan) -> int:
+    """About what an export writes, on the low side (a disk this refuses is too small): every frame's own
+    state, environment state and action dimensions as float32 (padding compresses to nothing), camera
+    frames at an assumed compression."""
+    lay = plan.layout
+    cam = sum(math.prod(shape) for shape in plan.cameras.values())
+    cam //= ZARR_IMAGE_RATIO if plan.fmt == "zarr" else VIDEO_RATIO
+    total = 0
+    for ep in plan.episodes:
+        task = lay.tasks[ep.env_id]
+        width = sum(task.group_size(g) for g in GROUPS) + lay.action_dims.get(ep.env_id, lay.action_dim or 0)
+        total += ep.length * (4 * width + cam)
+    return total
 
 
 def _warnings(plan: ExportPlan) -> list[str]:

@@ -60,6 +60,14 @@ def check_selected(src: ManiSkillSource, ids: Iterable[int]) -> None:
     raise_first(sound_episodes_check(src, [by_id[i] for i in ids]))
 
 
+def copy_size(src: ManiSkillSource, ids: Iterable[int]) -> int:
+    """About the bytes a copy of episodes ``ids`` of ``src`` writes (groups are copied as stored): the
+    source's ``.h5`` and ``.json`` sizes in proportion to the steps copied."""
+    steps = {r.episode_id: r.elapsed_steps + 1 for r in src.records}
+    size = src.h5_path.stat().st_size + src.json_path.stat().st_size
+    return size * sum(steps[i] for i in ids) // max(1, sum(steps.values()))
+
+
 def output_entries(folder: Path, final: Path) -> list[dict[str, str]]:
     """SHA-256 entries of the trajectory pair written in ``folder``, named by their final paths."""
     roles = ("trajectory", "trajectory_json")

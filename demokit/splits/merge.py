@@ -16,13 +16,14 @@ from typing import Any
 from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
+from demokit.ioerrors import check_space
 from demokit.manifest import Manifest, manifest_beside
 from demokit.manifest_types import MergeManifest
 from demokit.outguard import releases_claims
 from demokit.progress import progress
 from demokit.seeds import duplicate_seeds
 from demokit.sources.maniskill import ManiSkillSource
-from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
+from demokit.splits.files import check_selected, copy_episodes, copy_size, open_for_copy, output_entries
 from demokit.workspace import MANIFEST_FILE, trajectory_paths
 
 MUST_MATCH = ("env_id", "control_mode", "obs_mode")
@@ -155,6 +156,7 @@ def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> 
         types = {s.header.source_type for s in sources}
         source_type = types.pop() if len(types) == 1 else "merged"
         desc = "demokit merge of " + ", ".join(f"{s.h5_path.name} (sha256 {s.sha256[:12]})" for s in sources)
+        check_space([(out, sum(copy_size(s, s.ids) for s in sources))])
         with atomic_dir(out, force=force) as tmp:
             items = progress(plan.items, len(plan.items), "merge")
             copy_episodes(tmp, sources[0].env_info, items, source_type, desc)

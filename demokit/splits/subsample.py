@@ -16,12 +16,13 @@ from typing import Any
 from demokit.atomic import atomic_dir
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
+from demokit.ioerrors import check_space
 from demokit.manifest import manifest_beside, stack_versions
 from demokit.manifest_types import SplitManifest
 from demokit.outguard import guard_outputs, releases_claims
 from demokit.progress import progress
 from demokit.sources.maniskill import ManiSkillSource, trajectory_pair
-from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
+from demokit.splits.files import check_selected, copy_episodes, copy_size, open_for_copy, output_entries
 from demokit.splits.plan import METHOD, Eligibility, SeedPlan, eligible, plan_seed
 from demokit.workspace import MANIFEST_FILE, split_dirname, val_dirname
 
@@ -153,15 +154,20 @@ def subsample_many(
                 raise BadInput(f"{folder}: two sources would write the same split; give `out` per source")
             seen.add(folder.resolve())
         roots = [job.out for job in planned]
+        check_space((job.out, copy_size(job.src, ids)) for job, _, _, _, _, ids in _with_ids(targets))
         guard_outputs([t[1] for t in targets], [job.src.h5_path for job in planned], force, roots)
         results = []
-        for job, folder, role, n, plan in progress(
-            targets, total=len(targets), desc="subsample", unit="split"
+        for job, folder, role, n, plan, ids in progress(
+            _with_ids(targets), total=len(targets), desc="subsample", unit="split"
         ):
-            ids = plan.subsets[n] if role == "train" else plan.val_ids
             _write_split(job, _Target(folder, role, n, plan, ids), grid, force)
             results.append(SplitResult(folder, role, n, plan.seed, ids, job.src.h5_path))
         return results
+
+
+def _with_ids(targets: list) -> list:
+    """Each (job, folder, role, n, plan) with the ids of the episodes it holds."""
+    return [(*t, t[4].subsets[t[3]] if t[2] == "train" else t[4].val_ids) for t in targets]
 
 
 @dataclasses.dataclass(frozen=True)
