@@ -104,8 +104,11 @@ def _run(
         )  # fmt: skip
     elif cfg.jobs > 1:
         import_before_threads()
-        with ThreadPoolExecutor(cfg.jobs) as pool:
+        pool = ThreadPoolExecutor(cfg.jobs)
+        try:
             list(pool.map(work.run_logged, runs))
+        finally:  # stopped (demokit.children): the runs not started never start
+            pool.shutdown(wait=True, cancel_futures=True)
     else:
         for run in runs:
             work.run_logged(run)
