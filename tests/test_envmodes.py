@@ -27,7 +27,7 @@ def no_simulator(monkeypatch):
 
     monkeypatch.setattr(sim, "make_env", refuse)
     monkeypatch.setattr(envmodes, "make_env", refuse)
-    monkeypatch.setattr(core, "ordered_map", refuse)
+    monkeypatch.setattr(core, "executor_for", refuse)  # the shards of ManiSkill replay
 
 
 def _one_line(rc: int, err: str) -> str:
