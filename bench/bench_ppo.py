@@ -113,7 +113,7 @@ def curve_from_log(log: Path) -> list[dict]:
 def report(folder: Path, log: Path | None) -> Path:
     """bench/results/ppo.md and the curve (PNG, CSV) for one expert run, finished or in progress."""
     from demokit.experts.ppo import CURVE_CSV, write_curve
-    from demokit.workspace import MANIFEST_FILE
+    from demokit.names import MANIFEST_FILE
 
     RESULTS.mkdir(parents=True, exist_ok=True)
     manifest = (

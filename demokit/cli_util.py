@@ -15,6 +15,7 @@ from typing import Any, TypeVar
 
 import click
 
+from demokit.names import WORKSPACE_FILE
 from demokit.progress import progress
 
 __all__ = ["progress"]  # re-exported: commands use it too
@@ -41,7 +42,7 @@ def executor_spec(name: str | None) -> Any:
     ray executor needs Ray installed (one line, exit 2, without it)."""
     from demokit.errors import BadInput
     from demokit.execution import EXECUTORS, ExecutorSpec, require_ray
-    from demokit.workspace import WORKSPACE_FILE, find_workspace
+    from demokit.workspace import find_workspace
 
     if name is None:
         ws = find_workspace()

@@ -12,8 +12,8 @@ from pathlib import Path, PurePosixPath
 
 from demokit.errors import BadInput
 from demokit.hashing import sha256_path
+from demokit.names import MANIFEST_FILE
 from demokit.problem import Problem
-from demokit.workspace import MANIFEST_FILE
 
 
 def dataset_folder(path: Path | str) -> Path:

@@ -20,6 +20,7 @@ from typing import Any
 
 from demokit.errors import BadInput
 from demokit.hashing import sha256_path
+from demokit.names import MANIFEST_FILE
 
 MANIFEST_SCHEMA = 2  # 2: written from the typed manifests (demokit.manifest_types); 1 loads the same way
 MANIFEST_KINDS = (
@@ -94,7 +95,9 @@ def timestamp() -> str:
     if epoch is None or epoch == "":
         return datetime.now(UTC).isoformat(timespec="seconds")
     if not epoch.strip().isdigit():
-        raise BadInput(f"SOURCE_DATE_EPOCH {epoch!r}: expected a whole number of seconds since 1970-01-01 UTC")
+        raise BadInput(
+            f"SOURCE_DATE_EPOCH {epoch!r}: expected a whole number of seconds since 1970-01-01 UTC"
+        )
     try:
         return datetime.fromtimestamp(int(epoch), UTC).isoformat(timespec="seconds")
     except (OverflowError, ValueError, OSError):
@@ -145,19 +148,6 @@ class Manifest:
         its file as a parent without copying it (a 1,000-episode merge manifest: ~10 ms less per embed).
         Neither side may be mutated afterwards; ``add_parent`` copies."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-
-    def write(self, path: Path | str) -> Path:
-        """Write the manifest with its paths portable (demokit.portable: relative to the workspace, or to
-        the folder holding the dataset ``path`` is written in; SHA-256 stays the inputs' identity)."""
-        from demokit.portable import base_for
-
-        path = Path(path)
-        base = base_for(path.parent)
-        data = base.tree(self.as_parent())
-        data["command"] = base.command(self.command, typed_here=self.command == current_command())
-        data["paths"] = base.kind
-        path.write_text(dumps_readable(data) + "\n")
-        return path
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Manifest:
@@ -245,8 +235,6 @@ def _json_default(obj: Any) -> Any:
 
 def manifest_beside(data_path: Path | str) -> Manifest | None:
     """The manifest written next to a dataset (``manifest.json`` in its folder), if any."""
-    from demokit.workspace import MANIFEST_FILE
-
     p = Path(data_path)
     folder = p if p.is_dir() else p.parent
     m = folder / MANIFEST_FILE

@@ -16,6 +16,9 @@ import shlex
 from pathlib import Path
 from typing import Any
 
+from demokit.manifest import Manifest, current_command, dumps_readable
+from demokit.workspace import find_workspace
+
 WORKSPACE_BASE = "relative to the workspace root"
 DATASET_BASE = "relative to the folder that holds the dataset"
 KEPT_PARTS = 3  # of a path outside the base: PushCube-v1/motionplanning/trajectory.h5
@@ -107,8 +110,6 @@ class PathBase:
 
 def base_for(dataset: Path | str) -> PathBase:
     """The base of the files written in ``dataset`` (a folder, possibly still a temporary sibling)."""
-    from demokit.workspace import find_workspace
-
     cwd = Path.cwd()
     final = _final(Path(os.path.normpath(cwd / Path(dataset))))
     start = final.parent
@@ -118,3 +119,15 @@ def base_for(dataset: Path | str) -> PathBase:
     if ws is not None:
         return PathBase(Path(ws.root), WORKSPACE_BASE, cwd)
     return PathBase(final.parent, DATASET_BASE, cwd)
+
+
+def write_manifest(manifest: Manifest, path: Path | str) -> Path:
+    """Write ``manifest`` to ``path`` with its paths portable (relative to the workspace, or to the folder
+    holding the dataset ``path`` is written in; SHA-256 stays the inputs' identity)."""
+    path = Path(path)
+    base = base_for(path.parent)
+    data = base.tree(manifest.as_parent())
+    data["command"] = base.command(manifest.command, typed_here=manifest.command == current_command())
+    data["paths"] = base.kind
+    path.write_text(dumps_readable(data) + "\n")
+    return path

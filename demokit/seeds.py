@@ -16,6 +16,8 @@ from collections import defaultdict
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
+from demokit.names import TRAJECTORY_STEM
+
 GENERATION_SEED_BASE = 10_000
 EVAL_SEED_BASE = 1_000_000
 MAX_SEED = 2**32 - 1  # numpy's (and so ManiSkill's) reset seed range
@@ -64,8 +66,6 @@ def workspace_seeds(ws, exclude: Iterable[Path | str] = ()) -> set[int]:
     Files under an ``exclude`` folder are ignored (the output being regenerated or resumed).
     """
     import json
-
-    from demokit.workspace import TRAJECTORY_STEM
 
     skip = [Path(e).resolve() for e in exclude]
     seen: set[int] = set()

@@ -5,18 +5,16 @@ file-level checks ``demokit validate`` runs."""
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Iterable
 from pathlib import Path
 
 from demokit.consistency import consistency_problems
 from demokit.episode import EpisodeRecord
-from demokit.errors import BadInput
 from demokit.problem import Problem, raise_first
 from demokit.schema import episode_problems
 from demokit.sources.maniskill import ManiSkillSource
 
-__all__ = ["Problem", "validate", "validate_dataset"]
+__all__ = ["Problem", "validate"]
 
 
 def structural_problems(src: ManiSkillSource, check_env: bool = True) -> list[Problem]:
@@ -175,43 +173,6 @@ def validate(path: Path | str, check_data: bool = True) -> list[Problem]:
     with ManiSkillSource(path) as src:
         probs = env_problems(src)
         return probs + (data_problems(src) if check_data else structural_problems(src, check_env=False))
-
-
-def validate_dataset(path: Path | str, check_data: bool = True) -> list[Problem]:
-    """``validate`` for any dataset demokit reads: a ManiSkill file, or a zarr or LeRobot export (opened by
-    its reader, which checks the store, then every episode read through the export's schema check)."""
-    from demokit.sources import export_format, open_source
-
-    p = Path(path)
-    if export_format(p) is None:
-        try:
-            return validate(p, check_data)
-        except BadInput as e:
-            return [Problem.of(p, e)]
-    try:
-        src = open_source(p)
-    except BadInput as e:
-        return [Problem.of(p, e)]
-    probs: list[Problem] = []
-    with contextlib.closing(src):
-        for i in src.ids if check_data else []:
-            try:
-                src.read(i)
-            except BadInput as e:
-                probs.append(Problem.of(p, e))
-    return probs
-
-
-def check_dataset(path: Path | str) -> bool:
-    """BadInput with the first problem ``validate_dataset`` finds; False where no format claims ``path``
-    (e.g. a folder holding only manifests), True for a sound dataset."""
-    from demokit.sources import claimed
-
-    if not claimed(path):
-        return False
-    probs = validate_dataset(path)
-    raise_first(probs)
-    return True
 
 
 def open_validated(path: Path | str) -> ManiSkillSource:

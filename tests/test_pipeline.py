@@ -5,7 +5,7 @@ import tomllib
 
 from fixture_files import FIXTURES
 
-from demokit.sources import open_source
+from demokit.registry import open_source
 from demokit.validation import validate
 
 

@@ -146,7 +146,7 @@ def test_action_names_in_lerobot_info_and_cards(built):
 
 
 def test_readme_shows_the_written_command():
-    from demokit.converters.train_command import train_command
+    from demokit.training.train_command import train_command
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert train_command("demokit/n25", "./n25") in readme

@@ -5,7 +5,9 @@ from fixture_files import PICK, PUSH
 
 from demokit import seeds
 from demokit.errors import OutputExists
-from demokit.workspace import SUBDIRS, find_workspace, init_workspace
+from demokit.names import SUBDIRS
+from demokit.workspace import find_workspace
+from demokit.workspace_init import init_workspace
 
 
 def test_init_writes_toml_and_tree(tmp_path, run_cli):

@@ -1,6 +1,6 @@
 """One view of any dataset demokit reads (ManiSkill ``.h5``, LeRobot export, zarr export) for audit/viz/cards.
 
-``DatasetView`` opens the path with ``demokit.sources.open_source`` and names every stored dimension by the
+``DatasetView`` opens the path with ``demokit.registry.open_source`` and names every stored dimension by the
 Layout (``layout.json`` beside an export, else the task's own layout): actions by the controller
 (``ee.dx`` ... ``gripper``), observation groups by field (``agent/qpos.3``), ManiSkill env states by
 actor (``actors/cube/p.x``). Padded dimensions are dropped (they are exactly zero by construction).
@@ -19,6 +19,8 @@ from demokit.episode import Episode, iter_leaves
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, GROUPS, PAD, STATE, Layout, group_of, layout_for
 from demokit.manifest import Manifest, manifest_beside
+from demokit.names import LAYOUT_FILE
+from demokit.registry import open_source
 
 ACTION = "action"
 ENV_STATES = "env_states"
@@ -148,7 +150,6 @@ class DatasetView:
     """A dataset path opened for reading, with its env, control mode, step limit, layout and manifest."""
 
     def __init__(self, path: Path | str):
-        from demokit.sources import open_source
 
         self.path = Path(path)
         self.src = open_source(self.path)
@@ -182,7 +183,6 @@ class DatasetView:
         lay = getattr(self.src, "layout", None)
         if isinstance(lay, Layout):
             return lay
-        from demokit.workspace import LAYOUT_FILE
 
         folder = self.path if self.path.is_dir() else self.path.parent
         if (folder / LAYOUT_FILE).is_file():

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.cards.context import card_context
-from demokit.converters.train_command import train_command
+from demokit.training.train_command import train_command
 from demokit.manifest import Manifest
 
 TEMPLATE = Path(__file__).with_name("TEMPLATE.md")
@@ -82,7 +82,7 @@ def _how_to(ctx: dict[str, Any]) -> str:
         "```\n\n"
         "or with demokit, as episodes:\n\n"
         "```python\n"
-        "from demokit.sources import open_source\n\n"
+        "from demokit.registry import open_source\n\n"
         f'with open_source("./{name}") as src:\n'
         "    for ep in src.episodes():\n"
         "        ep.actions, ep.obs, ep.env_states\n"

@@ -15,7 +15,7 @@ from demokit.cli_util import force_option, out_file_option, summary
 def command(path: str, out: str | None, license_: str, force: bool) -> None:
     """Write the data card of the dataset PATH (a folder with a demokit manifest.json)."""
     from demokit.cards import write_card
-    from demokit.validation import check_dataset
+    from demokit.registry import check_dataset
 
     check_dataset(path)  # a card of a dataset that does not pass validate would describe nothing usable
     written = write_card(path, out=out, force=force, license=license_)

@@ -3,7 +3,8 @@ from __future__ import annotations
 import click
 
 from demokit.cli_util import force_option, summary
-from demokit.workspace import SUBDIRS, WORKSPACE_FILE, init_workspace
+from demokit.names import SUBDIRS, WORKSPACE_FILE
+from demokit.workspace_init import init_workspace
 
 
 @click.command("init")

@@ -6,7 +6,7 @@ from demokit.cli_util import json_option, print_json, summary
 from demokit.errors import EXIT_BAD_INPUT
 from demokit.manifest import cli_argv
 from demokit.outpaths import one_line, shown
-from demokit.validation import validate_dataset
+from demokit.registry import validate_dataset
 
 
 @click.command("validate")

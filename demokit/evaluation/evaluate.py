@@ -21,12 +21,13 @@ from demokit.execution import LOCAL, ExecutorSpec, executor_for
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest
 from demokit.manifest_types import EvaluationManifest, ExportManifest, reserved_seeds, typed
+from demokit.names import MANIFEST_FILE
 from demokit.outguard import guard_outputs
+from demokit.portable import write_manifest
 from demokit.seeds import EVAL_SEED_BASE, eval_seeds
 from demokit.sim import check_env_id, env_spec
 from demokit.training.checkpoint import Checkpoint, resolve_checkpoint
 from demokit.training.dataset import nearest_value
-from demokit.workspace import MANIFEST_FILE
 
 REPORT_FILE = "report.json"
 # Measured on cpu-preset PushCube policies over the same 100 seeds (BENCHMARKS.md, "cpu preset"): DDPM
@@ -144,7 +145,7 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
             merge_chunks(chunk_dirs, seeds, rec_tmp, [seeds[i::k] for i in range(k)])
             for d in chunk_dirs:
                 shutil.rmtree(d)
-            _manifest(ckpt, cfg, plan, report).write(rec_tmp / MANIFEST_FILE)
+            write_manifest(_manifest(ckpt, cfg, plan, report), rec_tmp / MANIFEST_FILE)
             (rec_tmp / REPORT_FILE).write_text(json.dumps(report, indent=2) + "\n")
     if cfg.rrd is not None:
         with atomic_file(cfg.rrd, force=cfg.force) as tmp:

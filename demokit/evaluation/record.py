@@ -9,8 +9,8 @@ import numpy as np
 
 from demokit.converters.maniskill import ManiSkillWriter
 from demokit.errors import BadInput
+from demokit.names import trajectory_paths
 from demokit.sources.maniskill import ManiSkillSource
-from demokit.workspace import trajectory_paths
 
 
 def merge_chunks(

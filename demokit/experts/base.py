@@ -33,7 +33,7 @@ import numpy as np
 from demokit.errors import BadInput
 
 EXPERTS: dict[str, str] = {
-    "scripted": "demokit.experts.scripted:make_scripted_expert",
+    "scripted": "demokit.experts.scripted_smooth:make_scripted_expert",
     "ppo": "demokit.experts.ppo:load_ppo_expert",
 }
 

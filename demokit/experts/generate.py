@@ -46,8 +46,9 @@ from demokit.experts.generation_run import (
 )
 from demokit.experts.signals import SignalStop, StopRequested
 from demokit.experts.worker import SIM_BACKEND, Attempt, WorkerConfig, init_worker, iter_block, run_block
+from demokit.names import TRAJECTORY_STEM, trajectory_paths
 from demokit.outguard import releases_claims
-from demokit.workspace import TRAJECTORY_STEM, find_workspace, trajectory_paths
+from demokit.workspace import find_workspace
 
 SCRATCH_DIR = ".scratch"  # per-attempt recordings, inside the temporary sibling, removed before the rename
 

@@ -13,7 +13,8 @@ from demokit.experts.generation_run import BLOCK, GenerationRun
 from demokit.experts.worker import SIM_BACKEND
 from demokit.lengths import length_summary
 from demokit.manifest_types import GenerationManifest
-from demokit.workspace import MANIFEST_FILE, trajectory_paths
+from demokit.names import MANIFEST_FILE, trajectory_paths
+from demokit.portable import write_manifest
 
 FAILED_SUBDIR = "failed"  # DIR/failed/trajectory.{h5,json}: the failures, with keep_failed
 SEED_POLICY = "demokit.seeds: from --seed upward, skipping the workspace's seeds; failures consume seeds"
@@ -102,4 +103,4 @@ def write_generation_manifest(tmp: Path, run: GenerationRun, ex: Expert, wall: f
             e = file_entry(f, role)
             e["path"] = str(f.relative_to(tmp))
             m.outputs.append(e)
-    m.write(tmp / MANIFEST_FILE)
+    write_manifest(m, tmp / MANIFEST_FILE)

@@ -15,7 +15,7 @@ from typing import Any
 from demokit.errors import BadInput
 from demokit.experts.base import Expert
 from demokit.experts.worker import LoggedAttempt
-from demokit.workspace import MANIFEST_FILE
+from demokit.names import MANIFEST_FILE
 
 # parameters that must match when resuming (n and max_attempts may grow)
 RESUME_FIXED = ("env_id", "expert", "seed", "control_mode", "obs_mode", "max_episode_steps", "keep_failed")

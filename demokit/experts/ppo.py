@@ -25,8 +25,8 @@ from demokit.experts.ppo_env import (
     padded_size,
 )
 from demokit.layout import Layout, layout_for
+from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 from demokit.sim import flat_state
-from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
 
 MODEL_FILE = "model.zip"
 CURVE_CSV = "curve.csv"

@@ -39,8 +39,9 @@ from demokit.experts.ppo_env import (
     padded_size,
 )
 from demokit.layout import Layout
+from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 from demokit.outguard import releases_claims
-from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+from demokit.portable import write_manifest
 
 
 @dataclasses.dataclass(frozen=True)
@@ -308,7 +309,7 @@ def _write_folder(cfg: TrainConfig, t: _Trained, layout: Layout, manifest: Any) 
             w.writerows(t.final_rows)
         for name in (MODEL_FILE, LAYOUT_FILE, CURVE_CSV, CURVE_PNG, FINAL_EVAL_CSV):
             manifest.outputs.append({"path": name, "sha256": sha256_file(tmp / name), "role": "output"})
-        manifest.write(tmp / MANIFEST_FILE)
+        write_manifest(manifest, tmp / MANIFEST_FILE)
 
 
 @releases_claims

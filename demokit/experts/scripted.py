@@ -22,29 +22,10 @@ import numpy as np
 
 from demokit.errors import BadInput
 from demokit.experts.base import Expert
+from demokit.experts.scripted_base import CLOSED, OPEN, POS_SCALE, pos, tcp_pos
 
-OPEN, CLOSED = 1.0, -1.0
-POS_SCALE = 0.1  # metres per unit action in the Panda's pd_ee_delta_pos / pd_ee_delta_pose
 GAIN = 1.0  # fraction of the TCP error commanded per step
 MAX_STEP = 0.6  # default largest action norm (larger deltas make the IK fail while grasping and carrying)
-
-
-def _np(x: Any) -> np.ndarray:
-    """First (only) env's value of a batched torch tensor, as float64 numpy."""
-    return np.asarray(x.cpu().numpy()[0], dtype=np.float64)
-
-
-def tcp_pos(base: Any) -> np.ndarray:
-    return _np(base.agent.tcp.pose.p)
-
-
-def pos(actor: Any) -> np.ndarray:
-    return _np(actor.pose.p)
-
-
-def grasped(base: Any, actor: Any) -> bool:
-    return bool(base.agent.is_grasping(actor)[0])
-
 
 Target = Callable[[Any], np.ndarray]
 
@@ -201,20 +182,3 @@ class ScriptedExpert(Expert):
 
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "phases": [p.name for p in self.phases]}
-
-
-PROFILES = ("smooth", "fast")
-
-
-def make_scripted_expert(arg: str | None, env_id: str) -> ScriptedExpert:
-    """Registry entry for ``--expert scripted`` (the smooth profile, ``scripted:smooth``) and
-    ``--expert scripted:fast`` (this module's saturated controllers, for throughput)."""
-    if arg not in (None, *PROFILES):
-        raise BadInput(
-            f"`expert` scripted takes a profile, {' or '.join(PROFILES)}, or nothing (got 'scripted:{arg}')"
-        )
-    if arg == "fast":
-        return ScriptedExpert(env_id)
-    from demokit.experts.scripted_smooth import SmoothScriptedExpert
-
-    return SmoothScriptedExpert(env_id)

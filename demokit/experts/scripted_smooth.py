@@ -18,7 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from demokit.experts.scripted import CLOSED, OPEN, POS_SCALE, ScriptedExpert, pos, tcp_pos
+from demokit.errors import BadInput
+from demokit.experts.scripted import ScriptedExpert
+from demokit.experts.scripted_base import CLOSED, OPEN, POS_SCALE, pos, tcp_pos
 
 BOUND = 0.35  # largest arm action per axis (the recorded planner demos stay within about +-0.35)
 ACCEL = 0.05  # largest change of an arm action per step (the planner demos': 0.03-0.05)
@@ -186,3 +188,18 @@ class SmoothScriptedExpert(ScriptedExpert):
 
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "profile": "smooth", "hold_steps": self.hold}
+
+
+PROFILES = ("smooth", "fast")
+
+
+def make_scripted_expert(arg: str | None, env_id: str) -> ScriptedExpert:
+    """Registry entry for ``--expert scripted`` (the smooth profile, ``scripted:smooth``) and
+    ``--expert scripted:fast`` (``demokit.experts.scripted``'s saturated controllers, for throughput)."""
+    if arg not in (None, *PROFILES):
+        raise BadInput(
+            f"`expert` scripted takes a profile, {' or '.join(PROFILES)}, or nothing (got 'scripted:{arg}')"
+        )
+    if arg == "fast":
+        return ScriptedExpert(env_id)
+    return SmoothScriptedExpert(env_id)

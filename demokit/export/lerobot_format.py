@@ -20,7 +20,7 @@ STORE = "the export folder is the LeRobot dataset root"
 def write_lerobot(plan: ExportPlan, tmp: Path) -> WriteResult:
     """Write the dataset, its statistics (union stats replace LeRobot's own) and its train files."""
     from demokit.converters.lerobot import sort_stats, write_stats
-    from demokit.converters.train_command import write_train_files
+    from demokit.training.train_command import write_train_files
 
     _write_frames(plan, tmp)
     if plan.union is not None:

@@ -18,8 +18,9 @@ from demokit.export.record import export_envelope
 from demokit.export.writers import FORMATS, writer_for
 from demokit.layout import Layout
 from demokit.manifest import Manifest
+from demokit.names import LAYOUT_FILE, MANIFEST_FILE, TRAJECTORY_STEM
 from demokit.outguard import releases_claims
-from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+from demokit.portable import write_manifest
 
 
 @dataclasses.dataclass
@@ -95,7 +96,7 @@ def _write(plan: ExportPlan, tmp: Path) -> Manifest:
     plan.layout.write(tmp / LAYOUT_FILE)
     manifest = export_envelope(plan, written)
     manifest.outputs = output_entries(tmp)
-    manifest.write(tmp / MANIFEST_FILE)
+    write_manifest(manifest, tmp / MANIFEST_FILE)
     return manifest
 
 
@@ -126,8 +127,6 @@ def quiet_env() -> None:
 # --- workspaces -----------------------------------------------------------------------------------------
 def workspace_splits(ws) -> list[tuple[str, str, Path]]:
     """(env_id, split name, trajectory .h5) of every split in a workspace, sorted."""
-    from demokit.workspace import TRAJECTORY_STEM
-
     found = []
     for h5 in sorted(ws.dir("splits").glob(f"*/*/*/{TRAJECTORY_STEM}.h5")):
         split_dir = h5.parent

@@ -8,7 +8,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from demokit.workspace import TRAJECTORY_STEM, Workspace
+from demokit.names import TRAJECTORY_STEM
+from demokit.workspace import Workspace
 
 TASKS = ("PickCube-v1", "PushCube-v1")
 CONTROL_MODE = "pd_ee_delta_pos"

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.names import LAYOUT_FILE, TRAJECTORY_STEM
 from demokit.pipeline.config import (
     CONTROL_MODE,
     GENERATED,
@@ -15,7 +16,7 @@ from demokit.pipeline.config import (
     exists,
 )
 from demokit.pipeline.demos import describe_workspace
-from demokit.workspace import LAYOUT_FILE, TRAJECTORY_STEM, Workspace
+from demokit.workspace import Workspace
 
 
 def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:

@@ -6,8 +6,10 @@ import dataclasses
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.names import WORKSPACE_FILE
 from demokit.pipeline.config import CONTROL_MODE, OBS_MODE, SOURCE_CHOICES, TASKS, PipelineConfig
-from demokit.workspace import WORKSPACE_FILE, Workspace, init_workspace, load_workspace
+from demokit.workspace import Workspace, load_workspace
+from demokit.workspace_init import init_workspace
 
 
 @dataclasses.dataclass(frozen=True)

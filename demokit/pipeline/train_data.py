@@ -17,8 +17,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from demokit.names import TRAJECTORY_STEM, split_dirname
 from demokit.pipeline.config import CONTROL_MODE, GENERATED, OBS_MODE, PipelineConfig
-from demokit.workspace import TRAJECTORY_STEM, Workspace
+from demokit.workspace import Workspace
 
 TRAIN_DATA = "train-data"
 
@@ -48,7 +49,6 @@ def train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
     of demos with two repeated seeds trains on n98)."""
     from demokit.export import export_dataset
     from demokit.splits.subsample import SplitGrid, eligible_episodes, subsample
-    from demokit.workspace import split_dirname
 
     source, seed = train_source(ws, env_id), list(cfg.value("seeds", ws))[0]
     size = train_size(list(cfg.value("sizes", ws)), eligible_episodes(source))

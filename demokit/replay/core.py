@@ -31,13 +31,14 @@ from demokit.execution import LOCAL, ExecutorSpec, MapOptions, executor_for
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest, manifest_beside
 from demokit.manifest_types import ReplayManifest
+from demokit.names import MANIFEST_FILE, trajectory_paths
 from demokit.outguard import releases_claims
+from demokit.portable import write_manifest
 from demokit.progress import bar
 from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, output_entries
 from demokit.validation import open_checked
-from demokit.workspace import MANIFEST_FILE, trajectory_paths
 
 SHARD_TARGET = 4  # shards per file (2 or 4 workers stay busy; each shard pays two env set-ups) ...
 SHARD_MAX = 32  # ... but never more episodes than this in one shard (load balance on long files)
@@ -262,7 +263,7 @@ def replay_file(
             asm = _replay_shards(run, tmp)
             order = {r.episode_id: i for i, r in enumerate(run.records)}
             dropped = sorted(run.dropped + asm.dropped, key=lambda d: order[d["source_id"]])
-            _manifest(run, asm.id_map, dropped, tmp, out).write(tmp / MANIFEST_FILE)
+            write_manifest(_manifest(run, asm.id_map, dropped, tmp, out), tmp / MANIFEST_FILE)
     h5_final, json_final = trajectory_paths(out)
     return ReplayResult(
         out=out,

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from demokit.errors import BadInput
-from demokit.workspace import TRAJECTORY_STEM
+from demokit.names import TRAJECTORY_STEM
 
 MANISKILL = "maniskill"  # `--source maniskill`: ManiSkill's demo folder
 KINDS = ("motionplanning", "teleop", "rl")  # preferred first; other kind folders follow in name order

@@ -13,7 +13,7 @@ from demokit.episode import Episode, EpisodeRecord
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE, Layout
 from demokit.manifest import Manifest
-from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 
 
 class ExportMeta:

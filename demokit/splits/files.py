@@ -11,8 +11,8 @@ import h5py
 from demokit.converters.maniskill import ManiSkillWriter
 from demokit.episode import EpisodeRecord
 from demokit.manifest import file_entry
+from demokit.names import trajectory_paths
 from demokit.sources.maniskill import ManiSkillSource
-from demokit.workspace import trajectory_paths
 
 
 def copy_episodes(

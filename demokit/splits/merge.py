@@ -18,12 +18,13 @@ from demokit.errors import BadInput
 from demokit.hashing import sha256_file
 from demokit.manifest import Manifest, manifest_beside
 from demokit.manifest_types import MergeManifest
+from demokit.names import MANIFEST_FILE, trajectory_paths
 from demokit.outguard import releases_claims
+from demokit.portable import write_manifest
 from demokit.progress import progress
 from demokit.seeds import duplicate_seeds
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
-from demokit.workspace import MANIFEST_FILE, trajectory_paths
 
 MUST_MATCH = ("env_id", "control_mode", "obs_mode")
 
@@ -158,7 +159,7 @@ def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> 
         with atomic_dir(out, force=force) as tmp:
             items = progress(plan.items, len(plan.items), "merge")
             copy_episodes(tmp, sources[0].env_info, items, source_type, desc)
-            _manifest(sources, plan, tmp, out).write(tmp / MANIFEST_FILE)
+            write_manifest(_manifest(sources, plan, tmp, out), tmp / MANIFEST_FILE)
     h5, js = trajectory_paths(out)
     return MergeResult(out, h5, js, out / MANIFEST_FILE, len(plan.items), plan.inputs, plan.dups, plan.across)
 

@@ -13,8 +13,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.names import TRAJECTORY_STEM
 from demokit.sources.maniskill import read_env_info, trajectory_pair
-from demokit.workspace import TRAJECTORY_STEM, Workspace, find_workspace
+from demokit.workspace import Workspace, find_workspace
 
 
 def workspace_demos(ws: Workspace) -> list[tuple[str, str, Path]]:

@@ -18,12 +18,13 @@ from demokit.errors import BadInput
 from demokit.hashing import sha256_file
 from demokit.manifest import manifest_beside, stack_versions
 from demokit.manifest_types import SplitManifest
+from demokit.names import MANIFEST_FILE, split_dirname, val_dirname
 from demokit.outguard import guard_outputs, releases_claims
+from demokit.portable import write_manifest
 from demokit.progress import progress
 from demokit.sources.maniskill import ManiSkillSource, trajectory_pair
 from demokit.splits.files import check_selected, copy_episodes, open_for_copy, output_entries
 from demokit.splits.plan import METHOD, Eligibility, SeedPlan, eligible, plan_seed
-from demokit.workspace import MANIFEST_FILE, split_dirname, val_dirname
 
 
 @dataclasses.dataclass
@@ -205,7 +206,7 @@ def _write_split(job: _Job, t: _Target, grid: SplitGrid, force: bool) -> None:
             versions=job.versions,
         )
         m.outputs = output_entries(tmp, folder)
-        m.write(tmp / MANIFEST_FILE)
+        write_manifest(m, tmp / MANIFEST_FILE)
 
 
 def _results(job: _Job, role: str, n: int, plan: SeedPlan, ids: list[int], folder: Path) -> dict[str, Any]:

@@ -10,8 +10,8 @@ from typing import Any
 
 from demokit.errors import OutputExists
 from demokit.hashing import sha256_file
+from demokit.names import MANIFEST_FILE
 from demokit.study.config import Condition, StudyConfig
-from demokit.workspace import MANIFEST_FILE
 
 
 def _slug(s: str) -> str:

@@ -12,10 +12,10 @@ from pathlib import Path
 from typing import Any
 
 from demokit.errors import BadInput, DemokitError
+from demokit.names import MANIFEST_FILE
 from demokit.study.config import StudyConfig
 from demokit.study.eval_child import run_spec, spec_entry
 from demokit.study.evals import EvalJob, run_evals, run_is_done, splits
-from demokit.workspace import MANIFEST_FILE
 
 
 def import_before_threads() -> None:

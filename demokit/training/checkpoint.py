@@ -20,7 +20,7 @@ from typing import Any
 from demokit.errors import BadInput
 from demokit.layout import Layout
 from demokit.manifest import Manifest
-from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 
 LEROBOT_DIR = "lerobot"
 CHECKPOINTS_DIR = "checkpoints"  # lerobot.utils.constants.CHECKPOINTS_DIR

@@ -25,7 +25,7 @@ from demokit.manifest_types import (
     table_env_ids,
     typed_chain,
 )
-from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 
 
 def nearest_value(m: Manifest | None, field: str) -> Any:
@@ -173,7 +173,7 @@ def _episode_lengths(root: Path, repo_id: str) -> list[int]:
 
 def check_finite_dataset(root: Path) -> None:
     """Refuse an export whose normalization stats hold a NaN or Inf (LeRobot would train on them and print a
-    NaN loss). The frames themselves are checked by the export gate, ``validation.check_dataset``."""
+    NaN loss). The frames themselves are checked by the export gate, ``registry.check_dataset``."""
     stats = root / "meta" / "stats.json"
     if not stats.is_file():
         return

@@ -22,6 +22,8 @@ from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput, DemokitError, Unavailable
 from demokit.manifest import stack_versions
 from demokit.manifest_types import TrainingManifest
+from demokit.names import LAYOUT_FILE, MANIFEST_FILE
+from demokit.portable import write_manifest
 from demokit.training.checkpoint import (
     COMMAND_FILE,
     LEROBOT_DIR,
@@ -43,8 +45,7 @@ from demokit.training.presets import (
     preset,
     warmup_steps,
 )
-from demokit.validation import check_dataset
-from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+from demokit.registry import check_dataset
 
 POLICIES = ("diffusion",)
 DEVICES = ("cpu", "cuda")
@@ -256,7 +257,7 @@ def _write_run_files(run: Path, cfg: TrainConfig, data: DatasetFacts, source, ou
     if data.layout is not None:
         shutil.copyfile(data.root / LAYOUT_FILE, run / LAYOUT_FILE)
     m = _manifest(cfg, data, source, outcome, lerobot_cmd)
-    m.write(run / MANIFEST_FILE)
+    write_manifest(m, run / MANIFEST_FILE)
 
 
 def _manifest(cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome, lerobot_cmd: str):

@@ -169,7 +169,7 @@ def test_cli_json_strict_and_report_file(tmp_path, run_cli):
 
 
 def test_cli_report_goes_to_workspace_audits(tmp_path, run_cli, monkeypatch, clean):
-    from demokit.workspace import init_workspace
+    from demokit.workspace_init import init_workspace
 
     ws = init_workspace(tmp_path / "ws", ["PickCube-v1"])
     data = ws.demo_dir("PickCube-v1", "clean")

@@ -9,7 +9,7 @@ from huggingface_hub import DatasetCard
 from demokit.audit import audit_dataset
 from demokit.cards import write_card
 from demokit.layout import layout_for
-from demokit.sources import open_source
+from demokit.registry import open_source
 from demokit.viz import write_recording
 
 BOTH = ["PickCube-v1", "PushCube-v1"]

@@ -11,6 +11,7 @@ from huggingface_hub import DatasetCard
 from demokit.cards import write_card
 from demokit.layout import layout_for
 from demokit.manifest import Manifest
+from demokit.portable import write_manifest
 
 SPLIT_IDS = [3, 17, 5, 8, 9, 10, 11, 40]
 
@@ -90,7 +91,7 @@ def dataset(tmp_path):
     export.add_parent(split)
     folder = tmp_path / "push-n8-seed0"
     folder.mkdir()
-    export.write(folder / "manifest.json")
+    write_manifest(export, folder / "manifest.json")
     return folder, export, lay
 
 
@@ -131,7 +132,7 @@ def test_same_manifests_same_bytes(dataset, tmp_path):
 
 def test_audit_summary_from_workspace_report(dataset, tmp_path, monkeypatch):
     from demokit.audit import workspace_report_path
-    from demokit.workspace import init_workspace
+    from demokit.workspace_init import init_workspace
 
     folder, export, _ = dataset
     ws = init_workspace(tmp_path / "ws", ["PushCube-v1"])

@@ -204,7 +204,7 @@ def test_inside_a_workspace_seeds_skip_the_workspace_demos_and_out_defaults(tmp_
     """The fixture is a workspace source: generation from seed 8 skips every seed it uses."""
     from fixture_files import PUSH
 
-    from demokit.workspace import init_workspace
+    from demokit.workspace_init import init_workspace
 
     used = {e["episode_seed"] for e in json.loads(PUSH.with_suffix(".json").read_text())["episodes"]}
     free = [s for s in range(8, 200) if s not in used][:2]
@@ -224,7 +224,7 @@ def test_run_inside_a_workspace_with_out_elsewhere_still_skips_its_seeds(tmp_pat
     from fixture_files import PUSH
 
     from demokit.experts.generate import reserved_seeds
-    from demokit.workspace import init_workspace
+    from demokit.workspace_init import init_workspace
 
     used = {e["episode_seed"] for e in json.loads(PUSH.with_suffix(".json").read_text())["episodes"]}
     ws = init_workspace(tmp_path / "ws", [ENV], [str(PUSH)])

@@ -28,7 +28,7 @@ from demokit.errors import BadInput, OutputExists
 from demokit.export import export_dataset, mixture_repeats
 from demokit.layout import ENV_STATE, STATE, Layout
 from demokit.manifest import Manifest
-from demokit.sources import open_source
+from demokit.registry import open_source
 from demokit.sources.lerobot import LeRobotSource
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.sources.zarr_store import ZarrSource
@@ -326,7 +326,7 @@ def test_workspace_exports_every_split_with_one_layout_and_union_stats(tmp_path_
     import shutil
 
     from demokit.export import export_workspace
-    from demokit.workspace import init_workspace
+    from demokit.workspace_init import init_workspace
 
     ws = init_workspace(tmp_path / "ws", UNION)
     for env_id in UNION:

@@ -11,7 +11,7 @@ import zarr
 from exports_helpers import CONTROL_MODE, state_replay
 
 from demokit.export.hold import hold_action
-from demokit.sources import open_source
+from demokit.registry import open_source
 
 HOLD = 5
 

@@ -6,7 +6,7 @@ import numpy as np
 from fixture_files import PICK, PUSH, write_subset
 
 from demokit.hashing import sha256_file
-from demokit.sources import open_source
+from demokit.registry import open_source
 from demokit.sources.maniskill import ManiSkillSource
 
 

@@ -12,8 +12,8 @@ from fixture_files import PICK, PUSH, write_subset
 
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
+from demokit.names import split_dirname, val_dirname
 from demokit.splits import SplitGrid, parse_int_list, subsample
-from demokit.workspace import split_dirname, val_dirname
 
 SIZES, SEEDS = (25, 50, 100), range(5)
 
@@ -169,7 +169,7 @@ def test_existing_output_needs_force(run_cli, tmp_path):
 
 
 def test_workspace_defaults(run_cli, tmp_path, monkeypatch):
-    from demokit.workspace import init_workspace
+    from demokit.workspace_init import init_workspace
 
     ws = init_workspace(tmp_path / "ws", ["PickCube-v1"])
     write_subset(PICK, ws.demo_dir("PickCube-v1", "mp") / "trajectory.h5", list(range(30)))

@@ -9,7 +9,7 @@ from fixture_files import PICK, write_subset
 from vizaudit_data import edit_copy
 
 from demokit.layout import layout_for
-from demokit.sources import open_source
+from demokit.registry import open_source
 from demokit.viz import write_recording
 
 
@@ -130,7 +130,7 @@ def test_default_out_in_a_workspace_is_beside_the_audit(state_obs, tmp_path, mon
     """Inside a workspace, `demokit viz PATH` writes audits/<dataset>.rrd (the README's spec), else ./."""
     import shutil
 
-    from demokit.workspace import init_workspace
+    from demokit.workspace_init import init_workspace
 
     ws = init_workspace(tmp_path / "ws", ["PushCube-v1"])
     folder = ws.demo_dir("PushCube-v1", "mini")

@@ -1,0 +1,98 @@
+"""The format registry: which reader opens a dataset path, and the checks of any dataset through it.
+
+Each format registers a detector (``demokit.sources.formats``: told from the files alone) and an opener:
+ManiSkill files open through ``demokit.validation.open_consistent`` (the header fits ManiSkill, the ``.json``
+and ``.h5`` agree), LeRobot and zarr exports through their readers in ``demokit.sources``. This module sits
+above both, so the readers never import the checks that read them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable
+from pathlib import Path
+
+from demokit.errors import BadInput
+from demokit.problem import Problem, raise_first
+from demokit.sources.formats import Source, export_format, is_lerobot, is_maniskill, is_zarr
+from demokit.sources.lerobot import LeRobotSource
+from demokit.sources.zarr_store import ZarrSource
+from demokit.validation import open_consistent, validate
+
+__all__ = ["check_dataset", "claimed", "open_source", "register_source", "validate_dataset"]
+
+# format -> (detector, opener); a new format registers here.
+_SOURCES: dict[str, tuple[Callable[[Path], bool], Callable[[Path], Source]]] = {}
+
+
+def register_source(fmt: str, detect: Callable[[Path], bool], opener: Callable[[Path], Source]) -> None:
+    _SOURCES[fmt] = (detect, opener)
+
+
+def check_readable(path: Path | str) -> bool:
+    """Open and close the dataset at ``path`` when a format claims it (BadInput if it is broken);
+    False when no format does (e.g. a folder holding only manifests)."""
+    p = Path(path)
+    for detect, opener in _SOURCES.values():
+        if p.exists() and detect(p):
+            opener(p).close()
+            return True
+    return False
+
+
+def claimed(path: Path | str) -> bool:
+    """Whether a format reads ``path`` (it exists and a detector claims it)."""
+    p = Path(path)
+    return p.exists() and any(detect(p) for detect, _ in _SOURCES.values())
+
+
+def open_source(path: Path | str) -> Source:
+    """Open any supported dataset path as an Episode source."""
+    p = Path(path)
+    if not p.exists() and not p.with_suffix(".h5").exists():
+        raise BadInput(f"{p}: no such file or directory")
+    for detect, opener in _SOURCES.values():
+        if detect(p):
+            return opener(p)
+    raise BadInput(
+        f"{p}: not a dataset demokit can read (ManiSkill .h5/.json, LeRobot export or zarr export)"
+    )
+
+
+register_source("maniskill", is_maniskill, open_consistent)
+register_source("lerobot", is_lerobot, LeRobotSource)
+register_source("zarr", is_zarr, ZarrSource)
+
+
+def validate_dataset(path: Path | str, check_data: bool = True) -> list[Problem]:
+    """``validation.validate`` for any dataset demokit reads: a ManiSkill file, or a zarr or LeRobot export
+    (opened by its reader, which checks the store, then every episode read through the export's schema
+    check)."""
+    p = Path(path)
+    if export_format(p) is None:
+        try:
+            return validate(p, check_data)
+        except BadInput as e:
+            return [Problem.of(p, e)]
+    try:
+        src = open_source(p)
+    except BadInput as e:
+        return [Problem.of(p, e)]
+    probs: list[Problem] = []
+    with contextlib.closing(src):
+        for i in src.ids if check_data else []:
+            try:
+                src.read(i)
+            except BadInput as e:
+                probs.append(Problem.of(p, e))
+    return probs
+
+
+def check_dataset(path: Path | str) -> bool:
+    """BadInput with the first problem ``validate_dataset`` finds; False where no format claims ``path``
+    (e.g. a folder holding only manifests), True for a sound dataset."""
+    if not claimed(path):
+        return False
+    probs = validate_dataset(path)
+    raise_first(probs)
+    return True
