@@ -28,9 +28,7 @@ from pathlib import Path
 from results_md import write_result
 
 ROOT = Path(__file__).resolve().parents[1]
-FIXTURE = (
-    ROOT / "demos" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
-)
+FIXTURE = ROOT / "demos" / "maniskill" / "PickCube-v1" / "motionplanning" / "trajectory.h5"
 CASES = ("lerobot_docs_loop", "demokit_lerobot", "demokit_lerobot_w2", "zarr_direct", "demokit_zarr")
 
 
@@ -74,9 +72,9 @@ def case_lerobot_docs_loop(path: Path, out: Path) -> int:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from demokit.converters.lerobot import lerobot_features
-    from demokit.export.lerobot_format import _quiet
+    from demokit.export.lerobot_format import quiet_datasets
 
-    _quiet()
+    quiet_datasets()
     ds, frames = None, 0
     for layout, fr in _packed(path):
         if ds is None:

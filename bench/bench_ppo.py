@@ -42,7 +42,7 @@ def sim_rate(env_id: str, control_mode: str, steps: int = 1000) -> float:
 
 def evaluate(path: Path, n: int, env_id: str, control_mode: str, train_seeds: list[int]) -> dict:
     """Success over ``n`` evaluation seeds of an expert folder, or of a bare snapshot zip (``--snapshot``)."""
-    from demokit.experts.ppo import _summarize, evaluate_policy, load_model, read_expert_folder
+    from demokit.experts.ppo import evaluate_policy, load_model, read_expert_folder, summarize_rows
     from demokit.layout import layout_for
     from demokit.seeds import eval_seeds
 
@@ -59,7 +59,7 @@ def evaluate(path: Path, n: int, env_id: str, control_mode: str, train_seeds: li
     t = time.time()
     rows = evaluate_policy(load_model(model_path), env_id, layout, control_mode, seeds)
     return {
-        **_summarize(rows),
+        **summarize_rows(rows),
         "episodes": len(rows),
         "seeds": f"{seeds[0]}..{seeds[-1]}",
         "env_id": env_id,

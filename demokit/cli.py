@@ -14,7 +14,7 @@ import click
 from demokit import __version__
 from demokit.cli_util import flag_message
 from demokit.errors import EXIT_BAD_INPUT, DemokitError
-from demokit.manifest import cli_argv, set_cli_argv
+from demokit.manifest import set_cli_argv
 from demokit.outpaths import one_line
 
 # name -> (module, short help). Each module defines ``command``, a click command.
@@ -91,10 +91,10 @@ def invoked_command(args: list[str]) -> click.Command | None:
     return None if cmd is cli else cmd
 
 
-def _one_line(text: str, args: list[str] | None = None) -> str:
+def _one_line(text: str, args: list[str]) -> str:
     """An error message on one line, printable in UTF-8: the paths given on the command line that hold a
     character that is not printable (a newline) quoted (``outpaths.one_line``), white space runs as one."""
-    text = one_line(text, cli_argv() if args is None else args)
+    text = one_line(text, args)
     try:
         raw = text.encode("utf-8", "surrogateescape")
     except UnicodeEncodeError:
@@ -102,12 +102,13 @@ def _one_line(text: str, args: list[str] | None = None) -> str:
     return " ".join(raw.decode("utf-8", "backslashreplace").split())
 
 
-def _usage_line(e: click.ClickException) -> str:
-    """A click usage error as one line: the command, the problem and where the help is."""
+def _usage_line(e: click.ClickException, argv: list[str]) -> str:
+    """A click usage error as one line: the command, the problem and where the help is (``argv``: the
+    command line, ``demokit`` first)."""
     ctx = getattr(e, "ctx", None)
     where = ctx.command_path if ctx is not None else "demokit"
     hint = f" (see '{where} --help')" if isinstance(e, click.UsageError) and ctx is not None else ""
-    return f"{where}: error: {_one_line(e.format_message())}{hint}"
+    return f"{where}: error: {_one_line(e.format_message(), argv)}{hint}"
 
 
 def _error_line(message: str) -> str:
@@ -128,13 +129,13 @@ def main(argv: list[str] | None = None) -> int:
 
     allow_fork(next((a for a in args if not a.startswith("-")), "") in FORKING_COMMANDS)
     try:
-        rv = cli.main(args=args, prog_name="demokit", standalone_mode=False)
+        rv = cli.main(args=args, prog_name="demokit", standalone_mode=False, obj={"argv": ["demokit", *args]})
     except click.exceptions.Exit as e:
         return int(e.exit_code)
     except click.ClickException as e:
         if debug:
             raise
-        click.echo(_usage_line(e), err=True)
+        click.echo(_usage_line(e, ["demokit", *args]), err=True)
         return EXIT_BAD_INPUT
     except click.Abort:
         click.echo("demokit: aborted", err=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 from collections.abc import Sequence
 from typing import Any, TypeVar
 
@@ -103,14 +104,21 @@ def print_table(rows: Sequence[Sequence[Any]], headers: Sequence[str], title: st
 
 
 def print_json(obj: Any) -> None:
-    from demokit.manifest import _json_default
+    from demokit.manifest import json_default
 
-    click.echo(json.dumps(obj, indent=2, default=_json_default))
+    click.echo(json.dumps(obj, indent=2, default=json_default))
+
+
+def command_argv() -> list[str]:
+    """The running command's line, ``demokit`` first, as ``demokit.cli.main`` passed it to click (``sys.argv``
+    where no demokit command runs)."""
+    ctx = click.get_current_context(silent=True)
+    obj = ctx.find_root().obj if ctx is not None else None
+    return list(obj["argv"]) if isinstance(obj, dict) and "argv" in obj else list(sys.argv)
 
 
 def summary(line: str) -> None:
     """The short closing line every long command prints (on one line: ``outpaths.one_line``)."""
-    from demokit.manifest import cli_argv
     from demokit.outpaths import one_line
 
-    click.secho(one_line(line, cli_argv()), fg="green", err=True)
+    click.secho(one_line(line, command_argv()), fg="green", err=True)

@@ -16,7 +16,7 @@ from functools import lru_cache
 from typing import Any
 
 from demokit.errors import BadInput
-from demokit.sim import _cached, _import_registry, check_env_id, make_env
+from demokit.sim import cached_fact, check_env_id, import_registry, make_env
 
 # obs modes ManiSkill's parse_obs_mode_to_struct (3.0.1) takes by name; any other is textures joined by "+"
 _NAMED_OBS = ("rgbd", "pointcloud", "sensor_data")
@@ -24,7 +24,7 @@ _STATE_PARTS = ("state", "state_dict", "none")
 
 
 def _registry_modes(env_id: str) -> dict[str, Any]:
-    _import_registry()
+    import_registry()
     from mani_skill.envs.utils.observations import ALL_VISUAL_TEXTURES
     from mani_skill.utils.registration import REGISTERED_ENVS
 
@@ -73,7 +73,7 @@ def _built_control_modes(env_id: str) -> tuple[Any, list[str]]:
 def env_modes(env_id: str) -> dict[str, Any]:
     """``{"robot", "control_modes" (the default first), "obs_modes", "textures"}`` of ``env_id``."""
     check_env_id(env_id)
-    return dict(_cached(f"env_modes-{env_id}", lambda: _registry_modes(env_id)))
+    return dict(cached_fact(f"env_modes-{env_id}", lambda: _registry_modes(env_id)))
 
 
 def robot_of(env_id: str) -> str:

@@ -20,21 +20,10 @@ from typing import Any
 
 from demokit.errors import BadInput
 from demokit.hashing import sha256_path
+from demokit.manifest_types.base import MANIFEST_SCHEMA, TypedManifest
+from demokit.manifest_types.chain import KINDS
 from demokit.names import MANIFEST_FILE
 
-MANIFEST_SCHEMA = 2  # 2: written from the typed manifests (demokit.manifest_types); 1 loads the same way
-MANIFEST_KINDS = (
-    "generation",
-    "replay",
-    "merge",
-    "split",
-    "export",
-    "training",
-    "evaluation",
-    "expert",
-    "audit",
-    "source",  # a ManiSkill file no demokit command wrote, described from the file alone (demokit.cards.raw)
-)
 _VERSIONED = (
     "demokit",
     "mani-skill",
@@ -74,11 +63,6 @@ def set_cli_argv(argv: list[str] | None) -> None:
     _CLI_ARGV = None if argv is None else ["demokit", *argv]
 
 
-def cli_argv() -> list[str]:
-    """The arguments of the running command (``sys.argv`` outside ``demokit.cli.main``)."""
-    return list(_CLI_ARGV) if _CLI_ARGV is not None else list(sys.argv)
-
-
 def current_command() -> str:
     """The command line that is running, as a user would retype it. The program is always ``demokit``:
     the path it was started from (a console script, ``python -m``, a script calling the library) is the
@@ -112,7 +96,8 @@ def file_entry(path: Path | str, role: str = "input") -> dict[str, str]:
 
 @dataclasses.dataclass
 class Manifest:
-    """What made one artifact. ``kind`` is one of MANIFEST_KINDS."""
+    """What made one artifact. ``kind`` is one of ``manifest_types.KINDS``; ``Manifest.of`` wraps a typed
+    manifest."""
 
     kind: str
     parameters: dict[str, Any] = dataclasses.field(default_factory=dict)
@@ -128,8 +113,13 @@ class Manifest:
     paths: str = ""  # what the paths in the file are relative to (demokit.portable); "" in older manifests
 
     def __post_init__(self) -> None:
-        if self.kind not in MANIFEST_KINDS:
+        if self.kind not in KINDS:
             raise ValueError(f"unknown manifest kind {self.kind!r}")
+
+    @classmethod
+    def of(cls, body: TypedManifest, **envelope: Any) -> Manifest:
+        """The envelope of a typed manifest (``envelope``: inputs, parents, outputs, versions, command ...)."""
+        return cls(kind=body.KIND, **body.sections(), **envelope)
 
     def add_input(self, path: Path | str, role: str = "input") -> None:
         self.inputs.append(file_entry(path, role))
@@ -203,7 +193,7 @@ def dumps_readable(obj: Any, depth: int = 3, _indent: str = "") -> str:
     flat = isinstance(obj, list | tuple) and all(type(v) in _LEAVES for v in obj)  # ids, seeds: one line
     empty = isinstance(obj, dict | list | tuple) and not obj
     if depth == 0 or not isinstance(obj, dict | list | tuple) or empty or flat:
-        return json.dumps(obj, default=_json_default)
+        return json.dumps(obj, default=json_default)
     inner = _indent + "  "
     if isinstance(obj, dict):
         items = [
@@ -214,7 +204,7 @@ def dumps_readable(obj: Any, depth: int = 3, _indent: str = "") -> str:
     return "[\n" + ",\n".join(items) + "\n" + _indent + "]"
 
 
-def _json_default(obj: Any) -> Any:
+def json_default(obj: Any) -> Any:
     try:
         import numpy as np
 

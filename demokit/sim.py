@@ -25,7 +25,7 @@ def quiet_imports() -> None:
     logger.setLevel(logging.ERROR)
 
 
-def _cached(name: str, derive) -> Any:
+def cached_fact(name: str, derive) -> Any:
     """``derive()``, remembered on disk per installed ManiSkill version (``$DEMOKIT_CACHE/sim/``)."""
     return diskcache.cached_json(versioned_cache("sim", name), derive)
 
@@ -37,7 +37,7 @@ def versioned_cache(folder: str, name: str) -> Path:
     return diskcache.root() / folder / f"{name}-mani_skill-{version('mani-skill')}.json"
 
 
-def _import_registry() -> list[str]:
+def import_registry() -> list[str]:
     quiet_imports()
     import mani_skill.envs  # noqa: F401  (registers the envs)
     from mani_skill.utils.registration import REGISTERED_ENVS
@@ -48,7 +48,7 @@ def _import_registry() -> list[str]:
 @lru_cache(maxsize=1)
 def registered_envs() -> frozenset[str]:
     """ManiSkill's env ids (importing ManiSkill takes seconds: the list is remembered per version)."""
-    return frozenset(_cached("registered_envs", _import_registry))
+    return frozenset(cached_fact("registered_envs", import_registry))
 
 
 def check_env_id(env_id: str, where: str = "") -> None:
@@ -63,12 +63,12 @@ def env_spec(env_id: str) -> dict[str, Any]:
     check_env_id(env_id)
 
     def derive() -> dict[str, Any]:
-        _import_registry()
+        import_registry()
         from mani_skill.utils.registration import REGISTERED_ENVS
 
         return {"max_episode_steps": REGISTERED_ENVS[env_id].max_episode_steps}
 
-    return _cached(f"env_spec-{env_id}", derive)
+    return cached_fact(f"env_spec-{env_id}", derive)
 
 
 def make_env(
@@ -82,7 +82,7 @@ def make_env(
 ):
     """A single CPU ManiSkill env (gymnasium API), raising BadInput on an unknown id or mode."""
     check_env_id(env_id)
-    _import_registry()  # registers ManiSkill's envs with gymnasium
+    import_registry()  # registers ManiSkill's envs with gymnasium
     import gymnasium as gym
 
     kw: dict[str, Any] = {

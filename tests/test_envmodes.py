@@ -60,9 +60,10 @@ def test_generate_refuses_bad_modes_before_the_expert_runs(run_cli, tmp_path, no
 
 def test_eval_refuses_a_policy_whose_control_mode_the_env_lacks(tmp_path, no_simulator):
     from demokit.evaluation.evaluate import EvalConfig, eval_plan
+    from demokit.manifest import Manifest
     from demokit.manifest_types import ExportManifest
 
-    m = ExportManifest(control_mode="pd_bogus", layout={}).to_manifest()
+    m = Manifest.of(ExportManifest(control_mode="pd_bogus", layout={}))
     ckpt = types.SimpleNamespace(layout=object(), manifest=m, run_dir=tmp_path, pretrained=tmp_path)
     import demokit.evaluation.evaluate as ev
 

@@ -60,7 +60,7 @@ def test_old_manifest_renders_the_same_card_facts(name):
 @pytest.mark.parametrize("name", OLD)
 def test_typed_round_trip_keeps_every_key(name):
     m = _read(name)
-    again = typed(m).to_manifest()
+    again = Manifest.of(typed(m))
     assert again.schema == MANIFEST_SCHEMA
     defaults = type(typed(m))().sections()
     for section in ("parameters", "seeds", "results"):
@@ -81,7 +81,7 @@ def test_a_newer_schema_is_refused():
 def test_seeds_are_reserved_by_field_not_by_key_name():
     """An integer under some other key (a count, a renamed field) is not a seed any more."""
     gen = GenerationManifest(n=7, start=100, attempted=[100, 101], failed=[101], max_attempts=9)
-    m = gen.to_manifest()
+    m = Manifest.of(gen)
     m.seeds["unrelated"] = 5  # not a field of the kind: never reserved
     assert reserved_seeds(m) == {100, 101}
     assert ExportManifest(mix=None, workers=3).reserved_seeds() == set()
@@ -90,8 +90,8 @@ def test_seeds_are_reserved_by_field_not_by_key_name():
 
 
 def test_reserved_seeds_cover_the_chain():
-    replay = ReplayManifest(episode_seeds=[1, 2], dropped=[{"episode_seed": 9}]).to_manifest()
-    train = TrainingManifest(training_seed=1000, control_mode="pd_joint_pos", fps=20.0).to_manifest()
+    replay = Manifest.of(ReplayManifest(episode_seeds=[1, 2], dropped=[{"episode_seed": 9}]))
+    train = Manifest.of(TrainingManifest(training_seed=1000, control_mode="pd_joint_pos", fps=20.0))
     train.add_parent(replay)
     assert reserved_seeds(train) == {1, 2, 9, 1000}
     assert nearest_value(train, "control_mode") == "pd_joint_pos"

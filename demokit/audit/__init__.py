@@ -44,11 +44,11 @@ def workspace_report_path(path: Path | str) -> Path | None:
 
 def write_report(report: AuditReport, out: Path | str, force: bool = False) -> Path:
     from demokit.atomic import atomic_file
-    from demokit.manifest import _json_default
+    from demokit.manifest import json_default
 
     out = Path(out)
     with atomic_file(out, force=force, inputs=[report.path]) as tmp:
-        tmp.write_text(json.dumps(report.to_dict(), indent=2, default=_json_default) + "\n")
+        tmp.write_text(json.dumps(report.to_dict(), indent=2, default=json_default) + "\n")
     return out
 
 

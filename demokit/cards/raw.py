@@ -37,20 +37,25 @@ def raw_manifest(path: Path | str) -> Manifest:
             for r, n in zip(src.records, lengths, strict=True)
         ]
         dups = duplicate_seeds((r.episode_id, r.episode_seed) for r in src.records)
-        m = SourceManifest(
-            env_id=src.env_id,
-            control_mode=src.control_mode,
-            obs_mode=src.obs_mode,
-            episodes=len(table),
-            frames=sum(lengths),
-            file_control_mode=src.control_mode,
-            obs_modes=[src.obs_mode or "none"],
-            source_type=src.header.source_type or "unknown",
-            sim_backend=src.sim_backend or "unknown",
-            duplicate_seeds={str(s): ids for s, ids in dups.items()},
-            provenance="unknown (no demokit manifest)",
-            episode_table=table,
-        ).to_manifest(command="unknown (no demokit manifest)", versions={}, created_at="unknown")
+        m = Manifest.of(
+            SourceManifest(
+                env_id=src.env_id,
+                control_mode=src.control_mode,
+                obs_mode=src.obs_mode,
+                episodes=len(table),
+                frames=sum(lengths),
+                file_control_mode=src.control_mode,
+                obs_modes=[src.obs_mode or "none"],
+                source_type=src.header.source_type or "unknown",
+                sim_backend=src.sim_backend or "unknown",
+                duplicate_seeds={str(s): ids for s, ids in dups.items()},
+                provenance="unknown (no demokit manifest)",
+                episode_table=table,
+            ),
+            command="unknown (no demokit manifest)",
+            versions={},
+            created_at="unknown",
+        )
         m.inputs.append({"path": str(src.h5_path), "sha256": src.sha256, "role": "trajectory"})
     return m
 

@@ -6,8 +6,8 @@ from pathlib import Path
 from typing import Any
 
 from demokit.cards.context import card_context
-from demokit.training.train_command import train_command
 from demokit.manifest import Manifest
+from demokit.training.train_command import train_command
 
 TEMPLATE = Path(__file__).with_name("TEMPLATE.md")
 DEFAULT_LICENSE = "apache-2.0"  # ManiSkill3's license; the fixtures are generated with it

@@ -2,9 +2,8 @@ from __future__ import annotations
 
 import click
 
-from demokit.cli_util import json_option, print_json, summary
+from demokit.cli_util import command_argv, json_option, print_json, summary
 from demokit.errors import EXIT_BAD_INPUT
-from demokit.manifest import cli_argv
 from demokit.outpaths import one_line, shown
 from demokit.registry import validate_dataset
 
@@ -26,10 +25,10 @@ def command(path: str, no_data: bool, as_json: bool) -> int:
         print_json([p.__dict__ for p in problems])
     else:
         for p in problems:  # the report: every problem, on stdout, one line each
-            click.echo(one_line(p.line(), cli_argv()))
+            click.echo(one_line(p.line(), command_argv()))
     if problems:  # and the one line of the bad-input standard on stderr
         more = f" (and {len(problems) - 1} more problems, listed on stdout)" if len(problems) > 1 else ""
-        click.echo(one_line(problems[0].line() + more, cli_argv()), err=True)
+        click.echo(one_line(problems[0].line() + more, command_argv()), err=True)
         return EXIT_BAD_INPUT
     summary(f"{shown(path)}: valid" + (" and matches its manifest" if manifest is not None else ""))
     return 0

@@ -38,7 +38,7 @@ class StepResult:
     success: np.ndarray  # (K,) bool
 
 
-def _make(spec: EnvSpec):
+def make_spec_env(spec: EnvSpec):
     from demokit.sim import make_env
 
     env = make_env(
@@ -66,14 +66,14 @@ def _make(spec: EnvSpec):
     return env
 
 
-def _flat(x) -> np.ndarray:
+def flat_array(x) -> np.ndarray:
     x = x.cpu().numpy() if hasattr(x, "cpu") else np.asarray(x)
     return np.asarray(x, dtype=np.float32).reshape(-1)
 
 
-def _flag(info: dict[str, Any], key: str) -> bool:
+def info_flag(info: dict[str, Any], key: str) -> bool:
     v = info.get(key, False)
-    return bool(_flat(v)[0]) if hasattr(v, "reshape") or hasattr(v, "cpu") else bool(v)
+    return bool(flat_array(v)[0]) if hasattr(v, "reshape") or hasattr(v, "cpu") else bool(v)
 
 
 def _serve(conn, spec: EnvSpec) -> None:
@@ -84,7 +84,7 @@ def _serve(conn, spec: EnvSpec) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     single_thread_worker()
     try:
-        env = _make(spec)
+        env = make_spec_env(spec)
         conn.send(("ready", int(env.action_space.shape[-1])))
     except BaseException as e:  # the parent turns this into one line
         conn.send(("error", _describe(e)))
@@ -94,10 +94,10 @@ def _serve(conn, spec: EnvSpec) -> None:
             cmd, arg = conn.recv()
             if cmd == "reset":
                 obs, _ = env.reset(seed=int(arg))
-                conn.send(("ok", _flat(obs)))
+                conn.send(("ok", flat_array(obs)))
             elif cmd == "step":
                 obs, reward, _, _, info = env.step(arg)
-                conn.send(("ok", (_flat(obs), float(_flat(reward)[0]), _flag(info, "success"))))
+                conn.send(("ok", (flat_array(obs), float(flat_array(reward)[0]), info_flag(info, "success"))))
             else:
                 break
     except BaseException as e:

@@ -54,7 +54,9 @@ class EvalConfig:
     device: str = "cpu"
     sampler: str = DEFAULT_SAMPLER
     inference_steps: int | None = DEFAULT_INFERENCE_STEPS
-    action_steps: int | None = None  # actions executed per predicted chunk (None: the policy's n_action_steps)
+    action_steps: int | None = (
+        None  # actions executed per predicted chunk (None: the policy's n_action_steps)
+    )
     precision: str = "float32"  # "float64": per-seed results exactly independent of envs, slower policy
     force: bool = False
     executor: ExecutorSpec = LOCAL  # the envs as local worker processes or as Ray actors
@@ -212,23 +214,25 @@ def _report(
 
 
 def _manifest(ckpt: Checkpoint, cfg: EvalConfig, plan, report: dict[str, Any]) -> Manifest:
-    m = EvaluationManifest(
-        env_id=cfg.env_id,
-        control_mode=plan["control_mode"],
-        obs_mode="state",
-        sim_backend="physx_cpu",
-        max_episode_steps=plan["max_steps"],
-        max_episode_steps_source=plan["max_steps_source"],
-        episodes=cfg.episodes,
-        device=cfg.device,
-        sampler=report["sampler"],
-        precision=cfg.precision,
-        envs=report["envs"],
-        policy=str(ckpt.pretrained),
-        recorded="every rollout, failures included (ManiSkill RecordEpisode)",
-        episode_seeds=plan["seeds"],
-        **{k: report[k] for k in ("success_once", "success_at_end", "episode_length")},
-    ).to_manifest()
+    m = Manifest.of(
+        EvaluationManifest(
+            env_id=cfg.env_id,
+            control_mode=plan["control_mode"],
+            obs_mode="state",
+            sim_backend="physx_cpu",
+            max_episode_steps=plan["max_steps"],
+            max_episode_steps_source=plan["max_steps_source"],
+            episodes=cfg.episodes,
+            device=cfg.device,
+            sampler=report["sampler"],
+            precision=cfg.precision,
+            envs=report["envs"],
+            policy=str(ckpt.pretrained),
+            recorded="every rollout, failures included (ManiSkill RecordEpisode)",
+            episode_seeds=plan["seeds"],
+            **{k: report[k] for k in ("success_once", "success_at_end", "episode_length")},
+        )
+    )
     m.add_input(ckpt.pretrained / "model.safetensors", role="policy")
     m.add_parent(ckpt.manifest)
     return m

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from demokit.evaluation.envpool import EnvSpec, StepResult, _flag, _flat, _make
+from demokit.evaluation.envpool import EnvSpec, StepResult, flat_array, info_flag, make_spec_env
 from demokit.execution import ExecutorSpec, executor_for
 
 
@@ -21,18 +21,18 @@ class EnvServer:
         from demokit.pool import single_thread_worker
 
         single_thread_worker()
-        self.env = _make(spec)
+        self.env = make_spec_env(spec)
 
     def action_dim(self) -> int:
         return int(self.env.action_space.shape[-1])
 
     def reset(self, seed: int) -> np.ndarray:
         obs, _ = self.env.reset(seed=int(seed))
-        return _flat(obs)
+        return flat_array(obs)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool]:
         obs, reward, _, _, info = self.env.step(action)
-        return _flat(obs), float(_flat(reward)[0]), _flag(info, "success")
+        return flat_array(obs), float(flat_array(reward)[0]), info_flag(info, "success")
 
     def close(self) -> None:
         self.env.close()  # RecordEpisode writes its last episode here

@@ -12,6 +12,7 @@ from demokit.experts.base import Expert
 from demokit.experts.generation_run import BLOCK, GenerationRun
 from demokit.experts.worker import SIM_BACKEND
 from demokit.lengths import length_summary
+from demokit.manifest import Manifest, file_entry
 from demokit.manifest_types import GenerationManifest
 from demokit.names import MANIFEST_FILE, trajectory_paths
 from demokit.portable import write_manifest
@@ -90,9 +91,8 @@ def generation_manifest(run: GenerationRun, ex: Expert, wall: float) -> Generati
 
 def write_generation_manifest(tmp: Path, run: GenerationRun, ex: Expert, wall: float) -> None:
     """Write ``tmp/manifest.json`` for the run whose files are in ``tmp``."""
-    from demokit.manifest import file_entry
 
-    m = generation_manifest(run, ex, wall).to_manifest()
+    m = Manifest.of(generation_manifest(run, ex, wall))
     for path, role in _expert_inputs(ex, run.params.expert):
         m.add_input(path, role)
     files = [(trajectory_paths(tmp), "trajectory")]

@@ -158,7 +158,7 @@ def evaluate_policy(model, env: Any, seeds: list[int], deterministic: bool = Tru
     return rows
 
 
-def _summarize(rows: list[dict[str, Any]]) -> dict[str, float]:
+def summarize_rows(rows: list[dict[str, Any]]) -> dict[str, float]:
     return {
         "return": float(np.mean([r["return"] for r in rows])),
         "success": float(np.mean([r["success"] for r in rows])),
@@ -255,7 +255,9 @@ def make_model(vec, layout: Layout, start: ModelStart = ModelStart()):
     """
     from stable_baselines3 import PPO
 
-    model = PPO("MlpPolicy", vec, seed=start.seed, device=start.device, verbose=0, **start.config.sb3_kwargs())
+    model = PPO(
+        "MlpPolicy", vec, seed=start.seed, device=start.device, verbose=0, **start.config.sb3_kwargs()
+    )
     loaded: list[str] = []
     if start.init_from is not None:
         src_path, src_layout, _ = read_expert_folder(start.init_from)

@@ -25,10 +25,10 @@ from demokit.experts.ppo import (
     MODEL_FILE,
     ModelStart,
     PPOConfig,
-    _summarize,
     evaluate_policy,
     expert_layout,
     make_model,
+    summarize_rows,
     write_curve,
 )
 from demokit.experts.ppo_env import (
@@ -39,6 +39,7 @@ from demokit.experts.ppo_env import (
     padded_size,
 )
 from demokit.layout import Layout
+from demokit.manifest import Manifest, manifest_beside
 from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 from demokit.outguard import releases_claims
 from demokit.portable import write_manifest
@@ -231,7 +232,7 @@ def _train(cfg: TrainConfig, layout: Layout, seeds: _Seeds, log: Callable[[str],
 
         def curve_eval() -> dict[str, float]:
             rows = evaluate_policy(model, eval_env, seeds.curve)
-            return _summarize(rows)
+            return summarize_rows(rows)
 
         snapshot = Path(cfg.snapshot) if cfg.snapshot else None
         curve = _Curve(curve_eval, log, snapshot, keep_best=cfg.keep == "best")
@@ -252,7 +253,7 @@ def _train(cfg: TrainConfig, layout: Layout, seeds: _Seeds, log: Callable[[str],
 
 
 def _results(cfg: TrainConfig, t: _Trained) -> dict[str, Any]:
-    final = _summarize(t.final_rows)
+    final = summarize_rows(t.final_rows)
     return {
         "timesteps": int(t.model.num_timesteps),
         "train_wall_s": round(t.train_wall_s, 1),
@@ -322,7 +323,6 @@ def train_ppo(cfg: TrainConfig, log: Callable[[str], None] = lambda s: None) -> 
     """
     import torch
 
-    from demokit.manifest import manifest_beside
     from demokit.manifest_types import ExpertManifest
     from demokit.sim import env_spec
 
@@ -334,14 +334,16 @@ def train_ppo(cfg: TrainConfig, log: Callable[[str], None] = lambda s: None) -> 
     trained = _train(cfg, layout, seeds, log)
     layout.action_dims = {e: trained.act_dim for e in layout.env_ids}
     results = _results(cfg, trained)
-    manifest = ExpertManifest(
-        **_parameters(cfg, trained, layout, horizon),
-        train=cfg.seed,
-        train_reset_seeds=seeds.train,
-        curve_eval=seeds.curve,
-        final_eval=seeds.final,
-        **results,
-    ).to_manifest()
+    manifest = Manifest.of(
+        ExpertManifest(
+            **_parameters(cfg, trained, layout, horizon),
+            train=cfg.seed,
+            train_reset_seeds=seeds.train,
+            curve_eval=seeds.curve,
+            final_eval=seeds.final,
+            **results,
+        )
+    )
     if src is not None:
         manifest.add_input(src[0], "init_from")
         manifest.add_parent(manifest_beside(src[0]))

@@ -104,7 +104,7 @@ def own_fields(sources: list) -> dict:
     return file_task_fields(sources, task_fields)
 
 
-def _cameras(sources: list) -> dict[str, tuple[int, ...]]:
+def camera_shapes(sources: list) -> dict[str, tuple[int, ...]]:
     """Camera streams (``converters.frames.camera_names``: rgb, and ``<cam>_depth``) and per-step shapes,
     which every input must share (read from the first episode's headers)."""
     from demokit.sources.obs_fields import source_contents

@@ -64,7 +64,7 @@ def _write_lerobot_shard(job: _ShardJob) -> int:
                 )
             else:
                 items = ((fr, None) for fr in frames)
-            _quiet()
+            quiet_datasets()
             writer = LeRobotWriter(
                 job.root, job.repo_id, job.fps, layout, job.cameras, job.action_names, job.robot_type
             )
@@ -79,7 +79,7 @@ def _write_lerobot_shard(job: _ShardJob) -> int:
             s.close()
 
 
-def _quiet() -> None:
+def quiet_datasets() -> None:
     import logging
 
     try:
@@ -144,7 +144,7 @@ def _write_frames(plan: ExportPlan, tmp: Path) -> None:
         start = "fork" if fork_is_safe() else "spawn"
         mapping = MapOptions(workers=min(workers, len(jobs)), start_method=start)
         list(executor_for(plan.request.executor).map(_write_lerobot_shard, jobs, mapping))
-        _quiet()
+        quiet_datasets()
         with contextlib.redirect_stderr(io.StringIO()):  # aggregate_datasets' own progress bars
             aggregate_datasets(
                 [f"{repo_id}-shard{i}" for i in range(len(jobs))],

@@ -19,7 +19,7 @@ from demokit.errors import BadInput
 from demokit.execution import LOCAL, ExecutorSpec
 from demokit.export.hold import check_hold, with_hold
 from demokit.export.inputs import (
-    _cameras,
+    camera_shapes,
     env_facts,
     export_action_names,
     open_sources,
@@ -231,7 +231,7 @@ def resolve(request: ExportRequest, sources: list) -> ExportPlan:
     episodes, share = plan_episodes(sources, common.tasks, request.mix, request.seed, hold)
     if not episodes:
         raise BadInput("the inputs hold no episodes")
-    cameras = _cameras(sources)
+    cameras = camera_shapes(sources)
     names = export_action_names(common.layout, common.control_mode)
     union, stat_paths = _union(request, sources, common)
     out = Path(request.out)

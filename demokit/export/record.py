@@ -75,7 +75,7 @@ def _camera_notes(plan: ExportPlan) -> dict[str, str]:
 
 def export_envelope(plan: ExportPlan, result: WriteResult) -> Manifest:
     """The manifest to write: the typed export manifest with its inputs and parents."""
-    m = export_manifest(plan, result).to_manifest()
+    m = Manifest.of(export_manifest(plan, result))
     for s in plan.sources:
         m.add_input(s.h5_path, "trajectory")
         m.add_input(s.json_path, "trajectory-json")

@@ -117,11 +117,11 @@ def _write_card(out: Path) -> Path | None:
 
 def quiet_env() -> None:
     """Offline, quiet LeRobot/HF (exports never download)."""
-    from demokit.export.lerobot_format import _quiet
+    from demokit.export.lerobot_format import quiet_datasets
 
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
-    _quiet()
+    quiet_datasets()
 
 
 # --- workspaces -----------------------------------------------------------------------------------------

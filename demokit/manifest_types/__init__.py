@@ -1,8 +1,9 @@
 """Typed manifests: one dataclass per manifest kind, its parameters, seeds and results as fields.
 
-Writers build one of these and turn it into the on-disk envelope (``demokit.manifest.Manifest``: inputs,
-parents, command, versions) with ``to_manifest()``; readers get it back with ``typed(manifest)``. A field's
-JSON key and section are in its metadata (``_p``: parameters, ``_s``: seeds, ``_r``: results), so the files
+Writers build one of these and wrap it in the on-disk envelope (``demokit.manifest.Manifest``: inputs,
+parents, command, versions) with ``Manifest.of(typed)``; readers get it back with ``typed(manifest)``. ``KINDS``
+(``chain.py``) is the one registry of kinds, which the envelope accepts. A field's JSON key and section are in
+its metadata (``in_parameters``, ``in_seeds``, ``in_results``), so the files
 keep the keys they always had. Every field has a default: a manifest written by an older demokit (schema 1)
 loads with what it lacks left at the default. ``reserved_seeds()`` names the seeds a kind keeps out of
 evaluation, field by field (no more "every integer under any seeds key").

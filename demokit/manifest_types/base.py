@@ -6,13 +6,25 @@ import copy
 import dataclasses
 import functools
 from collections.abc import Iterator
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Protocol, TypeVar
 
 from demokit.errors import BadInput
-from demokit.manifest import MANIFEST_SCHEMA, Manifest
 
+MANIFEST_SCHEMA = 2  # 2: written from the typed manifests; 1 loads the same way
 Rows = list[dict[str, Any]]
 T = TypeVar("T", bound="TypedManifest")
+
+
+class Envelope(Protocol):
+    """What a typed view reads of its envelope (``demokit.manifest.Manifest``)."""
+
+    kind: str
+    schema: int
+    parameters: dict[str, Any]
+    seeds: dict[str, Any]
+    results: dict[str, Any]
+
+    def ancestors(self) -> list[Any]: ...
 
 
 def _field(section: str, default: Any = None, key: str | None = None, omit_none: bool = False) -> Any:
@@ -22,10 +34,11 @@ def _field(section: str, default: Any = None, key: str | None = None, omit_none:
     return dataclasses.field(default=default, metadata=meta)
 
 
-# a field of the parameters, seeds or results section: _p(default, key=JSON key, omit_none=not written if None)
-_p = functools.partial(_field, "parameters")
-_s = functools.partial(_field, "seeds")
-_r = functools.partial(_field, "results")
+# a field of the parameters, seeds or results section:
+# in_parameters(default, key=JSON key, omit_none=not written if None)
+in_parameters = functools.partial(_field, "parameters")
+in_seeds = functools.partial(_field, "seeds")
+in_results = functools.partial(_field, "results")
 
 
 def ints(obj: Any) -> Iterator[int]:
@@ -39,7 +52,7 @@ def ints(obj: Any) -> Iterator[int]:
             yield from ints(v)
 
 
-def _row_seeds(rows: Any) -> Iterator[int]:
+def row_seeds(rows: Any) -> Iterator[int]:
     """``episode_seed`` of each row, and of the origins it came from (a merge keeps the whole chain)."""
     for row in rows if isinstance(rows, list) else []:
         while isinstance(row, dict):
@@ -69,12 +82,8 @@ class TypedManifest:
             out[f.metadata["section"]][f.metadata["key"] or f.name] = value
         return out
 
-    def to_manifest(self, **envelope: Any) -> Manifest:
-        """The envelope to write (``envelope``: inputs, parents, outputs, versions, command ...)."""
-        return Manifest(kind=self.KIND, **self.sections(), **envelope)
-
     @classmethod
-    def from_manifest(cls: type[T], m: Manifest) -> T:
+    def from_manifest(cls: type[T], m: Envelope) -> T:
         """The typed view of an envelope of this kind (any schema up to ours; missing keys: defaults)."""
         if int(m.schema or 1) > MANIFEST_SCHEMA:
             raise BadInput(f"{m.kind} manifest schema {m.schema}: written by a newer demokit")

@@ -2,28 +2,54 @@
 
 from __future__ import annotations
 
-from demokit.manifest import Manifest
-from demokit.manifest_types.base import T, TypedManifest
-from demokit.manifest_types.data_kinds import DATA_KINDS, GenerationManifest, ReplayManifest, SourceManifest
-from demokit.manifest_types.run_kinds import RUN_KINDS, EvaluationManifest, ExpertManifest, OtherManifest
+from demokit.manifest_types.base import Envelope, T, TypedManifest
+from demokit.manifest_types.data_kinds import (
+    ExportManifest,
+    GenerationManifest,
+    MergeManifest,
+    ReplayManifest,
+    SourceManifest,
+    SplitManifest,
+)
+from demokit.manifest_types.run_kinds import (
+    EvaluationManifest,
+    ExpertManifest,
+    OtherManifest,
+    TrainingManifest,
+)
 
-KINDS: dict[str, type[TypedManifest]] = {c.KIND: c for c in (*DATA_KINDS, *RUN_KINDS)}
+# The one registry of manifest kinds: kind -> its typed view. ``demokit.manifest.Manifest`` accepts these kinds.
+KINDS: dict[str, type[TypedManifest]] = {
+    c.KIND: c
+    for c in (
+        GenerationManifest,
+        ReplayManifest,
+        MergeManifest,
+        SplitManifest,
+        ExportManifest,
+        TrainingManifest,
+        EvaluationManifest,
+        ExpertManifest,
+        OtherManifest,  # audit, and the typed view of any kind with no fields of its own
+        SourceManifest,  # a ManiSkill file no demokit command wrote, described from the file alone (cards.raw)
+    )
+}
 
 # the kinds whose step ran on one task (their ``env_id``)
 ONE_TASK = (GenerationManifest, ReplayManifest, EvaluationManifest, ExpertManifest, SourceManifest)
 
 
-def typed(m: Manifest) -> TypedManifest:
+def typed(m: Envelope) -> TypedManifest:
     """The typed view of one manifest (its ancestors stay envelopes: see ``typed_chain``)."""
     return KINDS.get(m.kind, OtherManifest).from_manifest(m)
 
 
-def typed_chain(m: Manifest | None) -> list[TypedManifest]:
+def typed_chain(m: Envelope | None) -> list[TypedManifest]:
     """The manifest and its ancestors, nearest first, typed."""
     return [] if m is None else [typed(x) for x in (m, *m.ancestors())]
 
 
-def reserved_seeds(m: Manifest | None) -> set[int]:
+def reserved_seeds(m: Envelope | None) -> set[int]:
     """Every seed a step of the chain reserved (episode, split, training and PPO seeds)."""
     out: set[int] = set()
     for t in typed_chain(m):

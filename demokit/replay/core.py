@@ -29,7 +29,7 @@ from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
 from demokit.execution import LOCAL, ExecutorSpec, MapOptions, executor_for
 from demokit.lengths import length_summary
-from demokit.manifest import Manifest, manifest_beside
+from demokit.manifest import Manifest, file_entry, manifest_beside
 from demokit.manifest_types import ReplayManifest
 from demokit.names import MANIFEST_FILE, trajectory_paths
 from demokit.outguard import releases_claims
@@ -369,7 +369,7 @@ def _manifest(
 ) -> Manifest:
     source, records, before, opts = run.source, run.records, run.before, run.opts
     args = opts.maniskill_args()
-    m = ReplayManifest(
+    body = ReplayManifest(
         env_id=source.env_id,
         source_control_mode=source.control_mode,
         source_obs_mode=source.obs_mode,
@@ -392,9 +392,9 @@ def _manifest(
         lengths_after=_stats([m["steps_after"] for m in id_map]),
         lengthened=sum(1 for m in id_map if m["steps_after"] > m["steps_before"]),
         shortened=sum(1 for m in id_map if m["steps_after"] < m["steps_before"]),
-    ).to_manifest()
-    m.add_input(source.h5_path, "source")
-    m.add_input(source.json_path, "source_json")
+    )
+    m = Manifest.of(body)
+    m.inputs = [file_entry(source.h5_path, "source"), file_entry(source.json_path, "source_json")]
     m.add_parent(manifest_beside(source.h5_path))
     m.outputs = output_entries(folder, final)
     return m

@@ -114,18 +114,20 @@ def _plan(sources: Sequence[ManiSkillSource]) -> _Plan:
 
 
 def _manifest(sources: Sequence[ManiSkillSource], plan: _Plan, tmp: Path, out: Path) -> Manifest:
-    m = MergeManifest(
-        input_paths=[str(s.h5_path) for s in sources],
-        renumbered="0..N-1 in input order",
-        must_match=list(MUST_MATCH),
-        env_kwargs_differences=_kwargs_differences(sources),
-        episode_seeds=plan.origins["episode_seed"],
-        episodes=len(plan.items),
-        per_input=plan.inputs,
-        origins={"columns": "indexed by new episode id; input = index in per_input", **plan.origins},
-        duplicate_seeds={str(k): v for k, v in plan.dups.items()},
-        duplicate_seeds_across_inputs={str(k): v for k, v in plan.across.items()},
-    ).to_manifest()
+    m = Manifest.of(
+        MergeManifest(
+            input_paths=[str(s.h5_path) for s in sources],
+            renumbered="0..N-1 in input order",
+            must_match=list(MUST_MATCH),
+            env_kwargs_differences=_kwargs_differences(sources),
+            episode_seeds=plan.origins["episode_seed"],
+            episodes=len(plan.items),
+            per_input=plan.inputs,
+            origins={"columns": "indexed by new episode id; input = index in per_input", **plan.origins},
+            duplicate_seeds={str(k): v for k, v in plan.dups.items()},
+            duplicate_seeds_across_inputs={str(k): v for k, v in plan.across.items()},
+        )
+    )
     parents_seen: set[Path] = set()
     for s in sources:
         m.inputs.append({"path": str(s.h5_path), "sha256": s.sha256, "role": "input"})

@@ -16,7 +16,7 @@ from typing import Any
 from demokit.atomic import atomic_dir
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
-from demokit.manifest import manifest_beside, stack_versions
+from demokit.manifest import Manifest, manifest_beside, stack_versions
 from demokit.manifest_types import SplitManifest
 from demokit.names import MANIFEST_FILE, split_dirname, val_dirname
 from demokit.outguard import guard_outputs, releases_claims
@@ -185,19 +185,20 @@ def _write_split(job: _Job, t: _Target, grid: SplitGrid, force: bool) -> None:
     with atomic_dir(folder, force=force) as tmp:
         items = ((src.h5, by_id[i], None) for i in ids)
         copy_episodes(tmp, src.env_info, items, src.header.source_type, desc)
-        m = SplitManifest(
-            role=role,
-            size=n,
-            seed=plan.seed,
-            method=METHOD,
-            sizes=sorted(set(grid.sizes)),
-            val=grid.val,
-            val_size=plan.n_val,
-            eligibility=job.elig.rules(),
-            split_seed=plan.seed,
-            episode_seeds=[by_id[i].episode_seed for i in ids],
-            **_results(job, role, n, plan, ids, folder),
-        ).to_manifest(
+        m = Manifest.of(
+            SplitManifest(
+                role=role,
+                size=n,
+                seed=plan.seed,
+                method=METHOD,
+                sizes=sorted(set(grid.sizes)),
+                val=grid.val,
+                val_size=plan.n_val,
+                eligibility=job.elig.rules(),
+                split_seed=plan.seed,
+                episode_seeds=[by_id[i].episode_seed for i in ids],
+                **_results(job, role, n, plan, ids, folder),
+            ),
             inputs=[
                 {"path": str(src.h5_path), "sha256": job.h5_sha256.result(), "role": "source"},
                 {"path": str(src.json_path), "sha256": job.json_sha256, "role": "source_json"},

@@ -20,10 +20,11 @@ from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput, DemokitError, Unavailable
-from demokit.manifest import stack_versions
+from demokit.manifest import Manifest, current_command, stack_versions
 from demokit.manifest_types import TrainingManifest
 from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 from demokit.portable import write_manifest
+from demokit.registry import check_dataset
 from demokit.training.checkpoint import (
     COMMAND_FILE,
     LEROBOT_DIR,
@@ -45,7 +46,6 @@ from demokit.training.presets import (
     preset,
     warmup_steps,
 )
-from demokit.registry import check_dataset
 
 POLICIES = ("diffusion",)
 DEVICES = ("cpu", "cuda")
@@ -250,7 +250,6 @@ class _Outcome:
 
 def _write_run_files(run: Path, cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome) -> None:
     """command.txt, layout.json and the training manifest of the run folder."""
-    from demokit.manifest import current_command
 
     lerobot_cmd = shlex.join(["lerobot-train", *outcome.args])
     (run / COMMAND_FILE).write_text(f"{current_command()}\n# LeRobot's trainer, as run:\n{lerobot_cmd}\n")
@@ -287,15 +286,18 @@ def _manifest(cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome, l
         "control_mode": data.control_mode,
         "fps": data.fps,
     }
-    m = TrainingManifest(
-        **params,
-        training_seed=cfg.seed,
-        checkpoints=outcome.checkpoints,
-        final_loss=outcome.loss,
-        seconds=round(outcome.seconds, 2),
-        dataset=data.summary(),
-        max_episode_length=data.max_episode_length,
-    ).to_manifest(versions=stack_versions())
+    m = Manifest.of(
+        TrainingManifest(
+            **params,
+            training_seed=cfg.seed,
+            checkpoints=outcome.checkpoints,
+            final_loss=outcome.loss,
+            seconds=round(outcome.seconds, 2),
+            dataset=data.summary(),
+            max_episode_length=data.max_episode_length,
+        ),
+        versions=stack_versions(),
+    )
     m.add_input(data.root / "meta" / "info.json", role="dataset")
     if (data.root / "meta" / "stats.json").is_file():
         m.add_input(data.root / "meta" / "stats.json", role="normalization stats")
