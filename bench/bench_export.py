@@ -59,7 +59,7 @@ def make_input(work: Path, n_episodes: int, n_replay: int) -> Path:
 def _packed(path: Path):
     """The frames both LeRobot paths write (read + packed by the same code)."""
     from demokit.converters.frames import episode_frames, task_text
-    from demokit.export import resolve_layout
+    from demokit.export.inputs import resolve_layout
     from demokit.sources.maniskill import ManiSkillSource
 
     src = ManiSkillSource(path)
@@ -96,7 +96,7 @@ def case_lerobot_docs_loop(path: Path, out: Path) -> int:
 
 
 def case_demokit_lerobot(path: Path, out: Path, workers: int = 1) -> int:
-    from demokit.export import export_dataset, quiet_env
+    from demokit.export.run import export_dataset, quiet_env
 
     quiet_env()
     return export_dataset([path], "lerobot", out, workers=workers).frames
@@ -129,7 +129,7 @@ def case_zarr_direct(path: Path, out: Path) -> int:
 
 
 def case_demokit_zarr(path: Path, out: Path) -> int:
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     return export_dataset([path], "zarr", out).frames
 

@@ -30,7 +30,7 @@ def main() -> None:
     from conftest import PICK, write_subset
 
     from demokit.evaluation import EvalConfig, evaluate_policy
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
     from demokit.replay import ReplayOptions, replay_file
     from demokit.sim import make_env
     from demokit.training import TrainConfig, train_policy

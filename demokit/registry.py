@@ -29,17 +29,6 @@ def register_source(fmt: str, detect: Callable[[Path], bool], opener: Callable[[
     _SOURCES[fmt] = (detect, opener)
 
 
-def check_readable(path: Path | str) -> bool:
-    """Open and close the dataset at ``path`` when a format claims it (BadInput if it is broken);
-    False when no format does (e.g. a folder holding only manifests)."""
-    p = Path(path)
-    for detect, opener in _SOURCES.values():
-        if p.exists() and detect(p):
-            opener(p).close()
-            return True
-    return False
-
-
 def claimed(path: Path | str) -> bool:
     """Whether a format reads ``path`` (it exists and a detector claims it)."""
     p = Path(path)

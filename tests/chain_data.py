@@ -42,7 +42,7 @@ def chain(factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 def _build(root: Path) -> dict[str, Path]:
     from demokit.cards import write_card
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
     from demokit.replay import ReplayOptions, replay_file
     from demokit.splits.subsample import SplitGrid, subsample
 

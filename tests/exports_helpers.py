@@ -116,7 +116,7 @@ def with_nan(factory: pytest.TempPathFactory) -> Path:
 
 def union_export(factory: pytest.TempPathFactory, env_id: str, fmt: str = "lerobot") -> Path:
     """``env_id``'s replay exported padded to both tasks, union stats over both tasks' data."""
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     key = f"export-{env_id}-{fmt}"
     if key not in _MEMO:

@@ -77,11 +77,12 @@ def test_eval_refuses_a_policy_whose_control_mode_the_env_lacks(tmp_path, no_sim
 
 def test_pipeline_checks_its_modes_before_any_step(tmp_path, monkeypatch, no_simulator):
     import demokit.pipeline as pipeline
+    import demokit.pipeline.main_job as main_job
 
-    monkeypatch.setattr(pipeline, "CONTROL_MODE", "not_a_mode")
-    monkeypatch.setattr(pipeline, "STEPS", [("boom", lambda ws, cfg: pytest.fail("a step ran"))])
+    monkeypatch.setattr(main_job, "CONTROL_MODE", "not_a_mode")
+    monkeypatch.setattr(main_job, "STEPS", [("boom", lambda ws, cfg: pytest.fail("a step ran"))])
     ws = types.SimpleNamespace(tasks=[ENV])
-    monkeypatch.setattr(pipeline, "open_workspace", lambda cfg: (ws, None))
+    monkeypatch.setattr(main_job, "open_workspace", lambda cfg: (ws, None))
     with pytest.raises(BadInput, match="'not_a_mode' is not a control mode of PushCube-v1"):
         pipeline.run_pipeline(pipeline.PipelineConfig(workspace=tmp_path / "ws"))
 

@@ -40,7 +40,7 @@ def variant(name: str, fmt: str = "maniskill"):
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory) -> dict[str, Path]:
     """A sound 5-episode PushCube file with flat state observations (obs_mode state) and its two exports."""
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     root = tmp_path_factory.mktemp("fuzz")
     h5 = state_obs_file(root / "traj" / "trajectory.h5")

@@ -58,3 +58,29 @@ def test_the_execution_layer_imports_nothing_of_the_domain():
         for path in (PACKAGE / "execution").glob("*.py")
     }
     assert {k: v for k, v in offenders.items() if v} == {}
+
+
+def _logic_in_init(path: Path) -> list[str]:
+    """What an ``__init__.py`` holds beyond its docstring, imports, ``__all__`` and ``__version__``."""
+    out = []
+    for i, node in enumerate(ast.parse(path.read_text()).body):
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            continue
+        if i == 0 and isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant):
+            continue  # the docstring
+        targets = node.targets if isinstance(node, ast.Assign) else []
+        if [getattr(t, "id", None) for t in targets] in (["__all__"], ["__version__"]):
+            continue
+        out.append(f"line {node.lineno}: {type(node).__name__}")
+    return out
+
+
+def test_package_inits_only_hand_names_on():
+    """A package's ``__init__.py`` hands names on (at most 60 lines); its logic lives in named modules."""
+    offenders = {}
+    for path in PACKAGE.rglob("__init__.py"):
+        lines = len(path.read_text().splitlines())
+        found = _logic_in_init(path) + ([f"{lines} lines"] if lines > 60 else [])
+        if found:
+            offenders[path.relative_to(PACKAGE).as_posix()] = found
+    assert offenders == {}, f"__init__.py files holding logic: {offenders}"

@@ -344,7 +344,7 @@ def test_lock_file_is_removed_and_reusable(tmp_path):
 
 def test_a_failed_library_call_releases_its_claim(data, tmp_path):
     from demokit.errors import BadInput
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
     from demokit.outguard import held
 
     with pytest.raises(BadInput, match="no observations"):  # refused after the output was claimed

@@ -4,60 +4,10 @@ The report goes to ``--out``, or inside a workspace to ``audits/<dataset>.json``
 finds it for the card's audit summary).
 """
 
-from __future__ import annotations
-
-import json
-from pathlib import Path
-
 from demokit.audit.checks import CHECKS, AuditConfig
 from demokit.audit.findings import Finding
 from demokit.audit.report import AuditReport, audit_dataset
-from demokit.errors import BadInput
-
-
-def dataset_name(path: Path | str, root: Path | None = None) -> str:
-    """A dataset's name for workspace files: its folder relative to the workspace, joined with '-'."""
-    p = Path(path).resolve()
-    folder = p.parent if p.suffix in (".h5", ".json") else p
-    if root is not None:
-        try:
-            parts = folder.relative_to(Path(root).resolve()).parts
-            if parts and parts[0] in ("demos", "splits", "exports"):
-                parts = parts[1:]
-            if parts:
-                return "-".join(parts)
-        except ValueError:
-            pass
-    return folder.name
-
-
-def workspace_report_path(path: Path | str) -> Path | None:
-    """``audits/<dataset>.json`` of the workspace holding ``path`` (or the current one), else None."""
-    from demokit.workspace import find_workspace
-
-    p = Path(path).resolve()
-    ws = find_workspace(p if p.is_dir() else p.parent) or find_workspace()
-    if ws is None:
-        return None
-    return ws.audit_path(dataset_name(p, ws.root))
-
-
-def write_report(report: AuditReport, out: Path | str, force: bool = False) -> Path:
-    from demokit.atomic import atomic_file
-    from demokit.manifest import json_default
-
-    out = Path(out)
-    with atomic_file(out, force=force, inputs=[report.path]) as tmp:
-        tmp.write_text(json.dumps(report.to_dict(), indent=2, default=json_default) + "\n")
-    return out
-
-
-def read_report(path: Path | str) -> AuditReport:
-    try:
-        return AuditReport.from_dict(json.loads(Path(path).read_text()))
-    except (OSError, ValueError, KeyError) as e:
-        raise BadInput(f"{path}: not a readable demokit audit report ({e})") from e
-
+from demokit.audit.report_file import dataset_name, read_report, workspace_report_path, write_report
 
 __all__ = [
     "CHECKS",

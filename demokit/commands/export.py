@@ -87,7 +87,7 @@ def command(
     With PATHS and --out: one export holding all PATHS. Without PATHS inside a workspace: one export per
     split and format, padded to the workspace layout.
     """
-    from demokit.export import quiet_env
+    from demokit.export.run import quiet_env
 
     quiet_env()
     spec = executor_spec(executor)
@@ -115,7 +115,7 @@ def command(
 def _export_paths(paths: list[str], fmt: tuple[str, ...], out: str | None, **options):
     """One export of PATHS at --out."""
     from demokit.errors import BadInput
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     if not out:
         raise BadInput("export: give --out DIR (or run without PATHS inside a workspace)")
@@ -127,7 +127,7 @@ def _export_paths(paths: list[str], fmt: tuple[str, ...], out: str | None, **opt
 def _export_workspace(formats: list[str], out: str | None, **options):
     """One export per split and format of the workspace around the working folder."""
     from demokit.errors import BadInput
-    from demokit.export import export_workspace
+    from demokit.export.run import export_workspace
     from demokit.workspace import require_workspace
 
     if out:

@@ -23,7 +23,3 @@ def tcp_pos(base: Any) -> np.ndarray:
 
 def pos(actor: Any) -> np.ndarray:
     return first_env(actor.pose.p)
-
-
-def grasped(base: Any, actor: Any) -> bool:
-    return bool(base.agent.is_grasping(actor)[0])

@@ -102,7 +102,7 @@ def _write(plan: ExportPlan, tmp: Path) -> Manifest:
 
 def _card_inside(tmp: Path, out: Path) -> Path | None:
     """Outside a workspace the card is the export's ``README.md``, written before the rename."""
-    from demokit.cards import card_inside
+    from demokit.cards.card_file import card_inside
 
     return card_inside(tmp, out)
 

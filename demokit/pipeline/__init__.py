@@ -17,15 +17,6 @@ profile (``tiny`` for tests, ``small`` by default, ``full`` for the reference gr
 ``demokit.toml``'s ``[defaults.pipeline]`` table.
 """
 
-from __future__ import annotations
-
-import dataclasses
-import time
-from collections.abc import Callable
-from pathlib import Path
-
-from demokit.envmodes import check_modes
-from demokit.errors import BadInput
 from demokit.pipeline.config import (
     CONTROL_MODE,
     GENERATED,
@@ -38,26 +29,10 @@ from demokit.pipeline.config import (
     Reporter,
     StepResult,
 )
-from demokit.pipeline.data_steps import (
-    generate_count,
-    step_export,
-    step_generate,
-    step_inspect,
-    step_layout,
-    step_merge,
-    step_replay,
-    step_subsample,
-)
-from demokit.pipeline.demos import DemoSource, choose_source, describe_workspace, open_workspace
-from demokit.pipeline.report_steps import (
-    step_audit,
-    step_cards,
-    step_eval,
-    step_train,
-    step_viz,
-    success_text,
-)
-from demokit.workspace import Workspace
+from demokit.pipeline.data_steps import generate_count
+from demokit.pipeline.demos import DemoSource, choose_source, describe_workspace
+from demokit.pipeline.main_job import STEPS, PipelineRun, run_pipeline
+from demokit.pipeline.report_steps import success_text
 
 __all__ = [
     "CONTROL_MODE",
@@ -79,46 +54,3 @@ __all__ = [
     "run_pipeline",
     "success_text",
 ]
-
-STEPS: list[tuple[str, Callable[[Workspace, PipelineConfig], StepResult]]] = [
-    ("inspect", step_inspect),
-    ("layout", step_layout),
-    ("generate", step_generate),
-    ("replay", step_replay),
-    ("merge", step_merge),
-    ("subsample", step_subsample),
-    ("export", step_export),
-    ("audit", step_audit),
-    ("cards", step_cards),
-    ("viz", step_viz),
-    ("train", step_train),
-    ("eval", step_eval),
-]
-
-
-@dataclasses.dataclass
-class PipelineRun:
-    """What a run did: its workspace, where its demos came from, and each step's result."""
-
-    workspace: Path
-    demos: DemoSource
-    steps: list[StepResult]
-
-
-def run_pipeline(cfg: PipelineConfig, only: list[str] | None = None) -> PipelineRun:
-    if cfg.profile not in PROFILES:
-        raise BadInput(f"unknown profile {cfg.profile!r}: choose one of {', '.join(PROFILES)}")
-    ws, demos = open_workspace(cfg)
-    for env_id in ws.tasks:  # every task's robot and env take the pipeline's modes, before any step runs
-        check_modes(env_id, CONTROL_MODE, OBS_MODE)
-    cfg.report.line(demos.line())
-    results = []
-    for name, fn in STEPS:
-        if only and name not in only:
-            continue
-        cfg.report.heading(f"== {name}")
-        t0 = time.perf_counter()
-        r = fn(ws, cfg)
-        r.seconds = time.perf_counter() - t0
-        results.append(r)
-    return PipelineRun(ws.root, demos, results)

@@ -143,7 +143,7 @@ def exports(ws: Workspace) -> list[Path]:
 
 
 def step_export(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.export import export_workspace
+    from demokit.export.run import export_workspace
 
     existing = exports(ws)
     if existing and not cfg.force:

@@ -35,7 +35,7 @@ def step_audit(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 def step_cards(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     """Re-render every export's card (export wrote one already) now that the audit reports exist."""
-    from demokit.cards import default_card_path, write_card
+    from demokit.cards.card_file import default_card_path, write_card
 
     made = [str(write_card(e, default_card_path(e), force=True)) for e in exports(ws)]
     return StepResult("cards", 0.0, made, f"{len(made)} data cards (with audit summaries where audited)")

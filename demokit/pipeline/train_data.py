@@ -47,7 +47,7 @@ def train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
     """The LeRobot export a task trains on, made (split, then export) when missing or with ``force``: the
     profile's largest size, or fewer when the demos have fewer eligible episodes (e.g. ``--replay-count 100``
     of demos with two repeated seeds trains on n98)."""
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
     from demokit.splits.subsample import SplitGrid, eligible_episodes, subsample
 
     source, seed = train_source(ws, env_id), list(cfg.value("seeds", ws))[0]

@@ -170,8 +170,3 @@ def check_frames(
         if kinds == "f" and not np.isfinite(a).all():
             rows = np.unique(np.nonzero(~np.isfinite(a))[0])[:5]
             raise BadInput(f"{where}: {name} has NaN/Inf at frames {', '.join(map(str, rows))}")
-
-
-def require(cond: bool, msg: str) -> None:
-    if not cond:
-        raise BadInput(msg)

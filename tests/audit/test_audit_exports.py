@@ -16,7 +16,7 @@ BOTH = ["PickCube-v1", "PushCube-v1"]
 
 
 def _export(state_obs, tmp_path_factory, fmt):
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     out = tmp_path_factory.mktemp(f"exp-{fmt}") / f"push-{fmt}"
     export_dataset([state_obs], fmt, out, pad_to=BOTH, stats="own")

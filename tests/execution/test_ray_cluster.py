@@ -177,7 +177,7 @@ def test_a_driver_stopped_mid_generate_resumes_to_the_same_bytes(
 def test_ray_lerobot_export_in_shards_writes_the_local_bytes(ray_cluster, tmp_path):
     from test_fuzz_inputs import state_obs_file
 
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     h5 = state_obs_file(tmp_path / "in" / "trajectory.h5")
     kw = dict(workers=2, card=False, repo_id="demokit/ray")

@@ -25,7 +25,8 @@ from exports_helpers import (
 )
 
 from demokit.errors import BadInput, OutputExists
-from demokit.export import export_dataset, mixture_repeats
+from demokit.export.plan import mixture_repeats
+from demokit.export.run import export_dataset
 from demokit.layout import ENV_STATE, STATE, Layout
 from demokit.manifest import Manifest
 from demokit.registry import open_source
@@ -325,7 +326,7 @@ def test_killed_export_leaves_nothing_at_out(tmp_path_factory, tmp_path):
 def test_workspace_exports_every_split_with_one_layout_and_union_stats(tmp_path_factory, tmp_path):
     import shutil
 
-    from demokit.export import export_workspace
+    from demokit.export.run import export_workspace
     from demokit.workspace_init import init_workspace
 
     ws = init_workspace(tmp_path / "ws", UNION)

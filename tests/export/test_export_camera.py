@@ -7,7 +7,7 @@ import pytest
 from exports_helpers import base, replay
 from fixture_files import FIXTURE, write_subset
 
-from demokit.export import export_dataset
+from demokit.export.run import export_dataset
 from demokit.sources.lerobot import LeRobotSource
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.sources.zarr_store import ZarrSource

@@ -119,7 +119,7 @@ def _file_fields(ep) -> dict[str, np.ndarray]:
 def test_each_obs_mode_exports_as_it_is(replayed, tmp_path, mode):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
     from demokit.sources.lerobot import LeRobotSource
     from demokit.sources.maniskill import ManiSkillSource
     from demokit.sources.zarr_store import ZarrSource
@@ -178,7 +178,7 @@ def test_each_obs_mode_exports_as_it_is(replayed, tmp_path, mode):
 
 @pytest.mark.slow
 def test_rgb_file_in_a_union_layout_pads_the_fields_it_lacks(replayed, tmp_path_factory):
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     push = state_replay(tmp_path_factory, "PushCube-v1")
     out = base(tmp_path_factory) / "rgb-union"
@@ -203,7 +203,7 @@ def test_an_rgbd_export_trains_with_depth_as_a_state_feature(replayed, tmp_path)
     environment state): training runs, the camera is VISUAL, depth is carried but not fed to the network."""
     import json
 
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
     from demokit.training.trainer import TrainConfig, train_policy
 
     export_dataset([replayed("rgbd")], "lerobot", tmp_path / "rgbd")

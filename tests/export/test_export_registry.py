@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 from exports_helpers import state_replay
 
-from demokit.export import WRITERS, ExportRequest, run_export
-from demokit.export.writers import EXTRA_WRITERS, writer_for
+from demokit.export.plan import ExportRequest
+from demokit.export.run import run_export
+from demokit.export.writers import EXTRA_WRITERS, WRITERS, writer_for
 from demokit.manifest import Manifest
 from demokit.manifest_types import ExportManifest, typed
 from demokit.sources.maniskill import ManiSkillSource

@@ -20,7 +20,7 @@ def _rows(root: Path, pattern: str) -> dict[str, list]:
 
 @pytest.fixture(scope="module")
 def exports(tmp_path_factory) -> dict[int, Path]:
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     root = tmp_path_factory.mktemp("workers")
     h5 = state_obs_file(root / "in" / "trajectory.h5")

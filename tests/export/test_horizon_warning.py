@@ -42,7 +42,7 @@ def test_audit_reports_it_once(short_file, run_cli, tmp_path):
 
 def test_no_warning_for_long_enough_episodes(tmp_path_factory):
     from demokit.audit import audit_dataset
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     split = chain(tmp_path_factory)["split"] / "trajectory.h5"
     r = export_dataset([split], "zarr", tmp_path_factory.mktemp("long") / "z")

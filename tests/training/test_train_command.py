@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from exports_helpers import state_replay
 
-from demokit.export import export_dataset
+from demokit.export.run import export_dataset
 from demokit.training.train_command import TRAIN_CONFIG, TRAIN_SCRIPT, train_command
 
 RUN_FOR_2 = ["--steps=2", "--save_freq=2", "--batch_size=2", "--num_workers=0", "--log_freq=1"]

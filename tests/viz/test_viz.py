@@ -161,7 +161,7 @@ def test_serve_starts_the_web_viewer_and_returns(state_obs):
     import socket
     import urllib.request
 
-    from demokit.viz import start_server
+    from demokit.viz.rrd import start_server
 
     def free_port() -> int:
         with socket.socket() as s:
