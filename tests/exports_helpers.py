@@ -116,7 +116,7 @@ def with_nan(factory: pytest.TempPathFactory) -> Path:
 
 def union_export(factory: pytest.TempPathFactory, env_id: str, fmt: str = "lerobot") -> Path:
     """``env_id``'s replay exported padded to both tasks, union stats over both tasks' data."""
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     key = f"export-{env_id}-{fmt}"
     if key not in _MEMO:
@@ -132,7 +132,7 @@ def union_export(factory: pytest.TempPathFactory, env_id: str, fmt: str = "lerob
 
 def short_export(factory: pytest.TempPathFactory, fmt: str = "lerobot") -> Path:
     """The PickCube replay with its SHORT-frame third episode, exported (no padding, its own stats)."""
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     out = base(factory) / f"short-{fmt}"
     if not out.exists():  # tests/export/test_export.py's short_exports writes the same folders

@@ -163,7 +163,7 @@ def _pipeline_workspace(factory, root: Path) -> Path:
     """A main-job workspace whose demos are in place (two replayed episodes per task), so ``--only train``
     cuts, exports and trains at once."""
     from demokit.pipeline import CONTROL_MODE, GENERATED, OBS_MODE, TASKS
-    from demokit.workspace import init_workspace
+    from demokit.workspace_init import init_workspace
 
     ws = init_workspace(root, list(TASKS), [], force=True)
     ws.defaults.update({"control_mode": CONTROL_MODE, "obs_mode": OBS_MODE})

@@ -6,8 +6,8 @@ from pathlib import Path
 from typing import Any
 
 from demokit.cards.context import card_context
-from demokit.converters.train_command import train_command
 from demokit.manifest import Manifest
+from demokit.training.train_command import train_command
 
 TEMPLATE = Path(__file__).with_name("TEMPLATE.md")
 DEFAULT_LICENSE = "apache-2.0"  # ManiSkill3's license; the fixtures are generated with it
@@ -82,7 +82,7 @@ def _how_to(ctx: dict[str, Any]) -> str:
         "```\n\n"
         "or with demokit, as episodes:\n\n"
         "```python\n"
-        "from demokit.sources import open_source\n\n"
+        "from demokit.registry import open_source\n\n"
         f'with open_source("./{name}") as src:\n'
         "    for ep in src.episodes():\n"
         "        ep.actions, ep.obs, ep.env_states\n"

@@ -21,12 +21,13 @@ from demokit.execution import LOCAL, ExecutorSpec, executor_for
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest
 from demokit.manifest_types import EvaluationManifest, ExportManifest, reserved_seeds, typed
+from demokit.names import MANIFEST_FILE
 from demokit.outguard import guard_outputs
+from demokit.portable import write_manifest
 from demokit.seeds import EVAL_SEED_BASE, eval_seeds
 from demokit.sim import check_env_id, env_spec
 from demokit.training.checkpoint import Checkpoint, resolve_checkpoint
 from demokit.training.dataset import nearest_value
-from demokit.workspace import MANIFEST_FILE
 
 REPORT_FILE = "report.json"
 # Measured on cpu-preset PushCube policies over the same 100 seeds (BENCHMARKS.md, "cpu preset"): DDPM
@@ -53,7 +54,9 @@ class EvalConfig:
     device: str = "cpu"
     sampler: str = DEFAULT_SAMPLER
     inference_steps: int | None = DEFAULT_INFERENCE_STEPS
-    action_steps: int | None = None  # actions executed per predicted chunk (None: the policy's n_action_steps)
+    action_steps: int | None = (
+        None  # actions executed per predicted chunk (None: the policy's n_action_steps)
+    )
     precision: str = "float32"  # "float64": per-seed results exactly independent of envs, slower policy
     force: bool = False
     executor: ExecutorSpec = LOCAL  # the envs as local worker processes or as Ray actors
@@ -144,7 +147,7 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
             merge_chunks(chunk_dirs, seeds, rec_tmp, [seeds[i::k] for i in range(k)])
             for d in chunk_dirs:
                 shutil.rmtree(d)
-            _manifest(ckpt, cfg, plan, report).write(rec_tmp / MANIFEST_FILE)
+            write_manifest(_manifest(ckpt, cfg, plan, report), rec_tmp / MANIFEST_FILE)
             (rec_tmp / REPORT_FILE).write_text(json.dumps(report, indent=2) + "\n")
     if cfg.rrd is not None:
         with atomic_file(cfg.rrd, force=cfg.force) as tmp:
@@ -211,23 +214,25 @@ def _report(
 
 
 def _manifest(ckpt: Checkpoint, cfg: EvalConfig, plan, report: dict[str, Any]) -> Manifest:
-    m = EvaluationManifest(
-        env_id=cfg.env_id,
-        control_mode=plan["control_mode"],
-        obs_mode="state",
-        sim_backend="physx_cpu",
-        max_episode_steps=plan["max_steps"],
-        max_episode_steps_source=plan["max_steps_source"],
-        episodes=cfg.episodes,
-        device=cfg.device,
-        sampler=report["sampler"],
-        precision=cfg.precision,
-        envs=report["envs"],
-        policy=str(ckpt.pretrained),
-        recorded="every rollout, failures included (ManiSkill RecordEpisode)",
-        episode_seeds=plan["seeds"],
-        **{k: report[k] for k in ("success_once", "success_at_end", "episode_length")},
-    ).to_manifest()
+    m = Manifest.of(
+        EvaluationManifest(
+            env_id=cfg.env_id,
+            control_mode=plan["control_mode"],
+            obs_mode="state",
+            sim_backend="physx_cpu",
+            max_episode_steps=plan["max_steps"],
+            max_episode_steps_source=plan["max_steps_source"],
+            episodes=cfg.episodes,
+            device=cfg.device,
+            sampler=report["sampler"],
+            precision=cfg.precision,
+            envs=report["envs"],
+            policy=str(ckpt.pretrained),
+            recorded="every rollout, failures included (ManiSkill RecordEpisode)",
+            episode_seeds=plan["seeds"],
+            **{k: report[k] for k in ("success_once", "success_at_end", "episode_length")},
+        )
+    )
     m.add_input(ckpt.pretrained / "model.safetensors", role="policy")
     m.add_parent(ckpt.manifest)
     return m

@@ -12,8 +12,10 @@ from demokit.experts.base import Expert
 from demokit.experts.generation_run import BLOCK, GenerationRun
 from demokit.experts.worker import SIM_BACKEND
 from demokit.lengths import length_summary
+from demokit.manifest import Manifest, file_entry
 from demokit.manifest_types import GenerationManifest
-from demokit.workspace import MANIFEST_FILE, trajectory_paths
+from demokit.names import MANIFEST_FILE, trajectory_paths
+from demokit.portable import write_manifest
 
 FAILED_SUBDIR = "failed"  # DIR/failed/trajectory.{h5,json}: the failures, with keep_failed
 SEED_POLICY = "demokit.seeds: from --seed upward, skipping the workspace's seeds; failures consume seeds"
@@ -89,9 +91,8 @@ def generation_manifest(run: GenerationRun, ex: Expert, wall: float) -> Generati
 
 def write_generation_manifest(tmp: Path, run: GenerationRun, ex: Expert, wall: float) -> None:
     """Write ``tmp/manifest.json`` for the run whose files are in ``tmp``."""
-    from demokit.manifest import file_entry
 
-    m = generation_manifest(run, ex, wall).to_manifest()
+    m = Manifest.of(generation_manifest(run, ex, wall))
     for path, role in _expert_inputs(ex, run.params.expert):
         m.add_input(path, role)
     files = [(trajectory_paths(tmp), "trajectory")]
@@ -102,4 +103,4 @@ def write_generation_manifest(tmp: Path, run: GenerationRun, ex: Expert, wall: f
             e = file_entry(f, role)
             e["path"] = str(f.relative_to(tmp))
             m.outputs.append(e)
-    m.write(tmp / MANIFEST_FILE)
+    write_manifest(m, tmp / MANIFEST_FILE)

@@ -20,8 +20,9 @@ from demokit.export.writers import FORMATS, writer_for
 from demokit.ioerrors import check_space
 from demokit.layout import GROUPS, Layout
 from demokit.manifest import Manifest
+from demokit.names import LAYOUT_FILE, MANIFEST_FILE, TRAJECTORY_STEM
 from demokit.outguard import releases_claims
-from demokit.workspace import LAYOUT_FILE, MANIFEST_FILE
+from demokit.portable import write_manifest
 
 
 @dataclasses.dataclass
@@ -117,13 +118,13 @@ def _write(plan: ExportPlan, tmp: Path) -> Manifest:
     plan.layout.write(tmp / LAYOUT_FILE)
     manifest = export_envelope(plan, written)
     manifest.outputs = output_entries(tmp)
-    manifest.write(tmp / MANIFEST_FILE)
+    write_manifest(manifest, tmp / MANIFEST_FILE)
     return manifest
 
 
 def _card_inside(tmp: Path, out: Path) -> Path | None:
     """Outside a workspace the card is the export's ``README.md``, written before the rename."""
-    from demokit.cards import card_inside
+    from demokit.cards.card_file import card_inside
 
     return card_inside(tmp, out)
 
@@ -138,18 +139,16 @@ def _write_card(out: Path) -> Path | None:
 
 def quiet_env() -> None:
     """Offline, quiet LeRobot/HF (exports never download)."""
-    from demokit.export.lerobot_format import _quiet
+    from demokit.export.lerobot_format import quiet_datasets
 
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
-    _quiet()
+    quiet_datasets()
 
 
 # --- workspaces -----------------------------------------------------------------------------------------
 def workspace_splits(ws) -> list[tuple[str, str, Path]]:
     """(env_id, split name, trajectory .h5) of every split in a workspace, sorted."""
-    from demokit.workspace import TRAJECTORY_STEM
-
     found = []
     for h5 in sorted(ws.dir("splits").glob(f"*/*/*/{TRAJECTORY_STEM}.h5")):
         split_dir = h5.parent

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.names import LAYOUT_FILE, TRAJECTORY_STEM
 from demokit.pipeline.config import (
     CONTROL_MODE,
     GENERATED,
@@ -15,7 +16,7 @@ from demokit.pipeline.config import (
     exists,
 )
 from demokit.pipeline.demos import describe_workspace
-from demokit.workspace import LAYOUT_FILE, TRAJECTORY_STEM, Workspace
+from demokit.workspace import Workspace
 
 
 def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:
@@ -142,7 +143,7 @@ def exports(ws: Workspace) -> list[Path]:
 
 
 def step_export(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.export import export_workspace
+    from demokit.export.run import export_workspace
 
     existing = exports(ws)
     if existing and not cfg.force:

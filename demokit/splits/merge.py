@@ -19,12 +19,13 @@ from demokit.hashing import sha256_file
 from demokit.ioerrors import check_space
 from demokit.manifest import Manifest, manifest_beside
 from demokit.manifest_types import MergeManifest
+from demokit.names import MANIFEST_FILE, trajectory_paths
 from demokit.outguard import releases_claims
+from demokit.portable import write_manifest
 from demokit.progress import progress
 from demokit.seeds import duplicate_seeds
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, copy_size, open_for_copy, output_entries
-from demokit.workspace import MANIFEST_FILE, trajectory_paths
 
 MUST_MATCH = ("env_id", "control_mode", "obs_mode")
 
@@ -114,18 +115,20 @@ def _plan(sources: Sequence[ManiSkillSource]) -> _Plan:
 
 
 def _manifest(sources: Sequence[ManiSkillSource], plan: _Plan, tmp: Path, out: Path) -> Manifest:
-    m = MergeManifest(
-        input_paths=[str(s.h5_path) for s in sources],
-        renumbered="0..N-1 in input order",
-        must_match=list(MUST_MATCH),
-        env_kwargs_differences=_kwargs_differences(sources),
-        episode_seeds=plan.origins["episode_seed"],
-        episodes=len(plan.items),
-        per_input=plan.inputs,
-        origins={"columns": "indexed by new episode id; input = index in per_input", **plan.origins},
-        duplicate_seeds={str(k): v for k, v in plan.dups.items()},
-        duplicate_seeds_across_inputs={str(k): v for k, v in plan.across.items()},
-    ).to_manifest()
+    m = Manifest.of(
+        MergeManifest(
+            input_paths=[str(s.h5_path) for s in sources],
+            renumbered="0..N-1 in input order",
+            must_match=list(MUST_MATCH),
+            env_kwargs_differences=_kwargs_differences(sources),
+            episode_seeds=plan.origins["episode_seed"],
+            episodes=len(plan.items),
+            per_input=plan.inputs,
+            origins={"columns": "indexed by new episode id; input = index in per_input", **plan.origins},
+            duplicate_seeds={str(k): v for k, v in plan.dups.items()},
+            duplicate_seeds_across_inputs={str(k): v for k, v in plan.across.items()},
+        )
+    )
     parents_seen: set[Path] = set()
     for s in sources:
         m.inputs.append({"path": str(s.h5_path), "sha256": s.sha256, "role": "input"})
@@ -160,7 +163,7 @@ def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> 
         with atomic_dir(out, force=force) as tmp:
             items = progress(plan.items, len(plan.items), "merge")
             copy_episodes(tmp, sources[0].env_info, items, source_type, desc)
-            _manifest(sources, plan, tmp, out).write(tmp / MANIFEST_FILE)
+            write_manifest(_manifest(sources, plan, tmp, out), tmp / MANIFEST_FILE)
     h5, js = trajectory_paths(out)
     return MergeResult(out, h5, js, out / MANIFEST_FILE, len(plan.items), plan.inputs, plan.dups, plan.across)
 

@@ -9,14 +9,14 @@ from huggingface_hub import DatasetCard
 from demokit.audit import audit_dataset
 from demokit.cards import write_card
 from demokit.layout import layout_for
-from demokit.sources import open_source
+from demokit.registry import open_source
 from demokit.viz import write_recording
 
 BOTH = ["PickCube-v1", "PushCube-v1"]
 
 
 def _export(state_obs, tmp_path_factory, fmt):
-    from demokit.export import export_dataset
+    from demokit.export.run import export_dataset
 
     out = tmp_path_factory.mktemp(f"exp-{fmt}") / f"push-{fmt}"
     export_dataset([state_obs], fmt, out, pad_to=BOTH, stats="own")

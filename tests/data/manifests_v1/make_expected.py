@@ -1,5 +1,5 @@
 """Write ``expected.json`` beside these manifests: what the demokit that wrote them (schema 1) reads from
-each one: its reserved seeds (``training.dataset.manifest_seeds``) and its data card's facts
+each one: its reserved seeds (``manifest_types.reserved_seeds``) and its data card's facts
 (``cards.context.card_context``). Run with that demokit first on the path:
 
     PYTHONPATH=/path/to/old/demokit python tests/data/manifests_v1/make_expected.py
@@ -20,7 +20,7 @@ from pathlib import Path
 
 from demokit.cards.context import card_context
 from demokit.manifest import Manifest
-from demokit.training.dataset import manifest_seeds
+from demokit.manifest_types import reserved_seeds
 
 HERE = Path(__file__).parent
 
@@ -30,7 +30,7 @@ def main() -> None:
     for p in sorted(HERE.glob("*.manifest.json")):
         m = Manifest.read(p)
         ctx = json.loads(json.dumps(card_context(m, name=p.stem), default=str))
-        out[p.name] = {"kind": m.kind, "reserved_seeds": sorted(manifest_seeds(m)), "card": ctx}
+        out[p.name] = {"kind": m.kind, "reserved_seeds": sorted(reserved_seeds(m)), "card": ctx}
     (HERE / "expected.json").write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
 
 
