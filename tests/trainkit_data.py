@@ -39,7 +39,7 @@ def state_replay(factory: pytest.TempPathFactory, env_id: str) -> Path:
 def lerobot_export(factory: pytest.TempPathFactory, env_id: str, union: bool = True) -> Path:
     """The export engineer's LeRobot export of ``env_id``'s replay; ``union``: padded to both tasks with
     union stats (the transfer setup), else the task's own layout."""
-    export = pytest.importorskip("demokit.export")
+    from demokit.export.run import export_dataset
     key = f"export-{env_id}-{union}"
     if key not in _MEMO:
         out = _base(factory) / f"export-{env_id}-{'union' if union else 'own'}"
@@ -47,7 +47,7 @@ def lerobot_export(factory: pytest.TempPathFactory, env_id: str, union: bool = T
         if union:
             other = next(e for e in UNION if e != env_id)
             kw = {"pad_to": UNION, "stats_from": [state_replay(factory, other)]}
-        export.export_dataset([state_replay(factory, env_id)], "lerobot", out, **kw)
+        export_dataset([state_replay(factory, env_id)], "lerobot", out, **kw)
         _MEMO[key] = out
     return _MEMO[key]
 

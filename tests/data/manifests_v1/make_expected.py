@@ -12,7 +12,8 @@ classes) on a PushCube n25 export of studies/prepare_data.sh: `demokit train --d
 
 The card facts later gained ``camera_stats`` (how camera exports store and normalize images), added to
 ``expected.json`` by hand as "" (these exports have no cameras); then ``h5_name`` ("trajectory.h5": none is a
-raw file) and ``stats.horizon_note`` (null: no median episode is shorter than the policy horizon).
+raw file), ``stats.horizon_note`` (null: no median episode is shorter than the policy horizon) and ``hold``
+("": no export holds frames).
 """
 
 import json
