@@ -77,12 +77,15 @@ def _flag(info: dict[str, Any], key: str) -> bool:
 
 
 def _serve(conn, spec: EnvSpec) -> None:
-    """Worker loop: ("reset", seed) -> obs; ("step", action) -> (obs, reward, success); ("close", None)."""
+    """Worker loop: ("reset", seed) -> obs; ("step", action) -> (obs, reward, success); ("make", spec) -> a
+    fresh env in place of the last (the warm evaluator's next evaluation, as a new worker would make it);
+    ("drop", answer) closes the env (RecordEpisode writes its last episode); ("close", None) ends."""
     from demokit.pool import single_thread_worker
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     single_thread_worker()
+    env = None
     try:
         env = _make(spec)
         conn.send(("ready", int(env.action_space.shape[-1])))
@@ -98,13 +101,26 @@ def _serve(conn, spec: EnvSpec) -> None:
             elif cmd == "step":
                 obs, reward, _, _, info = env.step(arg)
                 conn.send(("ok", (_flat(obs), float(_flat(reward)[0]), _flag(info, "success"))))
+            elif cmd == "make":
+                env = _close(env)
+                env = _make(arg)
+                conn.send(("ready", int(env.action_space.shape[-1])))
+            elif cmd == "drop":
+                env = _close(env)
+                if arg:
+                    conn.send(("dropped", None))
             else:
                 break
     except BaseException as e:
         conn.send(("error", _describe(e)))
     finally:
-        env.close()  # RecordEpisode writes its last episode here
+        _close(env)
         conn.send(("closed", None))
+
+
+def _close(env) -> None:
+    if env is not None:
+        env.close()
 
 
 def _describe(e: BaseException) -> str:
@@ -114,12 +130,13 @@ def _describe(e: BaseException) -> str:
 
 
 class LockstepEnvs:
-    """``reset(seeds)`` and ``step(actions)`` over the first ``len(seeds)`` of K worker envs."""
+    """``reset(seeds)`` and ``step(actions)`` over the first ``len(seeds)`` of K worker envs. The workers
+    build their envs while the caller goes on (loading the policy): ``action_dim`` waits for them."""
 
-    def __init__(self, spec: EnvSpec, k: int, record_dirs: list[str | None] | None = None):
+    def __init__(self, spec: EnvSpec, k: int, record_dirs: list[str | None] | None = None, fork: bool = True):
         from demokit.pool import fork_is_safe
 
-        ctx = mp.get_context("fork" if fork_is_safe() else "spawn")
+        ctx = mp.get_context("fork" if fork and fork_is_safe() else "spawn")
         self.k, self.active = k, 0
         self.conns, self.procs = [], []
         for i in range(k):
@@ -130,8 +147,17 @@ class LockstepEnvs:
             child.close()
             self.conns.append(parent)
             self.procs.append(p)
-        dims = [self._answer(c) for c in self.conns]
-        self.action_dim = int(dims[0])
+        self._building = list(range(k))  # workers whose "ready" answer is still to come
+        self._action_dim = 0
+
+    @property
+    def action_dim(self) -> int:
+        """The envs' action size, once every env being built has answered."""
+        dims = [self._answer(self.conns[i]) for i in self._building]
+        self._building = []
+        if dims:
+            self._action_dim = int(dims[0])
+        return self._action_dim
 
     def _answer(self, conn):
         try:
@@ -144,7 +170,27 @@ class LockstepEnvs:
             raise BadInput(value) if "cannot make env" in value else DemokitError(f"env worker: {value}")
         return value
 
+    def renew(self, spec: EnvSpec, record_dirs: list[str | None]) -> None:
+        """Fresh envs from ``spec`` in the first ``len(record_dirs)`` workers (one record folder each), built
+        as a new worker builds its own, so an evaluation in them runs as in a new pool."""
+        _ = self.action_dim
+        if len(record_dirs) > self.k:
+            raise ValueError(f"{len(record_dirs)} envs asked of a pool of {self.k}")
+        for c, d in zip(self.conns, record_dirs, strict=False):
+            c.send(("make", dataclasses.replace(spec, record_dir=d)))
+        self._building = list(range(len(record_dirs)))
+
+    def drop(self, wait: bool) -> None:
+        """Close every worker's env (its recording written); ``wait``: until every worker has."""
+        _ = self.action_dim
+        for c in self.conns:
+            c.send(("drop", wait))
+        if wait:
+            for c in self.conns:
+                self._answer(c)
+
     def reset(self, seeds: list[int]) -> np.ndarray:
+        _ = self.action_dim
         self.active = len(seeds)
         for c, s in zip(self.conns, seeds, strict=False):
             c.send(("reset", int(s)))
@@ -179,7 +225,7 @@ class LockstepEnvs:
             p.join(timeout=30)
             if p.is_alive():
                 p.kill()
-        self.conns, self.procs = [], []
+        self.conns, self.procs, self._building = [], [], []
 
     def __enter__(self) -> LockstepEnvs:
         return self

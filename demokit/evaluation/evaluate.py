@@ -53,7 +53,9 @@ class EvalConfig:
     device: str = "cpu"
     sampler: str = DEFAULT_SAMPLER
     inference_steps: int | None = DEFAULT_INFERENCE_STEPS
-    action_steps: int | None = None  # actions executed per predicted chunk (None: the policy's n_action_steps)
+    action_steps: int | None = (
+        None  # actions executed per predicted chunk (None: the policy's n_action_steps)
+    )
     precision: str = "float32"  # "float64": per-seed results exactly independent of envs, slower policy
     force: bool = False
     executor: ExecutorSpec = LOCAL  # the envs as local worker processes or as Ray actors
@@ -105,8 +107,9 @@ def _longest_episode(m: Manifest | None) -> int | None:
     return max(lengths) if lengths else None
 
 
-def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
-    """Run the evaluation and return its report (also written with --record)."""
+def evaluate_policy(cfg: EvalConfig, on_episode=None, start=None) -> dict[str, Any]:
+    """Run the evaluation and return its report (also written with --record). ``start``: where the envs and
+    the policy come from (``rollout.ColdStart``, the default, or a ``warm.WarmEvaluator``)."""
     ckpt = resolve_checkpoint(cfg.policy)
     plan = eval_plan(ckpt, cfg)
     if cfg.video and cfg.record is None:
@@ -137,7 +140,7 @@ def evaluate_policy(cfg: EvalConfig, on_episode=None) -> dict[str, Any]:
             keep_arrays=cfg.rrd is not None,
             executor=cfg.executor,
         )
-        results = run_episodes(spec, seeds, on_episode)
+        results = run_episodes(spec, seeds, on_episode, start)
         report = _report(ckpt, cfg, plan, results, time.perf_counter() - t0, k)
         if rec_tmp is not None:
             chunk_dirs = [rec_tmp / f"chunk-{i}" for i in range(k)]

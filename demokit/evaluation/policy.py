@@ -18,7 +18,7 @@ class LoadedPolicy:
     def __init__(self, pretrained: Path, device: str = "cpu"):
         import torch
         from lerobot.configs.policies import PreTrainedConfig
-        from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+        from lerobot.policies.factory import get_policy_class
 
         if device == "cuda" and not torch.cuda.is_available():
             raise Unavailable("`device` cuda: torch finds no CUDA GPU on this machine; use `device` cpu")
@@ -28,29 +28,47 @@ class LoadedPolicy:
             raise BadInput(f"{pretrained}: unreadable LeRobot policy config ({e})") from e
         cfg.device = device
         cfg.pretrained_path = Path(pretrained)
-        self.config = cfg
-        try:
+        self.config, self.device = cfg, device
+        with _checkpoint_errors(pretrained):
             with contextlib.redirect_stdout(io.StringIO()):  # LeRobot prints "Loading weights from ..."
                 self.policy = get_policy_class(cfg.type).from_pretrained(str(pretrained), config=cfg)
-            self.preprocessor, self.postprocessor = make_pre_post_processors(
-                policy_cfg=cfg,
-                pretrained_path=str(pretrained),
-                preprocessor_overrides={"device_processor": {"device": device}},
-            )
-        except Exception as e:  # safetensors, torch and JSON errors of a truncated or garbled checkpoint
-            if not _is_checkpoint_error(e):
-                raise
-            raise BadInput(
-                f"{pretrained}: unreadable checkpoint weights or processors ({type(e).__name__}: {e})"
-            ) from e
+            self._load_processors(pretrained)
         self.policy.eval()
         _check_finite_weights(self.policy, pretrained)
-        self.device = device
         self.action_dim = int(cfg.output_features["action"].shape[0])
         self.input_shapes = {k: tuple(v.shape) for k, v in cfg.input_features.items()}
+        self.own_action_steps = cfg.n_action_steps  # what use_action_steps(None) goes back to
 
         self.sampler: SeededSampler | None = None
         self.dtype = torch.float32
+
+    def _load_processors(self, pretrained: Path) -> None:
+        from lerobot.policies.factory import make_pre_post_processors
+
+        self.preprocessor, self.postprocessor = make_pre_post_processors(
+            policy_cfg=self.config,
+            pretrained_path=str(pretrained),
+            preprocessor_overrides={"device_processor": {"device": self.device}},
+        )
+
+    def load_weights(self, pretrained: Path) -> bool:
+        """Another checkpoint of the same config (config.json alike) in place: its weights copied into this
+        model (cast to its precision, as ``use_precision`` casts them) and its processors (normalization
+        stats) loaded, so the policy computes what a new ``LoadedPolicy`` of it would, without building one.
+        False (this policy unusable) when the weights do not name exactly this model's tensors: LeRobot's
+        loader would keep a new model's random init for the missing ones."""
+        from safetensors.torch import load_model
+
+        self.config.pretrained_path = Path(pretrained)
+        self.sampler = None
+        with _checkpoint_errors(pretrained):
+            weights = str(pretrained / "model.safetensors")
+            missing, unexpected = load_model(self.policy, weights, strict=False, device=self.device)
+            if missing or unexpected:
+                return False
+            self._load_processors(pretrained)
+        _check_finite_weights(self.policy, pretrained)
+        return True
 
     def use_precision(self, precision: str) -> None:
         """Compute the policy in ``precision`` ("float32" or "float64"); actions are float32 either way.
@@ -78,12 +96,16 @@ class LoadedPolicy:
     def use_action_steps(self, steps: int | None) -> None:
         """Execute ``steps`` actions of each predicted chunk before predicting the next (None: the policy's
         own ``n_action_steps``); a diffusion chunk holds ``horizon - n_obs_steps + 1`` usable actions."""
-        if steps is None:
-            return
         cfg = self.config
+        if steps is None:
+            cfg.n_action_steps = self.own_action_steps
+            self.policy.reset()
+            return
         usable = cfg.horizon - cfg.n_obs_steps + 1 if cfg.type == "diffusion" else cfg.n_action_steps
         if not 1 <= steps <= usable:
-            raise BadInput(f"`action_steps` {steps}: must be between 1 and the {usable} actions a chunk holds")
+            raise BadInput(
+                f"`action_steps` {steps}: must be between 1 and the {usable} actions a chunk holds"
+            )
         cfg.n_action_steps = int(steps)
         self.policy.reset()  # the action queue's length follows n_action_steps
 
@@ -110,7 +132,10 @@ class LoadedPolicy:
 
         batch = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in groups.items()}
         batch = self.preprocessor(batch)
-        batch = {k: v.to(self.dtype) if torch.is_tensor(v) and v.is_floating_point() else v for k, v in batch.items()}
+        batch = {
+            k: v.to(self.dtype) if torch.is_tensor(v) and v.is_floating_point() else v
+            for k, v in batch.items()
+        }
         with torch.inference_mode():
             action = self.policy.select_action(batch).to(torch.float32)
         action = self.postprocessor(action)
@@ -119,6 +144,19 @@ class LoadedPolicy:
 
 SAMPLERS = ("ddim", "ddpm")
 PRECISIONS = ("float32", "float64")
+
+
+@contextlib.contextmanager
+def _checkpoint_errors(pretrained: Path):
+    """Errors of a truncated or garbled checkpoint (safetensors, torch, JSON) as one BadInput line."""
+    try:
+        yield
+    except Exception as e:
+        if not _is_checkpoint_error(e):
+            raise
+        raise BadInput(
+            f"{pretrained}: unreadable checkpoint weights or processors ({type(e).__name__}: {e})"
+        ) from e
 
 
 def _is_checkpoint_error(e: Exception) -> bool:

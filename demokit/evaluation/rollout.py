@@ -59,13 +59,35 @@ def record_dirs(spec: EvalSpec, k: int) -> list[str | None]:
     return [str(Path(spec.record_dir) / f"chunk-{i}") if spec.record_dir else None for i in range(k)]
 
 
+class ColdStart:
+    """Where an evaluation gets its envs and its policy: new worker processes and a policy loaded from
+    scratch, both gone afterwards (``warm.WarmEvaluator`` keeps them)."""
+
+    def envs(self, spec: EvalSpec, env_spec: EnvSpec, k: int):
+        """A context manager giving K lockstep envs for this evaluation's episodes."""
+        return open_envs(spec, env_spec, k)
+
+    def policy(self, spec: EvalSpec):
+        """``spec``'s checkpoint loaded, in its precision (the rest is set by ``run_episodes``)."""
+        from demokit.evaluation.policy import LoadedPolicy
+
+        policy = LoadedPolicy(Path(spec.pretrained), spec.device)
+        policy.use_precision(spec.precision)
+        return policy
+
+
 def run_episodes(
-    spec: EvalSpec, seeds: list[int], on_episode: Callable[[EpisodeResult], None] | None = None
+    spec: EvalSpec,
+    seeds: list[int],
+    on_episode: Callable[[EpisodeResult], None] | None = None,
+    start: Any = None,
 ) -> list[EpisodeResult]:
     """One episode per seed, K at a time; results in seed order. The envs are started (forked where safe)
-    before the policy is loaded, and the policy runs with one torch thread beside them."""
+    before the policy is loaded (and built while it loads), and the policy runs with one torch thread beside
+    them. ``start``: where the envs and the policy come from (default: started afresh)."""
     import torch
 
+    start = start or ColdStart()
     k = max(1, min(spec.envs, len(seeds)))
     env_spec = EnvSpec(
         spec.env_id, spec.control_mode, spec.max_steps, video=spec.video,
@@ -74,8 +96,9 @@ def run_episodes(
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # measured: the policy and K simulators share 2 cores; more threads contend
     try:
-        with open_envs(spec, env_spec, k) as envs:
-            policy, builder = _load(spec, envs.action_dim)
+        with start.envs(spec, env_spec, k) as envs:
+            policy = start.policy(spec)
+            builder = _configure(policy, spec, envs.action_dim)
             results: list[EpisodeResult] = []
             for b in range(0, len(seeds), k):
                 for r in _batch(envs, policy, builder, [int(s) for s in seeds[b : b + k]], spec):
@@ -87,12 +110,10 @@ def run_episodes(
     return results
 
 
-def _load(spec: EvalSpec, env_action_dim: int):
+def _configure(policy, spec: EvalSpec, env_action_dim: int):
+    """``policy`` set to ``spec``'s action steps and sampler; the observation builder of its layout."""
     from demokit.evaluation.observation import ObservationBuilder
-    from demokit.evaluation.policy import LoadedPolicy
 
-    policy = LoadedPolicy(Path(spec.pretrained), spec.device)
-    policy.use_precision(spec.precision)
     policy.use_action_steps(spec.action_steps)
     if policy.action_dim < env_action_dim:
         raise BadInput(
@@ -101,8 +122,7 @@ def _load(spec: EvalSpec, env_action_dim: int):
         )
     if policy.config.type == "diffusion":
         policy.use_sampler(spec.sampler, spec.inference_steps)
-    builder = ObservationBuilder(Layout.from_dict(spec.layout), spec.env_id, policy.input_shapes)
-    return policy, builder
+    return ObservationBuilder(Layout.from_dict(spec.layout), spec.env_id, policy.input_shapes)
 
 
 def _batch(envs: Any, policy, builder, seeds: list[int], spec: EvalSpec) -> list[EpisodeResult]:

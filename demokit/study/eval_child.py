@@ -1,9 +1,10 @@
 """A study's evaluations in a child process: ``python -m demokit.study.eval_child SPEC.json``.
 
-The spec is a JSON list of ``EvalConfig`` fields plus ``out`` (the report's file). The child imports the
-policy and simulator code once and scores every entry in order, each report written to a temporary sibling
-and renamed, so a killed child leaves only finished reports. A study thread must not fork env workers
-itself, and the child gets a serialized typed config, never CLI flags.
+The spec is a JSON list of ``EvalConfig`` fields plus ``out`` (the report's file). The child scores every
+entry in order with one ``WarmEvaluator`` (the env workers started once and forked, the policy code imported
+and its model built once), each report written to a temporary sibling and renamed, so a killed child leaves
+only finished reports. A study thread must not fork env workers itself, and the child gets a serialized
+typed config, never CLI flags.
 """
 
 from __future__ import annotations
@@ -24,24 +25,35 @@ def spec_entry(cfg: Any, out: Path) -> dict[str, Any]:
     return {**{k: str(v) if isinstance(v, Path) else v for k, v in fields.items()}, "out": str(out)}
 
 
-def run_spec(entries: list[dict[str, Any]]) -> None:
-    from demokit.evaluation import EvalConfig, evaluate_policy
+def run_spec(entries: list[dict[str, Any]], evaluator: Any = None) -> None:
+    """Every entry scored in order by one warm evaluator (``evaluator``, else one made and closed here): the
+    env pool started once, the policy code imported and its model built once, each checkpoint's weights
+    loaded into it."""
+    from demokit.evaluation import EvalConfig
+    from demokit.evaluation.warm import WarmEvaluator
     from demokit.execution import ExecutorSpec
 
     path_fields = {"policy", "record", "rrd"}
-    for entry in entries:
-        fields = {k: (Path(v) if k in path_fields and v is not None else v) for k, v in entry.items()}
-        fields["executor"] = ExecutorSpec(**fields.get("executor", {}))
-        out = Path(fields.pop("out"))
-        report = evaluate_policy(EvalConfig(**fields))
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_file(out, force=True) as tmp:
-            tmp.write_text(json.dumps(report, indent=2) + "\n")
+    warm = evaluator or WarmEvaluator()
+    try:
+        for entry in entries:
+            fields = {k: (Path(v) if k in path_fields and v is not None else v) for k, v in entry.items()}
+            fields["executor"] = ExecutorSpec(**fields.get("executor", {}))
+            out = Path(fields.pop("out"))
+            report = warm.evaluate(EvalConfig(**fields))
+            out.parent.mkdir(parents=True, exist_ok=True)
+            with atomic_file(out, force=True) as tmp:
+                tmp.write_text(json.dumps(report, indent=2) + "\n")
+    finally:
+        if evaluator is None:
+            warm.close()
 
 
 def main(argv: list[str]) -> int:
     from demokit.errors import DemokitError
+    from demokit.pool import allow_fork
 
+    allow_fork()  # this process only evaluates: its env workers may be forked (no simulator is built here)
     try:
         run_spec(json.loads(Path(argv[0]).read_text()))
     except DemokitError as e:

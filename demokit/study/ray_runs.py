@@ -50,10 +50,13 @@ def do_task(task: RunTask) -> TaskCounts:
 
     counts = TaskCounts()
     work = StudyWork(task.cfg, Path(task.out), counts.log.append)
-    if task.prefix_only:
-        _prefix(work, task.run)
-    else:
-        work.run_logged(task.run)
+    try:
+        if task.prefix_only:
+            _prefix(work, task.run)
+        else:
+            work.run_logged(task.run)
+    finally:
+        work.close()
     counts.trained, counts.skipped, counts.evaluated = work.trained, work.skipped, work.evaluated
     counts.failed = list(work.failed)
     return counts

@@ -95,20 +95,10 @@ def _run(
     work = StudyWork(cfg, out, log, after_run=_results_writer(cfg, out, results))
     runs = seed_major(plan_study(cfg, out))
     work.check_finished(runs)
-    if executor.kind != "local":
-        from demokit.study.ray_runs import run_on_executor
-
-        done = run_on_executor(cfg, out, runs, executor, log)
-        work.trained, work.skipped, work.evaluated, work.failed = (
-            done.trained, done.skipped, done.evaluated, done.failed,
-        )  # fmt: skip
-    elif cfg.jobs > 1:
-        import_before_threads()
-        with ThreadPoolExecutor(cfg.jobs) as pool:
-            list(pool.map(work.run_logged, runs))
-    else:
-        for run in runs:
-            work.run_logged(run)
+    try:
+        _do_runs(cfg, out, runs, work, executor, log)
+    finally:
+        work.close()
     metrics, curves, files = summarize(cfg, out)
     if results:
         copy_results(out, results, cfg)
@@ -129,6 +119,24 @@ def _run(
         files,
         time.perf_counter() - t0,
     )
+
+
+def _do_runs(cfg: StudyConfig, out: Path, runs: list[dict[str, Any]], work: StudyWork, executor, log) -> None:
+    """Every run, on the executor, on ``jobs`` threads or one after another."""
+    if executor.kind != "local":
+        from demokit.study.ray_runs import run_on_executor
+
+        done = run_on_executor(cfg, out, runs, executor, log)
+        work.trained, work.skipped, work.evaluated, work.failed = (
+            done.trained, done.skipped, done.evaluated, done.failed,
+        )  # fmt: skip
+    elif cfg.jobs > 1:
+        import_before_threads()
+        with ThreadPoolExecutor(cfg.jobs) as pool:
+            list(pool.map(work.run_logged, runs))
+    else:
+        for run in runs:
+            work.run_logged(run)
 
 
 def _results_writer(cfg: StudyConfig, out: Path, results: Path | None):

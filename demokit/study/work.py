@@ -41,6 +41,7 @@ class StudyWork:
         self.failed: list[str] = []
         self._locks: dict[str, threading.Lock] = {}
         self._guard = threading.Lock()
+        self._warm: Any = None  # jobs 1: one WarmEvaluator for every run's evaluations (``close``)
 
     def _lock(self, key: str) -> threading.Lock:
         with self._guard:
@@ -115,7 +116,8 @@ class StudyWork:
         self._score([j for j in jobs if j.step is not None])
 
     def _score(self, jobs: list[EvalJob]) -> None:
-        """``jobs`` not done yet, all in one child process (the policy code imported once)."""
+        """``jobs`` not done yet, all by one warm evaluator: in a child process of their own when ``jobs`` >
+        1, else in this process by the one kept for every run (the env pool started once)."""
         entries = []
         for job in (j for j in jobs if not j.out.is_file()):
             step = "last" if job.step is None else job.step
@@ -126,8 +128,17 @@ class StudyWork:
         if self.cfg.jobs > 1:
             _eval_in_child(entries)
         else:
-            run_spec(entries)
+            from demokit.evaluation.warm import WarmEvaluator
+
+            self._warm = self._warm or WarmEvaluator()
+            run_spec(entries, self._warm)
         self.evaluated += len(entries)
+
+    def close(self) -> None:
+        """The warm evaluator's env workers stopped (jobs 1; with more jobs each child closes its own)."""
+        warm, self._warm = self._warm, None
+        if warm is not None:
+            warm.close()
 
     def _checkpoint(self, job: EvalJob) -> Path:
         from demokit.training import checkpoint_dirs
