@@ -54,3 +54,33 @@ def test_warm_evaluations_equal_cold_ones_with_one_pool(run, tmp_path):
     assert sha256_file(tmp_path / "warm-rec" / "trajectory.h5") == sha256_file(
         tmp_path / "cold-rec" / "trajectory.h5"
     )
+
+
+def test_a_study_eval_spec_is_scored_by_one_warm_evaluator(run, tmp_path, monkeypatch):
+    """The study's eval child (``run_spec``): every entry through one pool, closed after the last report."""
+    import json
+
+    import demokit.evaluation.warm as warm
+    from demokit.study.eval_child import run_spec, spec_entry
+
+    pools: list[str] = []
+
+    class CountedPool(warm.LockstepEnvs):
+        def __init__(self, *args, **kwargs):
+            pools.append("started")
+            super().__init__(*args, **kwargs)
+
+        def close(self):
+            if self.procs:
+                pools.append("closed")
+            super().close()
+
+    monkeypatch.setattr(warm, "LockstepEnvs", CountedPool)
+    entries = [
+        spec_entry(_cfg(p, episodes=1, envs=1, max_episode_steps=3), tmp_path / f"step_{s}.json")
+        for s, p in checkpoint_dirs(run)
+    ]
+    run_spec(json.loads(json.dumps(entries)))
+    assert pools == ["started", "closed"]
+    reports = [json.loads((tmp_path / f"step_{s}.json").read_text()) for s, _ in checkpoint_dirs(run)]
+    assert [r["checkpoint_step"] for r in reports] == [1, 2]

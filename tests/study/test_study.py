@@ -171,8 +171,25 @@ modes = ["scratch"]
 
 
 @pytest.mark.slow
-def test_tiny_study_from_scratch_with_transfer(tmp_path_factory, tmp_path):
-    """Trains every stage: PushCube from scratch and fine-tuned from a PickCube pretraining (same layout)."""
+def test_tiny_study_from_scratch_with_transfer(tmp_path_factory, tmp_path, monkeypatch):
+    """Trains every stage: PushCube from scratch and fine-tuned from a PickCube pretraining (same layout).
+    With one job, every evaluation of both runs is scored by one warm evaluator: its env pool started once
+    and closed at the end."""
+    import demokit.evaluation.warm as warm
+
+    pools: list[str] = []
+
+    class CountedPool(warm.LockstepEnvs):
+        def __init__(self, *args, **kwargs):
+            pools.append("started")
+            super().__init__(*args, **kwargs)
+
+        def close(self):
+            if self.procs:
+                pools.append("closed")
+            super().close()
+
+    monkeypatch.setattr(warm, "LockstepEnvs", CountedPool)
     for env in ("PickCube-v1", "PushCube-v1"):
         (tmp_path / "ex" / env).mkdir(parents=True)
         (tmp_path / "ex" / env / "n2").symlink_to(lerobot_export(tmp_path_factory, env))
@@ -198,6 +215,7 @@ modes = ["scratch", "transfer"]
     )
     r = run_study(cfg_path, tmp_path / "out")
     assert (r.trained, r.evaluated) == (3, 4)
+    assert pools == ["started", "closed"]
     assert [m["condition"] for m in r.metrics] == [
         "scratch PushCube-v1 n2",
         "transfer PickCube-v1 n2->PushCube-v1 n2",
