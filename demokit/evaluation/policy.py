@@ -91,7 +91,10 @@ class LoadedPolicy:
     def use_sampler(self, sampler: str, steps: int | None) -> None:
         """Sample action chunks with ``sampler`` ("ddim" or "ddpm") in ``steps`` denoising steps, each
         episode's noise drawn from its own generator (diffusion policies only)."""
-        self.sampler = SeededSampler(self.policy.diffusion, sampler, steps)
+        import torch
+
+        trace = TRACE_UNET and self.dtype == torch.float32 and self.device == "cpu"
+        self.sampler = SeededSampler(self.policy.diffusion, sampler, steps, trace)
 
     def use_action_steps(self, steps: int | None) -> None:
         """Execute ``steps`` actions of each predicted chunk before predicting the next (None: the policy's
@@ -143,6 +146,11 @@ class LoadedPolicy:
 
 
 SAMPLERS = ("ddim", "ddpm")
+# The U-Net traced (torch.jit.trace: the same aten ops, without the Python of its ~200 module calls) computes
+# what the eager one does bit for bit (checked at batch sizes 1-8 over 200 calls, and per seed in
+# tests/evaluation/test_eval.py) in about 80% of its CPU time (cpu-preset widths, one thread, batch 4: 10 vs.
+# 13 ms; measured on a loaded 2-core machine, indicative). float32 on CPU only: float64 goes through a hook.
+TRACE_UNET = True
 PRECISIONS = ("float32", "float64")
 
 
@@ -182,7 +190,7 @@ class SeededSampler:
     the model's own noise schedule (a DDPM-trained model admits it; eta 0: no noise between steps); ``ddpm``
     keeps the model's DDPM scheduler, strided when ``steps`` is below its training timesteps."""
 
-    def __init__(self, model, sampler: str, steps: int | None):
+    def __init__(self, model, sampler: str, steps: int | None, trace: bool = False):
         from diffusers import DDIMScheduler
 
         if sampler not in SAMPLERS:
@@ -202,6 +210,7 @@ class SeededSampler:
             )
         self.model = model
         self.generators: list = []
+        self.trace, self.traced = trace, None  # the U-Net traced on the first call (``trace``)
         model.conditional_sample = self.sample
 
     def seed(self, seeds: list[int]) -> None:
@@ -222,6 +231,20 @@ class SeededSampler:
         self.scheduler.set_timesteps(self.steps)
         for t in self.scheduler.timesteps:
             ts = torch.full((batch_size,), int(t), dtype=torch.long, device=sample.device)
-            out = unet(sample, ts, global_cond=global_cond)
+            out = self._denoise(unet, sample, ts, global_cond)
             sample = self.scheduler.step(out, t, sample, generator=self.generators).prev_sample
         return sample
+
+    def _denoise(self, unet, sample, ts, global_cond):
+        """One U-Net call, through its trace when ``trace`` (made on the first call, with these inputs)."""
+        if not self.trace or global_cond is None:
+            return unet(sample, ts, global_cond=global_cond)
+        if self.traced is None:
+            import warnings
+
+            import torch
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # TracerWarnings of LeRobot's shape arithmetic
+                self.traced = torch.jit.trace(unet, (sample, ts, global_cond), check_trace=False)
+        return self.traced(sample, ts, global_cond)

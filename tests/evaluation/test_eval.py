@@ -249,3 +249,27 @@ def test_truncated_checkpoint_is_one_line(run_cli, run, tmp_path):
     rc, out, err = run_cli("eval", "--policy", broken, "--env", "PickCube-v1", "--episodes", "1")
     assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1, err
     assert "unreadable checkpoint" in err and "Traceback" not in err
+
+
+def test_traced_unet_gives_the_eager_per_seed_results(run, monkeypatch):
+    """The U-Net traced once per evaluation (policy.TRACE_UNET) computes what the eager one does, bit for bit."""
+    import torch
+
+    from demokit.evaluation import evaluate_policy
+    from demokit.evaluation import policy as policy_module
+
+    traces = []
+    trace = torch.jit.trace
+
+    def counted(*args, **kwargs):
+        traces.append(1)
+        return trace(*args, **kwargs)
+
+    monkeypatch.setattr(torch.jit, "trace", counted)
+    cfg = EvalConfig(run, "PickCube-v1", episodes=3, seed=100, max_episode_steps=10, envs=2)
+    traced = evaluate_policy(cfg)
+    assert traces == [1]
+    monkeypatch.setattr(policy_module, "TRACE_UNET", False)
+    eager = evaluate_policy(cfg)
+    assert traces == [1]
+    assert traced["per_seed"] == eager["per_seed"]
