@@ -34,8 +34,8 @@ PROFILES = {"smooth": "scripted", "fast": "scripted:fast"}
 BOUND = 0.35  # the recorded motion-planning demos' arm actions stay within about +-0.35
 NOTES = [
     "",
-    'The fast profile\'s figures from before (BENCHMARKS.md, "Main job", session 6: 100 of 110 fast '
-    "demos, the preset before session 7's lr 3e-4 and 4 actions a chunk, 2,000 steps, 50 seeds, DDPM 8): "
+    'The fast profile\'s figures from before (BENCHMARKS.md, "Main job", 2026-12-15, commit 3476e31: 100 of 110 '
+    "fast demos, the preset before commit 4b41c87's lr 3e-4 and 4 actions a chunk, 2,000 steps, 50 seeds, DDPM 8): "
     "PushCube-v1 96% [87, 99] success_once, 62% [48, 74] at end; PickCube-v1 8% [3, 19], 0% [0, 7]. No "
     'training on PullCube-v1 or StackCube-v1 scripted demos was measured before. A row "not trained in this '
     "run\" has its demos' figures only.",
