@@ -96,3 +96,14 @@ def test_a_task_trains_on_as_many_eligible_demos_as_there_are_up_to_the_largest_
     assert train_size([25, 100], 120) == 100
     assert train_size([25, 100], 98) == 98  # e.g. 100 replayed demos, two of them repeating a seed
     assert train_size([3], 2) == 2
+
+
+def test_held_frames_are_a_count_or_a_count_per_task():
+    """The small profile holds PickCube's training episodes (measured to help it) and no other task's."""
+    from demokit.pipeline.config import PROFILES
+    from demokit.pipeline.train_data import task_hold
+
+    small = PROFILES["small"]["hold"]
+    assert task_hold(small, "PickCube-v1") == 20 and task_hold(small, "PushCube-v1") == 0
+    assert task_hold(small, "StackCube-v1") == 0 and task_hold(3, "PushCube-v1") == 3
+    assert task_hold(PROFILES["tiny"]["hold"], "PickCube-v1") == 0

@@ -21,8 +21,9 @@ PROFILES: dict[str, dict[str, Any]] = {
     # replay: recorded episodes replayed per task (None: all); generate: scripted demos per task
     # train_steps: a count, a count per task, or None (the preset's own; cpu: 2,000). PickCube needs about
     # 4,000 (65% at 2,000, 85% at 4,000: BENCHMARKS.md); eval_max_steps: the peer baselines' 100-step limit;
-    # hold: frames of the final state appended to each training episode (export --hold; on 100 recorded PickCube
-    # demos, 20 took success_at_end from 39% to 82%: BENCHMARKS.md, "export --hold")
+    # hold: frames of the final state appended to each training episode (export --hold), a count or a count per
+    # task: on 100 recorded PickCube demos 20 took success_at_end from 39% to 82% (BENCHMARKS.md, "export
+    # --hold"); PushCube, already 88% at the end without, scored 78% with it in one main job: not held
     "tiny": {
         "replay": 4,
         "generate": 2,
@@ -41,7 +42,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         "seeds": [0],
         "preset": "cpu",
         "train_steps": {"PickCube-v1": 4000, "PushCube-v1": 2000},
-        "hold": 20,
+        "hold": {"PickCube-v1": 20},
         "eval_episodes": 50,
         "eval_max_steps": 100,
     },
@@ -52,7 +53,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         "seeds": [0, 1, 2, 3, 4],
         "preset": "cpu",
         "train_steps": {"PickCube-v1": 4000, "PushCube-v1": 2000},
-        "hold": 20,
+        "hold": {"PickCube-v1": 20},
         "eval_episodes": 100,
         "eval_max_steps": 100,
     },

@@ -16,6 +16,7 @@ union statistics over the same kind of demos of every task.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from demokit.names import TRAJECTORY_STEM, split_dirname
 from demokit.pipeline.config import CONTROL_MODE, GENERATED, OBS_MODE, PipelineConfig
@@ -36,6 +37,14 @@ def train_source(ws: Workspace, env_id: str) -> Path:
 
 def source_kind(ws: Workspace, env_id: str) -> str:
     return "recorded demos" if ws.sources.get(env_id) else "scripted demos"
+
+
+def task_hold(value: Any, env_id: str) -> int:
+    """Held frames of one task's training episodes: ``value`` is a count for every task or a table by task
+    (a task it does not name holds none)."""
+    if isinstance(value, dict):
+        value = value.get(env_id, 0)
+    return int(value or 0)
 
 
 def train_size(sizes: list[int], available: int) -> int:
@@ -67,7 +76,7 @@ def train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
         stats="union",
         stats_from=[train_source(ws, e) for e in ws.tasks if e != env_id],
         repo_id=f"demokit/train-{env_id}-{name}",
-        hold=int(cfg.value("hold", ws)),
+        hold=task_hold(cfg.value("hold", ws), env_id),
         force=True,
     )
     return export
