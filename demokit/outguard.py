@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import fcntl
 import functools
 import glob
 import os
 import shutil
+import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
@@ -219,7 +221,28 @@ def _alive(pid: int) -> bool:
     return True
 
 
+REMOVE_TRIES, REMOVE_PAUSE_S = 20, 0.05
+
+
 def remove_path(path: Path) -> None:
+    """Remove a file or folder. A folder whose files still come and go (a library's writer threads finishing
+    after a failed write: zarr's ``.partial`` files, written by its own event loop) is removed again until it
+    has stayed gone for one pause, so a failure neither leaves it behind nor ends in an error about a file
+    that vanished mid-removal. A path that is not there costs nothing."""
+    for attempt in range(REMOVE_TRIES):
+        if not os.path.lexists(path):
+            return
+        try:
+            _remove_once(path)
+        except OSError as e:
+            if e.errno not in (errno.ENOENT, errno.ENOTEMPTY) or attempt == REMOVE_TRIES - 1:
+                raise
+        time.sleep(REMOVE_PAUSE_S)
+    if os.path.lexists(path):
+        _remove_once(path)
+
+
+def _remove_once(path: Path) -> None:
     if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path)
     elif os.path.lexists(path):

@@ -350,3 +350,28 @@ def test_a_failed_library_call_releases_its_claim(data, tmp_path):
     with pytest.raises(BadInput, match="no observations"):  # refused after the output was claimed
         export_dataset([data["A"]], "zarr", tmp_path / "o")
     assert held(tmp_path / "o") is None and list(tmp_path.iterdir()) == []
+
+
+def test_a_sibling_whose_writer_is_still_finishing_is_removed_without_an_error(tmp_path, monkeypatch):
+    """zarr's event loop can still write a ``.partial`` file after a failed write: the first removal then
+    meets a file that vanished and a folder that comes back; the sibling must still go, with no error."""
+    import shutil
+
+    from demokit import outguard
+
+    tmp = tmp_path / ".out.tmp-1"
+    tmp.mkdir()
+    (tmp / ".zattrs").write_text("{}")
+    real, calls = shutil.rmtree, []
+
+    def rmtree_beside_a_late_writer(path, *args, **kwargs):
+        calls.append(path)
+        real(path)
+        if len(calls) == 1:  # the late writer makes the folder again, and its file vanishes mid-removal
+            Path(path).mkdir()
+            (Path(path) / ".zattrs.1.partial").write_text("{}")
+            raise FileNotFoundError(2, "No such file or directory", ".zattrs.0.partial")
+
+    monkeypatch.setattr(outguard.shutil, "rmtree", rmtree_beside_a_late_writer)
+    outguard.remove_path(tmp)
+    assert not tmp.exists() and len(calls) == 2
