@@ -7,7 +7,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from demokit.audit import checks as C
+import demokit.audit.checks as C
 from demokit.audit.findings import SEVERITIES, Finding
 from demokit.audit.view import DatasetView, EpisodeView
 from demokit.errors import BadInput

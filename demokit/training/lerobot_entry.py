@@ -87,7 +87,7 @@ def main(argv: list[str]) -> None:
     import lerobot.scripts.lerobot_train as lerobot_train
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from demokit.training import frames
+    import demokit.training.frames as frames
 
     if os.environ.get("DEMOKIT_DATA_PATH", frames.MEMORY) == frames.LEROBOT:
         print(f"{frames.DATA_PATH_MARK} {frames.LEROBOT}: asked for (`data_path` lerobot)", flush=True)
