@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -21,6 +22,12 @@ from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
 from demokit.sources.export_common import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
 from demokit.sources.formats import is_lerobot
+
+# LeRobot's loader (through ``datasets`` and tqdm's thread_map) is not safe in two threads at once: tqdm's
+# ``ensure_lock`` deletes the class-wide lock one thread made while another still uses it ("type object
+# 'tqdm' has no attribute '_lock'"), which failed a study training whose neighbour opened its data at the
+# same moment. Every in-process load takes this lock.
+_LOAD_LOCK = threading.Lock()
 
 
 @contextlib.contextmanager
@@ -129,7 +136,7 @@ class LeRobotSource(ExportSourceMixin):
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         try:
-            with _quiet_datasets():  # its loader logs each unreadable file besides raising
+            with _LOAD_LOCK, _quiet_datasets():  # its loader logs each unreadable file besides raising
                 self.dataset = LeRobotDataset(self.repo_id, root=self.root, video_backend="pyav")
         except Exception as e:  # LeRobot raises many types on a broken folder
             raise BadInput(f"{self.root}: LeRobot cannot load this dataset ({type(e).__name__}: {e})") from e

@@ -103,3 +103,34 @@ def test_open_source_gives_a_source(push_small):
     with open_source(push_small) as src:
         assert isinstance(src, Source)
         assert src.format == "maniskill" and list(src.lengths()) == [len(e.actions) for e in src.episodes()]
+
+
+def test_lerobot_loads_in_threads_take_turns(tmp_path_factory, monkeypatch):
+    """Two threads opening LeRobot exports at once (a study's two trainings checking their data) load one at a
+    time: LeRobot's loader shares tqdm's class-wide lock, which one thread deleted under the other."""
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    import lerobot.datasets.lerobot_dataset as lerobot_dataset
+    from exports_helpers import short_export
+
+    root = short_export(tmp_path_factory)
+    real, inside, most = lerobot_dataset.LeRobotDataset, [0], [0]
+    count = threading.Lock()
+
+    def counted(*args, **kwargs):
+        with count:
+            inside[0] += 1
+            most[0] = max(most[0], inside[0])
+        time.sleep(0.2)
+        try:
+            return real(*args, **kwargs)
+        finally:
+            with count:
+                inside[0] -= 1
+
+    monkeypatch.setattr(lerobot_dataset, "LeRobotDataset", counted)
+    with ThreadPoolExecutor(4) as pool:
+        lengths = list(pool.map(lambda _: len(open_source(root)), range(4)))
+    assert lengths == [3] * 4 and most[0] == 1
