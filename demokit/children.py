@@ -195,6 +195,19 @@ def _watch(parent: int) -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
+_FORKER = [0]  # the pid about to fork (set just before each fork, read by the child just after it)
+
+
+def tie_forks() -> None:
+    """Every process forked from now on in this process (and, in turn, from those) dies with the process
+    that forked it: for forks demokit does not start itself, such as a PyTorch DataLoader's workers in the
+    trainer, which would otherwise outlive a SIGKILLed trainer until their own watchdog notices."""
+    os.register_at_fork(
+        before=lambda: _FORKER.__setitem__(0, os.getpid()),
+        after_in_child=lambda: die_with_parent(_FORKER[0]),
+    )
+
+
 def adopt() -> None:
     """In a child started by ``popen``: die with the parent named in the environment (taken out of it, so
     this child's own children are not tied to a process that is not theirs)."""

@@ -145,6 +145,14 @@ def test_sigkill_of_train_kills_the_trainer(tmp_path_factory, tmp_path, start):
     assert run.stop(signal.SIGKILL) == -signal.SIGKILL
 
 
+def test_sigkill_of_train_kills_the_trainers_dataloader_workers(tmp_path_factory, tmp_path, start):
+    """The trainer's own children (DataLoader workers, forked by PyTorch, not by demokit) die with it."""
+    run = start("train", "--dataset", lerobot_export(tmp_path_factory, "PickCube-v1"), "--out",
+                tmp_path / "run", "--preset", "small", "--steps", "5000", "--", "--num_workers=2")  # fmt: skip
+    run.wait_for("demokit.training.lerobot_entry", count=3)  # the trainer and its two workers
+    assert run.stop(signal.SIGKILL) == -signal.SIGKILL
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_a_stopped_eval_ends_its_env_workers(sig, tmp_path_factory, tmp_path, start):
     policy = trained_run(tmp_path_factory)

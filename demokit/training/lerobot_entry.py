@@ -78,9 +78,10 @@ class TrainingGuard:
 
 
 def main(argv: list[str]) -> None:
-    from demokit.children import adopt
+    from demokit.children import adopt, tie_forks
 
     adopt()  # this trainer dies with the demokit process that started it
+    tie_forks()  # and its DataLoader workers with it
     import torch
 
     torch.set_num_threads(max(1, int(os.environ.get("DEMOKIT_TORCH_THREADS", "1"))))
