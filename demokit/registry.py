@@ -15,7 +15,8 @@ from pathlib import Path
 from demokit.errors import BadInput
 from demokit.problem import Problem, raise_first
 from demokit.sources.formats import Source, export_format, is_lerobot, is_maniskill, is_zarr
-from demokit.sources.lerobot import LeRobotSource
+from demokit.sources.lerobot import LeRobotSource, is_demokit_export, load_lerobot
+from demokit.sources.lerobot_checks import info_problem, lerobot_problems, missing_parts
 from demokit.sources.zarr_store import ZarrSource
 from demokit.validation import open_consistent, validate
 
@@ -58,11 +59,16 @@ def validate_dataset(path: Path | str, check_data: bool = True) -> list[Problem]
     (opened by its reader, which checks the store, then every episode read through the export's schema
     check)."""
     p = Path(path)
-    if export_format(p) is None:
+    fmt = export_format(p)
+    if fmt is None:
         try:
             return validate(p, check_data)
         except BadInput as e:
             return [Problem.of(p, e)]
+    if fmt == "lerobot":
+        found = lerobot_problems(p) if check_data else [x for x in [missing_parts(p) or info_problem(p)] if x]
+        if found or not is_demokit_export(p):  # any LeRobot v3.0 dataset: its own checks, then LeRobot's loader
+            return [Problem.of(p, BadInput(line)) for line in found] or _loads(p)
     try:
         src = open_source(p)
     except BadInput as e:
@@ -75,6 +81,15 @@ def validate_dataset(path: Path | str, check_data: bool = True) -> list[Problem]
             except BadInput as e:
                 probs.append(Problem.of(p, e))
     return probs
+
+
+def _loads(root: Path) -> list[Problem]:
+    """[] when LeRobot's own loader opens ``root``, else its failure as a problem."""
+    try:
+        load_lerobot(root).meta  # noqa: B018  (loading is the check)
+    except BadInput as e:
+        return [Problem.of(root, e)]
+    return []
 
 
 def check_dataset(path: Path | str) -> bool:

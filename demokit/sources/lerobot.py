@@ -22,6 +22,7 @@ from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, STATE
 from demokit.sources.export_common import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
 from demokit.sources.formats import is_lerobot
+from demokit.sources.lerobot_checks import info_problem, missing_parts
 
 # LeRobot's loader (through ``datasets`` and tqdm's thread_map) is not safe in two threads at once: tqdm's
 # ``ensure_lock`` deletes the class-wide lock one thread made while another still uses it ("type object
@@ -42,77 +43,28 @@ def _quiet_datasets() -> Iterator[None]:
         log.setLevel(level)
 
 
-_NEEDED = ("meta/tasks.parquet", "meta/episodes/**/*.parquet", "data/**/*.parquet")
+def load_lerobot(root: Path, repo_id: str | None = None):
+    """``LeRobotDataset`` of the folder ``root`` (offline, one load at a time), or BadInput naming it."""
+    import os
 
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-def missing_parts(root: Path) -> str | None:
-    """What a LeRobot v3.0 folder lacks of the files its loader needs, or None. Checked before loading:
-    LeRobot asks the Hub for a missing file, which offline reads as "Cannot reach huggingface.co"."""
-    for pattern in _NEEDED:
-        if not any(root.glob(pattern)):
-            return f"{root}: incomplete LeRobot dataset (no {pattern.replace('**/', '')})"
-    return None
-
-
-def info_problem(root: Path) -> str | None:
-    """What is wrong with ``meta/info.json`` against the parquet files beside it, or None: the counts LeRobot
-    trusts (a wrong ``total_frames`` makes its loader ask the Hub, which offline reads as "Cannot reach
-    huggingface.co"), of their JSON types. Reads parquet footers only."""
-    import json
-
-    import pyarrow.parquet as pq
-
-    where = f"{root}: meta/info.json"
     try:
-        info = json.loads((root / "meta" / "info.json").read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        return f"{where} is not valid JSON ({type(e).__name__}: {e})"
-    if not isinstance(info, dict):
-        return f"{where} is not a JSON object"
-    for key in ("total_frames", "total_episodes", "fps"):
-        v = info.get(key)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            return f"{where}: '{key}' is {v!r}, expected a whole number"
-    if not isinstance(info.get("features"), dict):
-        return f"{where}: 'features' is missing or not an object"
-    try:
-        frames = sum(pq.ParquetFile(p).metadata.num_rows for p in sorted(root.glob("data/**/*.parquet")))
-        episodes = sum(
-            pq.ParquetFile(p).metadata.num_rows for p in sorted(root.glob("meta/episodes/**/*.parquet"))
-        )
-    except (OSError, ValueError) as e:  # pyarrow's ArrowInvalid is a ValueError
-        return f"{root}: a parquet file is unreadable, truncated or corrupt ({e})"
-    problem = _episode_rows_problem(root, frames)
-    if problem:
-        return problem
-    if frames != info["total_frames"]:
-        return f"{where} says total_frames {info['total_frames']}, the data files hold {frames} frames"
-    if episodes != info["total_episodes"]:
-        return f"{where} says total_episodes {info['total_episodes']}, meta/episodes lists {episodes}"
-    return None
+        with _LOAD_LOCK, _quiet_datasets():  # its loader logs each unreadable file besides raising
+            return LeRobotDataset(repo_id or f"local/{root.name}", root=root, video_backend="pyav")
+    except Exception as e:  # LeRobot raises many types on a broken folder
+        raise BadInput(f"{root}: LeRobot cannot load this dataset ({type(e).__name__}: {e})") from e
 
 
-def _episode_rows_problem(root: Path, frames: int) -> str | None:
-    """``meta/episodes`` rows that cut the data into contiguous episodes of their stated lengths."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+def is_demokit_export(root: Path) -> bool:
+    """A LeRobot folder with the features demokit writes (state, environment state, action)."""
+    from demokit.sources.lerobot_checks import read_info
 
-    cols = ["episode_index", "dataset_from_index", "dataset_to_index", "length"]
-    try:
-        parts = [pq.read_table(p, columns=cols) for p in sorted(root.glob("meta/episodes/**/*.parquet"))]
-        rows = pa.concat_tables(parts).to_pydict()
-    except (OSError, ValueError, KeyError) as e:
-        return f"{root}: meta/episodes lacks {', '.join(cols)} or is unreadable ({type(e).__name__}: {e})"
-    where, start = f"{root}: meta/episodes", 0
-    order = sorted(range(len(rows["episode_index"])), key=lambda i: rows["episode_index"][i])
-    for k, i in enumerate(order):
-        e, a, b, n = (rows[c][i] for c in cols)
-        if e != k or a != start or b - a != n or n < 1:
-            return f"{where}: episode {e} spans rows {a}-{b} with length {n}; expected episode {k} from row {start}"
-        start = b
-    if start != frames:
-        return f"{where} covers {start} frames, the data files hold {frames}"
-    return None
+    info = read_info(root)
+    return isinstance(info, dict) and isinstance(info.get("features"), dict) and all(
+        k in info["features"] for k in (STATE, ENV_STATE, ACTION)
+    )
 
 
 class LeRobotSource(ExportSourceMixin):
@@ -121,9 +73,6 @@ class LeRobotSource(ExportSourceMixin):
     format = "lerobot"
 
     def __init__(self, path: Path | str, repo_id: str | None = None):
-        import os
-
-        os.environ.setdefault("HF_HUB_OFFLINE", "1")
         self.root = Path(path)
         if not is_lerobot(self.root):
             raise BadInput(f"{self.root}: not a LeRobot dataset (no meta/info.json)")
@@ -133,13 +82,7 @@ class LeRobotSource(ExportSourceMixin):
         self._meta = ExportMeta(self.root)
         m = self._meta.manifest
         self.repo_id = repo_id or (m.parameters.get("repo_id") if m else None) or f"local/{self.root.name}"
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-        try:
-            with _LOAD_LOCK, _quiet_datasets():  # its loader logs each unreadable file besides raising
-                self.dataset = LeRobotDataset(self.repo_id, root=self.root, video_backend="pyav")
-        except Exception as e:  # LeRobot raises many types on a broken folder
-            raise BadInput(f"{self.root}: LeRobot cannot load this dataset ({type(e).__name__}: {e})") from e
+        self.dataset = load_lerobot(self.root, self.repo_id)
         for key in (STATE, ENV_STATE, ACTION):
             if key not in self.dataset.features:
                 raise BadInput(f"{self.root}: has no {key} feature (not a demokit export)")
