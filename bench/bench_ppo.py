@@ -214,9 +214,9 @@ def main() -> None:
         ap.error("--out or --evaluate is required")
     rate = sim_rate(args.env, args.control_mode)
     print(f"bare ManiSkill CPU env ({args.env}, {args.control_mode}, 1 process): {rate:.0f} steps/s")
-    from demokit.experts.ppo_train import TrainConfig, train_ppo
+    from demokit.experts.ppo_train import ExpertTrainConfig, train_ppo
 
-    cfg = TrainConfig(
+    cfg = ExpertTrainConfig(
         args.env,
         args.out,
         timesteps=args.timesteps,

@@ -84,3 +84,11 @@ def test_package_inits_only_hand_names_on():
         if found:
             offenders[path.relative_to(PACKAGE).as_posix()] = found
     assert offenders == {}, f"__init__.py files holding logic: {offenders}"
+
+
+def test_every_subpackage_has_its_test_folder():
+    """tests/ mirrors the package: each subpackage of demokit/ has tests/<subpackage>/ holding tests."""
+    tests = PACKAGE.parent / "tests"
+    subpackages = sorted(p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file())
+    lacking = [name for name in subpackages if not list((tests / name).glob("test_*.py"))]
+    assert subpackages and lacking == [], f"no tests/<name>/test_*.py for: {lacking}"

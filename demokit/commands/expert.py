@@ -84,9 +84,9 @@ def train(
 ) -> None:
     """Train a PPO expert on ENV (normalized dense reward, padded state obs) and evaluate it."""
     from demokit.experts.ppo import PPOConfig
-    from demokit.experts.ppo_train import TrainConfig, train_ppo
+    from demokit.experts.ppo_train import ExpertTrainConfig, train_ppo
 
-    cfg = TrainConfig(
+    cfg = ExpertTrainConfig(
         env_id,
         out,
         timesteps=timesteps,

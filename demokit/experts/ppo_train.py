@@ -1,6 +1,6 @@
 """Training a PPO expert (``demokit expert train``): checks, training with a learning curve, the expert folder.
 
-``train_ppo(TrainConfig(...))`` trains on the fixed reset seeds, evaluates on the curve seeds every
+``train_ppo(ExpertTrainConfig(...))`` trains on the fixed reset seeds, evaluates on the curve seeds every
 ``eval_every`` timesteps, keeps the best (or final) weights, evaluates those on the final seeds and writes
 the expert folder (see ``demokit.experts.ppo``).
 """
@@ -46,7 +46,7 @@ from demokit.portable import write_manifest
 
 
 @dataclasses.dataclass(frozen=True)
-class TrainConfig:
+class ExpertTrainConfig:
     """One training run: the task, the PPO run, its evaluation schedule, what is kept and where."""
 
     env_id: str
@@ -171,7 +171,7 @@ def _make_callback(curve: _Curve, eval_every: int, total_updates: int):
 
 
 # --- training ---------------------------------------------------------------------------------
-def _check(cfg: TrainConfig) -> None:
+def _check(cfg: ExpertTrainConfig) -> None:
     """Refuse bad parameters before anything is built."""
     from demokit.atomic import check_writable
     from demokit.envmodes import check_modes
@@ -207,7 +207,7 @@ def _check(cfg: TrainConfig) -> None:
         raise BadInput(f"`freeze`: {cfg.freeze} is not in 0..{len(ppo.net_arch) + 1} (hidden layers + heads)")
 
 
-def _seeds(cfg: TrainConfig) -> _Seeds:
+def _seeds(cfg: ExpertTrainConfig) -> _Seeds:
     """Training reset seeds, then evaluation seeds apart from them (the curve's are the final's first)."""
     from demokit.seeds import eval_seeds
 
@@ -216,7 +216,7 @@ def _seeds(cfg: TrainConfig) -> _Seeds:
     return _Seeds(train, final[: cfg.eval_episodes], final)
 
 
-def _train(cfg: TrainConfig, layout: Layout, seeds: _Seeds, log: Callable[[str], None]) -> _Trained:
+def _train(cfg: ExpertTrainConfig, layout: Layout, seeds: _Seeds, log: Callable[[str], None]) -> _Trained:
     """Train, keep the chosen weights and evaluate them on the final seeds."""
     # made first, in this process: a bad control mode is reported here, not from inside a worker
     eval_env = make_cpu_env(cfg.env_id, layout, cfg.control_mode)
@@ -252,7 +252,7 @@ def _train(cfg: TrainConfig, layout: Layout, seeds: _Seeds, log: Callable[[str],
     return _Trained(model, act_dim, loaded, frozen, curve.rows, kept, final_rows, train_wall, wall)
 
 
-def _results(cfg: TrainConfig, t: _Trained) -> dict[str, Any]:
+def _results(cfg: ExpertTrainConfig, t: _Trained) -> dict[str, Any]:
     final = summarize_rows(t.final_rows)
     return {
         "timesteps": int(t.model.num_timesteps),
@@ -269,7 +269,7 @@ def _results(cfg: TrainConfig, t: _Trained) -> dict[str, Any]:
     }
 
 
-def _parameters(cfg: TrainConfig, t: _Trained, layout: Layout, horizon: int | None) -> dict[str, Any]:
+def _parameters(cfg: ExpertTrainConfig, t: _Trained, layout: Layout, horizon: int | None) -> dict[str, Any]:
     return {
         "algorithm": "PPO (stable-baselines3)",
         "env_id": cfg.env_id,
@@ -295,7 +295,7 @@ def _parameters(cfg: TrainConfig, t: _Trained, layout: Layout, horizon: int | No
     }
 
 
-def _write_folder(cfg: TrainConfig, t: _Trained, layout: Layout, manifest: Any) -> None:
+def _write_folder(cfg: ExpertTrainConfig, t: _Trained, layout: Layout, manifest: Any) -> None:
     """The expert folder: model, layout, curve, final evaluation and manifest, written atomically."""
     from demokit.atomic import atomic_dir
     from demokit.hashing import sha256_file
@@ -314,8 +314,8 @@ def _write_folder(cfg: TrainConfig, t: _Trained, layout: Layout, manifest: Any) 
 
 
 @releases_claims
-def train_ppo(cfg: TrainConfig, log: Callable[[str], None] = lambda s: None) -> dict[str, Any]:
-    """Train a PPO expert (see ``TrainConfig``) and write its folder ``cfg.out``; returns the manifest's results.
+def train_ppo(cfg: ExpertTrainConfig, log: Callable[[str], None] = lambda s: None) -> dict[str, Any]:
+    """Train a PPO expert (see ``ExpertTrainConfig``) and write its folder ``cfg.out``; returns the manifest's results.
 
     ``keep="best"`` writes the weights of the best curve point (highest success on the fixed curve seeds,
     then return; PPO's success often dips late in a run), ``"final"`` those at the end of training. The

@@ -22,7 +22,7 @@ from demokit.experts.ppo import (
     policy_layers,
 )
 from demokit.experts.ppo_env import PadObservation, make_train_vec_env, pad_index
-from demokit.experts.ppo_train import TrainConfig, train_ppo
+from demokit.experts.ppo_train import ExpertTrainConfig, train_ppo
 from demokit.layout import layout_for
 
 PUSH_ID, PICK_ID = "PushCube-v1", "PickCube-v1"
@@ -39,7 +39,7 @@ def _tiny(env_id: str, out: Path, **kw) -> dict:
         max_episode_steps=16,
         ppo=TINY,
     )
-    return train_ppo(TrainConfig(env_id, out, **{**args, **kw}))
+    return train_ppo(ExpertTrainConfig(env_id, out, **{**args, **kw}))
 
 
 @pytest.fixture(scope="module")

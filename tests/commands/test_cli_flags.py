@@ -15,7 +15,7 @@ from demokit.cli import cli, invoked_command
 from demokit.cli_util import flag_message, flagged
 from demokit.errors import BadInput
 
-ROOT = Path(__file__).resolve().parents[1] / "demokit"
+ROOT = Path(__file__).resolve().parents[2] / "demokit"
 CLI_MODULES = {"cli.py", "cli_util.py"}  # besides commands/: the modules that know the flags
 
 # A flag in a library message: ``--seed``, or ``--{what}`` (the name filled in, ``{}`` here).

@@ -22,7 +22,7 @@ from demokit.manifest_types import (
 )
 from demokit.training.dataset import dataset_env_ids, nearest_value
 
-V1 = Path(__file__).parent / "data" / "manifests_v1"
+V1 = Path(__file__).parents[1] / "data" / "manifests_v1"
 EXPECTED = json.loads((V1 / "expected.json").read_text())
 OLD = sorted(EXPECTED)
 
@@ -112,7 +112,7 @@ def test_dataset_env_ids_from_the_export_table():
 def test_study_manifest_round_trips_the_committed_study_json(tmp_path):
     from demokit.manifest_types import StudyManifest
 
-    path = Path(__file__).parents[1] / "studies" / "results" / "cpu_transfer" / "study.json"
+    path = Path(__file__).parents[2] / "studies" / "results" / "cpu_transfer" / "study.json"
     study = StudyManifest.read(path)
     assert study.to_json() == path.read_text()  # the writer's bytes, field for field
     assert study.name == "cpu_transfer" and study.metric == "success_once"
