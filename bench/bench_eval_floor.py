@@ -44,7 +44,7 @@ def _args(argv: list[str] | None = None) -> argparse.Namespace:
         "--train", metavar="EXPORT", help="train a cpu-preset policy on this LeRobot export first"
     )
     ap.add_argument("--train-steps", type=int, help="with --train: steps (default: the preset's)")
-    ap.add_argument("--env", help="env id (default: the first task of the policy's layout)")
+    ap.add_argument("--env", help="env id (default: the policy's training task)")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--envs", type=int, nargs="+", default=[8], help="K values to compare")
     ap.add_argument("--max-episode-steps", type=int, help="default: the evaluation's own (longest demo)")
@@ -272,7 +272,9 @@ def main(argv: list[str] | None = None) -> None:
     if a.env is None:
         from demokit.training.checkpoint import resolve_checkpoint
 
-        a.env = resolve_checkpoint(Path(a.policy)).layout.env_ids[0]
+        ck = resolve_checkpoint(Path(a.policy))  # the task it trained on (a padded layout names several)
+        trained = (ck.manifest.parameters.get("env_ids") if ck.manifest else None) or ck.layout.env_ids
+        a.env = trained[0]
     if a.startup_probe:
         startup_probe(a)
         return
