@@ -1,11 +1,13 @@
-"""A study's runs as tasks on an executor (``demokit study --executor ray``): each training and its
-evaluations run in a Ray task that asks for a GPU when the study trains on CUDA (``num_gpus=1``), a CPU
-otherwise, as many at once as the study's ``jobs`` and the cluster allow.
+"""A study's runs as tasks on an executor (``demokit study --executor ray``): each run's training is a Ray
+task, and each checkpoint's evaluations (its seed sets, and the forgetting score at the last one) another,
+each asking for a GPU when the study trains on CUDA (``num_gpus=1``), a CPU otherwise, as many at once as
+the study's ``jobs`` and the cluster allow.
 
-Stages shared by several runs (a source pretraining and its own evaluations) must be trained once, so they go
-first, one task per shared chain prefix; then every run, which finds its prefix done. Each task works in the
-study folder on shared storage, with the same skipping of finished stages and evaluations as a local run, so
-a stopped study resumes, and results equal a local run's.
+Three phases, each waiting for the one before: stages shared by several runs (a source pretraining and its
+own evaluations) must be trained once, so they go first, one task per shared chain prefix; then every run's
+training, which finds its prefix done; then every checkpoint evaluation of the runs that trained. Each task
+works in the study folder on shared storage, with the same skipping of finished stages and evaluations as a
+local run, so a stopped study resumes, and results equal a local run's.
 """
 
 from __future__ import annotations
@@ -15,19 +17,33 @@ from pathlib import Path
 from typing import Any
 
 from demokit.execution import ExecutorSpec, MapOptions, executor_for
+from demokit.names import MANIFEST_FILE
 from demokit.study.config import StudyConfig
-from demokit.study.evals import run_evals
+from demokit.study.evals import EvalJob, run_evals
+
+PREFIX, TRAIN = "prefix", "train"
 
 
 @dataclasses.dataclass(frozen=True)
 class RunTask:
-    """One task: the study, its folder, a run (condition x seed, its stage keys) and whether only the run's
-    shared prefix (all stages but the last, and the evaluations shared with other runs) is to be done."""
+    """One training task: the study, its folder, a run (condition x seed, its stage keys) and its part:
+    PREFIX (all stages but the last, and the evaluations shared with other runs) or TRAIN (every stage)."""
 
     cfg: StudyConfig
     out: str
     run: dict[str, Any]
-    prefix_only: bool = False
+    part: str = TRAIN
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalTask:
+    """One evaluation task: the evaluations of one checkpoint of a run (its seed sets; at the last, the
+    forgetting score too)."""
+
+    cfg: StudyConfig
+    out: str
+    run: dict[str, Any]
+    jobs: tuple[EvalJob, ...]
 
 
 @dataclasses.dataclass
@@ -44,22 +60,45 @@ def resources(cfg: StudyConfig) -> tuple[float, float]:
     return (1.0, 1.0) if cfg.device == "cuda" else (1.0, 0.0)
 
 
-def do_task(task: RunTask) -> TaskCounts:
-    """In a worker: the run (or its shared prefix) through ``StudyWork``, its log lines kept for the driver."""
+def do_task(task: RunTask | EvalTask) -> TaskCounts:
+    """In a worker: the task through ``StudyWork``, its log lines kept for the driver."""
+    from demokit.errors import DemokitError
     from demokit.study.work import StudyWork
 
     counts = TaskCounts()
     work = StudyWork(task.cfg, Path(task.out), counts.log.append)
     try:
-        if task.prefix_only:
+        if isinstance(task, EvalTask):
+            work.score(list(task.jobs))
+        elif task.part == PREFIX:
             _prefix(work, task.run)
         else:
-            work.run_logged(task.run)
+            work.run_logged(task.run, evaluate=False)
+    except DemokitError as e:
+        work.failed.append(f"{task.run['condition']} seed {task.run['seed']}: {e}")
+        counts.log.append(f"FAILED {work.failed[-1]}")
     finally:
         work.close()
     counts.trained, counts.skipped, counts.evaluated = work.trained, work.skipped, work.evaluated
     counts.failed = list(work.failed)
     return counts
+
+
+def eval_tasks(cfg: StudyConfig, out: Path, runs: list[dict[str, Any]]) -> list[EvalTask]:
+    """One task per checkpoint that still lacks an evaluation, of the runs whose last stage is trained (a
+    failed training was reported in its own phase); the evaluations shared by runs are the prefix phase's."""
+    tasks = []
+    for run in runs:
+        if not (out / "stages" / run["stages"][-1] / MANIFEST_FILE).is_file():
+            continue
+        cond = next(c for c in cfg.conditions if c.name == run["condition"])
+        missing = [
+            j for j in run_evals(cfg, out, cond, run["stages"]) if j.step is not None and not j.out.is_file()
+        ]
+        for step in dict.fromkeys(j.step for j in missing):
+            jobs = tuple(j for j in missing if j.step == step)
+            tasks.append(EvalTask(cfg, str(out), run, jobs))
+    return tasks
 
 
 def _prefix(work: Any, run: dict[str, Any]) -> None:
@@ -90,15 +129,14 @@ def run_on_executor(
     cpus, gpus = resources(cfg)
     opts = MapOptions(workers=max(1, cfg.jobs), num_cpus=cpus, num_gpus=gpus)
     ex.check_storage([out.parent])
-    folder = str(out.resolve())
-    prefixes = _phase(
-        ex, [RunTask(cfg, folder, r, prefix_only=True) for r in shared_prefixes(runs)], opts, log
-    )
-    total = _phase(ex, [RunTask(cfg, folder, r) for r in runs], opts, log)
+    folder = Path(out.resolve())
+    prefixes = _phase(ex, [RunTask(cfg, str(folder), r, PREFIX) for r in shared_prefixes(runs)], opts, log)
+    total = _phase(ex, [RunTask(cfg, str(folder), r) for r in runs], opts, log)
+    evals = _phase(ex, eval_tasks(cfg, folder, runs), opts, log)
     total.trained += prefixes.trained
     total.skipped -= prefixes.trained  # each run of a prefix found it done; locally the first trains it
-    total.evaluated += prefixes.evaluated
-    total.failed = prefixes.failed + total.failed
+    total.evaluated += prefixes.evaluated + evals.evaluated
+    total.failed = prefixes.failed + total.failed + evals.failed
     return total
 
 

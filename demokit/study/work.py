@@ -24,12 +24,6 @@ def import_before_threads() -> None:
     import pyarrow.compute  # noqa: F401
     import pyarrow.parquet  # noqa: F401
     import torch  # noqa: F401
-    import tqdm
-
-    # tqdm.contrib.concurrent's thread_map (datasets loads a LeRobot dataset with it) deletes a lock it made
-    # itself, and two threads that both made one delete it twice (AttributeError: '_lock'): one made here is
-    # never deleted
-    tqdm.tqdm.get_lock()
 
     import demokit.evaluation  # noqa: F401
     import demokit.training  # noqa: F401
@@ -62,17 +56,17 @@ class StudyWork:
                 if (d / MANIFEST_FILE).is_file():
                     check_stage_options(d, self.cfg.preset, st.steps, self.cfg.batch_size)
 
-    def run_logged(self, run: dict[str, Any]) -> None:
+    def run_logged(self, run: dict[str, Any], evaluate: bool = True) -> None:
         """``run``, with a failure logged and kept (the other runs go on) instead of raised."""
         try:
-            if self.run(run) and self.after_run:
+            if self.run(run, evaluate) and self.after_run:
                 self.after_run()
         except DemokitError as e:
             self.failed.append(f"{run['condition']} seed {run['seed']}: {e}")
             self.log(f"FAILED {run['condition']} seed {run['seed']}: {e}")
 
-    def run(self, run: dict[str, Any]) -> bool:
-        """Train and evaluate what ``run`` lacks; False when it was done already."""
+    def run(self, run: dict[str, Any], evaluate: bool = True) -> bool:
+        """Train and (unless not ``evaluate``) evaluate what ``run`` lacks; False when it was done already."""
         cond = next(c for c in self.cfg.conditions if c.name == run["condition"])
         seed, keys = run["seed"], run["stages"]
         jobs = run_evals(self.cfg, self.out, cond, keys)
@@ -84,7 +78,8 @@ class StudyWork:
             with self._lock(key):
                 self._train(st, key, seed, init, final=j == len(keys) - 1)
             init = self.out / "stages" / key
-        self._evaluate(jobs)
+        if evaluate:
+            self._evaluate(jobs)
         return True
 
     def _train(self, st, key: str, seed: int, init: Path | None, final: bool) -> None:
@@ -118,10 +113,10 @@ class StudyWork:
         shared = [j for j in jobs if j.step is None]
         for stage in dict.fromkeys(j.stage for j in shared):
             with self._lock(f"evaluate {stage}"):
-                self._score([j for j in shared if j.stage == stage])
-        self._score([j for j in jobs if j.step is not None])
+                self.score([j for j in shared if j.stage == stage])
+        self.score([j for j in jobs if j.step is not None])
 
-    def _score(self, jobs: list[EvalJob]) -> None:
+    def score(self, jobs: list[EvalJob]) -> None:
         """``jobs`` not done yet, all by one warm evaluator: in a child process of their own when ``jobs`` >
         1, else in this process by the one kept for every run (the env pool started once)."""
         entries = []

@@ -105,3 +105,35 @@ def test_a_study_task_asks_for_a_gpu_when_the_study_trains_on_cuda():
         {"stages": ["src-s1", "d"]},
     ]
     assert [r["stages"][-1] for r in shared_prefixes(runs)] == ["a", "d"]  # one task per shared prefix
+
+
+def test_a_study_on_an_executor_evaluates_each_checkpoint_in_a_task_of_its_own(tmp_path):
+    """After the trainings, one evaluation task per checkpoint still missing an evaluation (its seed sets
+    together), only for runs whose last stage is trained; evaluations already there make no task."""
+    from demokit.names import MANIFEST_FILE
+    from demokit.study.config import load_study
+    from demokit.study.plan import plan_study
+    from demokit.study.ray_runs import eval_tasks
+
+    (tmp_path / "study.toml").write_text(
+        '[study]\nsteps = 4\nsource_steps = 2\neval_every = 2\neval_episodes = 1\nval_episodes = 1\n'
+        'seeds = [0]\n[datasets]\ntemplate = "ex/{task}/n{size}"\n[grid]\ntargets = ["PushCube-v1"]\n'
+        'target_sizes = [2]\nsources = ["PickCube-v1"]\nsource_sizes = [2]\nmodes = ["scratch", "transfer"]\n'
+    )
+    cfg = load_study(tmp_path / "study.toml")
+    out = tmp_path / "out"
+    runs = plan_study(cfg, out)
+    assert eval_tasks(cfg, out, runs) == []  # nothing trained yet
+    for run in runs:
+        (out / "stages" / run["stages"][-1]).mkdir(parents=True, exist_ok=True)
+        (out / "stages" / run["stages"][-1] / MANIFEST_FILE).write_text("{}")
+    tasks = eval_tasks(cfg, out, runs)
+    steps = {(t.run["condition"], t.jobs[0].step) for t in tasks}
+    assert len(tasks) == len(steps) == 4  # 2 runs x checkpoints 2 and 4
+    assert all({j.split for j in t.jobs} >= {"test", "val"} for t in tasks)
+    assert all(j.step is not None for t in tasks for j in t.jobs)  # a source's own scores: the prefix phase
+    first = tasks[0].jobs[0].out
+    first.parent.mkdir(parents=True, exist_ok=True)
+    first.write_text("{}")
+    again = eval_tasks(cfg, out, runs)
+    assert len(again) == 4 and first not in [j.out for t in again for j in t.jobs]
