@@ -16,7 +16,10 @@ The ``.json`` against the ``.h5`` (the env's own facts, ``demokit.envfacts``: on
   sets each one by name): a ``.json`` that names another env over these states is refused (an object only
   some episodes name is left alone: tasks that build another object per episode);
 - every episode's actions lie within the control mode's bounds (the controller's action space, with a
-  margin of ``MARGIN`` of each range): actions relabelled with another controller are refused.
+  margin of ``MARGIN`` of each range): actions relabelled with another controller are refused;
+- the first episode's observations have the shape the obs mode records (``none``: none; ``state``: one flat
+  array; ``state_dict``: a tree without cameras; camera modes: ``sensor_data``; ``pointcloud``: ``pointcloud``):
+  a ``.json`` that names another obs mode over these observations is refused.
 
 The data part is remembered per unchanged file pair and ManiSkill version while sound (``demokit.filecache``).
 """
@@ -33,6 +36,7 @@ from demokit.seeds import MAX_SEED
 
 SEED_MAX = MAX_SEED  # numpy's legacy seeding, which ManiSkill's reset uses: 0..2**32-1
 MARGIN = 0.05  # of each action range: planners and clipping leave actions on (or just past) the bounds
+CHECKS_VERSION = 2  # of the data checks below, in the remembered results' key (2: the obs mode's shape)
 REQUIRED_RECORD_KEYS = ("episode_id", "reset_kwargs", "control_mode", "elapsed_steps")
 _STATE_KINDS = ("actors", "articulations")
 
@@ -98,7 +102,7 @@ def consistency_problems(src: Any) -> list[Problem]:
     probs = header_problems(src)
     if probs:
         return probs
-    kind = f"consistency-v{envfacts.VERSION}-mani_skill-{version('mani-skill')}"
+    kind = f"consistency-v{envfacts.VERSION}.{CHECKS_VERSION}-mani_skill-{version('mani-skill')}"
     return filecache.cached(
         kind, [src.h5_path, src.json_path], lambda: data_problems(src), keep=lambda p: not p
     )
@@ -128,7 +132,50 @@ def data_problems(src: Any) -> list[Problem]:
     except (OSError, RuntimeError) as e:
         return [Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})")]
     probs = [Problem(f, m) for m in _names_problems(names, facts)]
-    return probs + ([bounds] if bounds is not None else [])
+    obs = _obs_problem(src)
+    return probs + ([bounds] if bounds is not None else []) + ([Problem(f, obs)] if obs else [])
+
+
+_CAMERA_WORDS = ("rgb", "depth", "sensor_data")
+
+
+def obs_kind(node: Any) -> str:
+    """What an episode's ``obs`` node holds: "none", "flat", "pointcloud", "cameras" or "tree"."""
+    import h5py
+
+    if node is None or (isinstance(node, h5py.Group) and len(node) == 0):
+        return "none"
+    if isinstance(node, h5py.Dataset):
+        return "flat"
+    return "pointcloud" if "pointcloud" in node else "cameras" if "sensor_data" in node else "tree"
+
+
+def expected_obs_kinds(obs_mode: str) -> tuple[str, ...] | None:
+    """The ``obs_kind``s ManiSkill records for ``obs_mode`` (None: a mode this check does not know)."""
+    if obs_mode == "none":
+        return ("none",)
+    if obs_mode == "state":
+        return ("flat",)
+    if obs_mode == "state_dict":
+        return ("tree",)
+    if "pointcloud" in obs_mode:
+        return ("pointcloud",)
+    if any(w in obs_mode for w in _CAMERA_WORDS):
+        return ("cameras",)
+    return None
+
+
+def _obs_problem(src: Any) -> str | None:
+    """The first episode's observations against the obs mode the header names."""
+    wanted = expected_obs_kinds(src.obs_mode)
+    if wanted is None or not src.records:
+        return None
+    group = src.h5.get(src.group_name(src.records[0].episode_id))
+    kind = obs_kind(group.get("obs") if group is not None else None)
+    if kind in wanted:
+        return None
+    return (f"env_kwargs.obs_mode is {src.obs_mode!r}, but episode {src.records[0].episode_id}'s obs holds "
+            f"{'no observations' if kind == 'none' else kind + ' observations'} (not what that mode records)")  # fmt: skip
 
 
 def _state_names(fid: Any, group: str) -> dict[str, set[str]]:

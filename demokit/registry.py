@@ -13,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.integrity import manifest_problems
 from demokit.problem import Problem, raise_first
 from demokit.sources.formats import Source, export_format, is_lerobot, is_maniskill, is_zarr
 from demokit.sources.lerobot import LeRobotSource, is_demokit_export, load_lerobot
@@ -37,12 +38,16 @@ def claimed(path: Path | str) -> bool:
 
 
 def open_source(path: Path | str) -> Source:
-    """Open any supported dataset path as an Episode source."""
+    """Open any supported dataset path as an Episode source; an export with a demokit manifest only while
+    its files match the SHA-256 the manifest records (``integrity``: every command that reads an export,
+    not only ``validate``, refuses one changed after it was written)."""
     p = Path(path)
     if not p.exists() and not p.with_suffix(".h5").exists():
         raise BadInput(f"{p}: no such file or directory")
-    for detect, opener in _SOURCES.values():
+    for fmt, (detect, opener) in _SOURCES.items():
         if detect(p):
+            if fmt != "maniskill":  # an export demokit wrote is read only as it was written
+                raise_first(manifest_problems(p)[0])
             return opener(p)
     raise BadInput(
         f"{p}: not a dataset demokit can read (ManiSkill .h5/.json, LeRobot export or zarr export)"

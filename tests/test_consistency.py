@@ -63,12 +63,28 @@ def no_control_mode(h5: Path) -> None:
     _edit_json(h5, fn)
 
 
+def obs_mode_over_no_obs(h5: Path) -> None:
+    """The .json says obs_mode state over a file recorded without observations (obs_mode none)."""
+    _edit_json(h5, lambda m: m["env_info"]["env_kwargs"].update(obs_mode="state"))
+
+
+def pointcloud_over_flat_state(h5: Path) -> None:
+    """Flat state observations (T+1, D), the .json claiming a point cloud."""
+    with h5py.File(h5, "r+") as f:
+        for name in [k for k in f if k.startswith("traj_")]:
+            del f[name]["obs"]
+            f[name]["obs"] = np.zeros((f[name]["actions"].shape[0] + 1, 35), np.float32)
+    _edit_json(h5, lambda m: m["env_info"]["env_kwargs"].update(obs_mode="pointcloud"))
+
+
 LIES = {
     "seed-2**32": (_seeds(2**32), "outside ManiSkill's seed range"),
     "seed-2**63": (_seeds(2**63), "outside ManiSkill's seed range"),
     "env-id-of-other-states": (other_env, "goal_region, which PickCube-v1 does not have"),
     "control-mode-relabelled": (relabelled_mode, "outside pd_joint_delta_pos's bounds"),
     "no-control-mode": (no_control_mode, "no control mode"),
+    "obs-mode-state-over-no-obs": (obs_mode_over_no_obs, "obs_mode is 'state', but episode 0's obs holds no"),
+    "obs-mode-pointcloud-over-flat": (pointcloud_over_flat_state, "holds flat observations"),
 }
 COMMANDS = {
     "validate": ["validate", "{h5}"],

@@ -154,12 +154,14 @@ def data_problems(root: Path, info: dict) -> list[str]:
         return problems
     cols = pa.concat_tables([pq.read_table(p, columns=_INDEX_COLS) for p in _data_files(root)])
     problems += _index_problems(root, {c: cols[c].to_numpy() for c in _INDEX_COLS}, float(info["fps"]))
+    start = 0  # the data files' first frame (index) each
     for p in _data_files(root):
         for name in _float_columns(p):
             values = _values(pq.read_table(p, columns=[name])[name])
             if not np.isfinite(values).all():
-                bad = int(np.argwhere((~np.isfinite(values)).any(axis=1))[0, 0])
-                problems.append(f"{p}: column {name} has a non-finite value (row {bad} of this file)")
+                rows = np.flatnonzero((~np.isfinite(values)).any(axis=1))[:5] + start
+                problems.append(f"{p}: {name} has NaN/Inf at frames {', '.join(map(str, rows))}")
+        start += pq.ParquetFile(p).metadata.num_rows
     return problems
 
 

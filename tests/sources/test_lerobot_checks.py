@@ -98,7 +98,7 @@ DEFECTS: dict[str, tuple[Callable[[Path], None], str, str]] = {
     "non-finite state": (
         lambda r: _column(r, DATA, "observation.state", _set(5, np.nan)),
         DATA,
-        "non-finite",
+        "observation.state has NaN/Inf at frames 1",
     ),
     "stats not finite": (
         lambda r: _json(r, "meta/stats.json", lambda s: s["action"].update(mean=[None, 0.0])),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import rerun.dataframe as rd
@@ -81,6 +83,9 @@ def test_camera_frames(tmp_path):
             ep.obs = {"sensor_data": {"base_camera": {"rgb": np.full((n, 8, 6, 3), 7, dtype=np.uint8)}}}
 
     src = edit_copy(PICK, tmp_path / "cam" / "trajectory.h5", [0], add_camera)
+    meta = json.loads(src.with_suffix(".json").read_text())
+    meta["env_info"]["env_kwargs"]["obs_mode"] = "rgb"  # what the camera observations are
+    src.with_suffix(".json").write_text(json.dumps(meta))
     out = tmp_path / "cam.rrd"
     write_recording(src, out=out)
     rec = rd.load_recording(out)
