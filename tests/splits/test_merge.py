@@ -77,6 +77,14 @@ def test_mismatched_modes_are_refused(tmp_path, two_push, key, value):
     for e in meta["episodes"]:
         e["control_mode"] = meta["env_info"]["env_kwargs"]["control_mode"]
     js.write_text(json.dumps(meta))
+    if key == "obs_mode":  # b records what it says (flat state observations), so only the modes differ
+        from demokit.layout import layout_for
+
+        width = layout_for(["PushCube-v1"]).tasks["PushCube-v1"].size
+        with h5py.File(b, "r+") as f:
+            for name in [k for k in f if k.startswith("traj_")]:
+                del f[name]["obs"]
+                f[name]["obs"] = np.zeros((f[name]["actions"].shape[0] + 1, width), np.float32)
     with pytest.raises(BadInput, match=f"the {key.replace('_', ' ')} differs"):
         merge([a, b], tmp_path / "m")
     assert not (tmp_path / "m").exists()
