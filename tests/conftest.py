@@ -50,3 +50,17 @@ def pick_export(tmp_path_factory):
 def state_obs(request):
     """Two PushCube episodes replayed by ManiSkill to state obs + pd_ee_delta_pos (cached across runs)."""
     return state_obs_file(request.config.cache.mkdir("demokit-viz-state-obs"))
+
+
+def pytest_collection_modifyitems(config, items):
+    """tests/pipeline/ runs after tests/study/ (its place before it moved into its folder): a main job run in
+    the test process leaves SAPIEN's renderer set up so that a later in-process evaluation cannot create its
+    own ("failed to create renderer on device cpu"); tests/viz before a study test does the same. Open: the
+    leak itself, not the order, is the defect."""
+    def folder(item) -> str:
+        return Path(item.path).relative_to(Path(__file__).parent).parts[0]
+
+    study = [i for i, item in enumerate(items) if folder(item) == "study"]
+    after = study[-1] + 0.5 if study else -1
+    rank = {id(item): after if folder(item) == "pipeline" else i for i, item in enumerate(items)}
+    items.sort(key=lambda item: rank[id(item)])
