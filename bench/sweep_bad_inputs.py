@@ -40,20 +40,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "tests"), str(ROOT / "bench")]
 
 from results_md import write_result  # noqa: E402  (bench/ and tests/ on the path first)
+from test_fuzz_inputs import TRAJ_COMMANDS as FUZZ_COMMANDS  # noqa: E402  (the fuzz test's command lines)
 
 Damage = Callable[[Path, np.random.Generator], str | None]  # damages a copy; what it did (None: no damage)
-TRAJ_COMMANDS = {
-    "validate": ["validate", "{in}"],
-    "info": ["info", "{in}"],
-    "subsample": ["subsample", "{in}", "--n", "5", "--seed", "0", "--include-failed", "--keep-duplicate-seeds",
-                  "--out", "{out}"],
-    "merge": ["merge", "{in}", "{in}", "--out", "{out}"],
-    "export-zarr": ["export", "{in}", "--format", "zarr", "--out", "{out}"],
-    "export-lerobot": ["export", "{in}", "--format", "lerobot", "--out", "{out}"],
-    "audit": ["audit", "{in}", "--out", "{out}"],
-    "viz": ["viz", "{in}", "--out", "{out}.rrd"],
-    "card": ["card", "{in}", "--out", "{out}.md"],
-}  # fmt: skip
+TRAJ_COMMANDS = {k: v for k, v in FUZZ_COMMANDS.items() if k != "replay"}  # replay: a simulator per run
 EXPORT_COMMANDS = {k: TRAJ_COMMANDS[k] for k in ("validate", "audit", "viz", "card")}  # info reads .h5 only
 
 
