@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.manifest import Manifest, current_command, dumps_readable
-from demokit.workspace import find_workspace
+from demokit.workspace import enclosing_workspace, working_dir
 
 WORKSPACE_BASE = "relative to the workspace root"
 DATASET_BASE = "relative to the folder that holds the dataset"
@@ -110,12 +110,12 @@ class PathBase:
 
 def base_for(dataset: Path | str) -> PathBase:
     """The base of the files written in ``dataset`` (a folder, possibly still a temporary sibling)."""
-    cwd = Path.cwd()
+    cwd = working_dir()
     final = _final(Path(os.path.normpath(cwd / Path(dataset))))
     start = final.parent
     while not start.exists() and start != start.parent:
         start = start.parent
-    ws = find_workspace(start)
+    ws = enclosing_workspace(start)
     if ws is not None:
         return PathBase(Path(ws.root), WORKSPACE_BASE, cwd)
     return PathBase(final.parent, DATASET_BASE, cwd)

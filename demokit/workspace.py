@@ -74,13 +74,30 @@ class Workspace:
 
 
 def find_workspace(start: Path | str | None = None) -> Workspace | None:
-    """The workspace containing ``start`` (default: the current directory), or None."""
-    here = Path(start or Path.cwd()).resolve()
+    """The workspace containing ``start`` (default: the current directory), or None.
+
+    Only the resolve layer (``demokit.resolve``) and the commands call it: below them, jobs ask
+    ``enclosing_workspace`` of the paths they are given, never of the working folder."""
+    return enclosing_workspace(start or working_dir())
+
+
+def enclosing_workspace(path: Path | str) -> Workspace | None:
+    """The workspace whose folder tree holds ``path`` (the nearest ``demokit.toml`` at or above it), or None.
+
+    A fact of where an output lives (its manifest's paths are written relative to that workspace, its card
+    goes to that workspace's ``data_cards/``); the working folder plays no part unless ``path`` is relative."""
+    here = Path(path).resolve()
     for d in (here, *here.parents):
         f = d / WORKSPACE_FILE
         if f.is_file():
             return load_workspace(d)
     return None
+
+
+def working_dir() -> Path:
+    """The folder the command runs in: the relative paths typed on its command line are relative to it
+    (``demokit.portable`` re-bases them in the command line a manifest records)."""
+    return Path.cwd()
 
 
 def load_workspace(root: Path | str) -> Workspace:
