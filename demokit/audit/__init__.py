@@ -7,7 +7,7 @@ finds it for the card's audit summary).
 from demokit.audit.checks import CHECKS, AuditConfig
 from demokit.audit.findings import Finding
 from demokit.audit.report import AuditReport, audit_dataset
-from demokit.audit.report_file import dataset_name, read_report, workspace_report_path, write_report
+from demokit.audit.report_file import dataset_name, read_report, report_path_in, write_report
 
 __all__ = [
     "CHECKS",
@@ -17,6 +17,6 @@ __all__ = [
     "audit_dataset",
     "dataset_name",
     "read_report",
-    "workspace_report_path",
+    "report_path_in",
     "write_report",
 ]

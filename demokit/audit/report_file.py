@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from demokit.audit.report import AuditReport
 from demokit.errors import BadInput
+
+if TYPE_CHECKING:
+    from demokit.workspace import Workspace
 
 
 def dataset_name(path: Path | str, root: Path | None = None) -> str:
@@ -25,14 +29,9 @@ def dataset_name(path: Path | str, root: Path | None = None) -> str:
     return folder.name
 
 
-def workspace_report_path(path: Path | str) -> Path | None:
-    """``audits/<dataset>.json`` of the workspace holding ``path`` (or the current one), else None."""
-    from demokit.workspace import find_workspace
-
+def report_path_in(ws: Workspace, path: Path | str) -> Path:
+    """``audits/<dataset>.json`` of ``ws`` for the dataset ``path`` (``demokit.resolve.audit`` picks ``ws``)."""
     p = Path(path).resolve()
-    ws = find_workspace(p if p.is_dir() else p.parent) or find_workspace()
-    if ws is None:
-        return None
     return ws.audit_path(dataset_name(p, ws.root))
 
 

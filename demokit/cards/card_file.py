@@ -10,6 +10,7 @@ from demokit.cards.render import DEFAULT_LICENSE, render_card
 from demokit.errors import BadInput
 from demokit.manifest import Manifest, manifest_beside
 from demokit.outguard import releases_claims
+from demokit.workspace import enclosing_workspace
 
 CARD_FILE = "README.md"
 
@@ -32,26 +33,32 @@ def dataset_manifest(dataset_path: Path | str) -> Manifest:
     return m
 
 
-def find_audit(dataset_path: Path | str) -> dict[str, Any] | None:
-    """The workspace's audit report of this dataset, if one was written."""
-    from demokit.audit import workspace_report_path
-
-    p = workspace_report_path(dataset_path)
-    if p is None or not p.is_file():
+def find_audit(report: Path | None) -> dict[str, Any] | None:
+    """The audit report at ``report``, if one was written there."""
+    if report is None or not report.is_file():
         return None
     try:
-        return json.loads(p.read_text())
+        return json.loads(report.read_text())
     except (OSError, ValueError):
         return None
 
 
+def workspace_audit(dataset_path: Path | str) -> Path | None:
+    """``audits/<dataset>.json`` of the workspace holding ``dataset_path``, None outside one (the command's
+    working folder is the resolve layer's: ``demokit.resolve.audit.report_path``)."""
+    from demokit.audit.report_file import report_path_in
+
+    p = Path(dataset_path).resolve()
+    ws = enclosing_workspace(p if p.is_dir() else p.parent)
+    return report_path_in(ws, p) if ws is not None else None
+
+
 def default_card_path(dataset_path: Path | str) -> Path:
-    from demokit.audit import dataset_name
-    from demokit.workspace import find_workspace
+    from demokit.audit.report_file import dataset_name
 
     p = Path(dataset_path).resolve()
     folder = p if p.is_dir() else p.parent
-    ws = find_workspace(folder)
+    ws = enclosing_workspace(folder)
     if ws is not None:
         return ws.card_path(dataset_name(p, ws.root))
     return folder / CARD_FILE
@@ -59,21 +66,22 @@ def default_card_path(dataset_path: Path | str) -> Path:
 
 def card_text(
     dataset_path: Path | str,
-    audit: dict[str, Any] | None = None,
+    audit_file: Path | None = None,
     license: str = DEFAULT_LICENSE,
     named: Path | str | None = None,
 ) -> str:
-    """The card of ``dataset_path``; ``named``: the folder it will be renamed to (an export being written)."""
-    from demokit.audit import dataset_name
-    from demokit.workspace import find_workspace
+    """The card of ``dataset_path``; ``named``: the folder it will be renamed to (an export being written);
+    ``audit_file``: the audit report it summarizes (default: the one of the workspace holding it)."""
+    from demokit.audit.report_file import dataset_name
 
     m = dataset_manifest(dataset_path)
     p = Path(named or dataset_path).resolve()
     folder = p if named is not None or p.is_dir() else p.parent
-    ws = find_workspace(folder)
+    ws = enclosing_workspace(folder)
     name = dataset_name(p, ws.root if ws else None)
     m = portable_manifest(m, folder)
-    return render_card(m, audit if audit is not None else find_audit(p), name=name, license=license)
+    audit = find_audit(audit_file if audit_file is not None else workspace_audit(p))
+    return render_card(m, audit, name=name, license=license)
 
 
 def portable_manifest(m: Manifest, folder: Path) -> Manifest:
@@ -87,14 +95,12 @@ def portable_manifest(m: Manifest, folder: Path) -> Manifest:
     return Manifest.from_dict(data)
 
 
-def card_inside(tmp: Path, folder: Path) -> Path | None:
+def card_inside(tmp: Path, folder: Path, audit_file: Path | None = None) -> Path | None:
     """Write the card of the dataset being written in ``tmp`` (to be renamed to ``folder``) as
     ``tmp/README.md``, before the rename; None inside a workspace, whose cards live in data_cards/."""
-    from demokit.workspace import find_workspace
-
-    if find_workspace(folder.parent) is not None:
+    if enclosing_workspace(folder.parent) is not None:
         return None
-    (tmp / CARD_FILE).write_bytes(card_text(tmp, named=folder).encode())
+    (tmp / CARD_FILE).write_bytes(card_text(tmp, audit_file, named=folder).encode())
     return folder / CARD_FILE
 
 
@@ -103,16 +109,17 @@ def write_card(
     dataset_path: Path | str,
     out: Path | str | None = None,
     force: bool = False,
-    audit: dict[str, Any] | None = None,
+    audit_file: Path | None = None,
     license: str = DEFAULT_LICENSE,
 ) -> Path:
-    """Render the card of ``dataset_path`` and write it atomically; returns its path."""
+    """Render the card of ``dataset_path`` and write it atomically; returns its path (``audit_file``: the
+    audit report it summarizes, default the one of the workspace holding the dataset)."""
     from demokit.atomic import atomic_file, check_writable
 
     target = Path(out) if out is not None else default_card_path(dataset_path)
     folder = Path(dataset_path) if Path(dataset_path).is_dir() else Path(dataset_path).parent
     check_writable(target, force, [dataset_path], allow=[folder / CARD_FILE])  # its own card may be inside
-    text = card_text(dataset_path, audit, license)
+    text = card_text(dataset_path, audit_file, license)
     with atomic_file(target, force=force) as tmp:
         tmp.write_bytes(text.encode())
     return target

@@ -42,11 +42,12 @@ def command(
 ) -> int:
     """Check the dataset PATH (ManiSkill .h5, LeRobot or zarr export) for common defects."""
     from demokit.atomic import check_writable
-    from demokit.audit import audit_dataset, workspace_report_path, write_report
+    from demokit.audit import audit_dataset, write_report
+    from demokit.resolve.audit import report_path
     from demokit.viz.episodes import parse_episodes
 
     ids = parse_episodes(spec) if spec else None
-    target = Path(out) if out else workspace_report_path(path)
+    target = Path(out) if out else report_path(path)
     write = target is not None and bool(out or force or not target.exists())
     if write:
         check_writable(target, force, [path])  # before the audit: a refused output costs no work

@@ -16,7 +16,8 @@ def command(path: str, out: str | None, license_: str, force: bool) -> None:
     """Write the data card of the dataset PATH (a folder with a demokit manifest.json)."""
     from demokit.cards import write_card
     from demokit.registry import check_dataset
+    from demokit.resolve.audit import report_path
 
     check_dataset(path)  # a card of a dataset that does not pass validate would describe nothing usable
-    written = write_card(path, out=out, force=force, license=license_)
+    written = write_card(path, out=out, force=force, audit_file=report_path(path), license=license_)
     summary(f"card: {written}")

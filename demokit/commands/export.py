@@ -116,12 +116,13 @@ def _export_paths(paths: list[str], fmt: tuple[str, ...], out: str | None, **opt
     """One export of PATHS at --out."""
     from demokit.errors import BadInput
     from demokit.export.run import export_dataset
+    from demokit.resolve.audit import report_path
 
     if not out:
         raise BadInput("export: give --out DIR (or run without PATHS inside a workspace)")
     if len(fmt) != 1:
         raise BadInput("export: give exactly one --format (lerobot or zarr) for PATHS")
-    return export_dataset(paths, fmt[0], out, **options)
+    return export_dataset(paths, fmt[0], out, card_audit=report_path(out), **options)
 
 
 def _export_workspace(formats: list[str], out: str | None, **options):

@@ -135,6 +135,7 @@ class ExportRequest:
     stats_from: Sequence[Path | str] | None = None
     union: StatsAccumulator | None = None  # union statistics shared by several exports of one layout
     card: bool = True
+    card_audit: Path | None = None  # the audit report the card summarizes (default: its workspace's)
     hold: int = 0  # frames of each episode's final state appended, holding still (demokit.export.hold)
     executor: ExecutorSpec = LOCAL  # where `workers` shards run (demokit.execution); the bytes are the same
 

@@ -71,14 +71,14 @@ def run_export(req: ExportRequest) -> ExportResult:
         check_space([(out, estimated_bytes(plan))])
         with atomic_dir(out, force=req.force) as tmp:
             manifest = _write(plan, tmp)
-            inside = _card_inside(tmp, out) if req.card else None
+            inside = _card_inside(tmp, out, req.card_audit) if req.card else None
         lay = plan.layout
         result = ExportResult(
             out, plan.fmt, len(plan.episodes), plan.frames, lay.env_ids, plan.fps, plan.common.stats, lay,
             manifest, plan.share, warnings=_warnings(plan),
         )  # fmt: skip
         if req.card:
-            result.card = inside or _write_card(out)
+            result.card = inside or _write_card(out, req.card_audit)
         return result
 
 
@@ -122,19 +122,19 @@ def _write(plan: ExportPlan, tmp: Path) -> Manifest:
     return manifest
 
 
-def _card_inside(tmp: Path, out: Path) -> Path | None:
+def _card_inside(tmp: Path, out: Path, audit_file: Path | None) -> Path | None:
     """Outside a workspace the card is the export's ``README.md``, written before the rename."""
     from demokit.cards.card_file import card_inside
 
-    return card_inside(tmp, out)
+    return card_inside(tmp, out, audit_file)
 
 
-def _write_card(out: Path) -> Path | None:
+def _write_card(out: Path, audit_file: Path | None) -> Path | None:
     """Inside a workspace the data card is ``data_cards/<dataset>.md`` (demokit.cards), a file of its own
     written after the export is in place."""
     from demokit.cards import write_card
 
-    return write_card(out, force=True)
+    return write_card(out, force=True, audit_file=audit_file)
 
 
 def quiet_env() -> None:

@@ -131,7 +131,7 @@ def test_same_manifests_same_bytes(dataset, tmp_path):
 
 
 def test_audit_summary_from_workspace_report(dataset, tmp_path, monkeypatch):
-    from demokit.audit import workspace_report_path
+    from demokit.resolve.audit import report_path
     from demokit.workspace_init import init_workspace
 
     folder, export, _ = dataset
@@ -150,7 +150,7 @@ def test_audit_summary_from_workspace_report(dataset, tmp_path, monkeypatch):
             {"check": "success", "severity": "error", "episodes": [5], "message": "success is false"}
         ],
     }
-    path = workspace_report_path(target)
+    path = report_path(target)
     assert path == ws.root / "audits" / "lerobot-PushCube-v1-n8-seed0.json"
     path.write_text(json.dumps(report))
     monkeypatch.chdir(ws.root)
