@@ -34,9 +34,10 @@ def command(
 ) -> None:
     """Write a Rerun recording of the dataset PATH (ManiSkill .h5, LeRobot or zarr export)."""
     from demokit import viz
+    from demokit.resolve.viz import recording_out
 
     if out or not serve:
-        r = viz.write_recording(path, out=out, episodes=spec, force=force)
+        r = viz.write_recording(path, out=recording_out(path, out), episodes=spec, force=force)
         summary(
             f"viz: {r.episodes} episodes, {r.frames} frames, {r.entities} series, "
             f"{r.findings} findings -> {r.out} (open with: rerun {r.out})"

@@ -23,12 +23,13 @@ class VizResult:
 @releases_claims
 def write_recording(
     path: Path | str,
-    out: Path | str | None = None,
+    out: Path | str,
     episodes: str | None = None,
     force: bool = False,
     with_findings: bool = True,
 ) -> VizResult:
-    """Write ``out`` (.rrd) with the selected episodes of ``path``; nothing opens a window."""
+    """Write ``out`` (.rrd) with the selected episodes of ``path``; nothing opens a window (``demokit viz``'s
+    default ``out`` is ``demokit.resolve.viz.recording_out``'s)."""
     import rerun as rr
 
     from demokit.atomic import atomic_file, check_writable
@@ -36,8 +37,6 @@ def write_recording(
     from demokit.viz.recording import blueprint, load, log_dataset, recording_id
 
     rr.set_strict_mode(True)  # a malformed column raises instead of warning and writing a broken file
-    if out is None:
-        out = default_out(path)
     out = Path(out)
     if out.suffix != ".rrd":
         raise BadInput(f"`out` {out}: a Rerun recording must end in .rrd")
@@ -106,33 +105,6 @@ def _open(path, episodes, with_findings, load):
     with DatasetView(path) as v:
         ids = select(v.ids, episodes) if episodes else None
     return load(path, ids, with_findings)
-
-
-def default_out(path: Path | str) -> Path:
-    """``audits/<dataset>.rrd`` inside a workspace (beside the audit report), else ``./<dataset>.rrd``."""
-    from demokit.audit import dataset_name
-    from demokit.workspace import find_workspace
-
-    p = Path(path).resolve()
-    ws = find_workspace(p if p.is_dir() else p.parent) or find_workspace()
-    if ws is not None:
-        return ws.recording_path(dataset_name(p, ws.root))
-    return Path.cwd() / f"{_default_name(path)}.rrd"
-
-
-def _default_name(path: Path | str) -> str:
-    """``<env id>-<folder>`` for a ManiSkill file (``PickCube-v1-motionplanning``), else the folder name."""
-    from demokit.audit import dataset_name
-
-    name = dataset_name(path)
-    p = Path(path)
-    if p.suffix in (".h5", ".json"):
-        from demokit.sources.maniskill import read_env_info
-
-        env_id = read_env_info(p)["env_id"]
-        if env_id not in name:
-            name = f"{env_id}-{name}"
-    return name
 
 
 def _count_entities(eps) -> int:
