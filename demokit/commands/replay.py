@@ -46,8 +46,8 @@ def command(
     do not end in success) and why, the id mapping, and lengths before and after. Inside a workspace, PATH
     defaults to its sources and --out to demos/<env>/<name>.<obs>.<control>.
     """
-    from demokit.replay.core import ReplayOptions
-    from demokit.replay.paths import replay_paths
+    from demokit.replay.core import ReplayOptions, replay_file
+    from demokit.resolve.replay import replay_jobs
 
     opts = ReplayOptions(
         control_mode=control_mode,
@@ -59,7 +59,8 @@ def command(
         record_rewards=record_rewards,
         executor=executor_spec(executor),
     )
-    results = replay_paths(path, out, opts, force=force)
+    plan = replay_jobs(path, out, opts)
+    results = [replay_file(s, o, plan.options, force=force) for s, o in plan.jobs]
     if as_json:
         print_json(
             [

@@ -82,7 +82,7 @@ def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     from demokit.replay.core import ReplayOptions, replay_file
-    from demokit.replay.paths import default_out
+    from demokit.resolve.replay import default_out
 
     count = cfg.value("replay", ws)
     made, notes = [], []
@@ -99,7 +99,7 @@ def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 
 def _merge_inputs(ws: Workspace, env_id: str) -> list[Path]:
-    from demokit.replay.paths import default_out
+    from demokit.resolve.replay import default_out
 
     inputs = [default_out(ws, p, OBS_MODE, CONTROL_MODE) for p in ws.sources.get(env_id, [])]
     inputs.append(ws.demo_dir(env_id, GENERATED))

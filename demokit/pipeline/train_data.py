@@ -28,7 +28,7 @@ TRAIN_DATA = "train-data"
 def train_source(ws: Workspace, env_id: str) -> Path:
     """The trajectory file a task's policy learns from: its first replayed recorded file, else its
     generated demos."""
-    from demokit.replay.paths import default_out
+    from demokit.resolve.replay import default_out
 
     recorded = [default_out(ws, p, OBS_MODE, CONTROL_MODE) for p in ws.sources.get(env_id, [])]
     folder = recorded[0] if recorded else ws.demo_dir(env_id, GENERATED)

@@ -1,4 +1,4 @@
-"""Where ``demokit replay`` reads and writes by default: explicit paths, or the workspace's sources."""
+"""What ``demokit replay`` replays and where it writes: explicit paths, or the workspace's sources and folders."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import dataclasses
 from pathlib import Path
 
 from demokit.errors import BadInput
-from demokit.replay.core import ReplayOptions, ReplayResult, replay_file
+from demokit.replay.core import ReplayOptions
 from demokit.sources.maniskill import read_env_info, trajectory_pair
 from demokit.workspace import Workspace, find_workspace
 
@@ -27,10 +27,16 @@ def default_out(ws: Workspace, source: Path | str, obs_mode: str, control_mode: 
     return ws.demo_dir(env_id, demo_name(source, obs_mode, control_mode))
 
 
-def replay_paths(
-    path: str | Path | None, out: str | Path | None, opts: ReplayOptions, force: bool = False
-) -> list[ReplayResult]:
-    """The ``demokit replay`` command: one file to ``out``, or, inside a workspace, defaults from it.
+@dataclasses.dataclass(frozen=True)
+class ReplayJobs:
+    """The replays ``demokit replay`` runs: the options with the workspace's defaults, and each (source, out)."""
+
+    options: ReplayOptions
+    jobs: list[tuple[Path, Path]]
+
+
+def replay_jobs(path: str | Path | None, out: str | Path | None, opts: ReplayOptions) -> ReplayJobs:
+    """The ``demokit replay`` command's replays: one file to ``out``, or, inside a workspace, defaults from it.
 
     In a workspace: no PATH replays every source in ``demokit.toml``; no ``--out`` writes to
     ``demos/<env_id>/<name>.<obs>.<control>``; ``--control-mode``/``--obs-mode``/``--workers`` default to the
@@ -41,18 +47,7 @@ def replay_paths(
     control_mode, obs_mode = opts.control_mode, opts.obs_mode
     if not control_mode and not obs_mode:
         raise BadInput("demokit replay: give `control_mode` and/or `obs_mode`")
-    if path is None:
-        if ws is None:
-            raise BadInput("demokit replay: give PATH (or run inside a workspace to replay its sources)")
-        sources = [ws.resolve(p) for paths in ws.sources.values() for p in paths]
-        if not sources:
-            raise BadInput(f"{ws.root}: the workspace lists no sources; give PATH")
-        if out is not None and len(sources) > 1:
-            raise BadInput(
-                "demokit replay: `out` names one folder; give PATH too (the workspace has several)"
-            )
-    else:
-        sources = [Path(path)]
+    sources = _sources(path, out, ws)
     jobs = []
     for s in sources:
         if out is not None:
@@ -65,7 +60,21 @@ def replay_paths(
         else:
             raise BadInput("demokit replay: give `out` DIR (or run inside a workspace)")
         jobs.append((s, o))
-    return [replay_file(s, o, opts, force=force) for s, o in jobs]
+    return ReplayJobs(opts, jobs)
+
+
+def _sources(path: str | Path | None, out: str | Path | None, ws: Workspace | None) -> list[Path]:
+    """PATH, or every source of the workspace."""
+    if path is not None:
+        return [Path(path)]
+    if ws is None:
+        raise BadInput("demokit replay: give PATH (or run inside a workspace to replay its sources)")
+    sources = [ws.resolve(p) for paths in ws.sources.values() for p in paths]
+    if not sources:
+        raise BadInput(f"{ws.root}: the workspace lists no sources; give PATH")
+    if out is not None and len(sources) > 1:
+        raise BadInput("demokit replay: `out` names one folder; give PATH too (the workspace has several)")
+    return sources
 
 
 def _with_defaults(opts: ReplayOptions, ws: Workspace | None) -> ReplayOptions:
