@@ -17,9 +17,10 @@ def command(paths: tuple[str, ...], out: str | None, force: bool, as_json: bool)
     id and seed. Reset seeds shared across inputs are reported. In a workspace --out defaults to
     demos/<env>/merged.
     """
-    from demokit.splits.merge import merge_command
+    from demokit.resolve.splits import merge_out
+    from demokit.splits.merge import merge
 
-    r = merge_command(list(paths), out, force)
+    r = merge(list(paths), merge_out(list(paths), out), force)
     if as_json:
         print_json({k: str(v) if k in ("out", "h5", "json", "manifest") else v for k, v in vars(r).items()})
     summary(r.line())

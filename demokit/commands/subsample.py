@@ -41,7 +41,7 @@ def command(
     (episode groups copied) with a split manifest. Inside a workspace, PATH defaults to every
     demos/<env>/<name> and --out to splits/<env>/<name>.
     """
-    from demokit.splits.paths import subsample_jobs
+    from demokit.resolve.splits import subsample_jobs
     from demokit.splits.subsample import subsample_many
 
     grid = _grid(

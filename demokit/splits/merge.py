@@ -166,12 +166,3 @@ def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> 
             write_manifest(_manifest(sources, plan, tmp, out), tmp / MANIFEST_FILE)
     h5, js = trajectory_paths(out)
     return MergeResult(out, h5, js, out / MANIFEST_FILE, len(plan.items), plan.inputs, plan.dups, plan.across)
-
-
-def merge_command(paths: Sequence[str | Path], out: str | Path | None, force: bool = False) -> MergeResult:
-    """``demokit merge``: ``--out`` defaults to ``demos/<env_id>/merged`` inside a workspace."""
-    from demokit.splits.paths import merge_out
-
-    if len(paths) < 2:
-        raise BadInput("demokit merge: give at least two trajectory files")
-    return merge(paths, merge_out(list(paths), out), force)

@@ -1,4 +1,4 @@
-"""Default sources and outputs of ``subsample`` and ``merge`` inside a workspace.
+"""The sources and outputs of ``demokit subsample`` and ``demokit merge``: explicit, or the workspace's.
 
 - ``demokit subsample`` with no PATH in a workspace splits every ``demos/<env_id>/<name>/`` folder that holds a
   ``trajectory.h5``, each into ``splits/<env_id>/<name>/n<size>-seed<seed>/``.
@@ -65,6 +65,9 @@ def subsample_jobs(path: str | Path | None, out: str | Path | None) -> list[tupl
 
 
 def merge_out(paths: list[str | Path], out: str | Path | None) -> Path:
+    """``demokit merge``'s output: ``out``, or ``demos/<env_id>/merged`` inside a workspace."""
+    if len(paths) < 2:
+        raise BadInput("demokit merge: give at least two trajectory files")
     if out is not None:
         return Path(out)
     ws = find_workspace()
