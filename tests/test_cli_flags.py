@@ -93,7 +93,8 @@ def test_cli_shows_a_library_field_as_its_flag(tmp_path, monkeypatch, run_cli):
 
 
 def test_library_messages_name_the_field(tmp_path, monkeypatch):
-    from demokit.experts.generate import GenerationRequest, RunOptions, generate_demos
+    from demokit.experts.generate import GenerationRequest
+    from demokit.resolve.generate import generation_out
     from demokit.splits.plan import parse_int_list, parse_val
     from demokit.workspace_init import init_workspace
 
@@ -105,7 +106,7 @@ def test_library_messages_name_the_field(tmp_path, monkeypatch):
         parse_int_list("4-0", "sizes")
     assert str(e.value) == "`sizes` '4-0': range 4-0 runs backwards"
     with pytest.raises(BadInput) as e:
-        generate_demos(GenerationRequest("PushCube-v1", "scripted", 1), None, RunOptions())
+        generation_out(GenerationRequest("PushCube-v1", "scripted", 1), None)
     assert str(e.value) == "`out` is required outside a demokit workspace"
     with pytest.raises(BadInput) as e:
         init_workspace(tmp_path / "ws", [])

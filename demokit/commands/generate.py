@@ -55,6 +55,7 @@ def command(
     succeeded), 2 on bad input, 143/130 when interrupted (finish with --resume).
     """
     from demokit.experts.generate import GenerationRequest, RunOptions, generate_demos
+    from demokit.resolve.generate import generation_out, seed_workspace
 
     req = GenerationRequest(
         env_id=env_id,
@@ -68,7 +69,9 @@ def command(
         keep_failed=keep_failed or None,
     )
     spec = executor_spec(executor)
-    res = generate_demos(req, out, RunOptions(workers=workers, resume=resume, force=force, executor=spec))
+    target = generation_out(req, out)
+    opts = RunOptions(workers=workers, resume=resume, force=force, executor=spec)
+    res = generate_demos(req, target, opts, seed_workspace(target))
     if as_json:
         print_json(res.to_dict())
     # its stop reason names fields (`max_attempts`): shown as this command's flags

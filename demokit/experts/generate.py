@@ -48,7 +48,7 @@ from demokit.experts.signals import SignalStop, StopRequested
 from demokit.experts.worker import SIM_BACKEND, Attempt, WorkerConfig, init_worker, iter_block, run_block
 from demokit.names import TRAJECTORY_STEM, trajectory_paths
 from demokit.outguard import releases_claims
-from demokit.workspace import find_workspace
+from demokit.workspace import Workspace
 
 SCRATCH_DIR = ".scratch"  # per-attempt recordings, inside the temporary sibling, removed before the rename
 
@@ -78,25 +78,13 @@ def env_info_for(cfg: WorkerConfig) -> dict[str, Any]:
     }
 
 
-def reserved_seeds(out: Path) -> set[int]:
-    """Seeds of the workspace holding ``out``, else of the one the command runs in (none outside both)."""
-    ws = (find_workspace(out.parent) if out.parent.exists() else None) or find_workspace()
+def reserved_seeds(ws: Workspace | None, out: Path) -> set[int]:
+    """Every seed recorded in ``ws`` outside ``out`` (none without a workspace)."""
     if ws is None:
         return set()
     from demokit.seeds import workspace_seeds
 
     return workspace_seeds(ws, exclude=[out])
-
-
-def _default_out(env_id: str | None, expert: str | None) -> Path:
-    from demokit.experts.base import parse_spec
-
-    if not (env_id and expert):
-        raise BadInput("`out` is required (or give `env_id` and `expert` inside a workspace)")
-    ws = find_workspace()
-    if ws is None:
-        raise BadInput("`out` is required outside a demokit workspace")
-    return ws.demo_dir(env_id, parse_spec(expert)[0])
 
 
 def _read_previous(out: Path, req: GenerationRequest) -> PreviousRun | None:
@@ -120,8 +108,11 @@ def _already_finished(out: Path, params: GenerationParams, prev: PreviousRun) ->
 
 
 @releases_claims
-def generate_demos(req: GenerationRequest, out: Path | str | None, opts: RunOptions) -> GenerationResult:
-    """Write ``req.n`` successful episodes to ``out`` (see the module docstring).
+def generate_demos(
+    req: GenerationRequest, out: Path | str, opts: RunOptions, seeds_of: Workspace | None = None
+) -> GenerationResult:
+    """Write ``req.n`` successful episodes to ``out`` (see the module docstring), skipping every seed recorded
+    in the workspace ``seeds_of`` (``demokit generate``'s: ``demokit.resolve.generate.seed_workspace``).
 
     On ``opts.resume``, parameters left None are taken from the earlier run in ``out``.
     """
@@ -129,14 +120,14 @@ def generate_demos(req: GenerationRequest, out: Path | str | None, opts: RunOpti
     from demokit.experts.base import parse_spec
 
     t0 = time.perf_counter()
-    out = Path(out) if out is not None else _default_out(req.env_id, req.expert)
+    out = Path(out)
     expert_arg = parse_spec(req.expert)[1] if req.expert else None
     check_writable(out, opts.force or opts.resume, [expert_arg])  # resume replaces the run it continues
     previous = _read_previous(out, req) if opts.resume else None
     params, ex = resolve_params(req, previous)
     if previous is not None and (finished := _already_finished(out, params, previous)) is not None:
         return finished
-    run = GenerationRun.plan(params, previous, reserved_seeds(out))
+    run = GenerationRun.plan(params, previous, reserved_seeds(seeds_of, out))
     checkpoint = [Path(expert_arg)] if expert_arg and Path(expert_arg).is_file() else []
     executor_for(opts.executor).check_storage([out.parent], inputs=checkpoint)  # every node sees them
     try:

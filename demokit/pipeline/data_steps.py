@@ -63,6 +63,7 @@ def generate_count(ws: Workspace, cfg: PipelineConfig, env_id: str) -> int:
 
 def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     from demokit.experts.generate import GenerationRequest, RunOptions, generate_demos
+    from demokit.resolve.generate import seed_workspace
 
     made, notes = [], []
     for env_id in ws.tasks:
@@ -74,7 +75,7 @@ def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
             notes.append(f"{env_id}: up to date")
         else:
             req = GenerationRequest(env_id, "scripted", n, control_mode=CONTROL_MODE, obs_mode=OBS_MODE)
-            r = generate_demos(req, out, RunOptions(workers=cfg.workers, force=True))
+            r = generate_demos(req, out, RunOptions(workers=cfg.workers, force=True), seed_workspace(out))
             notes.append(r.line())
         made.append(str(out))
     return StepResult("generate", 0.0, made, "; ".join(notes))

@@ -19,11 +19,11 @@ SEED = 3000
 N = 4
 
 
-def _generate(req: GenerationRequest, out, **opts):
+def _generate(req: GenerationRequest, out, seeds_of=None, **opts):
     """``generate_demos`` without a progress bar."""
     from demokit.experts.generate import RunOptions, generate_demos
 
-    return generate_demos(req, out, RunOptions(progress=False, **opts))
+    return generate_demos(req, out, RunOptions(progress=False, **opts), seeds_of)
 
 
 @pytest.fixture(scope="module")
@@ -204,6 +204,7 @@ def test_inside_a_workspace_seeds_skip_the_workspace_demos_and_out_defaults(tmp_
     """The fixture is a workspace source: generation from seed 8 skips every seed it uses."""
     from fixture_files import PUSH
 
+    from demokit.resolve.generate import generation_out, seed_workspace
     from demokit.workspace_init import init_workspace
 
     used = {e["episode_seed"] for e in json.loads(PUSH.with_suffix(".json").read_text())["episodes"]}
@@ -211,7 +212,9 @@ def test_inside_a_workspace_seeds_skip_the_workspace_demos_and_out_defaults(tmp_
     assert free[1] - free[0] > 1  # the fixture's quirks leave gaps (failed planner seeds)
     ws = init_workspace(tmp_path / "ws", [ENV], [str(PUSH)])
     monkeypatch.chdir(ws.root)
-    res = _generate(GenerationRequest(ENV, "scripted", 2, 8, max_attempts=2), None)
+    req = GenerationRequest(ENV, "scripted", 2, 8, max_attempts=2)
+    target = generation_out(req, None)
+    res = _generate(req, target, seeds_of=seed_workspace(target))
     out = ws.demo_dir(ENV, "scripted")
     assert res.out == out
     m = Manifest.read(out / "manifest.json")
@@ -224,17 +227,25 @@ def test_run_inside_a_workspace_with_out_elsewhere_still_skips_its_seeds(tmp_pat
     from fixture_files import PUSH
 
     from demokit.experts.generate import reserved_seeds
+    from demokit.resolve.generate import seed_workspace
     from demokit.workspace_init import init_workspace
 
     used = {e["episode_seed"] for e in json.loads(PUSH.with_suffix(".json").read_text())["episodes"]}
     ws = init_workspace(tmp_path / "ws", [ENV], [str(PUSH)])
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
+
+    def reserved(out):
+        return reserved_seeds(seed_workspace(out), out)
+
     monkeypatch.chdir(elsewhere)
-    assert reserved_seeds(elsewhere / "gen") == set()
+    assert reserved(elsewhere / "gen") == set()
     monkeypatch.chdir(ws.root)
-    assert reserved_seeds(elsewhere / "gen") == used
-    assert reserved_seeds(tmp_path / "missing" / "gen") == used
+    assert reserved(elsewhere / "gen") == used
+    assert reserved(tmp_path / "missing" / "gen") == used
+    assert reserved(ws.demo_dir(ENV, "new") / "gen") == used
+    monkeypatch.chdir(elsewhere)
+    assert reserved(ws.demo_dir(ENV, "new") / "gen") == used  # an out inside it, from anywhere
 
 
 def test_a_bug_in_the_expert_stops_the_run_instead_of_failing_an_episode(tmp_path, monkeypatch):
