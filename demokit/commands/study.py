@@ -50,7 +50,8 @@ def command(
     as_json: bool,
 ) -> None:
     """Run a grid of train/eval runs (resumable): per-run CSVs, metrics table and plot."""
-    from demokit.study import run_study
+    from demokit.resolve.study import study_out
+    from demokit.study import load_study, run_study
 
     if dry_run:
         return _dry_run(config, out, as_json)
@@ -58,7 +59,8 @@ def command(
         return _summarize(config, out, results)
     spec = executor_spec(executor)
     log = lambda m: click.echo(flagged(m), err=True)  # noqa: E731
-    r = run_study(config, out, force=force, log=log, executor=spec, results=results)
+    folder = study_out(load_study(config), out)
+    r = run_study(config, folder, force=force, log=log, executor=spec, results=results)
     if as_json:
         print_json(
             {"out": str(r.out), "metrics": r.metrics, "files": {k: str(v) for k, v in r.files.items()}}
@@ -74,11 +76,11 @@ def command(
 
 def _dry_run(config: str, out: str | None, as_json: bool) -> None:
     """The runs and their stages, with what is trained already."""
+    from demokit.resolve.study import study_out
     from demokit.study import load_study, plan_study
-    from demokit.study.runner import default_out
 
     cfg = load_study(config)
-    plan = plan_study(cfg, Path(out) if out else default_out(cfg))
+    plan = plan_study(cfg, study_out(cfg, out))
     if as_json:
         print_json(plan)
         return
@@ -91,12 +93,13 @@ def _dry_run(config: str, out: str | None, as_json: bool) -> None:
 
 def _summarize(config: str, out: str | None, results: str | None) -> None:
     """Curves, metrics and plot from the evaluations so far (a study still running, or stopped)."""
+    from demokit.resolve.study import study_out
     from demokit.study import load_study
-    from demokit.study.runner import copy_results, default_out
+    from demokit.study.runner import copy_results
     from demokit.study.runner import summarize as write_summary
 
     cfg = load_study(config)
-    folder = Path(out) if out else default_out(cfg)
+    folder = study_out(cfg, out)
     _, curves, _ = write_summary(cfg, folder)
     if results:
         copy_results(folder, Path(results), cfg)

@@ -43,13 +43,6 @@ def remove_partials(folder: Path) -> list[str]:
     return removed
 
 
-def default_out(cfg: StudyConfig) -> Path:
-    from demokit.workspace import find_workspace
-
-    ws = find_workspace(cfg.path.parent)
-    return (ws.dir("runs") if ws else cfg.path.parent / "runs") / f"study-{cfg.name}"
-
-
 def check_config(cfg: StudyConfig, out: Path, force: bool) -> None:
     copy = out / "study.toml"
     text = cfg.path.read_text()

@@ -29,7 +29,6 @@ from demokit.study.config import StudyConfig, load_study
 from demokit.study.plan import (
     check_config,
     datasets,
-    default_out,
     missing_datasets,
     plan_study,
     remove_partials,
@@ -40,7 +39,7 @@ from demokit.study.results import copy_results, restore_results
 from demokit.study.summary import summarize
 from demokit.study.work import StudyWork, import_before_threads
 
-__all__ = ["StudyResult", "copy_results", "default_out", "plan_study", "run_study", "stage_keys", "summarize"]
+__all__ = ["StudyResult", "copy_results", "plan_study", "run_study", "stage_keys", "summarize"]
 
 
 @dataclasses.dataclass
@@ -58,7 +57,7 @@ class StudyResult:
 
 def run_study(
     config: Path | str,
-    out: Path | str | None = None,
+    out: Path | str,
     force: bool = False,
     log=lambda msg: None,
     executor: ExecutorSpec = LOCAL,
@@ -67,10 +66,10 @@ def run_study(
     """Run (or resume) the study described by ``config``: ``jobs`` runs at a time (threads over local child
     processes, or Ray tasks with ``executor`` ray), then curves and metrics. With ``results``, the
     evaluations committed there are restored first (those runs are done) and the small results are copied
-    there after every finished run."""
+    there after every finished run (``demokit study``'s default ``out``: ``demokit.resolve.study``)."""
     t0 = time.perf_counter()
     cfg = load_study(config)
-    out = Path(out) if out else default_out(cfg)
+    out = Path(out)
     missing = missing_datasets(cfg)
     if missing:
         raise BadInput(
