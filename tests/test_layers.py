@@ -1,5 +1,7 @@
 """The layers of ARCHITECTURE.md, checked: library modules never import the CLI's libraries (click, rich) or
-the CLI's helpers; only demokit/commands/, demokit/cli.py and demokit/cli_util.py do."""
+the CLI's helpers; only demokit/commands/, demokit/cli.py and demokit/cli_util.py do. Only the resolve layer
+(demokit/resolve/), the workspace module and the CLI find the workspace or read the working folder, and only the
+commands and the pipeline call the resolve layer."""
 
 from __future__ import annotations
 
@@ -84,3 +86,85 @@ def test_package_inits_only_hand_names_on():
         if found:
             offenders[path.relative_to(PACKAGE).as_posix()] = found
     assert offenders == {}, f"__init__.py files holding logic: {offenders}"
+
+
+# --- the resolve layer ----------------------------------------------------------------------------------
+# Finding the workspace and reading the working folder is the resolve layer's (and the workspace module's, and
+# the CLI's): below it, jobs take explicit paths and values.
+MAY_FIND_THE_WORKSPACE = ("resolve/", "commands/", "workspace.py", "cli.py", "cli_util.py", "__main__.py")
+# and any ``.cwd()`` (Path.cwd(), pathlib.Path.cwd()); workspace.py's own lookups of the working folder too
+LOOKUPS = ("find_workspace", "require_workspace", "working_dir", "getcwd", "getcwdb")
+# portable.py re-bases the relative paths of the command line a manifest records: they are the working folder's
+EXCEPTIONS = {"portable.py": {"working_dir"}}
+MAY_CALL_RESOLVE = ("resolve/", "commands/", "pipeline/", "cli.py", "cli_util.py", "__main__.py")
+
+
+def _workspace_lookups(path: Path) -> list[tuple[str, str]]:
+    """(name, where) of each call of ``find_workspace``, ``Path.cwd()``, ``os.getcwd()`` and the like (however
+    imported), and of each import of one by name."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            found += [
+                (a.name, f"line {node.lineno}: import {a.name}") for a in node.names if a.name in LOOKUPS
+            ]
+        if not isinstance(node, ast.Call):
+            continue
+        f = node.func
+        name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
+        if name in LOOKUPS or (name == "cwd" and isinstance(f, ast.Attribute)):
+            found.append((name, f"line {node.lineno}: {ast.unparse(f)}()"))
+    return found
+
+
+def _allowed(path: Path, prefixes: tuple[str, ...]) -> bool:
+    rel = path.relative_to(PACKAGE).as_posix()
+    return any(rel.startswith(p) if p.endswith("/") else rel == p for p in prefixes)
+
+
+def test_only_the_resolve_layer_finds_the_workspace():
+    """No library module below the resolve layer calls ``find_workspace``, ``Path.cwd()`` or ``os.getcwd()``."""
+    offenders = {}
+    for path in PACKAGE.rglob("*.py"):
+        rel = path.relative_to(PACKAGE).as_posix()
+        if not _allowed(path, MAY_FIND_THE_WORKSPACE):
+            found = [w for name, w in _workspace_lookups(path) if name not in EXCEPTIONS.get(rel, ())]
+            if found:
+                offenders[rel] = found
+    assert offenders == {}, f"library modules finding the workspace or the working folder: {offenders}"
+
+
+def test_the_lookup_check_sees_an_offender(tmp_path):
+    bad = tmp_path / "m.py"
+    bad.write_text(
+        "import os\nfrom os import getcwd\nfrom pathlib import Path\nfrom demokit import workspace\n"
+        "a = workspace.find_workspace(p)\nb = Path.cwd()\nc = os.getcwd()\nd = getcwd()\ne = Path.cwd\n"
+    )
+    assert [w for _, w in _workspace_lookups(bad)] == [
+        "line 2: import getcwd",
+        "line 5: workspace.find_workspace()",
+        "line 6: Path.cwd()",
+        "line 7: os.getcwd()",
+        "line 8: getcwd()",
+    ]
+
+
+def _imported_names(path: Path) -> set[str]:
+    """``_imports`` plus ``a.b`` for each ``from a import b``."""
+    names = _imports(path)
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names |= {f"{node.module}.{a.name}" for a in node.names}
+    return names
+
+
+def test_only_the_commands_and_the_pipeline_call_the_resolve_layer():
+    offenders = {
+        path.relative_to(PACKAGE).as_posix(): sorted(
+            n for n in _imported_names(path) if n == "demokit.resolve" or n.startswith("demokit.resolve.")
+        )
+        for path in PACKAGE.rglob("*.py")
+        if not _allowed(path, MAY_CALL_RESOLVE)
+    }
+    offenders = {k: v for k, v in offenders.items() if v}
+    assert offenders == {}, f"modules below the resolve layer importing it: {offenders}"
