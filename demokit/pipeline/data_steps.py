@@ -63,6 +63,7 @@ def generate_count(ws: Workspace, cfg: PipelineConfig, env_id: str) -> int:
 
 def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     from demokit.experts.generate import GenerationRequest, RunOptions, generate_demos
+    from demokit.resolve.generate import seed_workspace
 
     made, notes = [], []
     for env_id in ws.tasks:
@@ -74,7 +75,7 @@ def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
             notes.append(f"{env_id}: up to date")
         else:
             req = GenerationRequest(env_id, "scripted", n, control_mode=CONTROL_MODE, obs_mode=OBS_MODE)
-            r = generate_demos(req, out, RunOptions(workers=cfg.workers, force=True))
+            r = generate_demos(req, out, RunOptions(workers=cfg.workers, force=True), seed_workspace(out))
             notes.append(r.line())
         made.append(str(out))
     return StepResult("generate", 0.0, made, "; ".join(notes))
@@ -82,7 +83,7 @@ def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     from demokit.replay.core import ReplayOptions, replay_file
-    from demokit.replay.paths import default_out
+    from demokit.resolve.replay import default_out
 
     count = cfg.value("replay", ws)
     made, notes = [], []
@@ -99,7 +100,7 @@ def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 
 def _merge_inputs(ws: Workspace, env_id: str) -> list[Path]:
-    from demokit.replay.paths import default_out
+    from demokit.resolve.replay import default_out
 
     inputs = [default_out(ws, p, OBS_MODE, CONTROL_MODE) for p in ws.sources.get(env_id, [])]
     inputs.append(ws.demo_dir(env_id, GENERATED))
