@@ -13,8 +13,9 @@ The ``.json`` alone:
 The ``.json`` against the ``.h5`` (the env's own facts, ``demokit.envfacts``: one env build, cached):
 
 - the actors and articulations that every episode's ``env_states`` name are the env's (ManiSkill's replay
-  sets each one by name): a ``.json`` that names another env over these states is refused (an object only
-  some episodes name is left alone: tasks that build another object per episode);
+  sets each one by name): a ``.json`` that names another env over these states is refused; an episode whose
+  states lack an object the env has and the other episodes name is refused (an episode naming an object the
+  env lacks is left alone: tasks that build another object per episode);
 - every episode's actions lie within the control mode's bounds (the controller's action space, with a
   margin of ``MARGIN`` of each range): actions relabelled with another controller are refused;
 - the first episode's observations have the shape the obs mode records (``none``: none; ``state``: one flat
@@ -36,7 +37,8 @@ from demokit.seeds import MAX_SEED
 
 SEED_MAX = MAX_SEED  # numpy's legacy seeding, which ManiSkill's reset uses: 0..2**32-1
 MARGIN = 0.05  # of each action range: planners and clipping leave actions on (or just past) the bounds
-CHECKS_VERSION = 2  # of the data checks below, in the remembered results' key (2: the obs mode's shape)
+CHECKS_VERSION = 3  # of the data checks below, in the remembered results' key (2: the obs mode's shape; 3:
+# an episode's missing states)
 REQUIRED_RECORD_KEYS = ("episode_id", "reset_kwargs", "control_mode", "elapsed_steps")
 _STATE_KINDS = ("actors", "articulations")
 
@@ -110,30 +112,63 @@ def consistency_problems(src: Any) -> list[Problem]:
 
 def data_problems(src: Any) -> list[Problem]:
     """The state names of the file and the first episode's actions past the bounds, against the env (HDF5's
-    low-level calls; the names are read until those every episode so far holds are the env's)."""
+    low-level calls)."""
     from demokit.envfacts import env_facts
 
     facts = env_facts(src.env_id, src.control_mode)
     low, high = np.asarray(facts.action_low), np.asarray(facts.action_high)
     margin = np.where(np.isfinite(high - low), MARGIN * (high - low), 0.0)
     f, fid = str(src.h5_path), src.h5.id
-    names: dict[str, set[str]] = {}
+    per_episode: list[tuple[int, dict[str, set[str]]]] = []
     bounds: Problem | None = None
     try:
-        settled = False  # the names every episode so far holds are the env's: so are those of all
         for rec in src.records:
             group = src.group_name(rec.episode_id)
-            for kind, held in ({} if settled else _state_names(fid, group)).items():
-                names[kind] = names[kind] & held if kind in names else held
-            settled = settled or (bool(names) and not _names_problems(names, facts))
+            per_episode.append((rec.episode_id, _state_names(fid, group)))
             if bounds is None:
                 msg = _action_problem(_actions(fid, group, len(low)), low, high, margin, src)
                 bounds = Problem(f, msg, rec.episode_id) if msg else None
     except (OSError, RuntimeError) as e:
         return [Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})")]
-    probs = [Problem(f, m) for m in _names_problems(names, facts)]
+    probs = [Problem(f, m) for m in _names_problems(_common_names(per_episode), facts)]
+    probs += [Problem(f, m, ep) for ep, m in _missing_names(per_episode, facts)][:1]
     obs = _obs_problem(src)
     return probs + ([bounds] if bounds is not None else []) + ([Problem(f, obs)] if obs else [])
+
+
+def _common_names(per_episode: list[tuple[int, dict[str, set[str]]]]) -> dict[str, set[str]]:
+    """{kind: the names every episode's states hold} (kinds no episode holds are absent)."""
+    names: dict[str, set[str]] = {}
+    for _, held_by_kind in per_episode:
+        for kind, held in held_by_kind.items():
+            names[kind] = names[kind] & held if kind in names else set(held)
+    return names
+
+
+def _missing_names(
+    per_episode: list[tuple[int, dict[str, set[str]]]], facts: Any
+) -> list[tuple[int, str]]:
+    """(episode, message) for each episode whose states lack an object the env has and the other episodes
+    name (all others, or a majority): its states were lost, and the replay would leave that object where the
+    reset put it. An episode naming an object the env lacks is one of a task that builds another object per
+    episode: it is left alone."""
+    n = len(per_episode)
+    found = []
+    for kind in _STATE_KINDS:
+        theirs = facts.state_names_of(kind)
+        counts: dict[str, int] = {}
+        for _, held_by_kind in per_episode:
+            for name in held_by_kind.get(kind, ()):
+                counts[name] = counts.get(name, 0) + 1
+        usual = {x for x, c in counts.items() if x in theirs and (c > n / 2 or c == n - 1)}
+        for ep, held_by_kind in per_episode:
+            held = held_by_kind.get(kind)
+            if held is None or held - theirs or not usual - held:
+                continue
+            lost = ", ".join(sorted(usual - held))
+            found.append((ep, f"env_states/{kind} lack {lost}, which {facts.env_id} has and the other "
+                              f"episodes' states name: this episode's states are incomplete"))  # fmt: skip
+    return found
 
 
 _CAMERA_WORDS = ("rgb", "depth", "sensor_data")

@@ -77,6 +77,12 @@ def pointcloud_over_flat_state(h5: Path) -> None:
     _edit_json(h5, lambda m: m["env_info"]["env_kwargs"].update(obs_mode="pointcloud"))
 
 
+def one_episode_lost_an_actor(h5: Path) -> None:
+    """The cube's states deleted from episode 1: the other episode (and the env) have it."""
+    with h5py.File(h5, "r+") as f:
+        del f["traj_1/env_states/actors/cube"]
+
+
 LIES = {
     "seed-2**32": (_seeds(2**32), "outside ManiSkill's seed range"),
     "seed-2**63": (_seeds(2**63), "outside ManiSkill's seed range"),
@@ -85,6 +91,7 @@ LIES = {
     "no-control-mode": (no_control_mode, "no control mode"),
     "obs-mode-state-over-no-obs": (obs_mode_over_no_obs, "obs_mode is 'state', but episode 0's obs holds no"),
     "obs-mode-pointcloud-over-flat": (pointcloud_over_flat_state, "holds flat observations"),
+    "an-episode-lost-an-actor": (one_episode_lost_an_actor, "episode 1: env_states/actors lack cube"),
 }
 COMMANDS = {
     "validate": ["validate", "{h5}"],
@@ -149,3 +156,19 @@ def test_actions_just_past_the_bounds_are_accepted(tmp_path):
             a[...] = np.clip(a[()], -1.04, 1.04)
     with ManiSkillSource(h5) as src:
         assert consistency_problems(src) == []
+
+
+def test_missing_states_rule_leaves_per_episode_objects_alone():
+    """An episode lacking an object the env has and the other episodes name is named; an episode that names an
+    object the env lacks (tasks that build another object per episode) is not."""
+    from types import SimpleNamespace
+
+    from demokit.consistency import _missing_names
+
+    facts = SimpleNamespace(env_id="T-v1", state_names_of=lambda kind: frozenset({"table", "ycb-a"}))
+    lost = [(0, {"actors": {"table", "ycb-a"}}), (1, {"actors": {"table"}}), (2, {"actors": {"table", "ycb-a"}})]
+    assert [ep for ep, _ in _missing_names(lost, facts)] == [1]
+    per_episode_object = [(0, {"actors": {"table", "ycb-a"}}), (1, {"actors": {"table", "ycb-b"}})]
+    assert _missing_names(per_episode_object, facts) == []
+    two = [(0, {"actors": {"table", "ycb-a"}}), (1, {"actors": {"table"}})]
+    assert [ep for ep, _ in _missing_names(two, facts)] == [1]
