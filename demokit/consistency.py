@@ -7,8 +7,11 @@ The ``.json`` alone:
 
 - every episode record has the keys ManiSkill writes (``episode_id``, ``reset_kwargs``, ``control_mode``,
   ``elapsed_steps``), and a control mode is named (``env_kwargs`` or the records);
-- reset and episode seeds lie in ManiSkill's range, 0..2**32-1 (it seeds numpy's generator with them);
-- the env id is ManiSkill's and its robot has the control mode (``demokit.sim``).
+- every record has the keys every other record has (``odd_ones_out``: ManiSkill writes all episodes alike);
+- reset and episode seeds are whole numbers in ManiSkill's range, 0..2**32-1 (it seeds numpy's generator with
+  them);
+- the env id is ManiSkill's and its robot has the control mode (``demokit.sim``); ``env_kwargs`` without a
+  control mode (the env's default) over records of another mode is refused.
 
 The ``.json`` against the ``.h5`` (the env's own facts, ``demokit.envfacts``: one env build, cached):
 
@@ -16,6 +19,7 @@ The ``.json`` against the ``.h5`` (the env's own facts, ``demokit.envfacts``: on
   sets each one by name): a ``.json`` that names another env over these states is refused; an episode whose
   states lack an object the env has and the other episodes name is refused (an episode naming an object the
   env lacks is left alone: tasks that build another object per episode);
+- every episode's group holds what every other one holds (``actions``, ``terminated``, ``success``...);
 - every episode's actions lie within the control mode's bounds (the controller's action space, with a
   margin of ``MARGIN`` of each range): actions relabelled with another controller are refused;
 - the first episode's observations have the shape the obs mode records (``none``: none; ``state``: one flat
@@ -38,7 +42,7 @@ from demokit.seeds import MAX_SEED
 SEED_MAX = MAX_SEED  # numpy's legacy seeding, which ManiSkill's reset uses: 0..2**32-1
 MARGIN = 0.05  # of each action range: planners and clipping leave actions on (or just past) the bounds
 CHECKS_VERSION = 3  # of the data checks below, in the remembered results' key (2: the obs mode's shape; 3:
-# an episode's missing states)
+# an episode's missing states and datasets)
 REQUIRED_RECORD_KEYS = ("episode_id", "reset_kwargs", "control_mode", "elapsed_steps")
 _STATE_KINDS = ("actors", "articulations")
 
@@ -51,34 +55,76 @@ def header_problems(src: Any) -> list[Problem]:
         msg = "no control mode: neither env_info.env_kwargs nor the episode records name one"
         probs.append(Problem(js, msg))
     probs += _record_problems(src) + _seed_problems(src)
-    return probs + _env_problems(src)
+    return probs + (_env_problems(src) or _default_mode_problems(src))
+
+
+def _default_mode_problems(src: Any) -> list[Problem]:
+    """An ``env_kwargs`` without a control mode (an env made with its default one) over records of another
+    mode: ManiSkill's replay builds the env from ``env_kwargs`` and would step these actions through the
+    default controller."""
+    from demokit.envmodes import env_modes
+
+    env_kwargs = ((src.meta.get("env_info") or {}).get("env_kwargs")) or {}
+    if "control_mode" in env_kwargs or not src.control_mode:
+        return []
+    default = (env_modes(src.env_id)["control_modes"] or [None])[0]
+    if default is None or src.control_mode == default:
+        return []
+    msg = (f"env_info.env_kwargs names no control mode, so the env is made with {src.env_id}'s default "
+           f"{default}, but the episodes were recorded under {src.control_mode}")  # fmt: skip
+    return [Problem(str(src.json_path), msg)]
 
 
 def _record_problems(src: Any) -> list[Problem]:
+    """Each record has the keys ManiSkill writes, and those every other record has."""
     probs = []
     for rec, raw in zip(src.records, src.meta["episodes"], strict=True):
         missing = [k for k in REQUIRED_RECORD_KEYS if k not in raw]
         if missing:
             probs.append(Problem(str(src.json_path), f"record lacks {', '.join(missing)}", rec.episode_id))
+    keys = [(rec.episode_id, set(raw)) for rec, raw in zip(src.records, src.meta["episodes"], strict=True)]
+    for ep, lost in odd_ones_out(keys)[:1]:
+        msg = f"record lacks {', '.join(lost)}, which the other episodes' records have"
+        probs.append(Problem(str(src.json_path), msg, ep))
     return probs
 
 
-def _seeds(value: Any) -> list[int]:
-    if isinstance(value, list):
-        return [v for v in value if isinstance(v, int)]
-    return [value] if isinstance(value, int) and not isinstance(value, bool) else []
+def _is_whole(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _seed_problem(key: str, value: Any) -> str | None:
+    """A recorded seed (a whole number, or a list of them) against ManiSkill's range."""
+    seeds = value if isinstance(value, list) and value else [value]
+    if not all(_is_whole(s) for s in seeds):
+        return f"{key} is {value!r}, expected a whole number 0..2**32-1: the episode's reset cannot be repeated"
+    bad = [s for s in seeds if not 0 <= s <= SEED_MAX]
+    return f"{key} {bad[0]} is outside ManiSkill's seed range 0..2**32-1 ({SEED_MAX})" if bad else None
 
 
 def _seed_problems(src: Any) -> list[Problem]:
     probs = []
     for raw in src.meta["episodes"]:
-        for key, value in (("reset_kwargs.seed", (raw.get("reset_kwargs") or {}).get("seed")),
-                           ("episode_seed", raw.get("episode_seed"))):  # fmt: skip
-            bad = [s for s in _seeds(value) if not 0 <= s <= SEED_MAX]
-            if bad:
-                msg = f"{key} {bad[0]} is outside ManiSkill's seed range 0..2**32-1 ({SEED_MAX})"
+        reset = raw.get("reset_kwargs")
+        recorded = [("reset_kwargs.seed", reset["seed"])] if isinstance(reset, dict) and "seed" in reset else []
+        recorded += [("episode_seed", raw["episode_seed"])] if "episode_seed" in raw else []
+        for key, value in recorded:
+            msg = _seed_problem(key, value)
+            if msg:
                 probs.append(Problem(str(src.json_path), msg, raw.get("episode_id")))
     return probs
+
+
+def odd_ones_out(keys_by_episode: list[tuple[Any, set[str]]]) -> list[tuple[Any, list[str]]]:
+    """(episode, keys it lacks) for each episode lacking keys the others hold (all others, or a majority of
+    all): ManiSkill writes every episode alike, so such an episode lost part of its record or data."""
+    n = len(keys_by_episode)
+    counts: dict[str, int] = {}
+    for _, keys in keys_by_episode:
+        for k in keys:
+            counts[k] = counts.get(k, 0) + 1
+    usual = {k for k, c in counts.items() if c > n / 2 or c == n - 1}
+    return [(ep, sorted(usual - keys)) for ep, keys in keys_by_episode if usual - keys]
 
 
 def _env_problems(src: Any) -> list[Problem]:
@@ -120,11 +166,13 @@ def data_problems(src: Any) -> list[Problem]:
     margin = np.where(np.isfinite(high - low), MARGIN * (high - low), 0.0)
     f, fid = str(src.h5_path), src.h5.id
     per_episode: list[tuple[int, dict[str, set[str]]]] = []
+    members: list[tuple[int, set[str]]] = []
     bounds: Problem | None = None
     try:
         for rec in src.records:
             group = src.group_name(rec.episode_id)
             per_episode.append((rec.episode_id, _state_names(fid, group)))
+            members.append((rec.episode_id, _member_names(fid, group)))
             if bounds is None:
                 msg = _action_problem(_actions(fid, group, len(low)), low, high, margin, src)
                 bounds = Problem(f, msg, rec.episode_id) if msg else None
@@ -132,6 +180,8 @@ def data_problems(src: Any) -> list[Problem]:
         return [Problem(f, f"the .h5 cannot be read, truncated or corrupt ({e})")]
     probs = [Problem(f, m) for m in _names_problems(_common_names(per_episode), facts)]
     probs += [Problem(f, m, ep) for ep, m in _missing_names(per_episode, facts)][:1]
+    probs += [Problem(f, f"holds no {', '.join(lost)}, which the other episodes hold", ep)
+              for ep, lost in odd_ones_out(members)][:1]  # fmt: skip
     obs = _obs_problem(src)
     return probs + ([bounds] if bounds is not None else []) + ([Problem(f, obs)] if obs else [])
 
@@ -149,25 +199,18 @@ def _missing_names(
     per_episode: list[tuple[int, dict[str, set[str]]]], facts: Any
 ) -> list[tuple[int, str]]:
     """(episode, message) for each episode whose states lack an object the env has and the other episodes
-    name (all others, or a majority): its states were lost, and the replay would leave that object where the
-    reset put it. An episode naming an object the env lacks is one of a task that builds another object per
-    episode: it is left alone."""
-    n = len(per_episode)
+    name (``odd_ones_out``): its states were lost, and the replay would leave that object where the reset put
+    it. An episode naming an object the env lacks is one of a task that builds another object per episode: it
+    is left alone."""
     found = []
     for kind in _STATE_KINDS:
         theirs = facts.state_names_of(kind)
-        counts: dict[str, int] = {}
-        for _, held_by_kind in per_episode:
-            for name in held_by_kind.get(kind, ()):
-                counts[name] = counts.get(name, 0) + 1
-        usual = {x for x, c in counts.items() if x in theirs and (c > n / 2 or c == n - 1)}
-        for ep, held_by_kind in per_episode:
-            held = held_by_kind.get(kind)
-            if held is None or held - theirs or not usual - held:
-                continue
-            lost = ", ".join(sorted(usual - held))
-            found.append((ep, f"env_states/{kind} lack {lost}, which {facts.env_id} has and the other "
-                              f"episodes' states name: this episode's states are incomplete"))  # fmt: skip
+        held = {ep: names[kind] for ep, names in per_episode if kind in names}
+        for ep, lost in odd_ones_out(list(held.items())):
+            lost = [x for x in lost if x in theirs]
+            if lost and not held[ep] - theirs:
+                found.append((ep, f"env_states/{kind} lack {', '.join(lost)}, which {facts.env_id} has and the "
+                                  f"other episodes' states name: this episode's states are incomplete"))  # fmt: skip
     return found
 
 
@@ -211,6 +254,16 @@ def _obs_problem(src: Any) -> str | None:
         return None
     return (f"env_kwargs.obs_mode is {src.obs_mode!r}, but episode {src.records[0].episode_id}'s obs holds "
             f"{'no observations' if kind == 'none' else kind + ' observations'} (not what that mode records)")  # fmt: skip
+
+
+def _member_names(fid: Any, group: str) -> set[str]:
+    """The names in one episode's group (``actions``, ``obs``, ``terminated``...); empty where it is absent."""
+    import h5py
+
+    try:
+        return {n.decode() for n in h5py.h5g.open(fid, group.encode())}
+    except (KeyError, ValueError, TypeError):
+        return set()
 
 
 def _state_names(fid: Any, group: str) -> dict[str, set[str]]:

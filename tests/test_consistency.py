@@ -83,6 +83,26 @@ def one_episode_lost_an_actor(h5: Path) -> None:
         del f["traj_1/env_states/actors/cube"]
 
 
+def one_record_lost_a_key(h5: Path) -> None:
+    """Episode 1's record loses its success key (episode 0's has one)."""
+    _edit_json(h5, lambda m: m["episodes"][1].pop("success"))
+
+
+def one_episode_lost_a_dataset(h5: Path) -> None:
+    with h5py.File(h5, "r+") as f:
+        del f["traj_1/terminated"]
+
+
+def null_seed(h5: Path) -> None:
+    _edit_json(h5, lambda m: m["episodes"][1]["reset_kwargs"].update(seed=None))
+
+
+def default_mode_assumed(h5: Path) -> None:
+    """env_kwargs lose their control mode: the env would be made with PushCube's default, pd_joint_delta_pos,
+    over pd_joint_pos records."""
+    _edit_json(h5, lambda m: m["env_info"]["env_kwargs"].pop("control_mode"))
+
+
 LIES = {
     "seed-2**32": (_seeds(2**32), "outside ManiSkill's seed range"),
     "seed-2**63": (_seeds(2**63), "outside ManiSkill's seed range"),
@@ -92,6 +112,10 @@ LIES = {
     "obs-mode-state-over-no-obs": (obs_mode_over_no_obs, "obs_mode is 'state', but episode 0's obs holds no"),
     "obs-mode-pointcloud-over-flat": (pointcloud_over_flat_state, "holds flat observations"),
     "an-episode-lost-an-actor": (one_episode_lost_an_actor, "episode 1: env_states/actors lack cube"),
+    "a-record-lost-a-key": (one_record_lost_a_key, "episode 1: record lacks success, which the other"),
+    "an-episode-lost-a-dataset": (one_episode_lost_a_dataset, "episode 1: holds no terminated, which the other"),
+    "null-seed": (null_seed, "episode 1: reset_kwargs.seed is None, expected a whole number"),
+    "default-mode-assumed": (default_mode_assumed, "default pd_joint_delta_pos, but the episodes were recorded"),
 }
 COMMANDS = {
     "validate": ["validate", "{h5}"],

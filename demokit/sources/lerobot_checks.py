@@ -59,8 +59,8 @@ def info_problem(root: Path) -> str | None:
         return info
     for key in ("total_frames", "total_episodes", "fps"):
         v = info.get(key)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            return f"{where}: '{key}' is {v!r}, expected a whole number"
+        if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "fps" else 0):
+            return f"{where}: '{key}' is {v!r}, expected a {'positive' if key == 'fps' else 'whole'} number"
     if not isinstance(info.get("features"), dict):
         return f"{where}: 'features' is missing or not an object"
     try:

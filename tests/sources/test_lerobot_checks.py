@@ -121,6 +121,7 @@ DEFECTS: dict[str, tuple[Callable[[Path], None], str, str]] = {
         "meta/stats.json",
         "std",
     ),  # fmt: skip
+    "fps zero": (lambda r: _json(r, "meta/info.json", lambda i: i.update(fps=0)), "meta/info.json", "'fps' is 0"),
     "video file missing": (lambda r: (r / VIDEO).unlink(), VIDEO, "missing"),
     "video span past the file": (
         lambda r: [
