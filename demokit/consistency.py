@@ -7,7 +7,8 @@ The ``.json`` alone:
 
 - every episode record has the keys ManiSkill writes (``episode_id``, ``reset_kwargs``, ``control_mode``,
   ``elapsed_steps``), and a control mode is named (``env_kwargs`` or the records);
-- every record has the keys every other record has (``odd_ones_out``: ManiSkill writes all episodes alike);
+- every record has the keys, of the types, every other record has (``odd_ones_out``: ManiSkill writes all
+  episodes alike); ``max_episode_steps`` is a whole number ManiSkill can count to;
 - reset and episode seeds are whole numbers in ManiSkill's range, 0..2**32-1 (it seeds numpy's generator with
   them);
 - the env id is ManiSkill's and its robot has the control mode (``demokit.sim``); ``env_kwargs`` without a
@@ -82,11 +83,30 @@ def _record_problems(src: Any) -> list[Problem]:
         missing = [k for k in REQUIRED_RECORD_KEYS if k not in raw]
         if missing:
             probs.append(Problem(str(src.json_path), f"record lacks {', '.join(missing)}", rec.episode_id))
-    keys = [(rec.episode_id, set(raw)) for rec, raw in zip(src.records, src.meta["episodes"], strict=True)]
-    for ep, lost in odd_ones_out(keys)[:1]:
-        msg = f"record lacks {', '.join(lost)}, which the other episodes' records have"
+    raws = dict(zip((r.episode_id for r in src.records), src.meta["episodes"], strict=True))
+    typed = [(ep, {f"{k}:{type(v).__name__}" for k, v in raw.items()}) for ep, raw in raws.items()]
+    odd = odd_ones_out(typed)  # with two episodes of two types each is odd: a null is the likelier damage
+    for ep, lost in sorted(odd, key=lambda o: raws[o[0]].get(o[1][0].rsplit(":", 1)[0], 0) is not None)[:1]:
+        key, kind = lost[0].rsplit(":", 1)
+        msg = (f"record's {key} is {raws[ep][key]!r}, where the other episodes' records hold a {kind}"
+               if key in raws[ep] else f"record lacks {key}, which the other episodes' records have")  # fmt: skip
         probs.append(Problem(str(src.json_path), msg, ep))
-    return probs
+    return probs + _max_steps_problems(src)
+
+
+INT32_MAX = 2**31 - 1  # ManiSkill counts an episode's steps in an int32 tensor
+
+
+def _max_steps_problems(src: Any) -> list[Problem]:
+    """``env_info.max_episode_steps``, where recorded, is a whole number 1..2**31-1."""
+    info = src.meta.get("env_info") or {}
+    if "max_episode_steps" not in info or info["max_episode_steps"] is None:
+        return []
+    v = info["max_episode_steps"]
+    if _is_whole(v) and 1 <= v <= INT32_MAX:
+        return []
+    msg = f"env_info.max_episode_steps is {v!r}, expected a whole number 1..2**31-1 (ManiSkill's step count)"
+    return [Problem(str(src.json_path), msg)]
 
 
 def _is_whole(v: Any) -> bool:

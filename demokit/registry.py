@@ -101,6 +101,7 @@ def check_dataset(path: Path | str) -> bool:
     """BadInput with the first problem ``validate_dataset`` finds; False where no format claims ``path``
     (e.g. a folder holding only manifests), True for a sound dataset."""
     if not claimed(path):
+        raise_first(manifest_problems(path)[0])  # a manifest's outputs missing: a damaged dataset, not none
         return False
     probs = validate_dataset(path)
     raise_first(probs)

@@ -103,6 +103,14 @@ def default_mode_assumed(h5: Path) -> None:
     _edit_json(h5, lambda m: m["env_info"]["env_kwargs"].pop("control_mode"))
 
 
+def null_success(h5: Path) -> None:
+    _edit_json(h5, lambda m: m["episodes"][1].update(success=None))
+
+
+def max_steps_past_int32(h5: Path) -> None:
+    _edit_json(h5, lambda m: m["env_info"].update(max_episode_steps=2**64))
+
+
 LIES = {
     "seed-2**32": (_seeds(2**32), "outside ManiSkill's seed range"),
     "seed-2**63": (_seeds(2**63), "outside ManiSkill's seed range"),
@@ -114,6 +122,8 @@ LIES = {
     "an-episode-lost-an-actor": (one_episode_lost_an_actor, "episode 1: env_states/actors lack cube"),
     "a-record-lost-a-key": (one_record_lost_a_key, "episode 1: record lacks success, which the other"),
     "an-episode-lost-a-dataset": (one_episode_lost_a_dataset, "episode 1: holds no terminated, which the other"),
+    "null-success": (null_success, "episode 1: record's success is None, where the other episodes' records hold a bool"),
+    "max-steps-2**64": (max_steps_past_int32, "max_episode_steps is 18446744073709551616, expected a whole"),
     "null-seed": (null_seed, "episode 1: reset_kwargs.seed is None, expected a whole number"),
     "default-mode-assumed": (default_mode_assumed, "default pd_joint_delta_pos, but the episodes were recorded"),
 }

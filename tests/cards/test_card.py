@@ -175,3 +175,17 @@ def test_cli_errors_are_one_line(dataset, tmp_path, run_cli):
     assert rc == 0
     rc, _, err = run_cli("card", folder, "--out", tmp_path / "c.md")
     assert rc == 2 and "already exists" in err
+
+
+def test_card_refuses_an_export_missing_a_file_its_manifest_lists(pick_export, tmp_path, run_cli):
+    """A LeRobot export whose meta/info.json was deleted is no longer claimed as LeRobot; its manifest still
+    lists the file, so the card is refused rather than rendered over damaged data."""
+    import shutil
+
+    out = tmp_path / "ds"
+    shutil.copytree(pick_export, out)
+    (out / "meta" / "info.json").unlink()
+    rc, _, err = run_cli("card", out, "--out", tmp_path / "card.md")
+    assert rc == 2 and err.count("\n") == 1, err
+    assert "meta/info.json, which is missing" in err and str(out / "manifest.json") in err, err
+    assert not (tmp_path / "card.md").exists()
