@@ -60,13 +60,13 @@ def header_problems(src: Any) -> list[Problem]:
 
 
 def _default_mode_problems(src: Any) -> list[Problem]:
-    """An ``env_kwargs`` without a control mode (an env made with its default one) over records of another
+    """An ``env_kwargs`` without a control mode (or a null one: the env is made with its default) over records of another
     mode: ManiSkill's replay builds the env from ``env_kwargs`` and would step these actions through the
     default controller."""
     from demokit.envmodes import env_modes
 
     env_kwargs = ((src.meta.get("env_info") or {}).get("env_kwargs")) or {}
-    if "control_mode" in env_kwargs or not src.control_mode:
+    if env_kwargs.get("control_mode") is not None or not src.control_mode:  # None: gym.make's default too
         return []
     default = (env_modes(src.env_id)["control_modes"] or [None])[0]
     if default is None or src.control_mode == default:

@@ -111,6 +111,10 @@ def max_steps_past_int32(h5: Path) -> None:
     _edit_json(h5, lambda m: m["env_info"].update(max_episode_steps=2**64))
 
 
+def null_default_mode(h5: Path) -> None:
+    _edit_json(h5, lambda m: m["env_info"]["env_kwargs"].update(control_mode=None))
+
+
 LIES = {
     "seed-2**32": (_seeds(2**32), "outside ManiSkill's seed range"),
     "seed-2**63": (_seeds(2**63), "outside ManiSkill's seed range"),
@@ -124,6 +128,7 @@ LIES = {
     "an-episode-lost-a-dataset": (one_episode_lost_a_dataset, "episode 1: holds no terminated, which the other"),
     "null-success": (null_success, "episode 1: record's success is None, where the other episodes' records hold a bool"),
     "max-steps-2**64": (max_steps_past_int32, "max_episode_steps is 18446744073709551616, expected a whole"),
+    "null-default-mode": (null_default_mode, "default pd_joint_delta_pos, but the episodes were recorded"),
     "null-seed": (null_seed, "episode 1: reset_kwargs.seed is None, expected a whole number"),
     "default-mode-assumed": (default_mode_assumed, "default pd_joint_delta_pos, but the episodes were recorded"),
 }
