@@ -178,8 +178,9 @@ def json_field(h5: Path, rng: np.random.Generator) -> str:
     values += {"env_id": ["PickCube-v1", "NoSuchEnv-v1"], "env_kwargs.control_mode": ["pd_joint_delta_pos",
                "pd_ee_delta_pose"], "env_kwargs.obs_mode": ["rgb", "pointcloud"],
                "reset_kwargs.seed": [2**32, 2**63 + 1]}.get(field, [])  # fmt: skip
-    optional = field == "episode_seed"  # ManiSkill's replay takes the seed from reset_kwargs when it is there
-    value = _pick(rng, [v for v in values if (v is _DELETE and not optional) or v != _get(target, field)])
+    # ManiSkill's replay takes a missing reset seed from episode_seed, and an env may have no step limit (None)
+    optional = {"reset_kwargs.seed": _DELETE, "max_episode_steps": None}.get(field, ())
+    value = _pick(rng, [v for v in values if v is not optional and (v is _DELETE or v != _get(target, field))])
     _set(target, field, value)
     js.write_text(json.dumps(meta))
     return f"{where}.{field} = {'deleted' if value is _DELETE else repr(value)}"

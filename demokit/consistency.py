@@ -10,7 +10,7 @@ The ``.json`` alone:
 - every record has the keys, of the types, every other record has (``odd_ones_out``: ManiSkill writes all
   episodes alike); ``max_episode_steps`` is a whole number ManiSkill can count to;
 - reset and episode seeds are whole numbers in ManiSkill's range, 0..2**32-1 (it seeds numpy's generator with
-  them);
+  them), and a recorded reset seed is the episode seed (ManiSkill's replay asserts it);
 - the env id is ManiSkill's and its robot has the control mode (``demokit.sim``); ``env_kwargs`` without a
   control mode (the env's default) over records of another mode is refused.
 
@@ -44,7 +44,7 @@ SEED_MAX = MAX_SEED  # numpy's legacy seeding, which ManiSkill's reset uses: 0..
 MARGIN = 0.05  # of each action range: planners and clipping leave actions on (or just past) the bounds
 CHECKS_VERSION = 3  # of the data checks below, in the remembered results' key (2: the obs mode's shape; 3:
 # an episode's missing states and datasets)
-REQUIRED_RECORD_KEYS = ("episode_id", "reset_kwargs", "control_mode", "elapsed_steps")
+REQUIRED_RECORD_KEYS = ("episode_id", "episode_seed", "reset_kwargs", "control_mode", "elapsed_steps")
 _STATE_KINDS = ("actors", "articulations")
 
 
@@ -100,7 +100,10 @@ INT32_MAX = 2**31 - 1  # ManiSkill counts an episode's steps in an int32 tensor
 def _max_steps_problems(src: Any) -> list[Problem]:
     """``env_info.max_episode_steps``, where recorded, is a whole number 1..2**31-1."""
     info = src.meta.get("env_info") or {}
-    if "max_episode_steps" not in info or info["max_episode_steps"] is None:
+    if "max_episode_steps" not in info:  # ManiSkill writes it (None for an env without a limit)
+        msg = "env_info has no max_episode_steps (ManiSkill writes it, and its replay reads it)"
+        return [Problem(str(src.json_path), msg)]
+    if info["max_episode_steps"] is None:
         return []
     v = info["max_episode_steps"]
     if _is_whole(v) and 1 <= v <= INT32_MAX:
@@ -128,11 +131,19 @@ def _seed_problems(src: Any) -> list[Problem]:
         reset = raw.get("reset_kwargs")
         recorded = [("reset_kwargs.seed", reset["seed"])] if isinstance(reset, dict) and "seed" in reset else []
         recorded += [("episode_seed", raw["episode_seed"])] if "episode_seed" in raw else []
-        for key, value in recorded:
-            msg = _seed_problem(key, value)
-            if msg:
-                probs.append(Problem(str(src.json_path), msg, raw.get("episode_id")))
+        msgs = [m for key, value in recorded if (m := _seed_problem(key, value))]
+        mismatch = _seed_mismatch(*[v for _, v in recorded]) if len(recorded) == 2 and not msgs else None
+        probs += [Problem(str(src.json_path), m, raw.get("episode_id")) for m in [*msgs, mismatch] if m]
     return probs
+
+
+def _seed_mismatch(reset_seed: Any, episode_seed: Any) -> str | None:
+    """ManiSkill's replay asserts that a recorded reset seed (or a one-seed list) is the episode seed."""
+    seeds = reset_seed if isinstance(reset_seed, list) else [reset_seed]
+    if seeds == [episode_seed]:
+        return None
+    return (f"reset_kwargs.seed {reset_seed!r} is not the episode_seed {episode_seed!r} (ManiSkill's replay "
+            "asserts they are equal)")
 
 
 def odd_ones_out(keys_by_episode: list[tuple[Any, set[str]]]) -> list[tuple[Any, list[str]]]:

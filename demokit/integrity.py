@@ -22,16 +22,24 @@ def dataset_folder(path: Path | str) -> Path:
     return p if p.is_dir() else p.parent
 
 
-def locate(folder: Path, recorded: str) -> Path | None:
-    """The file of ``folder`` an ``outputs`` entry names: manifests record paths relative to a workspace or
-    to the folder above the dataset (``demokit.portable``), so the longest tail of the recorded path found
-    inside ``folder`` is it."""
-    parts = [p for p in PurePosixPath(recorded).parts if p not in ("/", "..", ".", "~", "…")]
-    for k in range(len(parts)):
-        cand = folder.joinpath(*parts[k:])
-        if cand.is_file():
-            return cand
-    return None
+def _parts(recorded: str) -> list[str]:
+    return [p for p in PurePosixPath(recorded).parts if p not in ("/", "..", ".", "~", "…")]
+
+
+def located(folder: Path, recorded: list[str]) -> dict[str, Path | None]:
+    """The file of ``folder`` each ``outputs`` entry names, or None where it is missing. Manifests record paths
+    relative to a workspace or to the folder above the dataset (``demokit.portable``), and a dataset may have
+    been moved or renamed since: one prefix is dropped from every entry alike, the one under which the most
+    entries are found (a missing file cannot match another file of the same bytes elsewhere in the folder)."""
+    parts = {r: _parts(r) for r in recorded}
+    depth = max((len(p) for p in parts.values()), default=0)
+    best: dict[str, Path | None] = dict.fromkeys(recorded)
+    for k in range(depth):
+        cands = {r: folder.joinpath(*p[k:]) if len(p) > k else None for r, p in parts.items()}
+        found = {r: c if c is not None and c.is_file() else None for r, c in cands.items()}
+        if sum(f is not None for f in found.values()) > sum(f is not None for f in best.values()):
+            best = found
+    return best
 
 
 def manifest_problems(path: Path | str) -> tuple[list[Problem], Path | None]:
@@ -48,11 +56,11 @@ def manifest_problems(path: Path | str) -> tuple[list[Problem], Path | None]:
     except BadInput as e:
         return [Problem(str(mpath), str(e).removeprefix(f"{mpath}: "))], mpath
     probs = []
-    for entry in outputs:
-        recorded, want = str(entry.get("path", "")), entry.get("sha256")
-        if not recorded or not want:
-            continue
-        found = locate(folder, recorded)
+    entries = [(str(e.get("path", "")), e.get("sha256")) for e in outputs]
+    entries = [(recorded, want) for recorded, want in entries if recorded and want]
+    where = located(folder, [recorded for recorded, _ in entries])
+    for recorded, want in entries:
+        found = where[recorded]
         if found is None:
             probs.append(Problem(str(mpath), f"lists the output {recorded}, which is missing from {folder}"))
         elif sha256_path(found) != want:

@@ -115,6 +115,14 @@ def null_default_mode(h5: Path) -> None:
     _edit_json(h5, lambda m: m["env_info"]["env_kwargs"].update(control_mode=None))
 
 
+def reset_seed_not_episode_seed(h5: Path) -> None:
+    _edit_json(h5, lambda m: m["episodes"][1]["reset_kwargs"].update(seed=m["episodes"][1]["episode_seed"] + 1))
+
+
+def no_max_steps(h5: Path) -> None:
+    _edit_json(h5, lambda m: m["env_info"].pop("max_episode_steps"))
+
+
 LIES = {
     "seed-2**32": (_seeds(2**32), "outside ManiSkill's seed range"),
     "seed-2**63": (_seeds(2**63), "outside ManiSkill's seed range"),
@@ -129,6 +137,8 @@ LIES = {
     "null-success": (null_success, "episode 1: record's success is None, where the other episodes' records hold a bool"),
     "max-steps-2**64": (max_steps_past_int32, "max_episode_steps is 18446744073709551616, expected a whole"),
     "null-default-mode": (null_default_mode, "default pd_joint_delta_pos, but the episodes were recorded"),
+    "reset-seed-not-episode-seed": (reset_seed_not_episode_seed, "episode 1: reset_kwargs.seed 2 is not the episode_seed 1"),
+    "no-max-steps": (no_max_steps, "env_info has no max_episode_steps"),
     "null-seed": (null_seed, "episode 1: reset_kwargs.seed is None, expected a whole number"),
     "default-mode-assumed": (default_mode_assumed, "default pd_joint_delta_pos, but the episodes were recorded"),
 }

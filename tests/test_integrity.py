@@ -59,3 +59,22 @@ def test_an_export_records_every_file_and_validate_checks_them(tmp_path, run_cli
     rc, _, err = run_cli("validate", out)
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert rc == 2 and len(lines) == 1 and "data/action/" in lines[0] and "differs" in lines[0], err
+
+
+def test_a_deleted_file_is_not_matched_by_a_like_one_elsewhere(tmp_path, run_cli):
+    """meta/.zgroup and the root .zgroup hold the same bytes: with the first deleted (and the export moved), the
+    manifest check names it missing rather than matching the root one."""
+    import shutil
+
+    from test_fuzz_inputs import state_obs_file
+
+    h5 = state_obs_file(tmp_path / "in" / "trajectory.h5")
+    out = tmp_path / "export.zarr"
+    rc, _, err = run_cli("export", h5, "--format", "zarr", "--out", out)
+    assert rc == 0, err
+    moved = tmp_path / "moved.zarr"
+    shutil.move(out, moved)
+    (moved / "meta" / ".zgroup").unlink()
+    rc, _, err = run_cli("validate", moved)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and "meta/.zgroup, which is missing" in lines[0], err
