@@ -11,7 +11,7 @@ The ``.json`` alone:
   episodes alike); ``max_episode_steps`` is a whole number ManiSkill can count to;
 - reset and episode seeds are whole numbers in ManiSkill's range, 0..2**32-1 (it seeds numpy's generator with
   them), and a recorded reset seed is the episode seed (ManiSkill's replay asserts it);
-- the env id is ManiSkill's and its robot has the control mode (``demokit.sim``); ``env_kwargs`` without a
+- the env id is ManiSkill's, its robot has the control mode and it takes the obs mode (``demokit.sim``); ``env_kwargs`` without a
   control mode (the env's default) over records of another mode is refused.
 
 The ``.json`` against the ``.h5`` (the env's own facts, ``demokit.envfacts``: one env build, cached):
@@ -160,13 +160,17 @@ def odd_ones_out(keys_by_episode: list[tuple[Any, set[str]]]) -> list[tuple[Any,
 
 def _env_problems(src: Any) -> list[Problem]:
     """The env id is ManiSkill's, and its robot has the file's control mode (remembered per version)."""
-    from demokit.envmodes import check_control_mode
+    from demokit.envmodes import check_control_mode, env_modes, obs_listing, obs_mode_ok
     from demokit.sim import check_env_id
 
     try:
         check_env_id(src.env_id)
         if src.control_mode:
             check_control_mode(src.env_id, src.control_mode)
+        modes = env_modes(src.env_id)
+        if src.obs_mode and not obs_mode_ok(src.obs_mode, modes):  # the env cannot have recorded it
+            msg = f"env_kwargs.obs_mode {src.obs_mode!r} is not an obs mode of {src.env_id}: {obs_listing(modes)}"
+            return [Problem(str(src.json_path), msg)]
         return []
     except BadInput as e:
         return [Problem(str(src.json_path), str(e))]
@@ -203,7 +207,8 @@ def data_problems(src: Any) -> list[Problem]:
         for rec in src.records:
             group = src.group_name(rec.episode_id)
             per_episode.append((rec.episode_id, _state_names(fid, group)))
-            members.append((rec.episode_id, _member_names(fid, group)))
+            held = _member_names(fid, group)
+            members += [(rec.episode_id, held)] if held is not None else []
             if bounds is None:
                 msg = _action_problem(_actions(fid, group, len(low)), low, high, margin, src)
                 bounds = Problem(f, msg, rec.episode_id) if msg else None
@@ -287,14 +292,14 @@ def _obs_problem(src: Any) -> str | None:
             f"{'no observations' if kind == 'none' else kind + ' observations'} (not what that mode records)")  # fmt: skip
 
 
-def _member_names(fid: Any, group: str) -> set[str]:
-    """The names in one episode's group (``actions``, ``obs``, ``terminated``...); empty where it is absent."""
+def _member_names(fid: Any, group: str) -> set[str] | None:
+    """The names in one episode's group (``actions``, ``obs``, ``terminated``...); None where it is absent."""
     import h5py
 
     try:
         return {n.decode() for n in h5py.h5g.open(fid, group.encode())}
-    except (KeyError, ValueError, TypeError):
-        return set()
+    except (KeyError, ValueError, TypeError):  # no such group: the schema check names it
+        return None
 
 
 def _state_names(fid: Any, group: str) -> dict[str, set[str]]:

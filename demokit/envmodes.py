@@ -107,7 +107,7 @@ def brief_listing(modes: list[str]) -> str:
     )
 
 
-def _obs_listing(modes: dict[str, Any]) -> str:
+def obs_listing(modes: dict[str, Any]) -> str:
     named = [m for m in modes["obs_modes"] if m != "any_textures"]
     if "any_textures" in modes["obs_modes"]:
         named += [m for m in _NAMED_OBS if m not in named]
@@ -128,7 +128,7 @@ def check_modes(
             f"{brief_listing(modes['control_modes'])}{tail}"
         )
     if obs_mode is not None and not obs_mode_ok(obs_mode, modes):
-        raise BadInput(f"`obs_mode` {obs_mode!r} is not an obs mode of {env_id}: {_obs_listing(modes)}{tail}")
+        raise BadInput(f"`obs_mode` {obs_mode!r} is not an obs mode of {env_id}: {obs_listing(modes)}{tail}")
 
 
 def check_control_mode(env_id: str, mode: str, where: str = "") -> None:

@@ -123,6 +123,10 @@ def no_max_steps(h5: Path) -> None:
     _edit_json(h5, lambda m: m["env_info"].pop("max_episode_steps"))
 
 
+def unknown_obs_mode(h5: Path) -> None:
+    _edit_json(h5, lambda m: m["env_info"]["env_kwargs"].update(obs_mode="x"))
+
+
 LIES = {
     "seed-2**32": (_seeds(2**32), "outside ManiSkill's seed range"),
     "seed-2**63": (_seeds(2**63), "outside ManiSkill's seed range"),
@@ -139,6 +143,7 @@ LIES = {
     "null-default-mode": (null_default_mode, "default pd_joint_delta_pos, but the episodes were recorded"),
     "reset-seed-not-episode-seed": (reset_seed_not_episode_seed, "episode 1: reset_kwargs.seed 2 is not the episode_seed 1"),
     "no-max-steps": (no_max_steps, "env_info has no max_episode_steps"),
+    "unknown-obs-mode": (unknown_obs_mode, "obs_mode 'x' is not an obs mode of PushCube-v1"),
     "null-seed": (null_seed, "episode 1: reset_kwargs.seed is None, expected a whole number"),
     "default-mode-assumed": (default_mode_assumed, "default pd_joint_delta_pos, but the episodes were recorded"),
 }
