@@ -33,7 +33,9 @@ import threading
 from collections.abc import Iterator
 from typing import Any
 
-PARENT_ENV = "DEMOKIT_PARENT_PID"  # set by popen for the child's adopt()
+from demokit.envvars import PARENT_PID, take_parent_pid
+
+PARENT_ENV = PARENT_PID  # set by popen for the child's adopt()
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _PR_SET_PDEATHSIG = 1
 _POLL_S = 1.0  # the watchdog's period where there is no parent-death signal
@@ -211,6 +213,6 @@ def tie_forks() -> None:
 def adopt() -> None:
     """In a child started by ``popen``: die with the parent named in the environment (taken out of it, so
     this child's own children are not tied to a process that is not theirs)."""
-    parent = os.environ.pop(PARENT_ENV, None)
+    parent = take_parent_pid()
     if parent and parent.isdigit():
         die_with_parent(int(parent))

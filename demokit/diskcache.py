@@ -13,10 +13,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from demokit.envvars import cache_root
+
 
 def root() -> Path:
     """The folder every demokit cache lives under."""
-    return Path(os.environ.get("DEMOKIT_CACHE", Path.home() / ".cache" / "demokit"))
+    return cache_root()
 
 
 def read_json(path: Path) -> Any | None:

@@ -18,17 +18,19 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
+from demokit.envvars import cache_root, file_cache_on
+
 T = TypeVar("T")
 
 RACY_S = 2.0
 
 
 def enabled() -> bool:
-    return os.environ.get("DEMOKIT_FILE_CACHE", "1") != "0"
+    return file_cache_on()
 
 
 def _dir() -> Path:
-    return Path(os.environ.get("DEMOKIT_CACHE", Path.home() / ".cache" / "demokit")) / "facts"
+    return cache_root() / "facts"
 
 
 def identity(path: Path | str) -> list[Any] | None:

@@ -4,11 +4,12 @@ nothing. Library modules use this, never the CLI's helpers."""
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import TypeVar
+
+from demokit.envvars import progress_lines
 
 T = TypeVar("T")
 
@@ -41,7 +42,7 @@ def bar(total: int | None, desc: str, unit: str, initial: int = 0):
 
     if sys.stderr.isatty():
         return tqdm(total=total, desc=desc, unit=unit, initial=initial, dynamic_ncols=True)
-    return LineBar(total, desc, unit, initial, enabled=bool(os.environ.get("DEMOKIT_PROGRESS")))
+    return LineBar(total, desc, unit, initial, enabled=progress_lines())
 
 
 class LineBar:

@@ -45,11 +45,12 @@ def test_the_check_sees_an_offender(tmp_path):
     assert _imports(bad) == {"click", "demokit.cli_util"}
 
 
-EXECUTION_MAY_IMPORT = ("demokit.errors", "demokit.pool", "demokit.execution")
+EXECUTION_MAY_IMPORT = ("demokit.errors", "demokit.envvars", "demokit.pool", "demokit.execution")
 
 
 def test_the_execution_layer_imports_nothing_of_the_domain():
-    """``demokit/execution/`` is on the ground floor: demokit's error types and worker pool, nothing else."""
+    """``demokit/execution/`` is on the ground floor: demokit's error types, environment variables and worker
+    pool, nothing else."""
     offenders = {
         path.name: sorted(
             n
@@ -176,3 +177,36 @@ def test_only_the_commands_and_the_pipeline_call_the_resolve_layer():
     }
     offenders = {k: v for k, v in offenders.items() if v}
     assert offenders == {}, f"modules below the resolve layer importing it: {offenders}"
+
+
+def _demokit_variables(path: Path) -> list[str]:
+    """Each string that names a ``DEMOKIT_*`` environment variable (docstrings aside), with its line."""
+    tree = ast.parse(path.read_text())
+    docs = {
+        id(node.body[0].value)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+        and node.body and isinstance(node.body[0], ast.Expr) and isinstance(node.body[0].value, ast.Constant)
+    }  # fmt: skip
+    return [
+        f"line {n.lineno}: {n.value}"
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Constant) and isinstance(n.value, str) and n.value.startswith("DEMOKIT_")
+        and id(n) not in docs
+    ]  # fmt: skip
+
+
+def test_environment_variables_are_read_in_one_module():
+    """Every DEMOKIT_* variable is named (read, set or passed on) in demokit/envvars.py only."""
+    offenders = {
+        path.relative_to(PACKAGE).as_posix(): found
+        for path in PACKAGE.rglob("*.py")
+        if path.name != "envvars.py" and (found := _demokit_variables(path))
+    }
+    assert offenders == {}, f"DEMOKIT_* variables named outside demokit/envvars.py: {offenders}"
+
+
+def test_the_variable_check_sees_an_offender(tmp_path):
+    bad = tmp_path / "m.py"
+    bad.write_text('"""DEMOKIT_CACHE in a docstring is fine."""\nimport os\nx = os.environ.get("DEMOKIT_CACHE")\n')
+    assert _demokit_variables(bad) == ["line 3: DEMOKIT_CACHE"]

@@ -20,6 +20,7 @@ from typing import Any, TypeVar
 import ray
 from ray import exceptions as rex
 
+from demokit.envvars import demokit_vars
 from demokit.errors import BadInput, Unavailable
 from demokit.execution.base import ExecutorSpec, MapOptions, TaskFailed
 from demokit.execution.storage import SHARED_HINT, driver_probes, file_stamp, probe_folders
@@ -70,7 +71,7 @@ def _token_notice(record: logging.LogRecord) -> bool:
 
 def _passed_env() -> dict[str, str]:
     env = {k: os.environ[k] for k in PASSED_ENV if k in os.environ}
-    env.update({k: v for k, v in os.environ.items() if k.startswith("DEMOKIT_")})
+    env.update(demokit_vars())
     return env
 
 

@@ -79,25 +79,25 @@ class TrainingGuard:
 
 def main(argv: list[str]) -> None:
     from demokit.children import adopt, tie_forks
+    from demokit.envvars import TrainerChannel
 
     adopt()  # this trainer dies with the demokit process that started it
     tie_forks()  # and its DataLoader workers with it
     import torch
 
-    torch.set_num_threads(max(1, int(os.environ.get("DEMOKIT_TORCH_THREADS", "1"))))
+    channel = TrainerChannel.from_env()
+    torch.set_num_threads(channel.threads)
     import lerobot.scripts.lerobot_train as lerobot_train
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     import demokit.training.frames as frames
 
-    if os.environ.get("DEMOKIT_DATA_PATH", frames.MEMORY) == frames.LEROBOT:
+    if channel.data_path == frames.LEROBOT:
         print(f"{frames.DATA_PATH_MARK} {frames.LEROBOT}: asked for (`data_path` lerobot)", flush=True)
     else:
         frames.install(LeRobotDataset)
         lerobot_train.make_dataset = frames.wrap_make_dataset(lerobot_train.make_dataset)
-    guard = TrainingGuard(
-        float(os.environ.get("DEMOKIT_EMA_POWER", "0")), os.environ.get("DEMOKIT_STEP_LOSSES") or None
-    )
+    guard = TrainingGuard(channel.ema_power, channel.step_losses)
     lerobot_train.update_policy = guard.wrap_update(lerobot_train.update_policy)
     lerobot_train.save_checkpoint = guard.wrap_save(lerobot_train.save_checkpoint)
     sys.argv = ["lerobot-train", *argv]

@@ -18,7 +18,7 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from demokit import children
+from demokit import children, envvars
 from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput, DemokitError, Unavailable
 from demokit.manifest import Manifest, current_command, stack_versions
@@ -156,10 +156,7 @@ def cpu_threads(jobs: int = 1) -> int:
     slower, so a study running 2 jobs gives each 1."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     default = max(1, min(MAX_DEFAULT_THREADS, cores // max(1, jobs)))
-    try:
-        return max(1, int(os.environ.get("DEMOKIT_TORCH_THREADS", str(default))))
-    except ValueError:
-        return default
+    return envvars.torch_threads(default)
 
 
 @dataclasses.dataclass
@@ -177,8 +174,7 @@ def child_env(threads: int, ema: float, data_path: str) -> dict[str, str]:
     """The environment of the trainer's child: offline, its threads, demokit's EMA power and item path."""
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled"}
     env.update(dict.fromkeys(THREAD_VARS, str(threads)))
-    env.update(DEMOKIT_TORCH_THREADS=str(threads), DEMOKIT_EMA_POWER=str(ema), DEMOKIT_DATA_PATH=data_path)
-    return env
+    return env | envvars.TrainerChannel(threads=threads, ema_power=ema, data_path=data_path).to_env()
 
 
 def _run_lerobot(args: list[str], log_path: Path, total: int, env: dict[str, str], label: str) -> _Child:
