@@ -33,6 +33,7 @@ from demokit.pipeline.report_steps import (
     step_train,
     step_viz,
 )
+from demokit.pipeline.train_data import step_train_data
 from demokit.workspace import Workspace
 
 STEPS: list[tuple[str, Callable[[Workspace, PipelineConfig], StepResult]]] = [
@@ -43,6 +44,7 @@ STEPS: list[tuple[str, Callable[[Workspace, PipelineConfig], StepResult]]] = [
     ("merge", step_merge),
     ("subsample", step_subsample),
     ("export", step_export),
+    ("train-data", step_train_data),
     ("audit", step_audit),
     ("cards", step_cards),
     ("viz", step_viz),

@@ -1,21 +1,22 @@
-"""The main job's steps after export: audit, cards, recordings, training and evaluation."""
+"""The main job's steps after the data steps: audit, cards, recordings, training and evaluation."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
+from demokit.errors import BadInput
 from demokit.pipeline.config import MERGED, PipelineConfig, StepResult
 from demokit.pipeline.data_steps import exports
-from demokit.pipeline.train_data import source_kind, train_dataset
+from demokit.pipeline.train_data import source_kind, train_export, train_exports
 from demokit.workspace import Workspace
 
 
 def _audit_targets(ws: Workspace) -> list[Path]:
-    """What the main job audits and records: each task's merged demos and each LeRobot export."""
-    return [ws.demo_dir(env, MERGED) for env in ws.tasks] + [
-        e for e in exports(ws) if e.parts[-4] == "lerobot"
-    ]
+    """What the main job audits and records: each task's merged demos, each LeRobot export and each task's
+    training export."""
+    lerobot = [e for e in exports(ws) if e.parts[-4] == "lerobot"]
+    return [ws.demo_dir(env, MERGED) for env in ws.tasks] + lerobot + train_exports(ws)
 
 
 def step_audit(ws: Workspace, cfg: PipelineConfig) -> StepResult:
@@ -37,7 +38,7 @@ def step_cards(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     """Re-render every export's card (export wrote one already) now that the audit reports exist."""
     from demokit.cards.card_file import default_card_path, write_card
 
-    made = [str(write_card(e, default_card_path(e), force=True)) for e in exports(ws)]
+    made = [str(write_card(e, default_card_path(e), force=True)) for e in exports(ws) + train_exports(ws)]
     return StepResult("cards", 0.0, made, f"{len(made)} data cards (with audit summaries where audited)")
 
 
@@ -66,9 +67,12 @@ def step_train(ws: Workspace, cfg: PipelineConfig) -> StepResult:
             notes.append(f"{env_id}: up to date")
             continue
         steps = task_steps(cfg.value("train_steps", ws), env_id)
+        dataset = train_export(ws, cfg, env_id)
+        if not (dataset / "manifest.json").is_file():
+            raise BadInput(f"{dataset}: no training export yet: run the train-data step first (--only train-data)")
         r = train_policy(
             TrainConfig(
-                dataset=train_dataset(ws, cfg, env_id),
+                dataset=dataset,
                 out=run,
                 preset=str(cfg.value("preset", ws)),
                 steps=steps,

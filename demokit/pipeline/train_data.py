@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.names import TRAJECTORY_STEM, split_dirname
-from demokit.pipeline.config import CONTROL_MODE, GENERATED, OBS_MODE, PipelineConfig
+from demokit.pipeline.config import CONTROL_MODE, GENERATED, OBS_MODE, PipelineConfig, StepResult
 from demokit.workspace import Workspace
 
 TRAIN_DATA = "train-data"
@@ -52,23 +52,39 @@ def train_size(sizes: list[int], available: int) -> int:
     return min(max(sizes), available)
 
 
-def train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
-    """The LeRobot export a task trains on, made (split, then export) when missing or with ``force``: the
-    profile's largest size, or fewer when the demos have fewer eligible episodes (e.g. ``--replay-count 100``
-    of demos with two repeated seeds trains on n98)."""
-    from demokit.export.run import export_dataset
-    from demokit.splits.subsample import SplitGrid, eligible_episodes, subsample
+def train_split(ws: Workspace, cfg: PipelineConfig, env_id: str) -> tuple[int, int]:
+    """(size, seed) of the split a task trains on: the profile's largest size, or fewer when the demos have
+    fewer eligible episodes (e.g. ``--replay-count 100`` of demos with two repeated seeds trains on n98)."""
+    from demokit.splits.subsample import eligible_episodes
 
-    source, seed = train_source(ws, env_id), list(cfg.value("seeds", ws))[0]
-    size = train_size(list(cfg.value("sizes", ws)), eligible_episodes(source))
-    root = ws.dir("runs") / TRAIN_DATA / env_id
-    name = split_dirname(size, seed)
-    export = root / f"lerobot-{name}"
+    seed = list(cfg.value("seeds", ws))[0]
+    return train_size(list(cfg.value("sizes", ws)), eligible_episodes(train_source(ws, env_id))), seed
+
+
+def train_export(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
+    """Where the LeRobot export a task trains on goes (``train_split``)."""
+    return ws.dir("runs") / TRAIN_DATA / env_id / f"lerobot-{split_dirname(*train_split(ws, cfg, env_id))}"
+
+
+def train_exports(ws: Workspace) -> list[Path]:
+    """The training exports written so far (what the audit, the cards and the recordings cover too)."""
+    return sorted(p.parent for p in (ws.dir("runs") / TRAIN_DATA).glob("*/lerobot-*/manifest.json"))
+
+
+def make_train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
+    """The task's training split and its LeRobot export (``train_export``), made when missing or with
+    ``force``: union statistics over the same kind of demos of every task, the task's held frames."""
+    from demokit.export.run import export_dataset
+    from demokit.splits.subsample import SplitGrid, subsample
+
+    export = train_export(ws, cfg, env_id)
     if (export / "manifest.json").is_file() and not cfg.force:
         return export
-    subsample(source, root, SplitGrid.of([size], [seed]), force=True)
+    size, seed = train_split(ws, cfg, env_id)
+    name = split_dirname(size, seed)
+    subsample(train_source(ws, env_id), export.parent, SplitGrid.of([size], [seed]), force=True)
     export_dataset(
-        [root / name / f"{TRAJECTORY_STEM}.h5"],
+        [export.parent / name / f"{TRAJECTORY_STEM}.h5"],
         "lerobot",
         export,
         pad_to=list(ws.layout.get("pad_to", ws.tasks)),
@@ -80,3 +96,11 @@ def train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
         force=True,
     )
     return export
+
+
+def step_train_data(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    """What each task's policy learns from, as a data step of its own: audited, carded and recorded with the
+    other datasets, and read as it is by ``train``."""
+    made = [str(make_train_dataset(ws, cfg, env_id)) for env_id in ws.tasks]
+    kinds = ", ".join(f"{env_id} on its {source_kind(ws, env_id)}" for env_id in ws.tasks)
+    return StepResult("train-data", 0.0, made, f"{len(made)} training exports ({kinds})")

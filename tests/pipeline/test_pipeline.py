@@ -21,7 +21,7 @@ def _trained_on(ws, env: str) -> str:
 
 def _check_main_job(ws, err: str) -> None:
     """What the tiny main job promises, whichever demos it started from."""
-    assert "main job finished: 12 steps" in err
+    assert "main job finished: 13 steps" in err
     layout = json.loads((ws / "layout.json").read_text())
     assert layout["sizes"] == {"observation.state": 18, "observation.environment_state": 24}
     for env in ("PickCube-v1", "PushCube-v1"):
@@ -39,6 +39,10 @@ def _check_main_job(ws, err: str) -> None:
             assert (ws / "data_cards" / f"{fmt}-{env}-merged-n3-seed0.md").is_file()
         assert (ws / "audits" / f"lerobot-{env}-merged-n3-seed0.json").is_file()
         assert (ws / "audits" / f"{env}-merged.rrd").stat().st_size > 0
+        trained_on = f"runs-train-data-{env}-lerobot-n3-seed0"  # the training data: audited, carded, recorded
+        assert json.loads((ws / "audits" / f"{trained_on}.json").read_text())["episodes"] == 3
+        assert (ws / "data_cards" / f"{trained_on}.md").is_file()
+        assert (ws / "audits" / f"{trained_on}.rrd").stat().st_size > 0
     for env in ("PickCube-v1", "PushCube-v1"):  # a policy per task, each evaluated; rates in the table
         report = json.loads((ws / "runs" / f"eval-{env}" / "report.json").read_text())
         assert report["episodes"] == 1 and report["env_id"] == env
