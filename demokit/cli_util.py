@@ -26,6 +26,12 @@ _FIELD = re.compile(r"`([a-z][a-z0-9_]*)`")
 
 force_option = click.option("--force", is_flag=True, help="Replace an existing output.")
 json_option = click.option("--json", "as_json", is_flag=True, help="Machine-readable output on stdout.")
+allow_mixed_option = click.option(
+    "--allow-mixed-demonstrators",
+    is_flag=True,
+    help="Mix inputs of one env whose demonstrators differ (episode length, action range, saturation, "
+    "smoothness) without a warning; the manifest records the comparison either way.",
+)
 workers_option = click.option(
     "--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Worker processes."
 )

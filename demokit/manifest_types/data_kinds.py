@@ -99,6 +99,8 @@ class MergeManifest(TypedManifest):
     origins: dict[str, Any] = in_results({})
     duplicate_seeds: dict[str, list[int]] = in_results({})
     duplicate_seeds_across_inputs: dict[str, list[int]] = in_results({})
+    # the inputs' demonstrators compared (demokit.audit.demonstrators.Comparison.to_dict); two inputs or more
+    demonstrators: dict[str, Any] | None = in_results(omit_none=True)
 
     def reserved_seeds(self) -> set[int]:
         kept = self.origins.get("episode_seed", []) if isinstance(self.origins, dict) else []
@@ -171,6 +173,8 @@ class ExportManifest(TypedManifest):
     episode_table: Rows = in_results([])
     reward: str = in_results("")
     store: str = in_results("")
+    # the inputs' demonstrators compared (demokit.audit.demonstrators.Comparison.to_dict); two inputs or more
+    demonstrators: dict[str, Any] | None = in_results(omit_none=True)
 
     def reserved_seeds(self) -> set[int]:
         return set(ints(self.mix_seed)) | set(row_seeds(self.episode_table))

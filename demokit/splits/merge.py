@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
+from demokit.audit.demonstrators import Comparison, compare_sources
 from demokit.errors import BadInput
 from demokit.hashing import sha256_file
 from demokit.ioerrors import check_space
@@ -40,6 +41,7 @@ class MergeResult:
     inputs: list[dict[str, Any]]
     duplicate_seeds: dict[int, list[int]]
     duplicate_seeds_across_inputs: dict[int, list[int]]
+    warnings: list[str] = dataclasses.field(default_factory=list)  # one line each (mixed demonstrators)
 
     def line(self) -> str:
         d = self.duplicate_seeds_across_inputs
@@ -114,7 +116,9 @@ def _plan(sources: Sequence[ManiSkillSource]) -> _Plan:
     return _Plan(items, origins, inputs, dups, across)
 
 
-def _manifest(sources: Sequence[ManiSkillSource], plan: _Plan, tmp: Path, out: Path) -> Manifest:
+def _manifest(
+    sources: Sequence[ManiSkillSource], plan: _Plan, demonstrators: Comparison | None, tmp: Path, out: Path
+) -> Manifest:
     m = Manifest.of(
         MergeManifest(
             input_paths=[str(s.h5_path) for s in sources],
@@ -127,6 +131,7 @@ def _manifest(sources: Sequence[ManiSkillSource], plan: _Plan, tmp: Path, out: P
             origins={"columns": "indexed by new episode id; input = index in per_input", **plan.origins},
             duplicate_seeds={str(k): v for k, v in plan.dups.items()},
             duplicate_seeds_across_inputs={str(k): v for k, v in plan.across.items()},
+            demonstrators=demonstrators.to_dict() if demonstrators is not None else None,
         )
     )
     parents_seen: set[Path] = set()
@@ -141,11 +146,15 @@ def _manifest(sources: Sequence[ManiSkillSource], plan: _Plan, tmp: Path, out: P
 
 
 @releases_claims
-def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> MergeResult:
+def merge(
+    paths: Sequence[Path | str], out: Path | str, force: bool = False, allow_mixed_demonstrators: bool = False
+) -> MergeResult:
     """Write ``out/trajectory.{h5,json}`` + ``out/manifest.json`` holding every episode of ``paths``.
 
     One input is allowed here (the main job's ``merged`` demos of a task without recorded demos: its
-    generated ones, renumbered with origins); ``demokit merge`` asks for two."""
+    generated ones, renumbered with origins); ``demokit merge`` asks for two. Inputs whose demonstrators
+    differ (``demokit.audit.demonstrators``) are merged with a warning in the result, unless
+    ``allow_mixed_demonstrators``; the manifest records the comparison either way."""
     if not paths:
         raise BadInput("merge: give at least one trajectory file")
     out = Path(out).absolute()
@@ -156,6 +165,7 @@ def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> 
         for s in sources:
             check_selected(s, s.ids)
         plan = _plan(sources)
+        demonstrators = compare_sources(sources, allow_mixed_demonstrators)
         types = {s.header.source_type for s in sources}
         source_type = types.pop() if len(types) == 1 else "merged"
         desc = "demokit merge of " + ", ".join(f"{s.h5_path.name} (sha256 {s.sha256[:12]})" for s in sources)
@@ -163,6 +173,10 @@ def merge(paths: Sequence[Path | str], out: Path | str, force: bool = False) -> 
         with atomic_dir(out, force=force) as tmp:
             items = progress(plan.items, len(plan.items), "merge")
             copy_episodes(tmp, sources[0].env_info, items, source_type, desc)
-            write_manifest(_manifest(sources, plan, tmp, out), tmp / MANIFEST_FILE)
+            write_manifest(_manifest(sources, plan, demonstrators, tmp, out), tmp / MANIFEST_FILE)
     h5, js = trajectory_paths(out)
-    return MergeResult(out, h5, js, out / MANIFEST_FILE, len(plan.items), plan.inputs, plan.dups, plan.across)
+    warned = demonstrators.warning() if demonstrators is not None else None
+    return MergeResult(
+        out, h5, js, out / MANIFEST_FILE, len(plan.items), plan.inputs, plan.dups, plan.across,
+        [warned] if warned else [],
+    )  # fmt: skip
