@@ -3,8 +3,10 @@ from __future__ import annotations
 import click
 
 from demokit.cli_util import (
+    allow_mixed_option,
     executor_option,
     executor_spec,
+    flagged,
     force_option,
     json_option,
     on_executor,
@@ -58,6 +60,7 @@ from demokit.layout import ALIGNMENTS
     show_default=True,
     help="Append N frames of each episode's final state with the action that holds still (marked in the manifest).",
 )
+@allow_mixed_option
 @out_dir_option(help="Export folder (default in a workspace: exports/<format>/<env>/<split>).")
 @force_option
 @workers_option
@@ -76,6 +79,7 @@ def command(
     mix,
     seed,
     hold,
+    allow_mixed_demonstrators,
     out,
     force,
     workers,
@@ -94,13 +98,14 @@ def command(
     opts = dict(pad_to=pad_to, layout=layout_file, stats=stats, task=list(task), hold=hold, executor=spec)
     if paths:
         opts.update(align=align or "fields", repo_id=repo_id, mix=mix, seed=seed, stats_from=list(stats_from))
+        opts.update(allow_mixed_demonstrators=allow_mixed_demonstrators)
         results = [_export_paths(list(paths), fmt, out, force=force, workers=workers, **opts)]
     else:
         results = _export_workspace(list(fmt), out, force=force, workers=workers, align=align, **opts)
     rows = [_row(r) for r in progress(results, total=len(results), desc="exports")]
     for r in results:
         for w in r.warnings:
-            click.echo(f"demokit: warning: {w}", err=True)
+            click.echo(f"demokit: warning: {flagged(w)}", err=True)
     if as_json:
         print_json(rows)
     for r in rows:

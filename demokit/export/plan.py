@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from demokit.audit.demonstrators import Comparison, compare_sources
 from demokit.converters.frames import Frames, episode_frames, task_text
 from demokit.converters.stats import STATS_CHOICES, StatsAccumulator
 from demokit.errors import BadInput
@@ -138,6 +139,7 @@ class ExportRequest:
     card_audit: Path | None = None  # the audit report the card summarizes (default: its workspace's)
     hold: int = 0  # frames of each episode's final state appended, holding still (demokit.export.hold)
     executor: ExecutorSpec = LOCAL  # where `workers` shards run (demokit.execution); the bytes are the same
+    allow_mixed_demonstrators: bool = False  # inputs of one env from different demonstrators: no warning
 
 
 @dataclasses.dataclass
@@ -169,6 +171,7 @@ class ExportPlan:
     request: ExportRequest
     share: float | None = None
     robot_type: str = ""  # LeRobot's info.json robot_type (``panda``)
+    demonstrators: Comparison | None = None  # the inputs' demonstrators compared (two inputs or more)
 
     @property
     def layout(self) -> Layout:
@@ -252,6 +255,7 @@ def resolve(request: ExportRequest, sources: list) -> ExportPlan:
         request=request,
         share=share,
         robot_type=robot_type(sources),
+        demonstrators=compare_sources(sources, request.allow_mixed_demonstrators),
     )
 
 

@@ -52,6 +52,7 @@ def export_manifest(plan: ExportPlan, result: WriteResult) -> ExportManifest:
         if _has_rewards(plan.sources)
         else "sparse: 1.0 where success (source has none)",
         store=result.store,
+        demonstrators=plan.demonstrators.to_dict() if plan.demonstrators is not None else None,
     )
 
 

@@ -102,11 +102,13 @@ def estimated_bytes(plan: ExportPlan) -> int:
 
 
 def _warnings(plan: ExportPlan) -> list[str]:
-    """What a user training on the export should know: episodes mostly shorter than the policy horizon."""
+    """What a user training on the export should know: episodes mostly shorter than the policy horizon,
+    inputs of one env from different demonstrators."""
     from demokit.training.presets import horizon_note
 
     note = horizon_note(p.length for p in plan.episodes)
-    return [f"{plan.out}: {note}"] if note else []
+    mixed = plan.demonstrators.warning() if plan.demonstrators is not None else None
+    return [f"{plan.out}: {w}" for w in (note, mixed) if w]
 
 
 def _write(plan: ExportPlan, tmp: Path) -> Manifest:
