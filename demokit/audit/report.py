@@ -8,7 +8,9 @@ from pathlib import Path
 from typing import Any
 
 import demokit.audit.checks as C
+from demokit.audit.demonstrators import DemonstratorStats, demonstrator_stats
 from demokit.audit.findings import SEVERITIES, Finding
+from demokit.audit.spec import ActionSpec
 from demokit.audit.view import DatasetView, EpisodeView
 from demokit.errors import BadInput
 
@@ -28,6 +30,7 @@ class AuditReport:
     checks: list[str]
     replay: dict[str, Any] | None = None
     manifest: dict[str, Any] | None = None
+    demonstrator: DemonstratorStats | None = None  # what ``merge`` and ``export`` compare between sources
 
     def counts(self) -> dict[str, int]:
         c = Counter(f.severity for f in self.findings)
@@ -60,6 +63,7 @@ class AuditReport:
             "findings": [f.to_dict() for f in self.findings],
             "replay": self.replay,
             "manifest": self.manifest,
+            "demonstrator": self.demonstrator.to_dict() if self.demonstrator is not None else None,
         }
 
     @classmethod
@@ -78,6 +82,7 @@ class AuditReport:
             checks=list(d.get("checks", [])),
             replay=d.get("replay"),
             manifest=d.get("manifest"),
+            demonstrator=DemonstratorStats.from_dict(d["demonstrator"]) if d.get("demonstrator") else None,
         )
 
 
@@ -97,12 +102,7 @@ def audit_views(
     """Every check over episodes already read from ``view`` (viz reuses them for its finding logs)."""
     cfg = config or C.AuditConfig()
     limit = step_limit if step_limit is not None else view.max_episode_steps
-    try:
-        spec = view.action_spec() if view.control_mode else None
-    except BadInput:
-        spec = None
-    if spec is not None and eps and spec.dim != eps[0].actions.values.shape[1]:
-        spec = None
+    spec = _spec(view, eps)
     findings: list[Finding] = []
     thresh = C.jump_thresholds(eps, spec, cfg)
     for e in eps:
@@ -141,7 +141,21 @@ def audit_views(
         checks=names,
         replay=replay_summary,
         manifest=view.manifest.to_dict() if view.manifest is not None else None,
+        demonstrator=demonstrator_stats(
+            str(view.path), view.env_id, [e.actions.values for e in eps if not e.copy], spec
+        ),
     )
+
+
+def _spec(view: DatasetView, eps: list[EpisodeView]) -> ActionSpec | None:
+    """The action spec of the view's env and control mode, None where unknown or of another width."""
+    try:
+        spec = view.action_spec() if view.control_mode else None
+    except BadInput:
+        return None
+    if spec is not None and eps and spec.dim != eps[0].actions.values.shape[1]:
+        return None
+    return spec
 
 
 def audit_dataset(

@@ -27,6 +27,8 @@ def _print_human(report) -> None:
         print_table(rows, ["severity", "check", "episodes", "frames", "explanation"], title=title)
     else:
         click.echo(f"{title}: no findings")
+    if report.demonstrator is not None:
+        click.echo(f"demonstrator: {report.demonstrator.brief()} (what merge and export --mix compare)")
 
 
 @click.command("audit")
