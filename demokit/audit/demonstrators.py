@@ -3,11 +3,20 @@ per-dimension action range, the share of arm action values at the control mode's
 mean step-to-step action change (smoothness); ``compare`` says which of them differ past a threshold.
 
 A policy trained on demonstrators that move at different paces, or command moves of different sizes, learns
-less than on either alone: demokit's PushCube benchmark lost 22 points of success (84% -> 62%) when 10 fast
-scripted demos joined 100 recorded ones (BENCHMARKS.md). ``demokit merge`` and ``demokit export`` warn (one
+less than on either alone: the main job's PushCube policy scored 62% trained on recorded and scripted demos
+merged, 84% on the recorded ones alone (BENCHMARKS.md, commits 3476e31 and 4acdc0f). ``demokit merge`` and ``demokit export`` warn (one
 line) and record the comparison in their manifests; ``demokit audit`` reports one dataset's numbers.
 
-The gripper is left out of saturation and smoothness: its command is open or closed, at a bound by design.
+The gripper is left out of the range compared, saturation and smoothness: its command is open or closed, at a
+bound by design. Ranges are compared under delta and velocity control only: an absolute target's range is where
+the task puts the robot (under pd_joint_pos it moves by 43% of the bounds between subsets of one recorded file).
+
+What the thresholds rest on, PushCube-v1 under pd_ee_delta_pos: its 120 recorded motion-planning demos, replayed,
+give a median of 68 steps, arm actions -0.33..0.25, 0% at a bound and a mean step change of 0.004 of the bounds'
+range; 30 smooth scripted demos (the default expert) 59.5 steps, -0.30..0.25, 0%, 0.005 (alike); 30 fast scripted
+demos 9 steps, -1..1, 12.5%, 0.070 (all four measures differ). Random subsets of 1-5 episodes of one recorded file
+stay within 2x in median length (PickCube's demos span 49-99 steps), 1.6x in step change and 12% of the bounds in
+range.
 """
 
 from __future__ import annotations
@@ -22,20 +31,12 @@ from demokit.audit.spec import ActionSpec, action_spec
 from demokit.errors import BadInput
 from demokit.outpaths import shown
 
-# Median episode lengths more than 1.5x apart: the two move at different paces (PushCube's recorded demos span
-# 61-80 steps, 1.3x; the fast scripted profile takes 8-30).
-LENGTH_RATIO = 1.5
-# A dimension's min or max moved by more than a quarter of the control bounds' range: commands of another size.
-RANGE_SHIFT = 0.25
-# Shares of arm action values at a bound more than 10 points apart: one demonstrator clips its commands.
-SATURATION_GAP = 0.10
-# Mean step changes more than 2x apart: one demonstrator is jerky where the other is smooth.
-SMOOTHNESS_RATIO = 2.0
-# Step changes below this share of the bounds' range count as this much in the ratio: two still demonstrators
-# (0.001 against 0.003 a step) do not differ in smoothness.
-SMOOTHNESS_FLOOR = 0.005
-# "At a bound": within this share of the dimension's range of it (as the audit's `saturated` check).
-MARGIN = 1e-3
+LENGTH_RATIO = 2.0  # median lengths 2x apart: two paces (single episodes of one recorded file come near 2x)
+RANGE_SHIFT = 0.25  # an arm min or max moved by a quarter of the bounds: commands of another size
+SATURATION_GAP = 0.10  # 10 points more arm values at a bound: one demonstrator clips its commands
+SMOOTHNESS_RATIO = 2.0  # mean step change 2x apart: jerky against smooth (subsets of one file: within 1.6x)
+SMOOTHNESS_FLOOR = 0.001  # step changes under 0.1% of the range count as 0.1%: being still is no style
+MARGIN = 1e-3  # "at a bound": within 0.1% of the dimension's range of it, as the audit's `saturated` check
 
 THRESHOLDS = {
     "median_length": LENGTH_RATIO,
@@ -58,6 +59,7 @@ class DemonstratorStats:
     action_max: tuple[float, ...]
     scale: tuple[float, ...]
     arm_dims: tuple[int, ...]  # the dimensions saturation and smoothness measure (all but the gripper)
+    commanded_moves: bool  # delta or velocity control with known bounds: the action range is compared
     saturation: float | None  # share of arm action values within MARGIN of a bound (None: no bounds)
     smoothness: float | None  # mean |a[t] - a[t-1]| of the arm dimensions over ``scale`` (None: no steps)
 
@@ -79,6 +81,7 @@ class DemonstratorStats:
         kw = {f.name: d.get(f.name) for f in dataclasses.fields(cls)}
         for k in ("action_min", "action_max", "scale", "arm_dims"):
             kw[k] = tuple(kw[k] or ())
+        kw["commanded_moves"] = bool(kw["commanded_moves"])
         return cls(**kw)
 
 
@@ -114,6 +117,7 @@ def demonstrator_stats(
         action_max=tuple(float(x) for x in hi),
         scale=tuple(float(x) for x in scale),
         arm_dims=tuple(int(i) for i in arm),
+        commanded_moves=low is not None and spec is not None and spec.is_delta,
         saturation=saturation,
         smoothness=_smoothness(cat, lengths, arm, scale),
     )
@@ -162,7 +166,8 @@ class Difference:
 
     def brief(self) -> str:
         if self.measure in ("median_length", "smoothness"):
-            return f"{self.measure.replace('_', ' ')} x{self.by:.1f} (over x{self.threshold:g})"
+            what = "median length" if self.measure == "median_length" else "step change"
+            return f"{what} x{self.by:.1f} (over x{self.threshold:g})"
         if self.measure == "saturation":
             return f"saturation {100 * self.by:.0f} points apart (over {100 * self.threshold:.0f})"
         return f"action range moved {100 * self.by:.0f}% of the bounds (over {100 * self.threshold:.0f}%)"
@@ -187,13 +192,19 @@ def _gap(values: Sequence[float | None]) -> float | None:
 
 
 def _range_shift(group: Sequence[DemonstratorStats]) -> tuple[float | None, tuple[float, ...]]:
-    """(the largest move of a dimension's min or max between sources, over the scale; each source's widest
-    span over the scale); None where the sources' action sizes differ."""
+    """(the largest move of an arm dimension's min or max between sources, over the scale; each source's widest
+    arm span over the scale); None where the sources' action sizes differ or their actions are no commanded moves
+    (``commanded_moves``)."""
     if len({len(s.action_min) for s in group}) != 1 or not group[0].action_min:
         return None, ()
-    scale = np.asarray(group[0].scale)
-    lo = np.asarray([s.action_min for s in group])
-    hi = np.asarray([s.action_max for s in group])
+    if not all(s.commanded_moves for s in group):
+        return None, ()
+    arm = list(group[0].arm_dims)
+    if not arm:
+        return None, ()
+    scale = np.asarray(group[0].scale)[arm]
+    lo = np.asarray([s.action_min for s in group])[:, arm]
+    hi = np.asarray([s.action_max for s in group])[:, arm]
     moved = np.maximum(lo.max(axis=0) - lo.min(axis=0), hi.max(axis=0) - hi.min(axis=0)) / scale
     return float(moved.max()), tuple(float(x) for x in ((hi - lo) / scale).max(axis=1))
 
