@@ -26,3 +26,30 @@ def write_subset(src_path: Path, out_h5: Path, ids: list[int]) -> Path:
         for ep in src.episodes(ids):
             w.write(ep)
     return out_h5
+
+
+def other_demonstrator(src_path: Path, out_h5: Path, ids: list[int]) -> Path:
+    """Fixture episodes as another demonstrator would command them: every arm action at a bound of the
+    control mode, switching bounds each step (saturated and jerky); the gripper, states and observations kept
+    (the actions no longer reproduce them: data for the demonstrator checks, not for a replay)."""
+    import numpy as np
+
+    from demokit.converters.maniskill import ManiSkillWriter
+    from demokit.envfacts import env_facts
+    from demokit.sources.maniskill import ManiSkillSource
+
+    out_h5.parent.mkdir(parents=True, exist_ok=True)
+    with (
+        ManiSkillSource(src_path) as src,
+        ManiSkillWriter(out_h5, src.env_info, "test", "another demonstrator") as w,
+    ):
+        facts = env_facts(src.env_id, src.control_mode)
+        low, high = np.asarray(facts.action_low), np.asarray(facts.action_high)
+        arm = [i for name, a, b in facts.action_parts if name != "gripper" for i in range(a, b)]
+        for ep in src.episodes(ids):
+            a = np.array(ep.actions)
+            even = (np.arange(len(a)) % 2 == 0)[:, None]
+            a[:, arm] = np.where(even, high[arm], low[arm])
+            ep.actions = a
+            w.write(ep)
+    return out_h5
