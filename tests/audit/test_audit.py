@@ -205,3 +205,30 @@ def test_replay_drift(tmp_path):
     assert r.of("replay_drift") == [] and r.replay["max_position_drift_m"] < 0.01
     (f,) = only(audit_dataset(bad, replay=True, step_limit=1000), "replay_drift")
     assert (f.episodes, f.start) == ((0,), 20) and f.details["max_position_drift_m"] > 0.04
+
+
+def test_the_report_holds_the_demonstrator_numbers(clean, tmp_path, run_cli):
+    """What merge and export compare between sources, for this one dataset: in the JSON and on one line."""
+    from fixture_files import other_demonstrator
+
+    from demokit.audit import AuditReport
+
+    r = audit_dataset(clean)
+    d = r.demonstrator
+    assert d is not None and d.episodes == len(CLEAN_IDS) and d.env_id == "PickCube-v1"
+    assert d.median_length == float(np.median([e.num_steps for e in _episodes(clean)]))
+    assert d.saturation == 0.0 and 0 < d.smoothness < 0.01 and len(d.action_min) == 8
+    assert AuditReport.from_dict(json.loads(json.dumps(r.to_dict()))).demonstrator == d
+    rc, stdout, _ = run_cli("audit", clean)
+    assert rc == 0 and f"demonstrator: median {d.median_length:g} steps" in stdout
+    other = audit_dataset(other_demonstrator(clean, tmp_path / "other" / "trajectory.h5", CLEAN_IDS[:3]))
+    assert other.demonstrator.saturation == 1.0 and other.demonstrator.smoothness == pytest.approx(1.0)
+    rc, stdout, _ = run_cli("audit", other.path, "--json")
+    assert json.loads(stdout)["demonstrator"]["saturation"] == 1.0
+
+
+def _episodes(path):
+    from demokit.audit.view import DatasetView
+
+    with DatasetView(path) as view:
+        return list(view.episodes())
