@@ -28,7 +28,9 @@ def _print_human(report) -> None:
     else:
         click.echo(f"{title}: no findings")
     if report.demonstrator is not None:
-        click.echo(f"demonstrator: {report.demonstrator.brief()} (what merge and export --mix compare)")
+        click.echo(
+            f"demonstrator: {report.demonstrator.brief()} (what merge and export compare between sources)"
+        )
 
 
 @click.command("audit")
