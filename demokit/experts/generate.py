@@ -122,13 +122,14 @@ def generate_demos(
     t0 = time.perf_counter()
     out = Path(out)
     expert_arg = parse_spec(req.expert)[1] if req.expert else None
-    check_writable(out, opts.force or opts.resume, [expert_arg])  # resume replaces the run it continues
+    # an expert's argument is an input where it names a file (ppo:CHECKPOINT), not a profile (scripted:fast)
+    checkpoint = [Path(expert_arg)] if expert_arg and Path(expert_arg).exists() else []
+    check_writable(out, opts.force or opts.resume, checkpoint)  # resume replaces the run it continues
     previous = _read_previous(out, req) if opts.resume else None
     params, ex = resolve_params(req, previous)
     if previous is not None and (finished := _already_finished(out, params, previous)) is not None:
         return finished
     run = GenerationRun.plan(params, previous, reserved_seeds(seeds_of, out))
-    checkpoint = [Path(expert_arg)] if expert_arg and Path(expert_arg).is_file() else []
     executor_for(opts.executor).check_storage([out.parent], inputs=checkpoint)  # every node sees them
     try:
         with atomic_dir(out, force=True) as tmp:

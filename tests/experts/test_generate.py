@@ -275,3 +275,11 @@ def test_an_expert_failure_is_the_episodes_failure_reason(tmp_path, monkeypatch)
     assert res.stopped == "max_attempts" and res.exit_code == 1 and res.successes == 0
     reasons = Manifest.read(out / "manifest.json").results["failure_reasons"]
     assert reasons == {"error: ExpertFailure: no plan to the cube": 1}
+
+
+def test_an_expert_profile_is_not_taken_for_an_input(tmp_path, run_cli, monkeypatch):
+    """``scripted:fast`` names a profile, not a file: an output folder called ``fast`` is not "the input"."""
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run_cli("generate", "--env", ENV, "--expert", "scripted:fast", "--n", "1", "--out", "fast")
+    assert rc == 0, err
+    assert validate(tmp_path / "fast" / "trajectory.h5") == []
