@@ -5,6 +5,7 @@ Directory spec of a workspace (``demokit.workspace``)::
     demokit.toml
     layout.json                                       union layout of the tasks (layout --out, the pipeline)
     demos/<env_id>/<name>/trajectory.h5, trajectory.json, manifest.json      sources, generated, replayed, merged
+    demos/<env_id>/<name>/replay_ledger.json                                 a replay's per-episode ledger
     splits/<env_id>/<name>/n<size>-seed<seed>/trajectory.{h5,json}, manifest.json
     splits/<env_id>/<name>/val-seed<seed>/trajectory.{h5,json}, manifest.json   (subsample --val)
     exports/<format>/<env_id>/<name>/<split>/...  (LeRobot root or zarr store), manifest.json, layout.json
@@ -21,6 +22,7 @@ WORKSPACE_FILE = "demokit.toml"
 TRAJECTORY_STEM = "trajectory"  # trajectory.h5 + trajectory.json, as ManiSkill names them
 MANIFEST_FILE = "manifest.json"
 LAYOUT_FILE = "layout.json"
+LEDGER_FILE = "replay_ledger.json"  # beside a replay's trajectory: what became of each source episode
 SUBDIRS = ("demos", "splits", "exports", "data_cards", "audits", "runs")
 
 
