@@ -22,6 +22,13 @@ from demokit.cli_util import (
 @click.option("--count", type=int, help="Replay only the first N episodes (as ManiSkill's --count).")
 @click.option("--keep-failed", is_flag=True, help="Keep episodes whose replay does not end in success.")
 @click.option("--use-env-states", is_flag=True, help="Replay by env states (same control mode only).")
+@click.option(
+    "--no-retry",
+    "no_retry",
+    is_flag=True,
+    help="Do not retry a failed episode with ManiSkill's env-state replay (--use-env-states, or across "
+    "control modes use_first_env_state).",
+)
 @click.option("--record-rewards", is_flag=True, help="Record rewards in the converted file.")
 @out_dir_option(help="Output folder (trajectory.h5/.json + manifest.json).")
 @force_option
@@ -35,6 +42,7 @@ def command(
     count: int | None,
     keep_failed: bool,
     use_env_states: bool,
+    no_retry: bool,
     record_rewards: bool,
     out: str | None,
     force: bool,
@@ -42,9 +50,12 @@ def command(
 ) -> None:
     """Convert the demos in PATH to another control/obs mode with ManiSkill's own replay tool.
 
-    Output is SHA-256-identical whatever --workers is. The manifest records the episodes dropped (replays that
-    do not end in success) and why, the id mapping, and lengths before and after. Inside a workspace, PATH
-    defaults to its sources and --out to demos/<env>/<name>.<obs>.<control>.
+    Output is SHA-256-identical whatever --workers is. An episode whose replay does not end in success is
+    retried once with ManiSkill's env-state replay (use_first_env_state across control modes); the manifest
+    records the episodes lost and why, the id mapping, and lengths before and after, and replay_ledger.json
+    each source episode's success before and after, where its states left the recorded ones and whether it
+    was retried (`demokit audit --replay` reads it). Inside a workspace, PATH defaults to its sources and --out
+    to demos/<env>/<name>.<obs>.<control>.
     """
     from demokit.replay.core import ReplayOptions, replay_file
     from demokit.resolve.replay import replay_jobs
@@ -58,13 +69,17 @@ def command(
         use_env_states=use_env_states,
         record_rewards=record_rewards,
         executor=executor_spec(executor),
+        retry=not no_retry,
     )
     plan = replay_jobs(path, out, opts)
     results = [replay_file(s, o, plan.options, force=force) for s, o in plan.jobs]
     if as_json:
         print_json(
             [
-                {k: str(v) if k in ("out", "h5", "json", "manifest") else v for k, v in vars(r).items()}
+                {
+                    k: str(v) if k in ("out", "h5", "json", "manifest", "ledger") else v
+                    for k, v in vars(r).items()
+                }
                 for r in results
             ]
         )

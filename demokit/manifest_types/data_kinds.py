@@ -71,6 +71,7 @@ class ReplayManifest(TypedManifest):
     workers: int = in_parameters(1)
     shard_sizes: list[int] = in_parameters([])
     maniskill_replay: dict[str, Any] = in_parameters({})
+    retry: str | None = in_parameters()  # the ManiSkill switch failed episodes were retried with
     episode_seeds: list[Any] = in_seeds([])
     episodes_in: int | None = in_results()
     converted: int | None = in_results()
@@ -80,6 +81,7 @@ class ReplayManifest(TypedManifest):
     lengths_after: dict[str, Any] = in_results({})
     lengthened: int | None = in_results()
     shortened: int | None = in_results()
+    ledger: dict[str, Any] = in_results({})  # replay_ledger.json's counts (replay/ledger.py: Ledger.summary)
 
     def reserved_seeds(self) -> set[int]:
         mapped = self.id_map.get("episode_seed", []) if isinstance(self.id_map, dict) else []

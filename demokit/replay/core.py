@@ -11,6 +11,11 @@ demokit adds what that tool lacks:
 - **Drops are recorded, not just counted.** ManiSkill is asked to keep failed replays (``allow_failure``), and
   demokit applies ManiSkill's own rule (an episode whose replay does not end in success is dropped) itself, so
   the manifest says which episode was dropped and why, and maps new ids to source ids.
+- **A ledger of the conversion's fidelity** (``ledger.py``): per source episode, success before and after, the
+  first state where the replay leaves the recording beyond ``ledger.DIVERGENCE_TOL_M`` and the largest
+  deviation, from the two files' env states. A failed episode is retried once with ManiSkill's env-state replay
+  where ManiSkill allows it (``retry_switch``), in shards that depend only on the failed episodes, so the output
+  stays the same whatever the worker count (``assemble.py`` puts the final file together in source order).
 """
 
 from __future__ import annotations
@@ -23,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
-from demokit.converters.maniskill import ManiSkillWriter
 from demokit.envmodes import check_modes
 from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
@@ -31,10 +35,12 @@ from demokit.execution import LOCAL, ExecutorSpec, MapOptions, executor_for
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest, file_entry, manifest_beside
 from demokit.manifest_types import ReplayManifest
-from demokit.names import MANIFEST_FILE, trajectory_paths
+from demokit.names import LEDGER_FILE, MANIFEST_FILE, trajectory_paths
 from demokit.outguard import releases_claims
 from demokit.portable import write_manifest
 from demokit.progress import bar
+from demokit.replay.assemble import FIRST_TRY, Assembler, Target, drop_row
+from demokit.replay.ledger import Ledger, LedgerRow, write_ledger
 from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
 from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, output_entries
@@ -60,15 +66,22 @@ class ReplayResult:
     obs_mode: str
     seconds: float
     executor: str = ""  # the executor's label (the node count on Ray), empty for the local pool
+    ledger: Path | None = None  # replay_ledger.json: what became of each source episode
+    retry: str | None = None  # the ManiSkill switch failed episodes were retried with (None: no retry)
+    retried: list[int] = dataclasses.field(default_factory=list)  # source ids of the retried episodes
+    converted_on_retry: int = 0
 
     def line(self) -> str:
+        """The one-line summary: the counts converted, retried and lost (with the first lost ids and why)."""
         why = ", ".join(f"{d['source_id']} ({d['reason_code']})" for d in self.dropped[:5])
         more = f" +{len(self.dropped) - 5} more" if len(self.dropped) > 5 else ""
-        drop = f"; dropped {len(self.dropped)}: {why}{more}" if self.dropped else ""
+        lost = f"{len(self.dropped)} lost" + (f": {why}{more}" if self.dropped else "")
+        how = f" (with {self.retry}, {self.converted_on_retry} converted)" if self.retried else ""
         on = f" ({self.executor})" if self.executor else ""
         return (
             f"replay: {self.converted} of {self.episodes_in} episodes converted to "
-            f"{self.control_mode} + {self.obs_mode}{drop} in {self.seconds:.1f} s{on} -> {self.out}"
+            f"{self.control_mode} + {self.obs_mode}, {len(self.retried)} retried{how}, {lost} "
+            f"in {self.seconds:.1f} s{on} -> {self.out}"
         )
 
 
@@ -105,6 +118,19 @@ def maniskill_args(
     }
 
 
+def retry_switch(source_control_mode: str, opts: ReplayOptions) -> str | None:
+    """The switch of ManiSkill's replay ``Args`` a failed episode is retried with, None where there is no retry.
+
+    ManiSkill's env-state replay, as far as its ``replay_cpu_sim`` allows: ``use_env_states`` (the recorded
+    state set after every step) only where the control mode stays (it asserts so: a conversion changes how
+    many steps reach a state); across control modes only ``use_first_env_state`` (the recorded first state set
+    after the reset). A replay by env states already (``use_env_states``) has nothing to retry with.
+    """
+    if not opts.retry or opts.use_env_states:
+        return None
+    return "use_env_states" if opts.control_mode in (None, source_control_mode) else "use_first_env_state"
+
+
 def _desc(src: ManiSkillSource, control_mode: str, obs_mode: str) -> str:
     return (
         f"demokit replay of {src.h5_path.name} (sha256 {src.sha256[:12]}) with {REPLAY_ENTRY} "
@@ -118,17 +144,6 @@ def _write_shard(src: ManiSkillSource, records: list[EpisodeRecord], folder: Pat
     return str(copy_episodes(folder, src.env_info, items, src.header.source_type, "demokit replay shard"))
 
 
-def _match(shard_records: list[EpisodeRecord], replayed: list[EpisodeRecord]):
-    """Pair source records with ManiSkill's output records, in order, by reset seed."""
-    j = 0
-    for rec in shard_records:
-        if j < len(replayed) and replayed[j].episode_seed == rec.episode_seed:
-            yield rec, replayed[j]
-            j += 1
-        else:
-            yield rec, None
-
-
 def _stats(lengths: list[int]) -> dict[str, Any]:
     s = length_summary(lengths)
     if not s.count:
@@ -139,8 +154,9 @@ def _stats(lengths: list[int]) -> dict[str, Any]:
 @dataclasses.dataclass(frozen=True)
 class ReplayOptions:
     """What ``replay_file`` converts to and how: target modes (None keeps the source's), worker processes,
-    the first ``count`` episodes only (as ManiSkill's ``--count``), ManiSkill's replay switches, and the
-    executor the shards run on (the output bytes are the same on any)."""
+    the first ``count`` episodes only (as ManiSkill's ``--count``), ManiSkill's replay switches, whether a
+    failed episode is retried once (``retry_switch``), and the executor the shards run on (the output bytes are
+    the same on any)."""
 
     control_mode: str | None = None
     obs_mode: str | None = None
@@ -152,6 +168,7 @@ class ReplayOptions:
     shard_size: int | None = None
     sim_backend: str = "physx_cpu"
     executor: ExecutorSpec = LOCAL
+    retry: bool = True
 
     def check(self) -> None:
         if self.count is not None and self.count < 1:
@@ -188,6 +205,11 @@ class _Run:
     def shard(self, index: int) -> list[EpisodeRecord]:
         return [self.todo[k] for k in self.plan[index]]
 
+    def target(self) -> Target:
+        retry = retry_switch(self.source.control_mode, self.opts)
+        desc = _desc(self.source, self.control_mode, self.obs_mode)
+        return Target(self.control_mode, self.obs_mode, self.opts.keep_failed, retry, desc)
+
 
 def _plan(source: ManiSkillSource, opts: ReplayOptions) -> _Run:
     """The episodes to replay (those without actions dropped up front), checked before any simulator."""
@@ -199,7 +221,7 @@ def _plan(source: ManiSkillSource, opts: ReplayOptions) -> _Run:
     todo = []
     for r in records:
         if before[r.episode_id] == 0:
-            dropped.append(_drop(r, 0, None, "no_actions", "the source episode has no actions to replay"))
+            dropped.append(drop_row(r, 0, None, "no_actions", "the source episode has no actions to replay"))
         else:
             todo.append(r)
     if not todo:
@@ -208,36 +230,63 @@ def _plan(source: ManiSkillSource, opts: ReplayOptions) -> _Run:
     return _Run(source, opts, records, todo, before, dropped, shard_plan(len(todo), opts.shard_size))
 
 
-def _replay_shards(run: _Run, tmp: Path) -> _Assembler:
-    """Every shard replayed by ManiSkill (on the executor's workers) and assembled into ``tmp``'s trajectory."""
-    shard_root = tmp.resolve() / ".shards"  # absolute: a Ray worker does not run in this process's folder
+def _replay_shards(run: _Run, tmp: Path) -> Assembler:
+    """Every shard replayed by ManiSkill, the failed episodes retried once, assembled into ``tmp``'s trajectory."""
+    target = run.target()
+    asm = Assembler(trajectory_paths(tmp)[0], run.source, run.before, target)
+    try:
+        _replay_pass(run, asm, [run.shard(i) for i in range(len(run.plan))], FIRST_TRY, tmp)
+        again = asm.to_retry(run.todo)
+        if again and target.retry:  # shards of the failed episodes alone: the same for any worker count
+            shards = [[again[k] for k in r] for r in shard_plan(len(again), run.opts.shard_size)]
+            _replay_pass(run, asm, shards, target.retry, tmp)
+        asm.finish()
+    finally:
+        asm.close()
+    if not asm.id_map:
+        raise BadInput(
+            f"{run.source.h5_path}: none of the {len(run.records)} episodes replayed successfully to "
+            f"{run.control_mode} + {run.obs_mode}; nothing written (`keep_failed` keeps failed replays)"
+        )
+    shutil.rmtree(tmp.resolve() / ".shards")
+    return asm
+
+
+def _replay_pass(
+    run: _Run, asm: Assembler, shards: list[list[EpisodeRecord]], replay: str, tmp: Path
+) -> None:
+    """``shards`` replayed by ManiSkill on the executor's workers, each output handed to ``asm`` in order:
+    ``replay`` is ``FIRST_TRY`` or the switch of ManiSkill's ``Args`` a retry sets."""
+    root = tmp.resolve() / ".shards"  # absolute: a Ray worker does not run in this process's folder
     args = run.opts.maniskill_args()
+    args, prefix = (args, "") if replay == FIRST_TRY else ({**args, replay: True}, "retry-")
     tasks = [
-        ShardTask(i, _write_shard(run.source, run.shard(i), shard_root / f"{i:04d}"), args)
-        for i in range(len(run.plan))
+        ShardTask(i, _write_shard(run.source, recs, root / f"{prefix}{i:04d}"), args)
+        for i, recs in enumerate(shards)
     ]
-    asm = _Assembler(trajectory_paths(tmp)[0], run)
     ex = executor_for(run.opts.executor)
-    label = ex.label()
-    with bar(len(tasks), f"replay ({label})" if label else "replay", "shard") as b:
+    label, what = ex.label(), "replay" if replay == FIRST_TRY else "retry"
+    with bar(len(tasks), f"{what} ({label})" if label else what, "shard") as b:
         opts = MapOptions(
             workers=min(run.opts.workers, len(tasks)), initializer=init_worker, on_done=lambda _: b.update(1)
         )
         results = ex.map(replay_shard, tasks, opts)
         try:
             for res in results:
-                _check(res, run.shard(res.index), run.source, run.control_mode, tmp)
-                asm.add(res, run.shard(res.index))
+                _check(res, shards[res.index], run.source, run.control_mode, tmp)
+                asm.add(res, shards[res.index], replay)
         finally:
             results.close()
-            asm.close()
-    if not asm.id_map:
-        raise BadInput(
-            f"{run.source.h5_path}: none of the {len(run.records)} episodes replayed successfully to "
-            f"{run.control_mode} + {run.obs_mode}; nothing written (`keep_failed` keeps failed replays)"
+
+
+def _ledger(run: _Run, asm: Assembler) -> Ledger:
+    """The ledger's rows in source order: the replayed episodes' and those without actions (lost unreplayed)."""
+    rows = {r.source_id: r for r in asm.rows(run.todo)}
+    for d in run.dropped:
+        rows[d["source_id"]] = LedgerRow(
+            d["source_id"], d["episode_seed"], d["source_success"], 0, (), None, "lost", d["reason_code"]
         )
-    shutil.rmtree(shard_root)
-    return asm
+    return Ledger(tuple(rows[r.episode_id] for r in run.records), asm.target.retry)
 
 
 @releases_claims
@@ -246,8 +295,9 @@ def replay_file(
 ) -> ReplayResult:
     """Replay ``src`` through ManiSkill into ``out/trajectory.{h5,json}`` + ``out/manifest.json``.
 
-    Episodes whose replay does not end in success are dropped (recorded in the manifest) unless
-    ``opts.keep_failed``.
+    Episodes whose replay does not end in success are retried once (``retry_switch``) and, when that fails
+    too, dropped (recorded in the manifest) unless ``opts.keep_failed``; ``out/replay_ledger.json`` says what
+    became of each source episode (``ledger.py``).
     """
     t0 = time.perf_counter()
     opts, out = opts or ReplayOptions(), Path(out)
@@ -263,7 +313,9 @@ def replay_file(
             asm = _replay_shards(run, tmp)
             order = {r.episode_id: i for i, r in enumerate(run.records)}
             dropped = sorted(run.dropped + asm.dropped, key=lambda d: order[d["source_id"]])
-            write_manifest(_manifest(run, asm.id_map, dropped, tmp, out), tmp / MANIFEST_FILE)
+            ledger = _ledger(run, asm)
+            write_ledger(ledger, tmp / LEDGER_FILE)
+            write_manifest(_manifest(run, asm.id_map, dropped, ledger, tmp, out), tmp / MANIFEST_FILE)
     h5_final, json_final = trajectory_paths(out)
     return ReplayResult(
         out=out,
@@ -278,74 +330,11 @@ def replay_file(
         obs_mode=run.obs_mode,
         seconds=time.perf_counter() - t0,
         executor=executor_for(opts.executor).label(),
+        ledger=out / LEDGER_FILE,
+        retry=ledger.retry,
+        retried=[r.source_id for r in ledger.rows if r.retried],
+        converted_on_retry=ledger.counts()["converted_on_retry"],
     )
-
-
-class _Assembler:
-    """Copies each shard's converted episodes into the final file: source order, renumbered 0..N-1."""
-
-    def __init__(self, h5_out: Path, run: _Run):
-        self.h5_out, self.source, self.before, self.keep_failed = (
-            h5_out,
-            run.source,
-            run.before,
-            run.opts.keep_failed,
-        )
-        self.control_mode, self.obs_mode = run.control_mode, run.obs_mode
-        self.writer: ManiSkillWriter | None = None
-        self.id_map: list[dict[str, Any]] = []
-        self.dropped: list[dict[str, Any]] = []
-
-    def add(self, res: ShardResult, shard_records: list[EpisodeRecord]) -> None:
-        with ManiSkillSource(res.out_h5) as rs:
-            if self.writer is None:  # env_info as ManiSkill's replay wrote it (new control/obs modes)
-                desc = _desc(self.source, self.control_mode, self.obs_mode)
-                self.writer = ManiSkillWriter(self.h5_out, rs.env_info, self.source.header.source_type, desc)
-            for rec, new in _match(shard_records, rs.records):
-                steps = self.before[rec.episode_id]
-                if new is None:
-                    why = "ManiSkill's replay wrote no episode for it: " + (
-                        "; ".join(res.log) or "no message"
-                    )
-                    self.dropped.append(_drop(rec, steps, None, "not_recorded", why))
-                elif not new.success and not self.keep_failed:
-                    why = (
-                        f"the replay in {self.control_mode} did not end in success "
-                        "(ManiSkill's replay drops these; --keep-failed keeps them)"
-                    )
-                    self.dropped.append(_drop(rec, steps, new.elapsed_steps, "replay_failed", why))
-                else:
-                    new_id = len(self.id_map)
-                    self.writer.copy_from(rs.h5, dataclasses.replace(new, origin=rec.origin), new_id)
-                    self.id_map.append(
-                        {
-                            "episode_id": new_id,
-                            "source_id": rec.episode_id,
-                            "episode_seed": rec.episode_seed,
-                            "steps_before": steps,
-                            "steps_after": new.elapsed_steps,
-                            "success": bool(new.success),
-                        }
-                    )
-        shutil.rmtree(Path(res.out_h5).parent)
-
-    def close(self) -> None:
-        if self.writer is not None:
-            self.writer.close()
-
-
-def _drop(
-    rec: EpisodeRecord, steps_before: int, steps_after: int | None, code: str, reason: str
-) -> dict[str, Any]:
-    return {
-        "source_id": rec.episode_id,
-        "episode_seed": rec.episode_seed,
-        "reason_code": code,
-        "reason": reason,
-        "steps_before": steps_before,
-        "steps_after": steps_after,
-        "source_success": rec.success,
-    }
 
 
 def _check(
@@ -365,7 +354,12 @@ def _check(
 
 
 def _manifest(
-    run: _Run, id_map: list[dict[str, Any]], dropped: list[dict[str, Any]], folder: Path, final: Path
+    run: _Run,
+    id_map: list[dict[str, Any]],
+    dropped: list[dict[str, Any]],
+    ledger: Ledger,
+    folder: Path,
+    final: Path,
 ) -> Manifest:
     source, records, before, opts = run.source, run.records, run.before, run.opts
     args = opts.maniskill_args()
@@ -380,6 +374,7 @@ def _manifest(
         workers=opts.workers,
         shard_sizes=[len(r) for r in run.plan],
         maniskill_replay={"entry": REPLAY_ENTRY, "args": args},
+        retry=ledger.retry,
         episode_seeds=[m["episode_seed"] for m in id_map],
         episodes_in=len(records),
         converted=len(id_map),
@@ -392,9 +387,11 @@ def _manifest(
         lengths_after=_stats([m["steps_after"] for m in id_map]),
         lengthened=sum(1 for m in id_map if m["steps_after"] > m["steps_before"]),
         shortened=sum(1 for m in id_map if m["steps_after"] < m["steps_before"]),
+        ledger=ledger.summary(),
     )
     m = Manifest.of(body)
     m.inputs = [file_entry(source.h5_path, "source"), file_entry(source.json_path, "source_json")]
     m.add_parent(manifest_beside(source.h5_path))
-    m.outputs = output_entries(folder, final)
+    entry = file_entry(folder / LEDGER_FILE, "ledger")
+    m.outputs = [*output_entries(folder, final), {**entry, "path": str(final / LEDGER_FILE)}]
     return m
