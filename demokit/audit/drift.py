@@ -1,7 +1,9 @@
 """``audit --replay``: re-simulate the stored actions from the stored initial state and measure drift.
 
 Uses ManiSkill's own env (reset with the episode's reset kwargs, ``set_state_dict`` of the first stored
-env state, then ``step`` every action), as ``mani_skill.trajectory.replay_trajectory`` does.
+env state, then ``step`` every action), as ``mani_skill.trajectory.replay_trajectory`` does. The output of a
+``demokit replay`` is not simulated again: its ledger (``replay_ledger.json``, ``demokit.replay.ledger``)
+already holds, per episode, how far ManiSkill's replay left the recorded states (``ledger_replay``).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import numpy as np
 from demokit.audit.checks import AuditConfig
 from demokit.audit.findings import Finding
 from demokit.episode import iter_leaves, slice_tree
+from demokit.replay.ledger import Ledger, LedgerRow
 
 _STATIC = ("table", "ground", "workspace")
 
@@ -108,6 +111,7 @@ def check_replay(view, eps, cfg: AuditConfig) -> tuple[list[Finding], dict[str, 
     finally:
         env.close()
     summary = {
+        "source": "simulation",
         "episodes": len(per_episode),
         "skipped": len(eps) - len(per_episode),
         "note": "" if per_episode else "no env states stored: nothing to re-simulate from",
@@ -115,3 +119,69 @@ def check_replay(view, eps, cfg: AuditConfig) -> tuple[list[Finding], dict[str, 
         "per_episode": per_episode,
     }
     return out, summary
+
+
+def _ledger_stats(row: LedgerRow) -> dict[str, Any] | None:
+    dev = row.last.deviation if row.last is not None else None
+    if dev is None:
+        return None
+    return {
+        "max_position_drift_m": dev.max_deviation_m,
+        "final_position_drift_m": dev.final_deviation_m,
+        "max_joint_drift_rad": dev.max_joint_deviation_rad,
+        "first_divergence_step": dev.first_divergence_step,
+        "source_id": row.source_id,
+        "retried": row.retried,
+    }
+
+
+def _ledger_findings(rows: list[LedgerRow], ledger: Ledger) -> list[Finding]:
+    """A warning per episode whose replayed states left the recorded ones; one info of the retried ones."""
+    out = []
+    for r in rows:
+        dev = r.last.deviation if r.last is not None else None
+        if dev is None or dev.first_divergence_step is None:
+            continue
+        k = dev.first_divergence_step
+        msg = (
+            f"the replay's states left source episode {r.source_id}'s recorded ones by up to "
+            f"{dev.max_deviation_m:.3g} m (past {ledger.tolerance_m:g} m from state {k}; replay ledger)"
+        )
+        details = _ledger_stats(r) or {}
+        out.append(
+            Finding(
+                "replay_drift", "warning", msg, (int(r.episode_id or 0),), k, dev.compared_states - 1, details
+            )
+        )
+    retried = [r for r in rows if r.retried]
+    if retried:
+        msg = f"converted only on a retry with ManiSkill's {ledger.retry} (the first replay did not end in success)"
+        ids = tuple(int(r.episode_id or 0) for r in retried)
+        out.append(
+            Finding("replay_drift", "info", msg, ids, details={"source_ids": [r.source_id for r in retried]})
+        )
+    return out
+
+
+def ledger_replay(ledger: Ledger, where: str, eps) -> tuple[list[Finding], dict[str, Any]]:
+    """What ``check_replay`` reports, read from a replay's ledger (``where``) for the episodes ``eps``: no env
+    is built. The lost source episodes (the output lacks them) are in the summary."""
+    ids = {ep.episode_id for ep in eps}
+    rows = [r for r in ledger.rows if r.episode_id is not None and r.episode_id in ids]
+    per_episode = {str(r.episode_id): s for r in rows if (s := _ledger_stats(r)) is not None}
+    counts = ledger.counts()
+    summary = {
+        "source": "ledger",
+        "ledger": where,
+        "tolerance_m": ledger.tolerance_m,
+        "episodes": len(per_episode),
+        "skipped": len(eps) - len(per_episode),
+        "note": "read from the replay's ledger (ManiSkill's replay against the source's states), not simulated",
+        "max_position_drift_m": max((s["max_position_drift_m"] for s in per_episode.values()), default=0.0),
+        "per_episode": per_episode,
+        "retry": ledger.retry,
+        "counts": {k: counts[k] for k in ("episodes", "converted", "retried", "lost")},
+        "retried_source_ids": [r.source_id for r in ledger.rows if r.retried],
+        "lost_source_ids": [r.source_id for r in ledger.rows if r.outcome == "lost"],
+    }
+    return _ledger_findings(rows, ledger), summary

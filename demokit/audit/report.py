@@ -122,9 +122,7 @@ def audit_views(
     names = [c for c in C.CHECKS if c != "replay_drift"]
     replay_summary = None
     if replay:
-        from demokit.audit.drift import check_replay
-
-        drift_findings, replay_summary = check_replay(view, eps, cfg)
+        drift_findings, replay_summary = _replay_check(view, eps, cfg)
         findings += drift_findings
         names.append("replay_drift")
     order = {c: i for i, c in enumerate(C.CHECKS)}
@@ -142,6 +140,25 @@ def audit_views(
         replay=replay_summary,
         manifest=view.manifest.to_dict() if view.manifest is not None else None,
     )
+
+
+def _replay_check(view: DatasetView, eps: list[EpisodeView], cfg: C.AuditConfig):
+    """``--replay``: a replay output's ledger when it has one its manifest vouches for, else a re-simulation."""
+    from demokit.audit.drift import check_replay, ledger_replay
+    from demokit.integrity import manifest_problems
+    from demokit.manifest import Manifest
+    from demokit.replay.ledger import ledger_beside, read_ledger
+
+    where = ledger_beside(view.path)
+    if where is None:
+        return check_replay(view, eps, cfg)
+    problems, manifest = manifest_problems(view.path)
+    listed = manifest is not None and any(e.get("role") == "ledger" for e in Manifest.read(manifest).outputs)
+    if not listed or problems:  # a ledger no manifest vouches for may describe other bytes
+        found, summary = check_replay(view, eps, cfg)
+        why = problems[0].line() if problems else "its manifest does not list it"
+        return found, {**summary, "note": f"{where} not read ({why}); simulated again"}
+    return ledger_replay(read_ledger(where), str(where), eps)
 
 
 def audit_dataset(

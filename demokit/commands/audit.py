@@ -33,7 +33,12 @@ def _print_human(report) -> None:
 @click.argument("path", type=click.Path())
 @json_option
 @click.option("--strict", is_flag=True, help="Exit 1 when an error-level finding exists.")
-@click.option("--replay", is_flag=True, help="Re-simulate the actions and report drift from stored states.")
+@click.option(
+    "--replay",
+    is_flag=True,
+    help="Report drift from stored states: a demokit replay's output from its replay_ledger.json, anything "
+    "else by re-simulating the actions.",
+)
 @click.option("--episodes", "spec", default=None, help="Episode ids to check, e.g. '0-9,12' (default: all).")
 @out_file_option(help="Write the JSON report here (default inside a workspace: audits/<dataset>.json).")
 @force_option

@@ -144,6 +144,82 @@ def test_the_manifest_lists_the_ledger_and_sums_it_up(replays):
     assert manifest_problems(r1.out)[0] == []
 
 
+def _no_simulator(monkeypatch):
+    import mani_skill.trajectory.replay_trajectory as rt
+
+    import demokit.audit.drift
+    import demokit.sim
+
+    def refuse(*a, **k):
+        raise AssertionError("audit --replay built an env or ran ManiSkill's replay")
+
+    monkeypatch.setattr(demokit.sim, "make_env", refuse)
+    monkeypatch.setattr(rt, "main", refuse)
+    monkeypatch.setattr(demokit.audit.drift, "resimulate", refuse)
+
+
+def test_audit_replay_reads_the_ledger_without_simulating(replays, monkeypatch):
+    from demokit.audit import audit_dataset
+
+    r1, _ = replays
+    _no_simulator(monkeypatch)
+    rep = audit_dataset(r1.h5, replay=True)
+    s = rep.replay
+    assert s["source"] == "ledger" and s["ledger"] == str(r1.ledger) and s["episodes"] == 2
+    assert set(s["per_episode"]) == {"0", "1"} and s["per_episode"]["1"]["source_id"] == 1
+    assert s["counts"] == {"episodes": 3, "converted": 2, "retried": 1, "lost": 1}
+    assert s["lost_source_ids"] == [2] and s["retried_source_ids"] == [2]
+    assert s["max_position_drift_m"] < DIVERGENCE_TOL_M and rep.of("replay_drift") == []
+    assert "replay_drift" in rep.checks
+
+
+def test_audit_replay_warns_of_a_kept_diverged_episode(replays, monkeypatch, tmp_path):
+    """A ledger row that left its recorded states (written into a copy of the output, its manifest re-hashed)
+    is a replay_drift warning at that episode and state, read without simulating."""
+    import shutil
+
+    from demokit.audit import audit_dataset
+
+    r1, _ = replays
+    out = shutil.copytree(r1.out, tmp_path / "copy")
+    doc = json.loads((out / "replay_ledger.json").read_text())
+    doc["episodes"][1].update(first_divergence_step=12, max_deviation_m=0.04)
+    (out / "replay_ledger.json").write_text(json.dumps(doc))
+    m = json.loads((out / "manifest.json").read_text())
+    for e in m["outputs"]:
+        if e["role"] == "ledger":
+            e["sha256"] = sha256_file(out / "replay_ledger.json")
+    (out / "manifest.json").write_text(json.dumps(m))
+    _no_simulator(monkeypatch)
+    (f,) = audit_dataset(out / "trajectory.h5", replay=True).of("replay_drift")
+    assert (f.severity, f.episodes, f.start) == ("warning", (1,), 12) and "source episode 1" in f.message
+
+
+def test_audit_replay_does_not_trust_a_ledger_its_manifest_does_not_vouch_for(replays, monkeypatch, tmp_path):
+    import shutil
+
+    import demokit.audit.drift
+    from demokit.audit import audit_dataset
+
+    r1, _ = replays
+    out = shutil.copytree(r1.out, tmp_path / "edited")
+    doc = json.loads((out / "replay_ledger.json").read_text())
+    (out / "replay_ledger.json").write_text(json.dumps(doc))  # other bytes than the manifest's SHA-256
+    calls = []
+    monkeypatch.setattr(demokit.audit.drift, "check_replay", lambda v, e, c: (calls.append(1), ([], {}))[1])
+    rep = audit_dataset(out / "trajectory.h5", replay=True)
+    assert calls == [1] and "simulated again" in rep.replay["note"] and "SHA-256" in rep.replay["note"]
+
+
+def test_cli_audit_replay_reads_the_ledger(replays, monkeypatch, run_cli, tmp_path):
+    r1, _ = replays
+    _no_simulator(monkeypatch)
+    report = tmp_path / "audit.json"
+    rc, _, err = run_cli("audit", r1.h5, "--replay", "--out", report)
+    assert rc == 0, err
+    assert json.loads(report.read_text())["replay"]["source"] == "ledger"
+
+
 def test_a_first_try_failure_recovered_on_retry_keeps_source_order(tmp_path, monkeypatch):
     """Source episode 0's first try marked failed (ManiSkill's own record of it edited, in process): the
     retry with use_first_env_state converts it, and the output holds it first, the retry's episode."""
