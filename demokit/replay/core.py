@@ -124,7 +124,8 @@ def retry_switch(source_control_mode: str, opts: ReplayOptions) -> str | None:
     ManiSkill's env-state replay, as far as its ``replay_cpu_sim`` allows: ``use_env_states`` (the recorded
     state set after every step) only where the control mode stays (it asserts so: a conversion changes how
     many steps reach a state); across control modes only ``use_first_env_state`` (the recorded first state set
-    after the reset). A replay by env states already (``use_env_states``) has nothing to retry with.
+    after the reset; ManiSkill 3.0.1 then saves the recorded second state as the first: README, Known
+    limitations). A replay by env states already (``use_env_states``) has nothing to retry with.
     """
     if not opts.retry or opts.use_env_states:
         return None
