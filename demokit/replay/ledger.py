@@ -28,9 +28,10 @@ from demokit.names import LEDGER_FILE
 
 # 1 cm: a quarter of the 4 cm cube of PushCube/PickCube, and below PickCube's 2.5 cm goal threshold, so a
 # replay whose objects stay within it ends the task where the recording did; the audit's drift tolerance
-# (``AuditConfig.drift_tol``) is the same. A pd_joint_pos -> pd_ee_delta_pos replay of the first 10 embedded
-# PushCube demos stays within 2-8 mm. Joint positions are reported, not held to it: a converted replay reaches
-# the same end-effector path with other joint angles (0.05-0.25 rad apart there).
+# (``AuditConfig.drift_tol``) is the same. In a pd_joint_pos -> pd_ee_delta_pos replay of the 120 embedded
+# PushCube demos an episode's largest deviation is 2.8 mm at the median; 2 pass 1 cm (13.6, 20.0 mm) and still
+# succeed. Joint positions are reported, not held to it: a converted replay reaches the same end-effector path
+# with other joint angles (0.16 rad apart at the median).
 DIVERGENCE_TOL_M = 0.01
 LEDGER_KIND = "demokit-replay-ledger"
 LEDGER_VERSION = 1
