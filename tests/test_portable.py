@@ -124,8 +124,8 @@ def test_zarr_store_describes_itself_and_readme_snippet_runs(built):
         assert attrs["fps"] == 20 and attrs["control_mode"] == "pd_ee_delta_pos" and "layout" in attrs
     assert root["data/action"].attrs["names"] == names
     assert len(root["data/state"].attrs["names"]) == root["data/state"].shape[1]
-    # the README's snippet, as written, on this store
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    # the snippet of docs/formats.md (the README links it), as written, on this store
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "formats.md").read_text()
     block = next(b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "meta/episode_ends" in b)
     scope: dict = {}
     exec(textwrap.dedent(block).replace("./n25.zarr", str(store)), scope)  # noqa: S102
@@ -148,7 +148,7 @@ def test_action_names_in_lerobot_info_and_cards(built):
 def test_readme_shows_the_written_command():
     from demokit.training.train_command import train_command
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "formats.md").read_text()
     assert train_command("demokit/n25", "./n25") in readme
 
 
