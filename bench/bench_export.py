@@ -58,8 +58,8 @@ def make_input(work: Path, n_episodes: int, n_replay: int) -> Path:
 
 def _packed(path: Path):
     """The frames both LeRobot paths write (read + packed by the same code)."""
-    from demokit.converters.frames import episode_frames, task_text
     from demokit.export.inputs import resolve_layout
+    from demokit.formats.export_frames import episode_frames, task_text
     from demokit.sources.maniskill import ManiSkillSource
 
     src = ManiSkillSource(path)

@@ -1,6 +1,6 @@
 """The format registry: which reader opens a dataset path, and the checks of any dataset through it.
 
-Each format registers a detector (``demokit.sources.formats``: told from the files alone) and an opener:
+Each format registers a detector (``demokit.formats.base``: told from the files alone) and an opener:
 ManiSkill files open through ``demokit.validation.open_consistent`` (the header fits ManiSkill, the ``.json``
 and ``.h5`` agree), LeRobot and zarr exports through their readers in ``demokit.sources``. This module sits
 above both, so the readers never import the checks that read them.
@@ -13,9 +13,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.formats.base import Source, export_format, is_lerobot, is_maniskill, is_zarr
 from demokit.integrity import manifest_problems
 from demokit.problem import Problem, raise_first
-from demokit.sources.formats import Source, export_format, is_lerobot, is_maniskill, is_zarr
 from demokit.sources.lerobot import LeRobotSource, is_demokit_export, load_lerobot
 from demokit.sources.lerobot_checks import info_problem, lerobot_problems, missing_parts
 from demokit.sources.zarr_store import ZarrSource

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from demokit.converters.frames import (
+from demokit.formats.export_frames import (
     ACTION,
     DEPTH_PREFIX,
     DEPTH_SUFFIX,

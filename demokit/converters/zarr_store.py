@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from demokit.converters.frames import ACTION, DONE, REWARD, SUCCESS, Frames
+from demokit.formats.export_frames import ACTION, DONE, REWARD, SUCCESS, Frames
 from demokit.layout import ENV_STATE, STATE
 
 CHUNK_BYTES = 1 << 21  # ~2 MiB per chunk (Diffusion Policy's ReplayBuffer aims at the same order)

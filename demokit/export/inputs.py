@@ -6,9 +6,9 @@ from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 
-from demokit.converters.frames import camera_names, episode_frames
-from demokit.converters.stats import StatsAccumulator
 from demokit.errors import BadInput
+from demokit.export.norm_stats import StatsAccumulator
+from demokit.formats.export_frames import camera_names, episode_frames
 from demokit.layout import ALIGNMENTS, Layout, layout_for
 
 
@@ -105,7 +105,7 @@ def own_fields(sources: list) -> dict:
 
 
 def camera_shapes(sources: list) -> dict[str, tuple[int, ...]]:
-    """Camera streams (``converters.frames.camera_names``: rgb, and ``<cam>_depth``) and per-step shapes,
+    """Camera streams (``formats.export_frames.camera_names``: rgb, and ``<cam>_depth``) and per-step shapes,
     which every input must share (read from the first episode's headers)."""
     from demokit.sources.obs_fields import source_contents
 

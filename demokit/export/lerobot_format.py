@@ -46,9 +46,9 @@ class _ShardJob:
 def _write_lerobot_shard(job: _ShardJob) -> int:
     """Worker: write one LeRobot dataset from a slice of the plan (also used in-process). Camera videos are
     encoded ahead in a thread (``VideoPrefetch``), started before LeRobot is imported."""
-    from demokit.converters.frames import is_depth
     from demokit.converters.lerobot import VIDEO_CODEC, LeRobotWriter
     from demokit.converters.video_prefetch import VideoPrefetch
+    from demokit.formats.export_frames import is_depth
     from demokit.sources.maniskill import ManiSkillSource
 
     layout = Layout.from_dict(job.layout)

@@ -13,8 +13,6 @@ from pathlib import Path
 
 import numpy as np
 
-from demokit.converters.frames import Frames, episode_frames, task_text
-from demokit.converters.stats import STATS_CHOICES, StatsAccumulator
 from demokit.errors import BadInput
 from demokit.execution import LOCAL, ExecutorSpec
 from demokit.export.hold import check_hold, with_hold
@@ -27,6 +25,8 @@ from demokit.export.inputs import (
     resolve_layout,
     union_stats,
 )
+from demokit.export.norm_stats import STATS_CHOICES, StatsAccumulator
+from demokit.formats.export_frames import Frames, episode_frames, task_text
 from demokit.layout import Layout
 
 DEFAULT_REPO_PREFIX = "demokit"
@@ -186,7 +186,7 @@ class ExportPlan:
 def resolve_common(sources: list, request: ExportRequest) -> tuple[Common, dict[str, str]]:
     """The layout, control mode, task texts and statistics choice of ``sources`` under ``request`` (and the
     ``--task`` overrides as parsed)."""
-    from demokit.converters.frames import parse_task_option
+    from demokit.formats.export_frames import parse_task_option
 
     env_ids = list(dict.fromkeys(s.env_id for s in sources))
     modes = {s.control_mode for s in sources}

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from demokit.converters.frames import TIME_PADDING
 from demokit.export.hold import HOLD_RULE
 from demokit.export.plan import ExportPlan
 from demokit.export.write_result import WriteResult
+from demokit.formats.export_frames import TIME_PADDING
 from demokit.manifest import Manifest, manifest_beside
 from demokit.manifest_types import ExportManifest
 

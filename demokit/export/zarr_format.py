@@ -6,10 +6,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from demokit.converters.frames import is_depth
-from demokit.converters.stats import StatsAccumulator, stats_to_json
+from demokit.export.norm_stats import StatsAccumulator, stats_to_json
 from demokit.export.plan import ExportPlan, iter_frames
 from demokit.export.write_result import WriteResult
+from demokit.formats.export_frames import is_depth
 from demokit.layout import ENV_STATE as ENV_STATE_KEY
 from demokit.layout import STATE as STATE_KEY
 from demokit.layout import Layout

@@ -1,7 +1,7 @@
 """Read a demokit LeRobot export back as Episodes (through LeRobot's own loader, offline).
 
 ``Episode.obs`` of an export holds T frames per episode (the terminal observation is not exported, see
-``demokit.converters.frames``): ``{"observation.state": (T, 18), "observation.environment_state": (T, De),
+``demokit.formats.export_frames``): ``{"observation.state": (T, 18), "observation.environment_state": (T, De),
 "observation.images.<cam>": (T, H, W, 3) uint8}``; ``layout.unpack(env_id, obs)`` gives the task's own
 flat state. Actions are cut back to the task's own action size.
 """
@@ -16,12 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from demokit.converters.frames import ACTION, DEPTH_PREFIX, DONE, IMAGE_PREFIX, REWARD, SUCCESS
 from demokit.episode import Episode
 from demokit.errors import BadInput
+from demokit.formats.base import is_lerobot
+from demokit.formats.export_frames import ACTION, DEPTH_PREFIX, DONE, IMAGE_PREFIX, REWARD, SUCCESS
+from demokit.formats.export_read import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
 from demokit.layout import ENV_STATE, STATE
-from demokit.sources.export_common import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
-from demokit.sources.formats import is_lerobot
 from demokit.sources.lerobot_checks import info_problem, missing_parts
 
 # LeRobot's loader (through ``datasets`` and tqdm's thread_map) is not safe in two threads at once: tqdm's

@@ -4,8 +4,8 @@ Any observation mode is exported as it is: the state fields are the leaves outsi
 ``sensor_param`` (``agent/*`` proprioception, ``extra/*`` task state: for ``rgb`` only what that mode
 records, e.g. ``extra/tcp_pose`` and ``extra/goal_pos``), named in the env's own ``state_dict`` order;
 cameras are ``sensor_data/<cam>/rgb`` (uint8) and ``sensor_data/<cam>/depth`` (int16 millimetres), or a
-``sensor_data`` file's raw ``Color`` and ``Position`` textures (``converters.frames.camera_images``). A flat
-``state`` observation (``state``, ``rgb+state``) is split by the env's ``state_dict`` structure
+``sensor_data`` file's raw ``Color`` and ``Position`` textures (``formats.export_frames.camera_images``).
+A flat ``state`` observation (``state``, ``rgb+state``) is split by the env's ``state_dict`` structure
 (``demokit.layout.task_fields``).
 """
 

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
-from demokit.converters.frames import IMAGE_PREFIX
 from demokit.episode import Episode
 from demokit.errors import BadInput
+from demokit.formats.base import is_zarr
+from demokit.formats.export_frames import IMAGE_PREFIX
+from demokit.formats.export_read import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
 from demokit.layout import ENV_STATE, STATE
-from demokit.sources.export_common import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
-from demokit.sources.formats import is_zarr
 
 _LOW_DIM = ("state", "action", "reward", "done", "success")
 

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demokit.converters.frames import ACTION, DONE, REWARD, SUCCESS, Frames
 from demokit.converters.video import CRF, GOP, H264_OPTIONS, image_stats
 from demokit.converters.video_appends import HOLD
 from demokit.converters.video_prefetch import VideoPrefetch, held_bytes, without_video_pixels
+from demokit.formats.export_frames import ACTION, DONE, REWARD, SUCCESS, Frames
 from demokit.layout import ENV_STATE, STATE, Field, Layout, TaskFields
 
 

@@ -352,7 +352,7 @@ def test_lean_save_episode_writes_the_files_lerobots_plain_save_writes(tmp_path,
     import pyarrow.parquet as pq
 
     import demokit.converters.lerobot as lr
-    from demokit.converters.frames import Frames
+    from demokit.formats.export_frames import Frames
     from demokit.layout import layout_for
 
     layout = layout_for(["PickCube-v1"], action_dims={"PickCube-v1": 4})

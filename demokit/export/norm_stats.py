@@ -12,7 +12,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from demokit.converters.frames import ACTION, DONE, REWARD, SUCCESS, Frames
+from demokit.formats.export_frames import ACTION, DONE, REWARD, SUCCESS, Frames
 from demokit.layout import ENV_STATE, STATE
 
 STATS_CHOICES = ("own", "union")

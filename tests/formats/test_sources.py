@@ -83,8 +83,8 @@ def test_demokit_written_subset_replays_in_maniskill(tmp_path):
 
 def test_one_format_detector_for_every_path(tmp_path):
     """Formats are told from files alone; a folder neither format claims is None."""
+    from demokit.formats.base import is_maniskill
     from demokit.sources import export_format
-    from demokit.sources.formats import is_maniskill
 
     lerobot, zarr, neither = tmp_path / "l", tmp_path / "z", tmp_path / "n"
     (lerobot / "meta").mkdir(parents=True)
