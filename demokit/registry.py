@@ -1,6 +1,6 @@
 """The format registry: which reader opens a dataset path, and the checks of any dataset through it.
 
-Each format registers a detector (``demokit.formats.base``: told from the files alone) and an opener:
+Each format registers a detector (``formats/<format>/detect.py``: told from the files alone) and an opener:
 ManiSkill files open through ``demokit.validation.open_consistent`` (the header fits ManiSkill, the ``.json``
 and ``.h5`` agree), LeRobot and zarr exports through their readers in ``demokit.sources``. This module sits
 above both, so the readers never import the checks that read them.
@@ -13,7 +13,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from demokit.errors import BadInput
-from demokit.formats.base import Source, export_format, is_lerobot, is_maniskill, is_zarr
+from demokit.formats.base import Source
+from demokit.formats.lerobot.detect import is_lerobot
+from demokit.formats.maniskill.detect import is_maniskill
+from demokit.formats.zarr.detect import is_zarr
 from demokit.integrity import manifest_problems
 from demokit.problem import Problem, raise_first
 from demokit.sources.lerobot import LeRobotSource, is_demokit_export, load_lerobot
@@ -21,7 +24,7 @@ from demokit.sources.lerobot_checks import info_problem, lerobot_problems, missi
 from demokit.sources.zarr_store import ZarrSource
 from demokit.validation import open_consistent, validate
 
-__all__ = ["check_dataset", "claimed", "open_source", "register_source", "validate_dataset"]
+__all__ = ["check_dataset", "claimed", "export_format", "open_source", "register_source", "validate_dataset"]
 
 # format -> (detector, opener); a new format registers here.
 _SOURCES: dict[str, tuple[Callable[[Path], bool], Callable[[Path], Source]]] = {}
@@ -29,6 +32,12 @@ _SOURCES: dict[str, tuple[Callable[[Path], bool], Callable[[Path], Source]]] = {
 
 def register_source(fmt: str, detect: Callable[[Path], bool], opener: Callable[[Path], Source]) -> None:
     _SOURCES[fmt] = (detect, opener)
+
+
+def export_format(path: Path | str) -> str | None:
+    """ "lerobot" or "zarr" for an export folder, else None."""
+    p = Path(path)
+    return "lerobot" if is_lerobot(p) else "zarr" if is_zarr(p) else None
 
 
 def claimed(path: Path | str) -> bool:

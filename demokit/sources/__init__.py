@@ -1,6 +1,2 @@
 """Episode sources: one reader per format, each yielding the same Episodes (``demokit.registry`` opens
 any path with the reader its format needs)."""
-
-from demokit.formats.base import Source, export_format
-
-__all__ = ["Source", "export_format"]

@@ -18,9 +18,9 @@ import numpy as np
 
 from demokit.episode import Episode
 from demokit.errors import BadInput
-from demokit.formats.base import is_lerobot
 from demokit.formats.export_frames import ACTION, DEPTH_PREFIX, DONE, IMAGE_PREFIX, REWARD, SUCCESS
 from demokit.formats.export_read import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
+from demokit.formats.lerobot.detect import is_lerobot
 from demokit.layout import ENV_STATE, STATE
 from demokit.sources.lerobot_checks import info_problem, missing_parts
 

@@ -13,9 +13,9 @@ import numpy as np
 
 from demokit.episode import Episode
 from demokit.errors import BadInput
-from demokit.formats.base import is_zarr
 from demokit.formats.export_frames import IMAGE_PREFIX
 from demokit.formats.export_read import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
+from demokit.formats.zarr.detect import is_zarr
 from demokit.layout import ENV_STATE, STATE
 
 _LOW_DIM = ("state", "action", "reward", "done", "success")

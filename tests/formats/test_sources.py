@@ -83,8 +83,8 @@ def test_demokit_written_subset_replays_in_maniskill(tmp_path):
 
 def test_one_format_detector_for_every_path(tmp_path):
     """Formats are told from files alone; a folder neither format claims is None."""
-    from demokit.formats.base import is_maniskill
-    from demokit.sources import export_format
+    from demokit.formats.maniskill.detect import is_maniskill
+    from demokit.registry import export_format
 
     lerobot, zarr, neither = tmp_path / "l", tmp_path / "z", tmp_path / "n"
     (lerobot / "meta").mkdir(parents=True)
@@ -98,7 +98,7 @@ def test_one_format_detector_for_every_path(tmp_path):
 
 
 def test_open_source_gives_a_source(push_small):
-    from demokit.sources import Source
+    from demokit.formats.base import Source
 
     with open_source(push_small) as src:
         assert isinstance(src, Source)

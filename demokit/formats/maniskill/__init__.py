@@ -1,0 +1,1 @@
+"""The ManiSkill trajectory format (``.h5`` + ``.json``): ``detect``, ``read``, ``write``."""

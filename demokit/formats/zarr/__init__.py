@@ -1,0 +1,1 @@
+"""The zarr format (a Diffusion Policy replay buffer): ``detect``, ``read``, ``write``."""
