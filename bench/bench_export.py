@@ -106,7 +106,7 @@ def case_zarr_direct(path: Path, out: Path) -> int:
     import numpy as np
     import zarr
 
-    from demokit.converters.zarr_store import compressor, time_chunks
+    from demokit.formats.zarr.write import compressor, time_chunks
 
     parts: dict[str, list] = {"state": [], "action": [], "reward": [], "done": [], "success": []}
     ends = []
@@ -138,7 +138,7 @@ def case_demokit_zarr(path: Path, out: Path) -> int:
 IMPORTS = {
     "lerobot": ["torch", "lerobot.datasets.lerobot_dataset", "lerobot.datasets.aggregate", "demokit.export",
                 "demokit.converters.lerobot", "demokit.sources.maniskill"],
-    "zarr": ["zarr", "numcodecs", "demokit.export", "demokit.converters.zarr_store", "demokit.sources.maniskill"],
+    "zarr": ["zarr", "numcodecs", "demokit.export", "demokit.formats.zarr.write", "demokit.sources.maniskill"],
 }  # fmt: skip
 
 

@@ -17,11 +17,11 @@ from demokit.formats.base import Source
 from demokit.formats.lerobot.detect import is_lerobot
 from demokit.formats.maniskill.detect import is_maniskill
 from demokit.formats.zarr.detect import is_zarr
+from demokit.formats.zarr.read import ZarrSource
 from demokit.integrity import manifest_problems
 from demokit.problem import Problem, raise_first
 from demokit.sources.lerobot import LeRobotSource, is_demokit_export, load_lerobot
 from demokit.sources.lerobot_checks import info_problem, lerobot_problems, missing_parts
-from demokit.sources.zarr_store import ZarrSource
 from demokit.validation import open_consistent, validate
 
 __all__ = ["check_dataset", "claimed", "export_format", "open_source", "register_source", "validate_dataset"]

@@ -20,7 +20,7 @@ STORE = "the export folder is the zarr (format 2) replay buffer"
 
 def write_zarr(plan: ExportPlan, tmp: Path) -> WriteResult:
     """Write the store and its statistics: the union's, or (``--stats own``) its distinct episodes'."""
-    from demokit.converters.zarr_store import ZarrWriter
+    from demokit.formats.zarr.write import ZarrWriter
 
     lay = plan.layout
     writer, own = ZarrWriter(tmp), StatsAccumulator()

@@ -120,9 +120,9 @@ def test_each_obs_mode_exports_as_it_is(replayed, tmp_path, mode):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from demokit.export.run import export_dataset
+    from demokit.formats.zarr.read import ZarrSource
     from demokit.sources.lerobot import LeRobotSource
     from demokit.sources.maniskill import ManiSkillSource
-    from demokit.sources.zarr_store import ZarrSource
 
     path = replayed(mode)
     with ManiSkillSource(path) as src:
@@ -191,7 +191,7 @@ def test_rgb_file_in_a_union_layout_pads_the_fields_it_lacks(replayed, tmp_path_
     group, sl = lay.field_slice("PushCube-v1", "extra/obj_pose")
     pads = lay.padded_dims("PickCube-v1", group)
     assert set(range(sl.start, sl.stop)) <= set(pads)  # PushCube's object pose: zero for the rgb file
-    from demokit.sources.zarr_store import ZarrSource
+    from demokit.formats.zarr.read import ZarrSource
 
     ep = next(iter(ZarrSource(r.out)))
     assert not ep.obs[ENV_STATE][:, pads].any()
