@@ -34,8 +34,8 @@ CASES = ("lerobot_docs_loop", "demokit_lerobot", "demokit_lerobot_w2", "zarr_dir
 
 def make_input(work: Path, n_episodes: int, n_replay: int) -> Path:
     """A state-obs PickCube file of ``n_episodes`` episodes (``n_replay`` replayed ones, tiled)."""
-    from demokit.converters.maniskill import ManiSkillWriter
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.write import ManiSkillWriter
 
     small = work / "replay" / "trajectory.h5"
     small.parent.mkdir(parents=True)
@@ -60,7 +60,7 @@ def _packed(path: Path):
     """The frames both LeRobot paths write (read + packed by the same code)."""
     from demokit.export.inputs import resolve_layout
     from demokit.formats.export_frames import episode_frames, task_text
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
 
     src = ManiSkillSource(path)
     layout = resolve_layout([src.env_id], src.control_mode)
@@ -137,8 +137,9 @@ def case_demokit_zarr(path: Path, out: Path) -> int:
 # what each case imports before its clock starts (both sides of a comparison import the same stack)
 IMPORTS = {
     "lerobot": ["torch", "lerobot.datasets.lerobot_dataset", "lerobot.datasets.aggregate", "demokit.export",
-                "demokit.converters.lerobot", "demokit.sources.maniskill"],
-    "zarr": ["zarr", "numcodecs", "demokit.export", "demokit.formats.zarr.write", "demokit.sources.maniskill"],
+                "demokit.converters.lerobot", "demokit.formats.maniskill.read"],
+    "zarr": ["zarr", "numcodecs", "demokit.export", "demokit.formats.zarr.write",
+             "demokit.formats.maniskill.read"],
 }  # fmt: skip
 
 

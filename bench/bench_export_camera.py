@@ -44,8 +44,8 @@ _TIMED = (
 
 
 def make_input(work: Path, n: int) -> Path:
-    from demokit.converters.maniskill import ManiSkillWriter
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.write import ManiSkillWriter
 
     small = work / "trajectory.h5"
     with ManiSkillSource(FIXTURE) as src, ManiSkillWriter(small, src.env_info, "bench", "subset") as w:
@@ -87,7 +87,7 @@ def main() -> None:
             keep = Path(a.keep_input) if a.keep_input else work
             keep.mkdir(parents=True, exist_ok=True)
             src = make_input(keep, a.episodes)
-        from demokit.sources.maniskill import ManiSkillSource
+        from demokit.formats.maniskill.read import ManiSkillSource
 
         with ManiSkillSource(src) as s:
             a.episodes = len(s)

@@ -65,7 +65,7 @@ def _same(a: Path, b: Path, files=DATA) -> bool:
 
 
 def _subset(dst: Path, count: int) -> Path:
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
     from demokit.splits.files import copy_episodes
 
     dst.mkdir(parents=True, exist_ok=True)

@@ -51,7 +51,7 @@ def _run(cmd: list[str], cwd: Path, label: str = "") -> tuple[float, str]:
 def _subset(src: Path, dst: Path, count: int) -> Path:
     """The first ``count`` episodes of the fixture as a file of their own (so both tools read the same file)."""
     sys.path.insert(0, str(REPO))
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
     from demokit.splits.files import copy_episodes
 
     dst.mkdir(parents=True, exist_ok=True)

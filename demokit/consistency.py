@@ -1,7 +1,8 @@
 """The header of a ManiSkill file against ManiSkill and against its own data: the one file-level check every
-command runs before it trusts a file (``demokit validate``, and every reader through ``demokit.validation``:
-subsample, merge, export, replay, info, audit, viz, card...). A file that passes it can still have damaged
-episodes (``demokit.schema`` checks each one read); a file that fails it lies about what it holds.
+command runs before it trusts a file (``demokit validate``, and every reader through
+``demokit.formats.maniskill.validate``: subsample, merge, export, replay, info, audit, viz, card...). A file that
+passes it can still have damaged episodes (``demokit.schema`` checks each one read); a file that fails it lies
+about what it holds.
 
 The ``.json`` alone:
 

@@ -25,8 +25,8 @@ from urllib.parse import urlparse
 
 from demokit.atomic import atomic_dir
 from demokit.errors import BadInput, Unavailable
+from demokit.formats.maniskill.demo_folder import find_demos, maniskill_demo_root
 from demokit.outguard import releases_claims
-from demokit.sources.demo_folder import find_demos, maniskill_demo_root
 
 TIMEOUT_S = 30.0  # per network operation (connect, each read)
 _DOWNLOAD = ".download"  # inside the temporary folder: the archive and its unpacked tree

@@ -1,7 +1,7 @@
 """The format registry: which reader opens a dataset path, and the checks of any dataset through it.
 
 Each format registers a detector (``formats/<format>/detect.py``: told from the files alone) and an opener:
-ManiSkill files open through ``demokit.validation.open_consistent`` (the header fits ManiSkill, the ``.json``
+ManiSkill files open through ``demokit.formats.maniskill.validate.open_consistent`` (the header fits ManiSkill, the ``.json``
 and ``.h5`` agree), LeRobot and zarr exports through their readers in ``demokit.sources``. This module sits
 above both, so the readers never import the checks that read them.
 """
@@ -16,13 +16,13 @@ from demokit.errors import BadInput
 from demokit.formats.base import Source
 from demokit.formats.lerobot.detect import is_lerobot
 from demokit.formats.maniskill.detect import is_maniskill
+from demokit.formats.maniskill.validate import open_consistent, validate
 from demokit.formats.zarr.detect import is_zarr
 from demokit.formats.zarr.read import ZarrSource
 from demokit.integrity import manifest_problems
 from demokit.problem import Problem, raise_first
 from demokit.sources.lerobot import LeRobotSource, is_demokit_export, load_lerobot
 from demokit.sources.lerobot_checks import info_problem, lerobot_problems, missing_parts
-from demokit.validation import open_consistent, validate
 
 __all__ = ["check_dataset", "claimed", "export_format", "open_source", "register_source", "validate_dataset"]
 
@@ -69,7 +69,7 @@ register_source("zarr", is_zarr, ZarrSource)
 
 
 def validate_dataset(path: Path | str, check_data: bool = True) -> list[Problem]:
-    """``validation.validate`` for any dataset demokit reads: a ManiSkill file, or a zarr or LeRobot export
+    """``maniskill.validate.validate`` for any dataset demokit reads: a ManiSkill file, or a zarr or LeRobot export
     (opened by its reader, which checks the store, then every episode read through the export's schema
     check)."""
     p = Path(path)

@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from demokit.formats.maniskill.validate import open_validated
 from demokit.lengths import LengthSummary, length_summary
 from demokit.seeds import duplicate_seeds
-from demokit.validation import open_validated
 
 
 def _steps(s: LengthSummary) -> dict[str, Any]:

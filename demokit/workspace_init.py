@@ -1,14 +1,14 @@
 """Creating a workspace: ``demokit.toml`` and the folder tree (``demokit init``, the pipeline), each source
-opened through ``demokit.validation`` and assigned to its task by its ``.json``'s env id."""
+opened through ``demokit.formats.maniskill.validate`` and assigned to its task by its ``.json``'s env id."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from demokit.errors import BadInput, OutputExists
+from demokit.formats.maniskill.validate import open_consistent
 from demokit.names import SUBDIRS, WORKSPACE_FILE
 from demokit.sim import check_env_id
-from demokit.validation import open_consistent
 from demokit.workspace import DEFAULTS, Workspace
 
 

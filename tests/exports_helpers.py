@@ -47,8 +47,8 @@ def state_replay(factory: pytest.TempPathFactory, env_id: str) -> Path:
 def with_short_episode(factory: pytest.TempPathFactory) -> Path:
     """The PickCube replay plus a third episode cut to SHORT steps (T+1 observations kept consistent)."""
     if "short" not in _MEMO:
-        from demokit.converters.maniskill import ManiSkillWriter
-        from demokit.sources.maniskill import ManiSkillSource
+        from demokit.formats.maniskill.read import ManiSkillSource
+        from demokit.formats.maniskill.write import ManiSkillWriter
 
         out = base(factory) / "short" / "trajectory.h5"
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -83,8 +83,8 @@ def cut_episode(ep, steps: int, episode_id: int | None = None):
 
 def cut_copy(src: Path, out: Path, steps: int) -> Path:
     """A copy of ``src`` with every episode cut to ``steps`` steps."""
-    from demokit.converters.maniskill import ManiSkillWriter
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.write import ManiSkillWriter
 
     out.parent.mkdir(parents=True, exist_ok=True)
     with ManiSkillSource(src) as s, ManiSkillWriter(out, s.env_info, "test", "episodes cut short") as w:

@@ -15,8 +15,8 @@ FIXTURE = {"PushCube-v1": PUSH, "PickCube-v1": PICK}
 
 def write_subset(src_path: Path, out_h5: Path, ids: list[int]) -> Path:
     """A small ManiSkill file holding some fixture episodes, written by demokit's writer."""
-    from demokit.converters.maniskill import ManiSkillWriter
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.write import ManiSkillWriter
 
     out_h5.parent.mkdir(parents=True, exist_ok=True)
     with (

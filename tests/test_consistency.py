@@ -177,7 +177,7 @@ def test_a_lying_header_is_refused_by_every_command(base, tmp_path, run_cli, lie
 def test_sound_files_pass_the_consistency_check(tmp_path):
     """The embedded demos of both tasks, and a seed at the top of the range, are consistent."""
     from demokit.consistency import consistency_problems
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
 
     for src_path in (PUSH, PICK):
         with ManiSkillSource(src_path) as src:
@@ -200,7 +200,7 @@ def test_state_names_come_from_the_env():
 def test_actions_just_past_the_bounds_are_accepted(tmp_path):
     """Planners and clipping leave actions on the bounds: a margin of 5% of each range is allowed."""
     from demokit.consistency import consistency_problems
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
 
     h5 = write_subset(PUSH, tmp_path / "t" / "trajectory.h5", [0, 1])
     relabelled_mode(h5)

@@ -12,9 +12,9 @@ import pytest
 from fixture_files import PICK, write_subset
 
 from demokit import filecache
+from demokit.formats.maniskill.read import ManiSkillSource
+from demokit.formats.maniskill.validate import agreement_problems
 from demokit.hashing import sha256_file
-from demokit.sources.maniskill import ManiSkillSource
-from demokit.validation import agreement_problems
 
 
 @pytest.fixture
@@ -95,7 +95,7 @@ def test_agreement_is_remembered_until_the_json_changes(tmp_path, cache):
 def test_structure_is_remembered_until_the_h5_changes(tmp_path, cache):
     import h5py
 
-    from demokit.validation import structural_problems
+    from demokit.formats.maniskill.validate import structural_problems
 
     h5 = write_subset(PICK, tmp_path / "t.h5", [0, 1, 2])
     with ManiSkillSource(h5) as src:

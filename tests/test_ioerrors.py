@@ -49,7 +49,7 @@ def test_an_error_that_is_no_io_error_is_left_alone(tmp_path):
 
 def test_the_cli_names_the_path_of_any_other_oserror(tmp_path, run_cli, monkeypatch):
     """An OSError outside any output's writing (here: reading the input) is one line naming its path."""
-    from demokit.sources import maniskill
+    from demokit.formats.maniskill import read as maniskill
 
     def fail(_path):
         raise OSError(errno.EIO, "Input/output error", str(tmp_path / "in.json"))

@@ -4,9 +4,9 @@ from fixture_files import FIXTURE
 
 from demokit.episode import iter_leaves, slice_tree
 from demokit.errors import BadInput
+from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.layout import ENV_STATE, PAD, STATE, Layout, layout_for, task_fields
 from demokit.sim import make_env
-from demokit.sources.maniskill import ManiSkillSource
 
 
 def _replayed_obs(env_id: str, episode_index: int, t: int):

@@ -24,8 +24,8 @@ def edit_copy(
     env_info_edit: Callable[[dict], None] | None = None,
 ) -> Path:
     """Copy episodes ``ids`` of ``src`` through demokit's reader and writer, editing them on the way."""
-    from demokit.converters.maniskill import ManiSkillWriter
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.write import ManiSkillWriter
 
     out_h5.parent.mkdir(parents=True, exist_ok=True)
     with ManiSkillSource(src) as s:

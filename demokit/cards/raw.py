@@ -20,8 +20,8 @@ PROVENANCE_UNKNOWN = (
 
 def raw_manifest(path: Path | str) -> Manifest:
     """The ``source`` manifest of a ManiSkill file, read from the file alone."""
+    from demokit.formats.maniskill.read import ManiSkillSource
     from demokit.seeds import duplicate_seeds
-    from demokit.sources.maniskill import ManiSkillSource
 
     with ManiSkillSource(path) as src:
         lengths = [int(n) for n in src.lengths()]

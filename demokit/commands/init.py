@@ -22,7 +22,7 @@ from demokit.workspace_init import init_workspace
 @force_option
 def command(root: str, envs: tuple[str, ...], sources: tuple[str, ...], force: bool) -> None:
     """Create a workspace at ROOT: demokit.toml and the folders demos/, splits/, exports/, ..."""
-    from demokit.sources.demo_folder import expand_source
+    from demokit.formats.maniskill.demo_folder import expand_source
 
     files = [f for spec in sources for f in expand_source(spec, envs)]
     ws = init_workspace(root, list(envs), files, force=force)

@@ -7,10 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from demokit.converters.maniskill import ManiSkillWriter
 from demokit.errors import BadInput
+from demokit.formats.maniskill.read import ManiSkillSource
+from demokit.formats.maniskill.write import ManiSkillWriter
 from demokit.names import trajectory_paths
-from demokit.sources.maniskill import ManiSkillSource
 
 
 def merge_chunks(

@@ -164,7 +164,7 @@ class _Outputs:
     """The run's output files: successes in ``tmp/trajectory.h5``, failures in ``tmp/failed/`` (keep_failed)."""
 
     def __init__(self, tmp: Path, cfg: WorkerConfig, params: GenerationParams) -> None:
-        from demokit.converters.maniskill import ManiSkillWriter
+        from demokit.formats.maniskill.write import ManiSkillWriter
 
         env_info = env_info_for(cfg)
         h5_path, _ = trajectory_paths(tmp)

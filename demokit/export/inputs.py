@@ -14,8 +14,8 @@ from demokit.layout import ALIGNMENTS, Layout, layout_for
 
 def open_sources(paths: Sequence[Path | str]) -> list:
     """The inputs as checked ManiSkill sources with observations (BadInput otherwise)."""
-    from demokit.sources.maniskill import ManiSkillSource
-    from demokit.validation import open_checked
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.validate import open_checked
 
     out = []
     for p in paths:
@@ -53,7 +53,7 @@ def resolve_layout(
     own: dict | None = None,
 ) -> Layout:
     """The export's layout: a layout file, the union of ``pad_to``, or the sources' own tasks (``own``:
-    the fields each input env's files hold, ``sources.obs_fields.file_task_fields``)."""
+    the fields each input env's files hold, ``formats.maniskill.obs_fields.file_task_fields``)."""
     if align not in ALIGNMENTS:
         raise BadInput(f"unknown alignment {align!r}: choose one of {', '.join(ALIGNMENTS)}")
     if layout is not None and pad_to:
@@ -98,8 +98,8 @@ def export_action_names(layout: Layout, control_mode: str) -> list[str]:
 
 def own_fields(sources: list) -> dict:
     """{env id: the state fields its input files hold} (any obs mode, exported as it is)."""
+    from demokit.formats.maniskill.obs_fields import file_task_fields
     from demokit.layout import task_fields
-    from demokit.sources.obs_fields import file_task_fields
 
     return file_task_fields(sources, task_fields)
 
@@ -107,7 +107,7 @@ def own_fields(sources: list) -> dict:
 def camera_shapes(sources: list) -> dict[str, tuple[int, ...]]:
     """Camera streams (``formats.export_frames.camera_names``: rgb, and ``<cam>_depth``) and per-step shapes,
     which every input must share (read from the first episode's headers)."""
-    from demokit.sources.obs_fields import source_contents
+    from demokit.formats.maniskill.obs_fields import source_contents
 
     shapes: dict[str, tuple[int, ...]] | None = None
     for src in sources:

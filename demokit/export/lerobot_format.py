@@ -49,7 +49,7 @@ def _write_lerobot_shard(job: _ShardJob) -> int:
     from demokit.converters.lerobot import VIDEO_CODEC, LeRobotWriter
     from demokit.converters.video_prefetch import VideoPrefetch
     from demokit.formats.export_frames import is_depth
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
 
     layout = Layout.from_dict(job.layout)
     if Path(job.root).exists():  # a retried shard (its worker died): LeRobot writes a new root

@@ -138,7 +138,7 @@ def is_depth(stream: str) -> bool:
 
 
 def camera_names(contents: Any) -> dict[str, tuple[int, ...]]:
-    """Camera streams of ``sources.obs_fields.ObsContents``: ``<cam>`` (rgb) and ``<cam>_depth``."""
+    """Camera streams of ``formats.maniskill.obs_fields.ObsContents``: ``<cam>`` (rgb) and ``<cam>_depth``."""
     out = dict(contents.rgb)
     out.update({cam + DEPTH_SUFFIX: shape for cam, shape in contents.depth.items()})
     return out

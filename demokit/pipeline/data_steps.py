@@ -20,8 +20,8 @@ from demokit.workspace import Workspace
 
 
 def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:
+    from demokit.formats.maniskill.validate import validate
     from demokit.summary import trajectory_info
-    from demokit.validation import validate
 
     demos = describe_workspace(ws)
     made, notes = [], [demos.line()] if demos.kind == "scripted" else []

@@ -38,7 +38,7 @@ class DemoSource:
 
 
 def _folder_source(kind: str, root: Path, flag: str) -> DemoSource:
-    from demokit.sources.demo_folder import PIPELINE_KIND, pipeline_demos
+    from demokit.formats.maniskill.demo_folder import PIPELINE_KIND, pipeline_demos
 
     files = pipeline_demos(root, TASKS)
     if files is None:
@@ -52,7 +52,7 @@ def choose_source(fixtures: Path | None, choice: str = "auto") -> DemoSource:
     else ManiSkill's demo folder when it holds every task, else none (scripted experts only).
 
     ``choice`` (SOURCE_CHOICES) forces one; a folder that exists but lacks a task's demos is BadInput."""
-    from demokit.sources.demo_folder import embedded_demo_root, maniskill_demo_root, pipeline_demos
+    from demokit.formats.maniskill.demo_folder import embedded_demo_root, maniskill_demo_root, pipeline_demos
 
     if choice not in SOURCE_CHOICES:
         raise BadInput(f"`source` {choice}: choose one of {', '.join(SOURCE_CHOICES)}")
@@ -83,7 +83,7 @@ def choose_source(fixtures: Path | None, choice: str = "auto") -> DemoSource:
 
 def describe_workspace(ws: Workspace) -> DemoSource:
     """The DemoSource a pipeline workspace was made from, read back from its configured sources."""
-    from demokit.sources.demo_folder import embedded_demo_root, maniskill_demo_root
+    from demokit.formats.maniskill.demo_folder import embedded_demo_root, maniskill_demo_root
 
     files = {env: Path(paths[0]) for env, paths in ws.sources.items() if paths}
     if not files:

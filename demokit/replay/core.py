@@ -23,11 +23,13 @@ from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
-from demokit.converters.maniskill import ManiSkillWriter
 from demokit.envmodes import check_modes
 from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
 from demokit.execution import LOCAL, ExecutorSpec, MapOptions, executor_for
+from demokit.formats.maniskill.read import ManiSkillSource
+from demokit.formats.maniskill.validate import open_checked
+from demokit.formats.maniskill.write import ManiSkillWriter
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest, file_entry, manifest_beside
 from demokit.manifest_types import ReplayManifest
@@ -36,9 +38,7 @@ from demokit.outguard import releases_claims
 from demokit.portable import write_manifest
 from demokit.progress import bar
 from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
-from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, output_entries
-from demokit.validation import open_checked
 
 SHARD_TARGET = 4  # shards per file (2 or 4 workers stay busy; each shard pays two env set-ups) ...
 SHARD_MAX = 32  # ... but never more episodes than this in one shard (load balance on long files)

@@ -6,8 +6,8 @@ import dataclasses
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.formats.maniskill.read import read_env_info, trajectory_pair
 from demokit.replay.core import ReplayOptions
-from demokit.sources.maniskill import read_env_info, trajectory_pair
 from demokit.workspace import Workspace, find_workspace
 
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.formats.maniskill.read import read_env_info, trajectory_pair
 from demokit.names import TRAJECTORY_STEM
-from demokit.sources.maniskill import read_env_info, trajectory_pair
 from demokit.workspace import Workspace, find_workspace
 
 

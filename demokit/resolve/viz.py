@@ -29,7 +29,7 @@ def _default_name(path: Path | str) -> str:
     name = dataset_name(path)
     p = Path(path)
     if p.suffix in (".h5", ".json"):
-        from demokit.sources.maniskill import read_env_info
+        from demokit.formats.maniskill.read import read_env_info
 
         env_id = read_env_info(p)["env_id"]
         if env_id not in name:

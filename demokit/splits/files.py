@@ -8,11 +8,11 @@ from typing import Any
 
 import h5py
 
-from demokit.converters.maniskill import ManiSkillWriter
 from demokit.episode import EpisodeRecord
+from demokit.formats.maniskill.read import ManiSkillSource
+from demokit.formats.maniskill.write import ManiSkillWriter
 from demokit.manifest import file_entry
 from demokit.names import trajectory_paths
-from demokit.sources.maniskill import ManiSkillSource
 
 
 def copy_episodes(
@@ -39,22 +39,22 @@ def open_for_copy(path: Path | str) -> ManiSkillSource:
 
     The header must fit ManiSkill and the data (``demokit.consistency``: what ``demokit validate`` checks of
     it, remembered per unchanged file) and the ``.json`` and ``.h5`` must list the same episodes with unique
-    ids (``validation.listing_problems``: group names only);
+    ids (``maniskill.validate.listing_problems``: group names only);
     ``check_selected`` then runs the schema check on each episode that is copied, and ``demokit validate``
     on them all. Episodes that are not copied cost nothing, so cutting 25 episodes from a 1,000-episode
     file reads 25 episodes, not 1,000.
     """
-    from demokit.validation import open_listed
+    from demokit.formats.maniskill.validate import open_listed
 
     return open_listed(path)
 
 
 def check_selected(src: ManiSkillSource, ids: Iterable[int]) -> None:
-    """Each episode to copy passes the schema check with its arrays read (``validation.episode_check``:
+    """Each episode to copy passes the schema check with its arrays read (``maniskill.validate.episode_check``:
     dtypes, shapes, lengths against its record, widths against the first episode, NaN/Inf); the first
     problem is raised as BadInput."""
+    from demokit.formats.maniskill.validate import sound_episodes_check
     from demokit.problem import raise_first
-    from demokit.validation import sound_episodes_check
 
     by_id = {r.episode_id: r for r in src.records}
     raise_first(sound_episodes_check(src, [by_id[i] for i in ids]))

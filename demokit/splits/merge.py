@@ -15,6 +15,7 @@ from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput
+from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.hashing import sha256_file
 from demokit.ioerrors import check_space
 from demokit.manifest import Manifest, manifest_beside
@@ -24,7 +25,6 @@ from demokit.outguard import releases_claims
 from demokit.portable import write_manifest
 from demokit.progress import progress
 from demokit.seeds import duplicate_seeds
-from demokit.sources.maniskill import ManiSkillSource
 from demokit.splits.files import check_selected, copy_episodes, copy_size, open_for_copy, output_entries
 
 MUST_MATCH = ("env_id", "control_mode", "obs_mode")

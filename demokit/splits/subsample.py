@@ -15,6 +15,7 @@ from typing import Any
 
 from demokit.atomic import atomic_dir
 from demokit.errors import BadInput
+from demokit.formats.maniskill.read import ManiSkillSource, trajectory_pair
 from demokit.hashing import sha256_file
 from demokit.ioerrors import check_space
 from demokit.manifest import Manifest, manifest_beside, stack_versions
@@ -23,7 +24,6 @@ from demokit.names import MANIFEST_FILE, split_dirname, val_dirname
 from demokit.outguard import guard_outputs, releases_claims
 from demokit.portable import write_manifest
 from demokit.progress import progress
-from demokit.sources.maniskill import ManiSkillSource, trajectory_pair
 from demokit.splits.files import check_selected, copy_episodes, copy_size, open_for_copy, output_entries
 from demokit.splits.plan import METHOD, Eligibility, SeedPlan, eligible, plan_seed
 

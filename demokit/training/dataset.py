@@ -60,7 +60,7 @@ def dataset_env_ids(m: Manifest | None) -> list[str]:
 
 def _input_env_info(m: Manifest | None) -> dict[str, Any]:
     """env_info of the first ManiSkill trajectory named as an input in the chain (when it still exists)."""
-    from demokit.sources.maniskill import read_env_info
+    from demokit.formats.maniskill.read import read_env_info
 
     for node in [m, *m.ancestors()] if m is not None else []:
         for entry in node.inputs:

@@ -62,7 +62,7 @@ def test_plan_reads_control_mode_seeds_and_limit_from_manifests(run, pick_export
 
 
 def test_eval_records_rollouts_that_validate_and_subsample(run_cli, run, tmp_path):
-    from demokit.validation import validate
+    from demokit.formats.maniskill.validate import validate
 
     rec = tmp_path / "rollouts"
     rc, out, err = run_cli(

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from demokit.evaluation import EvalConfig, evaluate_policy
 from demokit.evaluation.warm import WarmEvaluator
+from demokit.formats.maniskill.validate import validate
 from demokit.hashing import sha256_file
 from demokit.training import checkpoint_dirs
-from demokit.validation import validate
 
 
 def _cfg(policy, **kw) -> EvalConfig:

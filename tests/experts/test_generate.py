@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from demokit.experts.generation_params import GenerationRequest
+from demokit.formats.maniskill.validate import validate
 from demokit.hashing import sha256_file
 from demokit.manifest import Manifest
-from demokit.validation import validate
 
 ENV = "PushCube-v1"
 SEED = 3000

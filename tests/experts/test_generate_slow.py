@@ -14,7 +14,7 @@ import time
 import pytest
 from test_generate import ENV, SEED, N, _sha, push_gen  # noqa: F401  (module fixture)
 
-from demokit.validation import validate
+from demokit.formats.maniskill.validate import validate
 
 pytestmark = pytest.mark.slow
 

@@ -236,7 +236,7 @@ def test_ppo_spec_errors(push_cli_expert, tmp_path):
 
 def test_generate_rolls_out_ppo_expert(push_cli_expert, run_cli, tmp_path):
     """`demokit generate --expert ppo:DIR` records the (barely trained) expert; failures kept on request."""
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
 
     out = tmp_path / "gen"
     rc, _, err = run_cli(

@@ -27,12 +27,12 @@ from exports_helpers import (
 from demokit.errors import BadInput, OutputExists
 from demokit.export.plan import mixture_repeats
 from demokit.export.run import export_dataset
+from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.formats.zarr.read import ZarrSource
 from demokit.layout import ENV_STATE, STATE, Layout
 from demokit.manifest import Manifest
 from demokit.registry import open_source
 from demokit.sources.lerobot import LeRobotSource
-from demokit.sources.maniskill import ManiSkillSource
 
 
 def _lerobot(root: Path, **kw):

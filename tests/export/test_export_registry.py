@@ -8,9 +8,9 @@ from exports_helpers import state_replay
 from demokit.export.plan import ExportRequest
 from demokit.export.run import run_export
 from demokit.export.writers import EXTRA_WRITERS, WRITERS, writer_for
+from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.manifest import Manifest
 from demokit.manifest_types import ExportManifest, typed
-from demokit.sources.maniskill import ManiSkillSource
 
 
 def test_format_choices_are_the_registry():

@@ -21,8 +21,8 @@ EPISODES = 5
 
 def _five_episodes(src: Path, out: Path) -> Path:
     """The chain's 2 episodes copied to episodes 0-4 (ids and reset seeds renumbered)."""
-    from demokit.converters.maniskill import ManiSkillWriter
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.write import ManiSkillWriter
 
     out.parent.mkdir(parents=True)
     with ManiSkillSource(src) as s, ManiSkillWriter(out, s.env_info, "test", "five episodes") as w:

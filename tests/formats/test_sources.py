@@ -5,9 +5,9 @@ import sys
 import numpy as np
 from fixture_files import PICK, PUSH, write_subset
 
+from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.hashing import sha256_file
 from demokit.registry import open_source
-from demokit.sources.maniskill import ManiSkillSource
 
 
 def test_reader_yields_fixture_episodes_lazily():
@@ -40,7 +40,7 @@ def test_writer_round_trip_and_deterministic_bytes(tmp_path):
 
 
 def test_copy_from_equals_write(tmp_path):
-    from demokit.converters.maniskill import ManiSkillWriter
+    from demokit.formats.maniskill.write import ManiSkillWriter
 
     written = write_subset(PUSH, tmp_path / "w" / "trajectory.h5", [5, 6])
     copied = tmp_path / "c" / "trajectory.h5"

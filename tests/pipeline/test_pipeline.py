@@ -5,8 +5,8 @@ import tomllib
 
 from fixture_files import FIXTURES
 
+from demokit.formats.maniskill.validate import validate
 from demokit.registry import open_source
-from demokit.validation import validate
 
 
 def _trained_on(ws, env: str) -> str:

@@ -22,9 +22,9 @@ def _with_short(out_h5: Path, full: list[int], short: int, steps: int = 8) -> Pa
     replay of it cannot succeed: the cube has not moved yet)."""
     import dataclasses
 
-    from demokit.converters.maniskill import ManiSkillWriter
     from demokit.episode import slice_tree
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.write import ManiSkillWriter
 
     out_h5.parent.mkdir(parents=True)
     with ManiSkillSource(PUSH) as src, ManiSkillWriter(out_h5, src.env_info, "test", "short episode") as w:

@@ -197,7 +197,7 @@ def test_parse_int_list():
 def test_a_bad_record_is_refused_only_where_its_episode_is_copied(tmp_path):
     """subsample checks the length of each episode it copies (``demokit validate`` checks all): a .json
     record that disagrees with its .h5 blocks every subset holding it and no other."""
-    from demokit.validation import validate
+    from demokit.formats.maniskill.validate import validate
 
     src = write_subset(PUSH, tmp_path / "src" / "trajectory.h5", list(range(6)))
     order = subsample(src, tmp_path / "probe", SplitGrid.of(6, 0))[0].ids

@@ -10,9 +10,9 @@ from pathlib import Path
 
 from demokit.consistency import consistency_problems
 from demokit.episode import EpisodeRecord
+from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.problem import Problem, raise_first
 from demokit.schema import episode_problems
-from demokit.sources.maniskill import ManiSkillSource
 
 __all__ = ["Problem", "validate"]
 

@@ -12,9 +12,9 @@ import pytest
 from fixture_files import FIXTURES, PICK, PUSH, write_subset
 
 from demokit.errors import BadInput
+from demokit.formats.maniskill import demo_folder
+from demokit.formats.maniskill.demo_folder import embedded_demo_root, find_demos, maniskill_demo_root
 from demokit.pipeline import TASKS, choose_source
-from demokit.sources import demo_folder
-from demokit.sources.demo_folder import embedded_demo_root, find_demos, maniskill_demo_root
 
 
 def _demo_folder(root: Path, envs: dict[str, Path], kind: str = "motionplanning") -> Path:

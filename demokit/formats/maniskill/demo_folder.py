@@ -44,7 +44,7 @@ def maniskill_demo_root() -> Path:
 def embedded_demo_root() -> Path:
     """The repository's own ManiSkill demo folder (``demos/maniskill`` beside the ``demokit`` package):
     ManiSkill 3.0.1 motion-planning demos of PickCube-v1 and PushCube-v1, see ``demos/README.md``."""
-    return Path(__file__).resolve().parents[2] / "demos" / "maniskill"
+    return Path(__file__).resolve().parents[3] / "demos" / "maniskill"
 
 
 def _demo_file(folder: Path) -> Path | None:

@@ -14,10 +14,10 @@ import numpy as np
 
 from demokit.episode import ArrayTree, Episode, EpisodeRecord
 from demokit.errors import BadInput
+from demokit.formats.maniskill.header import TrajectoryHeader, parse_header
 from demokit.hashing import sha256_file
 from demokit.outpaths import shown
 from demokit.schema import FileSchema, Leaf, episode_problems, file_schema
-from demokit.sources.header import TrajectoryHeader, parse_header
 
 _STEP_FLAGS = ("success", "terminated", "truncated", "fail")
 
