@@ -71,8 +71,8 @@ def _packed(path: Path):
 def case_lerobot_docs_loop(path: Path, out: Path) -> int:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from demokit.converters.lerobot import lerobot_features
     from demokit.export.lerobot_format import quiet_datasets
+    from demokit.formats.lerobot.write import lerobot_features
 
     quiet_datasets()
     ds, frames = None, 0
@@ -137,7 +137,7 @@ def case_demokit_zarr(path: Path, out: Path) -> int:
 # what each case imports before its clock starts (both sides of a comparison import the same stack)
 IMPORTS = {
     "lerobot": ["torch", "lerobot.datasets.lerobot_dataset", "lerobot.datasets.aggregate", "demokit.export",
-                "demokit.converters.lerobot", "demokit.formats.maniskill.read"],
+                "demokit.formats.lerobot.write", "demokit.formats.maniskill.read"],
     "zarr": ["zarr", "numcodecs", "demokit.export", "demokit.formats.zarr.write",
              "demokit.formats.maniskill.read"],
 }  # fmt: skip
@@ -251,7 +251,7 @@ def write_report(runs: dict[int, list[dict]]) -> None:
         f"- Load average when the report was written: {', '.join(f'{x:.1f}' for x in os.getloadavg())} "
         f"(on {os.cpu_count()} cores).",
         "- Where the LeRobot time goes: `save_episode` per episode. demokit hands it whole-episode buffers and skips"
-        " three passes whose results never reach the files (`demokit.converters.lerobot.lean_save_episode`: the"
+        " three passes whose results never reach the files (`demokit.formats.lerobot.write.lean_save_episode`: the"
         " identity `embed_images` map, `datasets`' dill fingerprint of the one-episode buffer, a pandas task"
         " lookup per frame; tests/export/test_export.py compares every file with LeRobot's plain save). What is left is"
         " LeRobot's per-episode stats (quantile histograms, about half), `datasets` encoding and the"

@@ -14,15 +14,15 @@ from pathlib import Path
 
 from demokit.errors import BadInput
 from demokit.formats.base import Source
+from demokit.formats.lerobot.checks import info_problem, lerobot_problems, missing_parts
 from demokit.formats.lerobot.detect import is_lerobot
+from demokit.formats.lerobot.read import LeRobotSource, is_demokit_export, load_lerobot
 from demokit.formats.maniskill.detect import is_maniskill
 from demokit.formats.maniskill.validate import open_consistent, validate
 from demokit.formats.zarr.detect import is_zarr
 from demokit.formats.zarr.read import ZarrSource
 from demokit.integrity import manifest_problems
 from demokit.problem import Problem, raise_first
-from demokit.sources.lerobot import LeRobotSource, is_demokit_export, load_lerobot
-from demokit.sources.lerobot_checks import info_problem, lerobot_problems, missing_parts
 
 __all__ = ["check_dataset", "claimed", "export_format", "open_source", "register_source", "validate_dataset"]
 

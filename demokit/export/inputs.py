@@ -88,7 +88,7 @@ def export_action_names(layout: Layout, control_mode: str) -> list[str]:
     """What each action dimension of the layout commands (``ee.dx`` ... ``gripper``; ``pad`` past every
     task's own size), from the controller of the layout's widest task (demokit.audit.spec)."""
     from demokit.audit.spec import action_spec
-    from demokit.converters.lerobot import action_names
+    from demokit.formats.lerobot.write import action_names
 
     if not layout.action_dims:
         return []

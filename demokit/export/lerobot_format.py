@@ -19,7 +19,7 @@ STORE = "the export folder is the LeRobot dataset root"
 
 def write_lerobot(plan: ExportPlan, tmp: Path) -> WriteResult:
     """Write the dataset, its statistics (union stats replace LeRobot's own) and its train files."""
-    from demokit.converters.lerobot import sort_stats, write_stats
+    from demokit.formats.lerobot.write import sort_stats, write_stats
     from demokit.training.train_command import write_train_files
 
     _write_frames(plan, tmp)
@@ -46,9 +46,9 @@ class _ShardJob:
 def _write_lerobot_shard(job: _ShardJob) -> int:
     """Worker: write one LeRobot dataset from a slice of the plan (also used in-process). Camera videos are
     encoded ahead in a thread (``VideoPrefetch``), started before LeRobot is imported."""
-    from demokit.converters.lerobot import VIDEO_CODEC, LeRobotWriter
-    from demokit.converters.video_prefetch import VideoPrefetch
     from demokit.formats.export_frames import is_depth
+    from demokit.formats.lerobot.video_prefetch import VideoPrefetch
+    from demokit.formats.lerobot.write import VIDEO_CODEC, LeRobotWriter
     from demokit.formats.maniskill.read import ManiSkillSource
 
     layout = Layout.from_dict(job.layout)
@@ -152,7 +152,7 @@ def _write_frames(plan: ExportPlan, tmp: Path) -> None:
                 roots=[Path(j.root) for j in jobs],
                 aggr_root=tmp,
             )
-        from demokit.converters.lerobot import fix_index_stats
+        from demokit.formats.lerobot.write import fix_index_stats
 
         fix_index_stats(tmp)  # the shards' own numbering, as one writer would have written it
     finally:

@@ -59,7 +59,7 @@ def _camera_notes(plan: ExportPlan) -> dict[str, str]:
     """How the export stores its cameras and computes their statistics (the card repeats it)."""
     if not plan.cameras:
         return {}
-    from demokit.converters.video import STATS_NOTE
+    from demokit.formats.lerobot.video import STATS_NOTE
 
     lerobot = (
         "rgb as h264 video (LeRobot's encoder settings), depth as int16 parquet `observation.depth.<cam>`"

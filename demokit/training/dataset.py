@@ -155,7 +155,7 @@ def read_dataset(root: Path | str) -> DatasetFacts:
 
 def _episode_lengths(root: Path, repo_id: str) -> list[int]:
     """Per-episode frame counts from LeRobot's own metadata loader."""
-    from demokit.sources.lerobot_checks import missing_parts
+    from demokit.formats.lerobot.checks import missing_parts
 
     problem = missing_parts(root)
     if problem:

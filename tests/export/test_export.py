@@ -27,12 +27,12 @@ from exports_helpers import (
 from demokit.errors import BadInput, OutputExists
 from demokit.export.plan import mixture_repeats
 from demokit.export.run import export_dataset
+from demokit.formats.lerobot.read import LeRobotSource
 from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.formats.zarr.read import ZarrSource
 from demokit.layout import ENV_STATE, STATE, Layout
 from demokit.manifest import Manifest
 from demokit.registry import open_source
-from demokit.sources.lerobot import LeRobotSource
 
 
 def _lerobot(root: Path, **kw):
@@ -351,7 +351,7 @@ def test_lean_save_episode_writes_the_files_lerobots_plain_save_writes(tmp_path,
 
     import pyarrow.parquet as pq
 
-    import demokit.converters.lerobot as lr
+    import demokit.formats.lerobot.write as lr
     from demokit.formats.export_frames import Frames
     from demokit.layout import layout_for
 

@@ -8,9 +8,9 @@ from exports_helpers import base, replay
 from fixture_files import FIXTURE, write_subset
 
 from demokit.export.run import export_dataset
+from demokit.formats.lerobot.read import LeRobotSource
 from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.formats.zarr.read import ZarrSource
-from demokit.sources.lerobot import LeRobotSource
 
 CAM = "observation.images.base_camera"
 

@@ -15,7 +15,7 @@ import pytest
 from exports_helpers import CONTROL_MODE, base, state_replay
 from fixture_files import FIXTURE, write_subset
 
-from demokit.converters.video import image_stats
+from demokit.formats.lerobot.video import image_stats
 from demokit.formats.maniskill.obs_fields import obs_contents, ordered_fields
 from demokit.layout import ENV_STATE, STATE, Field, TaskFields
 from demokit.schema import Leaf
@@ -120,9 +120,9 @@ def test_each_obs_mode_exports_as_it_is(replayed, tmp_path, mode):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from demokit.export.run import export_dataset
+    from demokit.formats.lerobot.read import LeRobotSource
     from demokit.formats.maniskill.read import ManiSkillSource
     from demokit.formats.zarr.read import ZarrSource
-    from demokit.sources.lerobot import LeRobotSource
 
     path = replayed(mode)
     with ManiSkillSource(path) as src:

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from demokit.converters.lerobot import video_streams
-from demokit.converters.video import Encoded, encode_episode
 from demokit.formats.export_frames import Frames, is_depth
+from demokit.formats.lerobot.video import Encoded, encode_episode
+from demokit.formats.lerobot.write import video_streams
 
 _DONE = object()
 MAX_HELD_BYTES = 256 * 2**20

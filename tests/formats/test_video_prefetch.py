@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demokit.converters.video import CRF, GOP, H264_OPTIONS, image_stats
-from demokit.converters.video_appends import HOLD
-from demokit.converters.video_prefetch import VideoPrefetch, held_bytes, without_video_pixels
 from demokit.formats.export_frames import ACTION, DONE, REWARD, SUCCESS, Frames
+from demokit.formats.lerobot.video import CRF, GOP, H264_OPTIONS, image_stats
+from demokit.formats.lerobot.video_appends import HOLD
+from demokit.formats.lerobot.video_prefetch import VideoPrefetch, held_bytes, without_video_pixels
 from demokit.layout import ENV_STATE, STATE, Field, Layout, TaskFields
 
 
@@ -92,7 +92,7 @@ def _digest(root: Path) -> dict[str, str]:
 
 
 def test_prefetched_videos_give_the_bytes_of_encoding_inside_save_episode(tmp_path):
-    from demokit.converters.lerobot import VIDEO_CODEC, LeRobotWriter
+    from demokit.formats.lerobot.write import VIDEO_CODEC, LeRobotWriter
 
     toy = TaskFields("Toy-v1", (Field("agent/qpos", 2), Field("extra/e", 1)))
     layout = Layout.build([toy], "fields", {"Toy-v1": 1})
@@ -127,7 +127,7 @@ def _packets(mp4: Path) -> list[tuple]:
 def test_deferred_appends_give_the_packets_and_files_of_appending_episode_by_episode(tmp_path, monkeypatch):
     """Each video file concatenated once at the end holds what LeRobot's per-episode appends give: the same
     packets; every other file (parquet, meta, stats) byte for byte."""
-    from demokit.converters.lerobot import LeRobotWriter
+    from demokit.formats.lerobot.write import LeRobotWriter
 
     layout = Layout.build(
         [TaskFields("Toy-v1", (Field("agent/qpos", 2), Field("extra/e", 1)))], "fields", {"Toy-v1": 1}
@@ -136,7 +136,7 @@ def test_deferred_appends_give_the_packets_and_files_of_appending_episode_by_epi
     roots = {}
     for name in ("deferred", "per-episode"):
         if name == "per-episode":  # no DeferredAppends: LeRobot's own append per episode
-            monkeypatch.setattr("demokit.converters.video_appends.DeferredAppends", lambda root: None)
+            monkeypatch.setattr("demokit.formats.lerobot.video_appends.DeferredAppends", lambda root: None)
         root = roots[name] = tmp_path / name
         with LeRobotWriter(root, f"t/{name}", 20, layout, {"cam": (16, 16, 3)}) as w:
             assert (w.appends is None) == (name == "per-episode")

@@ -20,9 +20,9 @@ from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.formats.export_frames import ACTION, DEPTH_PREFIX, DONE, IMAGE_PREFIX, REWARD, SUCCESS
 from demokit.formats.export_read import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
+from demokit.formats.lerobot.checks import info_problem, missing_parts
 from demokit.formats.lerobot.detect import is_lerobot
 from demokit.layout import ENV_STATE, STATE
-from demokit.sources.lerobot_checks import info_problem, missing_parts
 
 # LeRobot's loader (through ``datasets`` and tqdm's thread_map) is not safe in two threads at once: tqdm's
 # ``ensure_lock`` deletes the class-wide lock one thread made while another still uses it ("type object
@@ -59,7 +59,7 @@ def load_lerobot(root: Path, repo_id: str | None = None):
 
 def is_demokit_export(root: Path) -> bool:
     """A LeRobot folder with the features demokit writes (state, environment state, action)."""
-    from demokit.sources.lerobot_checks import read_info
+    from demokit.formats.lerobot.checks import read_info
 
     info = read_info(root)
     return isinstance(info, dict) and isinstance(info.get("features"), dict) and all(

@@ -1,7 +1,7 @@
 """Write export frames into a LeRobot v3.0 dataset through LeRobot's own API.
 
 ``LeRobotDataset.create`` makes the dataset; every episode is handed to ``save_episode`` as one
-whole-array episode buffer (no per-frame Python): camera frames go to ``converters.video``'s encoder, which
+whole-array episode buffer (no per-frame Python): camera frames go to ``video``'s encoder, which
 ``save_episode`` asks for each camera's video and statistics; depth (int16 millimetres, as ManiSkill stores
 it) is a parquet feature ``observation.depth.<cam>`` (lossless; LeRobot's per-pixel statistics).
 ``finalize()`` always runs, also on error.
@@ -196,8 +196,8 @@ class LeRobotWriter:
         )
         self.encoder = self.appends = None
         if self.has_video:
-            from demokit.converters.video import EpisodeVideoEncoder
-            from demokit.converters.video_appends import DeferredAppends
+            from demokit.formats.lerobot.video import EpisodeVideoEncoder
+            from demokit.formats.lerobot.video_appends import DeferredAppends
 
             self.appends = DeferredAppends(self.root)
 
@@ -208,7 +208,7 @@ class LeRobotWriter:
         self.frames = 0
 
     def write(self, frames: Frames, encoded: dict | None = None) -> None:
-        """One episode; ``encoded``: its camera videos already encoded (``converters.video_prefetch``)."""
+        """One episode; ``encoded``: its camera videos already encoded (``video_prefetch``)."""
         import warnings
 
         with warnings.catch_warnings(), lean_save_episode(self.dataset, self.features, self.appends):

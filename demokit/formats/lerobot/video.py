@@ -27,7 +27,7 @@ import numpy as np
 
 QUANTILES = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}
 GOP, CRF, PIX_FMT = 2, 30, "yuv420p"  # what LeRobotDataset.create gives its StreamingVideoEncoder
-# LeRobot's _get_codec_options("h264", GOP, CRF) (tests/converters/test_video_prefetch.py checks they agree):
+# LeRobot's _get_codec_options("h264", GOP, CRF) (tests/formats/test_video_prefetch.py checks they agree):
 # known here so that encoding can start before LeRobot (torch, torchvision) has been imported
 H264_OPTIONS = {"g": str(GOP), "crf": str(CRF)}
 # demokit's own choice on top (LeRobot leaves x264 at its defaults: preset medium, threads by core count):
