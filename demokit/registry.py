@@ -1,19 +1,20 @@
-"""The format registry: which reader opens a dataset path, and the checks of any dataset through it.
+"""The registry of formats: which reader opens a dataset path, and the checks of any dataset through it.
 
-Each format registers a detector (``formats/<format>/detect.py``: told from the files alone) and an opener:
-ManiSkill files open through ``demokit.formats.maniskill.validate.open_consistent`` (the header fits ManiSkill, the ``.json``
-and ``.h5`` agree), LeRobot and zarr exports through their readers in ``demokit.sources``. This module sits
-above both, so the readers never import the checks that read them.
+``FORMATS`` lists each format (``formats.base.Format``) as its folder ``formats/<name>/`` makes it: a detector
+(``detect.py``: told from the files alone) and an opener. ManiSkill files open through
+``formats.maniskill.validate.open_consistent`` (the header fits ManiSkill, the ``.json`` and ``.h5`` agree),
+LeRobot and zarr exports through their readers (``formats/<name>/read.py``). This module sits above the
+formats, so the readers never import the checks that read them. A format's export writer is
+``demokit.export.writers``'s (it works from the export's plan, above this module).
 """
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable
 from pathlib import Path
 
 from demokit.errors import BadInput
-from demokit.formats.base import Source
+from demokit.formats.base import Format, Source
 from demokit.formats.lerobot.checks import info_problem, lerobot_problems, missing_parts
 from demokit.formats.lerobot.detect import is_lerobot
 from demokit.formats.lerobot.read import LeRobotSource, is_demokit_export, load_lerobot
@@ -24,14 +25,14 @@ from demokit.formats.zarr.read import ZarrSource
 from demokit.integrity import manifest_problems
 from demokit.problem import Problem, raise_first
 
-__all__ = ["check_dataset", "claimed", "export_format", "open_source", "register_source", "validate_dataset"]
+__all__ = ["FORMATS", "check_dataset", "claimed", "export_format", "open_source", "validate_dataset"]
 
-# format -> (detector, opener); a new format registers here.
-_SOURCES: dict[str, tuple[Callable[[Path], bool], Callable[[Path], Source]]] = {}
-
-
-def register_source(fmt: str, detect: Callable[[Path], bool], opener: Callable[[Path], Source]) -> None:
-    _SOURCES[fmt] = (detect, opener)
+# the formats, in the order their detectors are asked; a new format: its folder and one line here
+FORMATS: tuple[Format, ...] = (
+    Format("maniskill", is_maniskill, open_consistent),
+    Format("lerobot", is_lerobot, LeRobotSource),
+    Format("zarr", is_zarr, ZarrSource),
+)
 
 
 def export_format(path: Path | str) -> str | None:
@@ -43,7 +44,7 @@ def export_format(path: Path | str) -> str | None:
 def claimed(path: Path | str) -> bool:
     """Whether a format reads ``path`` (it exists and a detector claims it)."""
     p = Path(path)
-    return p.exists() and any(detect(p) for detect, _ in _SOURCES.values())
+    return p.exists() and any(f.detect(p) for f in FORMATS)
 
 
 def open_source(path: Path | str) -> Source:
@@ -53,25 +54,20 @@ def open_source(path: Path | str) -> Source:
     p = Path(path)
     if not p.exists() and not p.with_suffix(".h5").exists():
         raise BadInput(f"{p}: no such file or directory")
-    for fmt, (detect, opener) in _SOURCES.items():
-        if detect(p):
-            if fmt != "maniskill":  # an export demokit wrote is read only as it was written
+    for f in FORMATS:
+        if f.detect(p):
+            if f.name != "maniskill":  # an export demokit wrote is read only as it was written
                 raise_first(manifest_problems(p)[0])
-            return opener(p)
+            return f.open(p)
     raise BadInput(
         f"{p}: not a dataset demokit can read (ManiSkill .h5/.json, LeRobot export or zarr export)"
     )
 
 
-register_source("maniskill", is_maniskill, open_consistent)
-register_source("lerobot", is_lerobot, LeRobotSource)
-register_source("zarr", is_zarr, ZarrSource)
-
-
 def validate_dataset(path: Path | str, check_data: bool = True) -> list[Problem]:
-    """``maniskill.validate.validate`` for any dataset demokit reads: a ManiSkill file, or a zarr or LeRobot export
-    (opened by its reader, which checks the store, then every episode read through the export's schema
-    check)."""
+    """``formats.maniskill.validate.validate`` for any dataset demokit reads: a ManiSkill file, or a zarr or
+    LeRobot export (opened by its reader, which checks the store, then every episode read through the export's
+    schema check)."""
     p = Path(path)
     fmt = export_format(p)
     if fmt is None:

@@ -1,9 +1,12 @@
-"""What every format's reader offers (``Source``): each format's folder (``formats/<format>/``) holds its
-detector (``detect``), reader (``read``) and writer (``write``)."""
+"""What every format's reader offers (``Source``), and what the registry (``demokit.registry.FORMATS``) knows
+of a format (``Format``): each format's folder (``formats/<name>/``) holds its detector (``detect``), reader
+(``read``) and writer (``write``)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import dataclasses
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -36,3 +39,12 @@ class Source(Protocol):
     def __enter__(self) -> Source: ...
 
     def __exit__(self, *exc: object) -> None: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class Format:
+    """A format in the registry: its name, its detector (told from the files alone) and its opener."""
+
+    name: str
+    detect: Callable[[Path], bool]
+    open: Callable[[Path], Source]
