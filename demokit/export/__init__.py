@@ -6,8 +6,9 @@ which ``writers.WRITERS[fmt](plan, tmp)`` writes into an atomic temporary siblin
 the writer's result make the ``ExportManifest`` (``record``), and the folder is renamed into place.
 ``export_workspace`` does the same per split of a workspace, with one layout and union statistics.
 
-Modules: ``inputs`` (sources, env facts, layout, cameras, union stats), ``plan``, ``writers`` (the
-registry), ``lerobot_format``, ``zarr_format``, ``maniskill_format``, ``record`` (the manifest), ``run``
-(``export_dataset``, ``export_workspace``). Callers import from the module (this package hands on nothing,
+Modules: ``inputs`` (sources, env facts, layout, cameras, union stats), ``norm_stats`` (the statistics),
+``plan``, ``writers`` (the registry of writers), ``lerobot_format``, ``zarr_format``, ``maniskill_format`` (each
+through its format's ``formats/<name>/write.py``), ``record`` (the manifest), ``run`` (``export_dataset``,
+``export_workspace``). Callers import from the module (this package hands on nothing,
 so ``demokit export --help`` and the registry stay cheap).
 """

@@ -1,4 +1,4 @@
-"""Whether a path is a ManiSkill trajectory, told from its name alone (no file opened)."""
+"""Whether a path is a ManiSkill trajectory, told from the path alone (no file opened)."""
 
 from __future__ import annotations
 
