@@ -34,8 +34,8 @@ CASES = ("lerobot_docs_loop", "demokit_lerobot", "demokit_lerobot_w2", "zarr_dir
 
 def make_input(work: Path, n_episodes: int, n_replay: int) -> Path:
     """A state-obs PickCube file of ``n_episodes`` episodes (``n_replay`` replayed ones, tiled)."""
-    from demokit.converters.maniskill import ManiSkillWriter
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.write import ManiSkillWriter
 
     small = work / "replay" / "trajectory.h5"
     small.parent.mkdir(parents=True)
@@ -58,9 +58,9 @@ def make_input(work: Path, n_episodes: int, n_replay: int) -> Path:
 
 def _packed(path: Path):
     """The frames both LeRobot paths write (read + packed by the same code)."""
-    from demokit.converters.frames import episode_frames, task_text
     from demokit.export.inputs import resolve_layout
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.export_frames import episode_frames, task_text
+    from demokit.formats.maniskill.read import ManiSkillSource
 
     src = ManiSkillSource(path)
     layout = resolve_layout([src.env_id], src.control_mode)
@@ -71,8 +71,8 @@ def _packed(path: Path):
 def case_lerobot_docs_loop(path: Path, out: Path) -> int:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from demokit.converters.lerobot import lerobot_features
     from demokit.export.lerobot_format import quiet_datasets
+    from demokit.formats.lerobot.write import lerobot_features
 
     quiet_datasets()
     ds, frames = None, 0
@@ -106,7 +106,7 @@ def case_zarr_direct(path: Path, out: Path) -> int:
     import numpy as np
     import zarr
 
-    from demokit.converters.zarr_store import compressor, time_chunks
+    from demokit.formats.zarr.write import compressor, time_chunks
 
     parts: dict[str, list] = {"state": [], "action": [], "reward": [], "done": [], "success": []}
     ends = []
@@ -137,8 +137,9 @@ def case_demokit_zarr(path: Path, out: Path) -> int:
 # what each case imports before its clock starts (both sides of a comparison import the same stack)
 IMPORTS = {
     "lerobot": ["torch", "lerobot.datasets.lerobot_dataset", "lerobot.datasets.aggregate", "demokit.export",
-                "demokit.converters.lerobot", "demokit.sources.maniskill"],
-    "zarr": ["zarr", "numcodecs", "demokit.export", "demokit.converters.zarr_store", "demokit.sources.maniskill"],
+                "demokit.formats.lerobot.write", "demokit.formats.maniskill.read"],
+    "zarr": ["zarr", "numcodecs", "demokit.export", "demokit.formats.zarr.write",
+             "demokit.formats.maniskill.read"],
 }  # fmt: skip
 
 
@@ -250,7 +251,7 @@ def write_report(runs: dict[int, list[dict]]) -> None:
         f"- Load average when the report was written: {', '.join(f'{x:.1f}' for x in os.getloadavg())} "
         f"(on {os.cpu_count()} cores).",
         "- Where the LeRobot time goes: `save_episode` per episode. demokit hands it whole-episode buffers and skips"
-        " three passes whose results never reach the files (`demokit.converters.lerobot.lean_save_episode`: the"
+        " three passes whose results never reach the files (`demokit.formats.lerobot.write.lean_save_episode`: the"
         " identity `embed_images` map, `datasets`' dill fingerprint of the one-episode buffer, a pandas task"
         " lookup per frame; tests/export/test_export.py compares every file with LeRobot's plain save). What is left is"
         " LeRobot's per-episode stats (quantile histograms, about half), `datasets` encoding and the"

@@ -65,8 +65,8 @@ def _same(a: Path, b: Path, files=DATA) -> bool:
 
 
 def _subset(dst: Path, count: int) -> Path:
-    from demokit.sources.maniskill import ManiSkillSource
-    from demokit.splits.files import copy_episodes
+    from demokit.formats.maniskill.episode_copy import copy_episodes
+    from demokit.formats.maniskill.read import ManiSkillSource
 
     dst.mkdir(parents=True, exist_ok=True)
     with ManiSkillSource(PUSH) as s:

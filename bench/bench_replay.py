@@ -51,8 +51,8 @@ def _run(cmd: list[str], cwd: Path, label: str = "") -> tuple[float, str]:
 def _subset(src: Path, dst: Path, count: int) -> Path:
     """The first ``count`` episodes of the fixture as a file of their own (so both tools read the same file)."""
     sys.path.insert(0, str(REPO))
-    from demokit.sources.maniskill import ManiSkillSource
-    from demokit.splits.files import copy_episodes
+    from demokit.formats.maniskill.episode_copy import copy_episodes
+    from demokit.formats.maniskill.read import ManiSkillSource
 
     dst.mkdir(parents=True, exist_ok=True)
     with ManiSkillSource(src) as s:

@@ -6,16 +6,16 @@ from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 
-from demokit.converters.frames import camera_names, episode_frames
-from demokit.converters.stats import StatsAccumulator
 from demokit.errors import BadInput
+from demokit.export.norm_stats import StatsAccumulator
+from demokit.formats.export_frames import camera_names, episode_frames
 from demokit.layout import ALIGNMENTS, Layout, layout_for
 
 
 def open_sources(paths: Sequence[Path | str]) -> list:
     """The inputs as checked ManiSkill sources with observations (BadInput otherwise)."""
-    from demokit.sources.maniskill import ManiSkillSource
-    from demokit.validation import open_checked
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.validate import open_checked
 
     out = []
     for p in paths:
@@ -53,7 +53,7 @@ def resolve_layout(
     own: dict | None = None,
 ) -> Layout:
     """The export's layout: a layout file, the union of ``pad_to``, or the sources' own tasks (``own``:
-    the fields each input env's files hold, ``sources.obs_fields.file_task_fields``)."""
+    the fields each input env's files hold, ``formats.maniskill.obs_fields.file_task_fields``)."""
     if align not in ALIGNMENTS:
         raise BadInput(f"unknown alignment {align!r}: choose one of {', '.join(ALIGNMENTS)}")
     if layout is not None and pad_to:
@@ -88,7 +88,7 @@ def export_action_names(layout: Layout, control_mode: str) -> list[str]:
     """What each action dimension of the layout commands (``ee.dx`` ... ``gripper``; ``pad`` past every
     task's own size), from the controller of the layout's widest task (demokit.audit.spec)."""
     from demokit.audit.spec import action_spec
-    from demokit.converters.lerobot import action_names
+    from demokit.formats.lerobot.write import action_names
 
     if not layout.action_dims:
         return []
@@ -98,16 +98,16 @@ def export_action_names(layout: Layout, control_mode: str) -> list[str]:
 
 def own_fields(sources: list) -> dict:
     """{env id: the state fields its input files hold} (any obs mode, exported as it is)."""
+    from demokit.formats.maniskill.obs_fields import file_task_fields
     from demokit.layout import task_fields
-    from demokit.sources.obs_fields import file_task_fields
 
     return file_task_fields(sources, task_fields)
 
 
 def camera_shapes(sources: list) -> dict[str, tuple[int, ...]]:
-    """Camera streams (``converters.frames.camera_names``: rgb, and ``<cam>_depth``) and per-step shapes,
+    """Camera streams (``formats.export_frames.camera_names``: rgb, and ``<cam>_depth``) and per-step shapes,
     which every input must share (read from the first episode's headers)."""
-    from demokit.sources.obs_fields import source_contents
+    from demokit.formats.maniskill.obs_fields import source_contents
 
     shapes: dict[str, tuple[int, ...]] | None = None
     for src in sources:

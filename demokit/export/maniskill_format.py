@@ -14,7 +14,7 @@ STORE = "the export folder holds a ManiSkill trajectory (trajectory.h5 + traject
 
 def write_maniskill(plan: ExportPlan, tmp: Path) -> WriteResult:
     """Copy the plan's episodes into ``tmp/trajectory.{h5,json}`` (one env: a ManiSkill file has one)."""
-    from demokit.splits.files import copy_episodes
+    from demokit.formats.maniskill.episode_copy import copy_episodes
 
     envs = sorted({s.env_id for s in plan.sources})
     if len(envs) > 1:

@@ -15,11 +15,11 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from demokit.converters.maniskill import ManiSkillWriter
 from demokit.episode import EpisodeRecord
+from demokit.formats.maniskill.read import ManiSkillSource
+from demokit.formats.maniskill.write import ManiSkillWriter
 from demokit.replay.ledger import Attempt, LedgerRow, deviation
 from demokit.replay.worker import ShardResult
-from demokit.sources.maniskill import ManiSkillSource
 
 FIRST_TRY = "actions"  # an attempt that replays the recorded actions (ManiSkill's default replay)
 

@@ -224,7 +224,7 @@ def test_a_first_try_failure_recovered_on_retry_keeps_source_order(tmp_path, mon
     """Source episode 0's first try marked failed (ManiSkill's own record of it edited, in process): the
     retry with use_first_env_state converts it, and the output holds it first, the retry's episode."""
     import demokit.replay.core as core
-    from demokit.sources.maniskill import ManiSkillSource
+    from demokit.formats.maniskill.read import ManiSkillSource
 
     real = core.replay_shard
 

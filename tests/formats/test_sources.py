@@ -5,9 +5,9 @@ import sys
 import numpy as np
 from fixture_files import PICK, PUSH, write_subset
 
+from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.hashing import sha256_file
 from demokit.registry import open_source
-from demokit.sources.maniskill import ManiSkillSource
 
 
 def test_reader_yields_fixture_episodes_lazily():
@@ -40,7 +40,7 @@ def test_writer_round_trip_and_deterministic_bytes(tmp_path):
 
 
 def test_copy_from_equals_write(tmp_path):
-    from demokit.converters.maniskill import ManiSkillWriter
+    from demokit.formats.maniskill.write import ManiSkillWriter
 
     written = write_subset(PUSH, tmp_path / "w" / "trajectory.h5", [5, 6])
     copied = tmp_path / "c" / "trajectory.h5"
@@ -83,8 +83,8 @@ def test_demokit_written_subset_replays_in_maniskill(tmp_path):
 
 def test_one_format_detector_for_every_path(tmp_path):
     """Formats are told from files alone; a folder neither format claims is None."""
-    from demokit.sources import export_format
-    from demokit.sources.formats import is_maniskill
+    from demokit.formats.maniskill.detect import is_maniskill
+    from demokit.registry import export_format
 
     lerobot, zarr, neither = tmp_path / "l", tmp_path / "z", tmp_path / "n"
     (lerobot / "meta").mkdir(parents=True)
@@ -98,7 +98,7 @@ def test_one_format_detector_for_every_path(tmp_path):
 
 
 def test_open_source_gives_a_source(push_small):
-    from demokit.sources import Source
+    from demokit.formats.base import Source
 
     with open_source(push_small) as src:
         assert isinstance(src, Source)

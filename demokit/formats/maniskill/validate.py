@@ -10,9 +10,9 @@ from pathlib import Path
 
 from demokit.consistency import consistency_problems
 from demokit.episode import EpisodeRecord
+from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.problem import Problem, raise_first
 from demokit.schema import episode_problems
-from demokit.sources.maniskill import ManiSkillSource
 
 __all__ = ["Problem", "validate"]
 
@@ -121,7 +121,7 @@ def listing_problems(src: ManiSkillSource) -> list[Problem]:
     """Whether the ``.json`` and the ``.h5`` list the same episodes (unique ids, one group each).
 
     Reads only the ``.h5``'s root group names (about 1 ms for 1,000 episodes); readers that copy episodes
-    check each one they copy (``splits.files.check_selected``).
+    check each one they copy (``formats.maniskill.episode_copy.check_selected``).
     """
     return _listing(src, records=False)
 
