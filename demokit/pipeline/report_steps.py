@@ -69,7 +69,7 @@ def step_train(ws: Workspace, cfg: PipelineConfig) -> StepResult:
         steps = task_steps(cfg.value("train_steps", ws), env_id)
         dataset = train_export(ws, cfg, env_id)
         if not (dataset / "manifest.json").is_file():
-            raise BadInput(f"{dataset}: no training export yet: run the train-data step first (--only train-data)")
+            raise BadInput(f"{dataset}: no training export yet: run the train-data step first (`only` train-data)")
         r = train_policy(
             TrainConfig(
                 dataset=dataset,
