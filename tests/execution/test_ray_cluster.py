@@ -21,6 +21,7 @@ from demokit.hashing import sha256_file
 
 RAY = ExecutorSpec("ray")
 TARGET = "pd_ee_delta_pos"
+LEDGER = "replay_ledger.json"  # beside every replay output
 TRAJECTORY = ("trajectory.h5", "trajectory.json")
 GENERATED = (*TRAJECTORY, "failed/trajectory.h5", "failed/trajectory.json")
 LEROBOT = ("data/**/*.parquet", "meta/info.json", "meta/stats.json", "meta/tasks.parquet",
@@ -76,7 +77,7 @@ def test_ray_replay_writes_the_local_bytes(ray_cluster, replay_case):
 
     src, opts, root = replay_case
     res = replay_file(src, root / "ray", dataclasses.replace(opts, executor=RAY))
-    assert _hashes(root / "ray", TRAJECTORY) == _hashes(root / "local", TRAJECTORY)
+    assert _hashes(root / "ray", [*TRAJECTORY, LEDGER]) == _hashes(root / "local", [*TRAJECTORY, LEDGER])
     assert res.executor == "ray: 2 nodes" and "(ray: 2 nodes) ->" in res.line()
 
 
@@ -108,8 +109,8 @@ def test_a_worker_killed_mid_replay_is_retried_to_the_same_bytes(ray_cluster, re
         killer.join()
     assert killed, "no Ray worker was running a task to kill"
     assert not Path(f"/proc/{killed[0]}").exists()
-    assert _hashes(out, TRAJECTORY) == _hashes(root / "local", TRAJECTORY)
-    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", *TRAJECTORY]  # no shard left
+    assert _hashes(out, [*TRAJECTORY, LEDGER]) == _hashes(root / "local", [*TRAJECTORY, LEDGER])
+    assert sorted(p.name for p in out.iterdir()) == sorted(["manifest.json", LEDGER, *TRAJECTORY])  # no shard left
     assert _leftovers(out.parent) == []
 
 
