@@ -188,7 +188,8 @@ def _pipeline_workspace(factory, root: Path) -> Path:
 def test_sigint_to_the_pipeline_while_it_trains_ends_the_trainer(tmp_path_factory, tmp_path, start):
     """The reported case: ``kill -INT`` to ``demokit pipeline`` (not Ctrl-C, which reaches the group)."""
     ws = _pipeline_workspace(tmp_path_factory, tmp_path / "ws")
-    run = start("pipeline", "--workspace", ws, "--tiny", "--train-steps", "5000", "--only", "train")
+    only = ["--only", "train-data", "--only", "train"]  # train reads the training export train-data makes
+    run = start("pipeline", "--workspace", ws, "--tiny", "--train-steps", "5000", *only)
     run.wait_for("demokit.training.lerobot_entry")
     assert_aborted(run, run.stop(signal.SIGINT), signal.SIGINT)
     assert temporaries(ws) == [] and not (ws / "runs" / "train-PickCube-v1").exists()
