@@ -165,6 +165,7 @@ def test_batched_eval_matches_one_env_per_seed(run):
     assert len({round(r["return"], 3) for r in one.values()}) > 10  # seeds differ: the test can fail
 
 
+@pytest.mark.slow  # K-independence is the default run's (the batched test); float64's exactness: -m slow
 def test_float64_policy_makes_per_seed_results_exactly_independent_of_env_count(run):
     """In float64 the batch-size-dependent last bits of CPU kernels vanish when actions are rounded to
     float32, so K=1 and K=4 give every seed the same episode, bit for bit."""

@@ -49,6 +49,7 @@ def test_the_written_script_trains_two_steps(export, tmp_path):
     assert cfg["normalization_mapping"]["ENV"] == "MIN_MAX"  # observation.environment_state normalized
 
 
+@pytest.mark.slow  # the same lerobot-train run as the script's, from its config file: -m slow
 def test_the_written_config_trains_two_steps(export, tmp_path):
     run = tmp_path / "run"
     cmd = ["lerobot-train", f"--config_path={TRAIN_CONFIG}", *RUN_FOR_2, f"--output_dir={run}"]
