@@ -33,7 +33,7 @@ def load(n: int):
     """The first ``n`` fixture episodes (tiled with fresh ids beyond the fixture's 120)."""
     import dataclasses
 
-    from demokit.audit.view import ENV_STATES, DatasetView, Series
+    from demokit.dataset_view import ENV_STATES, DatasetView, Series
 
     with DatasetView(FIXTURE) as view:
         base = list(view.episodes(view.ids[: min(n, len(view.ids))]))

@@ -77,7 +77,7 @@ def test_action_names_from_the_controller_parts():
 
 def test_the_old_entry_points_read_the_same_facts():
     """task_fields, export.env_facts, action_spec and robot_kinematics are views of one EnvFacts."""
-    from demokit.audit.spec import action_spec
+    from demokit.action_spec import action_spec
     from demokit.export.inputs import env_facts as export_facts
     from demokit.layout import task_fields
     from demokit.viz.kinematics import robot_kinematics

@@ -10,9 +10,9 @@ import hashlib
 
 import numpy as np
 
+from demokit.action_spec import ActionSpec
 from demokit.audit.findings import Finding, runs
-from demokit.audit.spec import ActionSpec
-from demokit.audit.view import ENV_STATES, EpisodeView
+from demokit.dataset_view import ENV_STATES, EpisodeView
 
 CHECKS = (
     "nan",

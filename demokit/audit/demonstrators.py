@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from demokit.audit.spec import ActionSpec, action_spec
+from demokit.action_spec import ActionSpec, action_spec
 from demokit.errors import BadInput
 from demokit.outpaths import shown
 

@@ -8,10 +8,10 @@ from pathlib import Path
 from typing import Any
 
 import demokit.audit.checks as C
+from demokit.action_spec import ActionSpec
 from demokit.audit.demonstrators import DemonstratorStats, demonstrator_stats
 from demokit.audit.findings import SEVERITIES, Finding
-from demokit.audit.spec import ActionSpec
-from demokit.audit.view import DatasetView, EpisodeView
+from demokit.dataset_view import DatasetView, EpisodeView
 from demokit.errors import BadInput
 
 REPORT_KIND = "demokit-audit"

@@ -3,7 +3,7 @@ from __future__ import annotations
 import click
 
 from demokit.cli_util import json_option, print_json, print_table
-from demokit.summary import trajectory_info
+from demokit.trajectory_info import trajectory_info
 
 
 def _human_bytes(n: int) -> str:

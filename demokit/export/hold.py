@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from demokit.audit.spec import action_spec
+from demokit.action_spec import action_spec
 from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.formats.export_frames import ACTION, DONE, Frames, camera_images, flat_task_state

@@ -86,8 +86,8 @@ def _split_envs(pad_to: Sequence[str] | str) -> list[str]:
 
 def export_action_names(layout: Layout, control_mode: str) -> list[str]:
     """What each action dimension of the layout commands (``ee.dx`` ... ``gripper``; ``pad`` past every
-    task's own size), from the controller of the layout's widest task (demokit.audit.spec)."""
-    from demokit.audit.spec import action_spec
+    task's own size), from the controller of the layout's widest task (demokit.action_spec)."""
+    from demokit.action_spec import action_spec
     from demokit.formats.lerobot.write import action_names
 
     if not layout.action_dims:

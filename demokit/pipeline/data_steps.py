@@ -21,7 +21,7 @@ from demokit.workspace import Workspace
 
 def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     from demokit.formats.maniskill.validate import validate
-    from demokit.summary import trajectory_info
+    from demokit.trajectory_info import trajectory_info
 
     demos = describe_workspace(ws)
     made, notes = [], [demos.line()] if demos.kind == "scripted" else []

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from demokit.audit.findings import Finding
-from demokit.audit.view import ACTION, ENV_STATES, DatasetView, EpisodeView
+from demokit.dataset_view import ACTION, ENV_STATES, DatasetView, EpisodeView
 
 FRAME, STEP, EPISODE = "frame", "step", "episode"
 _LEVEL = {"error": "ERROR", "warning": "WARN", "info": "INFO"}

@@ -100,7 +100,7 @@ def start_server(
 
 
 def _open(path, episodes, with_findings, load):
-    from demokit.audit.view import DatasetView
+    from demokit.dataset_view import DatasetView
 
     with DatasetView(path) as v:
         ids = select(v.ids, episodes) if episodes else None

@@ -93,7 +93,7 @@ def test_idle_middle(tmp_path):
 
 
 def test_saturated(tmp_path):
-    from demokit.audit.spec import action_spec
+    from demokit.action_spec import action_spec
 
     high = action_spec("PickCube-v1", "pd_joint_pos").high[0]
 
@@ -228,7 +228,7 @@ def test_the_report_holds_the_demonstrator_numbers(clean, tmp_path, run_cli):
 
 
 def _episodes(path):
-    from demokit.audit.view import DatasetView
+    from demokit.dataset_view import DatasetView
 
     with DatasetView(path) as view:
         return list(view.episodes())

@@ -10,7 +10,7 @@ import pytest
 from fixture_files import PICK, PUSH, other_demonstrator, write_subset
 
 import demokit.audit.demonstrators as D
-from demokit.audit.spec import ActionSpec
+from demokit.action_spec import ActionSpec
 from demokit.formats.maniskill.read import ManiSkillSource
 
 # a pd_ee_delta_pos-like controller: three arm dimensions in [-1, 1], the gripper last

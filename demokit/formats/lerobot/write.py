@@ -72,7 +72,7 @@ def lerobot_features(
 
 
 def action_names(layout: Layout, names: list[str] | None = None) -> list[str]:
-    """``names`` (what each dimension commands, demokit.audit.spec) or ``action.<i>`` for dimensions some
+    """``names`` (what each dimension commands, demokit.action_spec) or ``action.<i>`` for dimensions some
     task uses, ``pad`` for dimensions no task fills."""
     used = max(layout.action_dims.values())
     names = list(names or [])

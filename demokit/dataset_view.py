@@ -224,7 +224,7 @@ class DatasetView:
         return getattr(self.src, "sha256", None)
 
     def action_spec(self):
-        from demokit.audit.spec import action_spec
+        from demokit.action_spec import action_spec
 
         return action_spec(self.env_id, self.control_mode)
 
