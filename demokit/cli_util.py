@@ -53,7 +53,7 @@ def executor_spec(name: str | None) -> Any:
 
     if name is None:
         ws = find_workspace()
-        name = str(ws.defaults.get("executor", "local")) if ws is not None else "local"
+        name = ws.defaults.executor if ws is not None else "local"
         if name not in EXECUTORS:
             raise BadInput(
                 f"{ws.root / WORKSPACE_FILE}: [defaults] executor {name!r}: choose one of {', '.join(EXECUTORS)}"

@@ -13,16 +13,57 @@ import tomli_w
 from demokit.errors import BadInput
 from demokit.names import SUBDIRS, WORKSPACE_FILE
 
-DEFAULTS: dict[str, Any] = {
-    "control_mode": "pd_ee_delta_pos",
-    "obs_mode": "state",
-    "align": "fields",
-    "sizes": [25, 50, 100],
-    "split_seeds": [0, 1, 2, 3, 4],
-    "formats": ["lerobot", "zarr"],
-    "workers": 2,
-    "executor": "local",  # or "ray": generate, replay and export run their workers on Ray (demokit.execution)
-}
+
+@dataclasses.dataclass(frozen=True)
+class WorkspaceDefaults:
+    """The ``[defaults]`` of ``demokit.toml``, typed and checked once when the workspace is loaded."""
+
+    control_mode: str = "pd_ee_delta_pos"
+    obs_mode: str = "state"
+    align: str = "fields"
+    sizes: tuple[int, ...] = (25, 50, 100)
+    split_seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    formats: tuple[str, ...] = ("lerobot", "zarr")
+    workers: int = 2
+    executor: str = "local"  # or "ray": generate, replay and export run their workers on Ray (demokit.execution)
+    pipeline: dict[str, Any] = dataclasses.field(default_factory=dict)  # the main job's (demokit.pipeline.config)
+
+    @classmethod
+    def parse(cls, data: Any, where: Path) -> WorkspaceDefaults:
+        """The defaults a ``[defaults]`` table gives, the others as above (BadInput naming ``where``)."""
+        if not isinstance(data, dict):
+            raise BadInput(f"{where}: [defaults] must be a table")
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - set(fields))
+        if unknown:
+            raise BadInput(f"{where}: [defaults] {', '.join(unknown)}: unknown (known: {', '.join(fields)})")
+        return cls(**{k: _typed_default(k, v, fields[k].type, where) for k, v in data.items()})
+
+    def to_dict(self) -> dict[str, Any]:
+        """As ``demokit.toml`` holds it (lists for the tuples; ``pipeline`` only where it says something)."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out.update({k: list(v) for k, v in out.items() if isinstance(v, tuple)})
+        if not self.pipeline:
+            del out["pipeline"]
+        return out
+
+
+def _typed_default(key: str, value: Any, kind: str, where: Path) -> Any:
+    """``value`` as the field's type (``kind``, its annotation as text), or BadInput naming the key."""
+    wanted = {"str": (str, "a string", "strings"), "int": (int, "a whole number", "whole numbers")}
+    if kind.startswith("tuple["):
+        item_type, _, nouns = wanted[kind[6:].split(",")[0]]
+        if isinstance(value, list) and all(isinstance(v, item_type) and not isinstance(v, bool) for v in value):
+            return tuple(value)
+        raise BadInput(f"{where}: [defaults] {key} = {value!r}: expected a list of {nouns}")
+    if kind.startswith("dict["):
+        if isinstance(value, dict):
+            return dict(value)
+        raise BadInput(f"{where}: [defaults] {key}: expected a table")
+    item_type, noun, _ = wanted[kind]
+    if isinstance(value, item_type) and not isinstance(value, bool):
+        return value
+    raise BadInput(f"{where}: [defaults] {key} = {value!r}: expected {noun}")
 
 
 @dataclasses.dataclass
@@ -31,12 +72,20 @@ class Workspace:
     tasks: list[str]
     sources: dict[str, list[str]]
     layout: dict[str, Any]
-    defaults: dict[str, Any]
+    defaults: WorkspaceDefaults = dataclasses.field(default_factory=WorkspaceDefaults)
 
     def dir(self, name: str) -> Path:
         if name not in SUBDIRS:
             raise ValueError(name)
         return self.root / name
+
+    def pad_to(self) -> list[str]:
+        """The tasks every export is padded to (``[layout] pad_to``, else the workspace's tasks)."""
+        return list(self.layout.get("pad_to", self.tasks))
+
+    def align(self) -> str:
+        """How exports line fields up (``[layout] align``, else the default's)."""
+        return str(self.layout.get("align", self.defaults.align))
 
     def resolve(self, path: str | Path) -> Path:
         p = Path(path)
@@ -66,7 +115,7 @@ class Workspace:
             "tasks": {"envs": self.tasks},
             "sources": self.sources,
             "layout": self.layout,
-            "defaults": self.defaults,
+            "defaults": self.defaults.to_dict(),
         }
 
     def save(self) -> None:
@@ -112,7 +161,7 @@ def load_workspace(root: Path | str) -> Workspace:
         tasks=list(data.get("tasks", {}).get("envs", [])),
         sources={k: list(v) for k, v in data.get("sources", {}).items()},
         layout=dict(data.get("layout", {})),
-        defaults={**DEFAULTS, **data.get("defaults", {})},
+        defaults=WorkspaceDefaults.parse(data.get("defaults", {}), f),
     )
 
 

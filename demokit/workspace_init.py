@@ -9,7 +9,7 @@ from demokit.errors import BadInput, OutputExists
 from demokit.formats.maniskill.validate import open_consistent
 from demokit.names import SUBDIRS, WORKSPACE_FILE
 from demokit.sim import check_env_id
-from demokit.workspace import DEFAULTS, Workspace
+from demokit.workspace import Workspace, WorkspaceDefaults
 
 
 def init_workspace(
@@ -40,8 +40,8 @@ def init_workspace(
         root=root,
         tasks=tasks,
         sources=by_env,
-        layout={"pad_to": tasks, "align": DEFAULTS["align"]},
-        defaults=dict(DEFAULTS),
+        layout={"pad_to": tasks, "align": WorkspaceDefaults().align},
+        defaults=WorkspaceDefaults(),
     )
     ws.save()
     return ws

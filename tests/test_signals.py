@@ -7,6 +7,7 @@ first, so a walk down from the main process would miss the orphans this guards a
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import signal
@@ -174,7 +175,7 @@ def _pipeline_workspace(factory, root: Path) -> Path:
     from demokit.workspace_init import init_workspace
 
     ws = init_workspace(root, list(TASKS), [], force=True)
-    ws.defaults.update({"control_mode": CONTROL_MODE, "obs_mode": OBS_MODE})
+    ws.defaults = dataclasses.replace(ws.defaults, control_mode=CONTROL_MODE, obs_mode=OBS_MODE)
     ws.save()
     for env in TASKS:
         h5 = state_replay(factory, env)

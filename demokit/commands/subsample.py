@@ -80,7 +80,7 @@ def _grid(
     elif sizes is not None:
         size_list = parse_int_list(sizes, "sizes")
     elif ws is not None:
-        size_list = [int(s) for s in ws.defaults["sizes"]]
+        size_list = list(ws.defaults.sizes)
     else:
         raise BadInput("demokit subsample: give --n N or --sizes 25,50,100")
     if seed is not None:
@@ -88,5 +88,5 @@ def _grid(
     elif seeds is not None:
         seed_list = parse_int_list(seeds, "seeds")
     else:
-        seed_list = [int(s) for s in ws.defaults["split_seeds"]] if ws is not None else [0]
+        seed_list = list(ws.defaults.split_seeds) if ws is not None else [0]
     return SplitGrid.of(size_list, seed_list, val=parse_val(val), **flags)

@@ -167,9 +167,9 @@ def export_workspace(
     splits = workspace_splits(ws)
     if not splits:
         raise BadInput(f"{ws.dir('splits')}: no splits yet; run `demokit subsample` first")
-    formats = list(formats or ws.defaults.get("formats", FORMATS))
-    kw["pad_to"] = kw.pop("pad_to", None) or ws.layout.get("pad_to", ws.tasks)
-    kw["align"] = kw.pop("align", None) or ws.layout.get("align", "fields")
+    formats = list(formats or ws.defaults.formats)
+    kw["pad_to"] = kw.pop("pad_to", None) or ws.pad_to()
+    kw["align"] = kw.pop("align", None) or ws.align()
     jobs = [
         (fmt, env, name, h5, ws.export_dir(fmt, env, name)) for fmt in formats for env, name, h5 in splits
     ]

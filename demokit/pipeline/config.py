@@ -102,8 +102,8 @@ class PipelineConfig:
     def value(self, key: str, ws: Workspace | None = None) -> Any:
         if key in self.overrides and self.overrides[key] is not None:
             return self.overrides[key]
-        if ws is not None and key in ws.defaults.get("pipeline", {}):
-            return ws.defaults["pipeline"][key]
+        if ws is not None and key in ws.defaults.pipeline:
+            return ws.defaults.pipeline[key]
         return PROFILES[self.profile][key]
 
 

@@ -42,7 +42,7 @@ def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 def step_layout(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     from demokit.layout import layout_for
 
-    layout = layout_for(list(ws.layout.get("pad_to", ws.tasks)), ws.layout.get("align", "fields"))
+    layout = layout_for(ws.pad_to(), ws.align())
     path = layout.write(ws.root / LAYOUT_FILE)
     sizes = ", ".join(f"{g} {n}" for g, n in layout.sizes.items())
     cfg.report.table(

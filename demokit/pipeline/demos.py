@@ -102,6 +102,6 @@ def open_workspace(cfg: PipelineConfig) -> tuple[Workspace, DemoSource]:
     ws = init_workspace(
         root, list(TASKS), [str(source.files[e]) for e in TASKS if e in source.files], force=True
     )
-    ws.defaults.update({"control_mode": CONTROL_MODE, "obs_mode": OBS_MODE})
+    ws.defaults = dataclasses.replace(ws.defaults, control_mode=CONTROL_MODE, obs_mode=OBS_MODE)
     ws.save()
     return ws, source

@@ -83,7 +83,7 @@ def _with_defaults(opts: ReplayOptions, ws: Workspace | None) -> ReplayOptions:
         return dataclasses.replace(opts, workers=opts.workers or 1)
     return dataclasses.replace(
         opts,
-        control_mode=opts.control_mode or ws.defaults.get("control_mode"),
-        obs_mode=opts.obs_mode or ws.defaults.get("obs_mode"),
-        workers=opts.workers or int(ws.defaults.get("workers", 1)) or 1,
+        control_mode=opts.control_mode or ws.defaults.control_mode,
+        obs_mode=opts.obs_mode or ws.defaults.obs_mode,
+        workers=opts.workers or ws.defaults.workers or 1,
     )

@@ -58,7 +58,7 @@ def test_the_workspace_default_picks_the_executor(tmp_path, monkeypatch):
 
     (tmp_path / "demokit.toml").write_text('[tasks]\nenvs = ["PushCube-v1"]\n[defaults]\nexecutor = "ray"\n')
     monkeypatch.chdir(tmp_path)
-    assert load_workspace(tmp_path).defaults["executor"] == "ray"
+    assert load_workspace(tmp_path).defaults.executor == "ray"
     assert executor_spec(None) == ExecutorSpec("ray")
     assert executor_spec("local") == LOCAL  # the flag wins
     (tmp_path / "demokit.toml").write_text('[tasks]\nenvs = ["PushCube-v1"]\n[defaults]\nexecutor = "mpi"\n')
