@@ -97,7 +97,7 @@ def task_steps(value: Any, env_id: str) -> int | None:
 
 def step_eval(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     """Each task's policy in the simulator on unseen seeds: success rates with 95% intervals."""
-    from demokit.evaluation.evaluate import EvalConfig, evaluate_policy
+    from demokit.evaluation.evaluate import DEFAULT_ENVS, EvalConfig, evaluate_policy
 
     made, notes = [], []
     n = int(cfg.value("eval_episodes", ws))
@@ -112,7 +112,7 @@ def step_eval(ws: Workspace, cfg: PipelineConfig) -> StepResult:
                     env_id=env_id,
                     episodes=n,
                     max_episode_steps=int(limit) if limit is not None else None,
-                    envs=8,
+                    envs=DEFAULT_ENVS,
                     record=out,
                     force=True,
                 )
