@@ -18,7 +18,11 @@ from demokit.cli_util import (
 
 @click.command("generate")
 @click.option("--env", "env_id", help="ManiSkill env id, e.g. PushCube-v1.")
-@click.option("--expert", help="scripted, or ppo:CHECKPOINT (an SB3 zip from `demokit expert train`).")
+@click.option(
+    "--expert",
+    help="scripted, or ppo:CHECKPOINT (an SB3 zip or folder from `demokit expert train`, or the env id of a "
+    "shipped expert: ppo:PushCube-v1).",
+)
 @click.option("--n", type=int, help="Successful episodes to write.")
 @click.option("--seed", type=int, help="First seed (default 10000); reserved workspace seeds are skipped.")
 @workers_option

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import importlib
 from abc import ABC, abstractmethod
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -70,6 +71,15 @@ class Expert(ABC):
 
     def failure_reason(self, env: Any, info: dict[str, Any]) -> str | None:
         """Why the finished episode failed, if the expert can tell (e.g. "grasp missed")."""
+        return None
+
+    def input_files(self) -> list[tuple[Path, str]]:
+        """(file, role) of each file the expert acts from (a checkpoint): inputs of what it generates."""
+        return []
+
+    def provenance(self) -> dict[str, Any] | None:
+        """The manifest of what made this expert (a trained checkpoint's), embedded as a parent of the
+        generation manifest so that cards state the expert's own measured success."""
         return None
 
     def describe(self) -> dict[str, Any]:

@@ -44,6 +44,7 @@ from demokit.experts.generation_run import (
     GenerationResult,
     GenerationRun,
 )
+from demokit.experts.shipped import expert_location
 from demokit.experts.signals import SignalStop, StopRequested
 from demokit.experts.worker import SIM_BACKEND, Attempt, WorkerConfig, init_worker, iter_block, run_block
 from demokit.names import TRAJECTORY_STEM, trajectory_paths
@@ -123,7 +124,8 @@ def generate_demos(
     out = Path(out)
     expert_arg = parse_spec(req.expert)[1] if req.expert else None
     # an expert's argument is an input where it names a file (ppo:CHECKPOINT), not a profile (scripted:fast)
-    checkpoint = [Path(expert_arg)] if expert_arg and Path(expert_arg).exists() else []
+    located = expert_location(expert_arg) if expert_arg else None
+    checkpoint = [located] if located is not None and located.exists() else []
     check_writable(out, opts.force or opts.resume, checkpoint)  # resume replaces the run it continues
     previous = _read_previous(out, req) if opts.resume else None
     params, ex = resolve_params(req, previous)

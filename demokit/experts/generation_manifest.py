@@ -25,15 +25,12 @@ def _lengths(xs: list[int]) -> dict[str, float | int | None]:
     return length_summary(xs).pick("count", "min", "max", "mean", "median", digits=3)
 
 
-def _expert_inputs(ex: Expert, spec: str) -> list[tuple[Path, str]]:
+def _expert_inputs(ex: Expert) -> list[tuple[Path, str]]:
     found: list[tuple[Path, str]] = []
     src = inspect.getsourcefile(type(ex))
     if src:
         found.append((Path(src), "expert source"))
-    _, _, arg = spec.partition(":")
-    if arg and Path(arg).exists():
-        found.append((Path(arg), "expert checkpoint"))
-    return found
+    return found + ex.input_files()
 
 
 def _parameters(run: GenerationRun, ex: Expert) -> dict[str, Any]:
@@ -93,7 +90,9 @@ def write_generation_manifest(tmp: Path, run: GenerationRun, ex: Expert, wall: f
     """Write ``tmp/manifest.json`` for the run whose files are in ``tmp``."""
 
     m = Manifest.of(generation_manifest(run, ex, wall))
-    for path, role in _expert_inputs(ex, run.params.expert):
+    if (made_expert := ex.provenance()) is not None:
+        m.add_parent(Manifest.from_dict(made_expert))
+    for path, role in _expert_inputs(ex):
         m.add_input(path, role)
     files = [(trajectory_paths(tmp), "trajectory")]
     if run.params.keep_failed:

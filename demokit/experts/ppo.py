@@ -24,6 +24,7 @@ from demokit.experts.ppo_env import (
     pad_index,
     padded_size,
 )
+from demokit.experts.shipped import expert_location, shipped_experts
 from demokit.layout import Layout, layout_for
 from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 from demokit.sim import flat_state
@@ -198,7 +199,8 @@ def read_expert_folder(path: Path | str) -> tuple[Path, Layout, dict[str, Any]]:
     """(model.zip, layout, manifest dict) of an expert folder or of a checkpoint inside one."""
     p = Path(path)
     if not p.exists():
-        raise BadInput(f"{p}: no such PPO checkpoint")
+        shipped = ", ".join(shipped_experts()) or "none"
+        raise BadInput(f"{p}: no such PPO checkpoint (shipped experts, by env id: {shipped})")
     folder, model = (p, p / MODEL_FILE) if p.is_dir() else (p.parent, p)
     if not model.is_file():
         raise BadInput(f"{p}: no {MODEL_FILE} (not a `demokit expert train` output)")
@@ -291,6 +293,7 @@ class PPOExpert(Expert):
         deterministic: bool = True,
     ):
         self.model_path = model_path
+        self.manifest = manifest
         self.layout = layout
         self.env_id = env_id
         self.trained_on = manifest.get("parameters", {}).get("env_id")
@@ -322,6 +325,12 @@ class PPOExpert(Expert):
         action, _ = self.model.predict(self.padded_obs(env), deterministic=self.deterministic)
         return np.asarray(action, dtype=np.float32).reshape(-1)
 
+    def input_files(self) -> list[tuple[Path, str]]:
+        return [(self.model_path, "expert checkpoint")]
+
+    def provenance(self) -> dict[str, Any] | None:
+        return self.manifest
+
     def describe(self) -> dict[str, Any]:
         from demokit.hashing import sha256_file
 
@@ -334,7 +343,8 @@ class PPOExpert(Expert):
 
 
 def load_ppo_expert(arg: str | None, env_id: str) -> Expert:
-    """``--expert ppo:PATH`` (PATH: an expert folder or its model.zip; ``PATH#stochastic`` samples actions)."""
+    """``--expert ppo:PATH`` (PATH: an expert folder or its model.zip, or the env id of a shipped expert;
+    ``PATH#stochastic`` samples actions)."""
     if not arg:
         raise BadInput(
             "`expert` ppo needs a checkpoint: ppo:PATH (a `demokit expert train` folder or its model.zip)"
@@ -342,7 +352,7 @@ def load_ppo_expert(arg: str | None, env_id: str) -> Expert:
     path, _, flag = arg.partition("#")
     if flag not in ("", "stochastic", "deterministic"):
         raise BadInput(f"`expert` ppo:{arg}: unknown option #{flag} (use #stochastic)")
-    model_path, layout, manifest = read_expert_folder(path)
+    model_path, layout, manifest = read_expert_folder(expert_location(path))
     if env_id not in layout.env_ids:
         raise BadInput(f"`expert` ppo:{path}: trained for {', '.join(layout.env_ids)}, not {env_id}")
     return PPOExpert(model_path, layout, manifest, env_id, deterministic=flag != "stochastic")

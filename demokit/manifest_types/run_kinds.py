@@ -95,6 +95,8 @@ class ExpertManifest(TypedManifest):
     train_reset_seeds: list[int] = in_seeds([])
     curve_eval: list[int] = in_seeds([])
     final_eval: list[int] = in_seeds([])
+    # a shipped expert's (scripts/ship_expert.py): seeds disjoint from every seed above, and its scores there
+    unseen_eval: list[int] | None = in_seeds(omit_none=True)
     timesteps: int | None = in_results()
     train_wall_s: float | None = in_results()
     wall_s: float | None = in_results()
@@ -106,9 +108,16 @@ class ExpertManifest(TypedManifest):
     final_success_at_end: float | None = in_results()
     final_return: float | None = in_results()
     final_eval_episodes: int | None = in_results()
+    unseen_success: float | None = in_results(omit_none=True)
+    unseen_success_ci95: list[float] | None = in_results(omit_none=True)
+    unseen_success_at_end: float | None = in_results(omit_none=True)
+    unseen_success_at_end_ci95: list[float] | None = in_results(omit_none=True)
+    unseen_eval_episodes: int | None = in_results(omit_none=True)
 
     def reserved_seeds(self) -> set[int]:
-        return set(ints([self.train, self.train_reset_seeds, self.curve_eval, self.final_eval]))
+        return set(
+            ints([self.train, self.train_reset_seeds, self.curve_eval, self.final_eval, self.unseen_eval])
+        )
 
 
 @dataclasses.dataclass(kw_only=True)
