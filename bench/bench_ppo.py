@@ -43,21 +43,27 @@ def sim_rate(env_id: str, control_mode: str, steps: int = 1000) -> float:
 def evaluate(path: Path, n: int, env_id: str, control_mode: str, train_seeds: list[int]) -> dict:
     """Success over ``n`` evaluation seeds of an expert folder, or of a bare snapshot zip (``--snapshot``)."""
     from demokit.experts.ppo import evaluate_policy, load_model, read_expert_folder, summarize_rows
+    from demokit.experts.ppo_env import make_cpu_env
     from demokit.layout import layout_for
     from demokit.seeds import eval_seeds
 
     if path.suffix == ".zip" and not (path.parent / "manifest.json").is_file():
-        model_path, layout = path, layout_for([env_id], "tail")
+        model_path, layout, max_steps = path, layout_for([env_id], "tail"), None
     else:
         model_path, layout, manifest = read_expert_folder(path)
         env_id, control_mode = manifest["parameters"]["env_id"], manifest["parameters"]["control_mode"]
         train_seeds = manifest["seeds"]["train_reset_seeds"]
+        max_steps = manifest["parameters"].get("max_episode_steps")
     seeds = eval_seeds(n, train_seeds)
     import torch
 
     torch.set_num_threads(1)  # a 256x256 MLP per step: extra threads only spin on a shared machine
     t = time.time()
-    rows = evaluate_policy(load_model(model_path), env_id, layout, control_mode, seeds)
+    env = make_cpu_env(env_id, layout, control_mode, max_steps)
+    try:
+        rows = evaluate_policy(load_model(model_path), env, seeds)
+    finally:
+        env.close()
     return {
         **summarize_rows(rows),
         "episodes": len(rows),

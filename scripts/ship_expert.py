@@ -49,6 +49,12 @@ def unseen_rows(folder: Path, episodes: int) -> tuple[list[int], list[dict]]:
         env.close()
 
 
+def _rate(results: dict, key: str) -> str:
+    """``83% [74, 89]``: a rate with its 95% interval, in points."""
+    lo, hi = results[f"{key}_ci95"]
+    return f"{results[key]:.0%} [{lo * 100:.0f}, {hi * 100:.0f}]"
+
+
 def ship(folder: Path, episodes: int, force: bool) -> Path:
     import torch
 
@@ -73,9 +79,8 @@ def ship(folder: Path, episodes: int, force: bool) -> Path:
         m.outputs.append({"path": UNSEEN_CSV, "sha256": sha256_file(tmp / UNSEEN_CSV), "role": "output"})
         write_manifest(m, tmp / MANIFEST_FILE)
     print(
-        f"shipped {dest.relative_to(TRAINED_DIR.parents[2])}: success {m.results['unseen_success']:.0%} "
-        f"{m.results['unseen_success_ci95']}, at end {m.results['unseen_success_at_end']:.0%} over {n} unseen "
-        f"seeds ({seeds[0]}..{seeds[-1]})"
+        f"shipped {dest.relative_to(TRAINED_DIR.parents[2])}: success {_rate(m.results, 'unseen_success')}, "
+        f"at end {_rate(m.results, 'unseen_success_at_end')} over {n} unseen seeds ({seeds[0]}..{seeds[-1]})"
     )
     return dest
 
