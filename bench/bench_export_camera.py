@@ -57,6 +57,38 @@ def make_input(work: Path, n: int) -> Path:
     return work / f"trajectory.{OBS}.pd_ee_delta_pos.physx_cpu.h5"
 
 
+def first_episode(src: Path, work: Path) -> Path:
+    """The input's first episode alone, for the start-up cost of each case."""
+    from demokit.formats.maniskill.read import ManiSkillSource
+    from demokit.formats.maniskill.write import ManiSkillWriter
+
+    work.mkdir(parents=True)
+    one = work / src.name
+    with ManiSkillSource(src) as s, ManiSkillWriter(one, s.env_info, "bench", "first episode") as w:
+        for ep in s.episodes(s.ids[:1]):
+            w.write(ep)
+    return one
+
+
+def cases(src: Path, work: Path) -> dict[str, tuple[list[str], Path]]:
+    """Each case's command on ``src`` and the folder it writes, under ``work``."""
+    demokit = str(Path(sys.executable).with_name("demokit"))
+    converter = [sys.executable, "-m", "mani_skill.trajectory.convert_to_lerobot", "--traj-path", str(src)]
+    export = [demokit, "export", str(src), "--format", "lerobot"]
+    return {
+        "ManiSkill convert_to_lerobot.py, --image-size 128x128": (
+            [*converter, "--output-dir", str(work / "ms128"), "--image-size", "128x128"], work / "ms128"
+        ),
+        "ManiSkill convert_to_lerobot.py, default (640x480)": (
+            [*converter, "--output-dir", str(work / "ms640")], work / "ms640"
+        ),
+        "demokit export --format lerobot": ([*export, "--out", str(work / "dk")], work / "dk"),
+        "demokit export --format lerobot --workers 2": (
+            [*export, "--workers", "2", "--out", str(work / "dk2")], work / "dk2"
+        ),
+    }
+
+
 def timed(cmd: list[str]) -> dict:
     p = subprocess.run([sys.executable, "-c", _TIMED, *cmd], capture_output=True, text=True)
     rc, dt, rss = p.stdout.split()
@@ -91,46 +123,13 @@ def main() -> None:
 
         with ManiSkillSource(src) as s:
             a.episodes = len(s)
-        demokit = str(Path(sys.executable).with_name("demokit"))
-        converter = [
-            sys.executable,
-            "-m",
-            "mani_skill.trajectory.convert_to_lerobot",
-            "--traj-path",
-            str(src),
-        ]
-        cases = {
-            "ManiSkill convert_to_lerobot.py, --image-size 128x128": converter
-            + ["--output-dir", str(work / "ms128"), "--image-size", "128x128"],
-            "ManiSkill convert_to_lerobot.py, default (640x480)": converter
-            + ["--output-dir", str(work / "ms640")],
-            "demokit export --format lerobot": [
-                demokit,
-                "export",
-                str(src),
-                "--format",
-                "lerobot",
-                "--out",
-                str(work / "dk"),
-            ],  # fmt: skip
-            "demokit export --format lerobot --workers 2": [
-                demokit,
-                "export",
-                str(src),
-                "--format",
-                "lerobot",
-                "--workers",
-                "2",
-                "--out",
-                str(work / "dk2"),
-            ],  # fmt: skip
-        }
-        outs = dict(zip(cases, ("ms128", "ms640", "dk", "dk2"), strict=True))
+        one = first_episode(src, work / "one")
         rows = []
-        for name, cmd in cases.items():
+        for name, (cmd, out) in cases(src, work).items():
             r = timed(cmd)
-            frames, size = frames_and_size(work / outs[name])
-            rows.append({"case": name, **r, "frames": frames, "size_mib": size})
+            frames, size = frames_and_size(out)
+            start = timed(cases(one, work / "one")[name][0])["seconds"]
+            rows.append({"case": name, **r, "frames": frames, "size_mib": size, "start_s": start})
             print(rows[-1], flush=True)
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -145,13 +144,16 @@ def main() -> None:
         f" (load {os.getloadavg()[0]:.1f}{'; ' + a.note if a.note else ''})."
         f" Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}."
         f" Versions: {versions}.\n",
-        "| case | seconds | frames | frames/s | vs converter at 128x128 | output MiB | peak RSS MiB |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| case | seconds | frames | frames/s | vs converter at 128x128 | start-up (1 episode), s |"
+        " beyond start-up: seconds, vs converter | output MiB | peak RSS MiB |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['case']} | {r['seconds']:.2f} | {r['frames']} | {r['frames'] / r['seconds']:.0f} | "
-            f"{ref['seconds'] / r['seconds']:.2f}x | {r['size_mib']:.1f} | {r['peak_rss_mib']:.0f} |"
+            f"{ref['seconds'] / r['seconds']:.2f}x | {r['start_s']:.2f} | {r['seconds'] - r['start_s']:.2f}, "
+            f"{(ref['seconds'] - ref['start_s']) / (r['seconds'] - r['start_s']):.2f}x | {r['size_mib']:.1f} | "
+            f"{r['peak_rss_mib']:.0f} |"
         )
     lines += [
         "",
@@ -160,6 +162,8 @@ def main() -> None:
         " metadata files. demokit writes through LeRobot's own `LeRobotDataset` (h264 via pyav, decodable with"
         ' `video_backend="pyav"`), with the padded layout\'s state and environment state, reward/done/success,'
         " fps 20, LeRobot stats and a manifest.",
+        "- Start-up: the same command on the input's first episode alone (imports, env and writer set-up, one"
+        " episode's work); \"beyond start-up\" subtracts it, the part that grows with the episode count.",
         "- Frame counts differ by design: demokit keeps T frames per episode (one per action).",
         "- How demokit writes: each episode goes to LeRobot's `save_episode` as whole arrays; its camera"
         " frames are read and encoded ahead in a thread (h264 with LeRobot's settings, yuv420p, GOP 2, CRF 30,"
