@@ -20,10 +20,15 @@ from demokit.study.evals import EvalJob, run_evals, run_is_done, splits
 
 def import_before_threads() -> None:
     """Import what training and evaluation import, once, before two threads would import it at once (a
-    module imported concurrently can be seen half-initialized)."""
+    module imported concurrently can be seen half-initialized), and make what they share."""
     import pyarrow.compute  # noqa: F401
     import pyarrow.parquet  # noqa: F401
     import torch  # noqa: F401
+    from tqdm.std import tqdm
+
+    # tqdm's class lock, made once here: `datasets`' thread_map deletes a lock it made itself on leaving,
+    # under another thread's bar ("type object 'tqdm' has no attribute '_lock'" with jobs = 2)
+    tqdm.get_lock()
 
     import demokit.evaluation  # noqa: F401
     import demokit.training  # noqa: F401
