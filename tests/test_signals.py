@@ -68,13 +68,15 @@ class Run:
     def processes(self) -> list[tuple[int, str]]:
         return session_processes(self.proc.pid)
 
-    def wait_for(self, what: str, count: int = 1, timeout: float = 180) -> None:
-        """Until ``count`` processes of the run besides the main one have ``what`` in their command line."""
+    def wait_for(self, what: str | tuple[str, ...], count: int = 1, timeout: float = 180) -> None:
+        """Until ``count`` processes of the run besides the main one have ``what`` (or one of them) in their
+        command line."""
+        marks = (what,) if isinstance(what, str) else what
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
                 pytest.fail(f"the command ended first (exit {self.proc.returncode}): {self.stderr()[-2000:]}")
-            kids = [c for p, c in self.processes() if p != self.proc.pid and what in c]
+            kids = [c for p, c in self.processes() if p != self.proc.pid and any(m in c for m in marks)]
             if len(kids) >= count:
                 return
             time.sleep(0.05)
@@ -159,7 +161,9 @@ def test_a_stopped_eval_ends_its_env_workers(sig, tmp_path_factory, tmp_path, st
     policy = trained_run(tmp_path_factory)
     args = ["--envs", "2", "--episodes", "40", "--record", tmp_path / "rec", "--out", tmp_path / "r.json"]
     run = start("eval", "--policy", policy, "--env", "PickCube-v1", *args)
-    run.wait_for("demokit eval", count=2)  # the two env workers (forked: the main's command line)
+    # the two env workers: forked (the main's command line), or spawned where the main built an env itself
+    # first (the env facts of a cold cache: demokit.pool forks no process holding a simulator)
+    run.wait_for(("demokit eval", "multiprocessing.spawn"), count=2)
     rc = run.stop(sig)
     if sig == signal.SIGKILL:
         assert rc == -sig
