@@ -18,11 +18,15 @@ PUSH_ID = "PushCube-v1"
 MAX_FILE_BYTES = 5 * 1024 * 1024  # no Git LFS: every tracked file stays under 5 MB
 
 
-def test_pushcube_ships_with_its_training_record_and_unseen_scores():
+def test_pushcube_ships():
     assert PUSH_ID in shipped_experts()
-    folder = TRAINED_DIR / PUSH_ID
+
+
+@pytest.mark.parametrize("env_id", shipped_experts())
+def test_each_shipped_expert_has_its_training_record_and_unseen_scores(env_id):
+    folder = TRAINED_DIR / env_id
     m = json.loads((folder / "manifest.json").read_text())
-    assert m["kind"] == "expert" and m["parameters"]["env_id"] == PUSH_ID
+    assert m["kind"] == "expert" and m["parameters"]["env_id"] == env_id
     for out in m["outputs"]:
         assert sha256_file(folder / out["path"]) == out["sha256"], out["path"]
     assert all(p.stat().st_size < MAX_FILE_BYTES for p in folder.iterdir())
