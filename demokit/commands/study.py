@@ -82,12 +82,9 @@ def _dry_run(config: str, out: str | None, as_json: bool) -> None:
     cfg = load_study(config)
     plan = plan_study(cfg, study_out(cfg, out))
     if as_json:
-        print_json(plan)
+        print_json([r.as_dict() for r in plan])
         return
-    rows = [
-        (r["condition"], r["seed"], " -> ".join(r["stages"]), f"{sum(r['done'])}/{len(r['done'])}")
-        for r in plan
-    ]
+    rows = [(r.condition.name, r.seed, " -> ".join(r.stages), f"{sum(r.done)}/{len(r.done)}") for r in plan]
     print_table(rows, ["condition", "seed", "stages", "trained"], title=f"study {cfg.name}: {len(plan)} runs")
 
 

@@ -9,6 +9,7 @@ from demokit.errors import BadInput
 from demokit.pipeline.config import MERGED, PipelineConfig, StepResult
 from demokit.pipeline.data_steps import exports
 from demokit.pipeline.train_data import source_kind, train_export, train_exports
+from demokit.runs import RunEval, RunSpec
 from demokit.workspace import Workspace
 
 
@@ -55,31 +56,49 @@ def step_viz(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     return StepResult("viz", 0.0, made, f"{len(made)} Rerun recordings")
 
 
+def task_run(ws: Workspace, cfg: PipelineConfig, env_id: str) -> RunSpec:
+    """A task's run: its policy trained on its training export (``runs/train-<env>``), then scored in the
+    simulator on unseen seeds (``runs/eval-<env>``, its report.json)."""
+    from demokit.evaluation.evaluate import DEFAULT_ENVS, EvalConfig
+    from demokit.training.trainer import TrainConfig
+
+    folder = ws.dir("runs") / f"train-{env_id}"
+    record = ws.dir("runs") / f"eval-{env_id}"
+    limit = cfg.value("eval_max_steps", ws)
+    train = TrainConfig(
+        dataset=train_export(ws, cfg, env_id),
+        out=folder,
+        preset=str(cfg.value("preset", ws)),
+        steps=task_steps(cfg.value("train_steps", ws), env_id),
+        device="cpu",
+        force=True,
+    )
+    evaluation = EvalConfig(
+        policy=folder,
+        env_id=env_id,
+        episodes=int(cfg.value("eval_episodes", ws)),
+        max_episode_steps=int(limit) if limit is not None else None,
+        envs=DEFAULT_ENVS,
+        record=record,
+        force=True,
+    )
+    return RunSpec(f"train-{env_id}", (train,), (RunEval(evaluation, record / "report.json"),))
+
+
 def step_train(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     """A diffusion policy per task on its largest split of one demonstrator's demos (``train_data``)."""
-    from demokit.training.trainer import TrainConfig, train_policy
-
     made, notes = [], []
     for env_id in ws.tasks:
-        run = ws.dir("runs") / f"train-{env_id}"
-        made.append(str(run))
-        if (run / "manifest.json").is_file() and not cfg.force:
+        run = task_run(ws, cfg, env_id)
+        made.append(str(run.folder))
+        if run.is_trained() and not cfg.force:
             notes.append(f"{env_id}: up to date")
             continue
-        steps = task_steps(cfg.value("train_steps", ws), env_id)
-        dataset = train_export(ws, cfg, env_id)
+        dataset = run.stages[0].dataset
         if not (dataset / "manifest.json").is_file():
             raise BadInput(f"{dataset}: no training export yet: run the train-data step first (`only` train-data)")
-        r = train_policy(
-            TrainConfig(
-                dataset=dataset,
-                out=run,
-                preset=str(cfg.value("preset", ws)),
-                steps=steps,
-                device="cpu",
-                force=True,
-            )
-        )
+        r = run.train(redo=cfg.force)[0].result
+        assert r is not None  # trained: the stage was not done, or redone
         loss = f", loss {r.final_loss:.3f}" if r.final_loss is not None else ""
         notes.append(
             f"{env_id}: {r.steps} steps on its {source_kind(ws, env_id)} in {r.seconds / 60:.1f} min{loss}"
@@ -97,27 +116,15 @@ def task_steps(value: Any, env_id: str) -> int | None:
 
 def step_eval(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     """Each task's policy in the simulator on unseen seeds: success rates with 95% intervals."""
-    from demokit.evaluation.evaluate import DEFAULT_ENVS, EvalConfig, evaluate_policy
+    from demokit.evaluation.evaluate import evaluate_policy
 
     made, notes = [], []
-    n = int(cfg.value("eval_episodes", ws))
-    limit = cfg.value("eval_max_steps", ws)
     for env_id in ws.tasks:
-        out = ws.dir("runs") / f"eval-{env_id}"
-        made.append(str(out))
-        if not (out / "report.json").is_file() or cfg.force:
-            evaluate_policy(
-                EvalConfig(
-                    policy=ws.dir("runs") / f"train-{env_id}",
-                    env_id=env_id,
-                    episodes=n,
-                    max_episode_steps=int(limit) if limit is not None else None,
-                    envs=DEFAULT_ENVS,
-                    record=out,
-                    force=True,
-                )
-            )
-        notes.append(success_text(env_id, out / "report.json"))
+        run = task_run(ws, cfg, env_id)
+        (evaluation,) = run.evals
+        made.append(str(evaluation.settings.record))
+        run.evaluate(lambda evals: [evaluate_policy(e.config()) for e in evals], redo=cfg.force)
+        notes.append(success_text(env_id, evaluation.out))
     return StepResult("eval", 0.0, made, "\n".join(notes))
 
 

@@ -4,6 +4,7 @@ statistics from the committed results without the checkpoints."""
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +28,7 @@ EPISODE_COLUMNS = (
 
 
 def run_episode_rows(
-    cfg: StudyConfig, out: Path, cond: Condition, seed: int, keys: list[str]
+    cfg: StudyConfig, out: Path, cond: Condition, seed: int, keys: Sequence[str]
 ) -> list[dict[str, Any]]:
     """Every evaluated episode of one run, in evaluation order (missing evaluations are left out)."""
     pre = sum(st.steps for st in cond.stages[:-1])

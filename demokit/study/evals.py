@@ -13,6 +13,7 @@ Its report goes to a fixed file, so a finished evaluation is never redone::
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 
 from demokit.study.config import Condition, StudyConfig
@@ -46,7 +47,7 @@ def _split_dir(base: Path, split: str) -> Path:
     return base if split == TEST else base / split
 
 
-def run_evals(cfg: StudyConfig, out: Path, cond: Condition, keys: list[str]) -> list[EvalJob]:
+def run_evals(cfg: StudyConfig, out: Path, cond: Condition, keys: Sequence[str]) -> list[EvalJob]:
     """Every evaluation a run (condition x seed, its stage keys) needs, in the order they are done."""
     key, target = keys[-1], cond.target
     base = out / "evals" / key
@@ -75,7 +76,3 @@ def source_evals(
         for split, _, _ in splits(cfg)
         if only is None or split in only
     ]
-
-
-def run_is_done(jobs: list[EvalJob]) -> bool:
-    return all(j.out.is_file() for j in jobs)

@@ -3,6 +3,7 @@ checks made before any training (the config that ran in the folder, the datasets
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import shutil
 from pathlib import Path
@@ -68,26 +69,44 @@ def missing_datasets(cfg: StudyConfig) -> list[str]:
     return sorted(str(p) for p in datasets(cfg) if not (p / "meta" / "info.json").is_file())
 
 
-def plan_study(cfg: StudyConfig, out: Path) -> list[dict[str, Any]]:
+@dataclasses.dataclass(frozen=True)
+class StudyRun:
+    """One run of a study: a condition with one seed, its stage folder keys (the last one names the run)."""
+
+    condition: Condition
+    seed: int
+    stages: tuple[str, ...]
+    done: tuple[bool, ...]  # which stages are trained
+    curve: str  # its curve's CSV
+
+    @property
+    def key(self) -> str:
+        return self.stages[-1]
+
+    def as_dict(self) -> dict[str, Any]:
+        """As ``demokit study --dry-run --json`` prints it (the condition by name)."""
+        return {
+            "condition": self.condition.name,
+            "seed": self.seed,
+            "stages": list(self.stages),
+            "done": list(self.done),
+            "curve": self.curve,
+        }
+
+
+def plan_study(cfg: StudyConfig, out: Path) -> list[StudyRun]:
     """Every run (condition x seed) with its stages and whether each is done."""
     rows = []
     for cond in cfg.conditions:
         for seed in cfg.seeds:
-            keys = stage_keys(cond, seed, cfg.eval_every)
-            rows.append(
-                {
-                    "condition": cond.name,
-                    "seed": seed,
-                    "stages": keys,
-                    "done": [(out / "stages" / k / MANIFEST_FILE).is_file() for k in keys],
-                    "curve": str(out / "curves" / f"{keys[-1]}.csv"),
-                }
-            )
+            keys = tuple(stage_keys(cond, seed, cfg.eval_every))
+            done = tuple((out / "stages" / k / MANIFEST_FILE).is_file() for k in keys)
+            rows.append(StudyRun(cond, seed, keys, done, str(out / "curves" / f"{keys[-1]}.csv")))
     return rows
 
 
-def seed_major(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def seed_major(runs: list[StudyRun]) -> list[StudyRun]:
     """Runs ordered seed-major: every condition's first seed, then every condition's second, and so on, so a
     study stopped part-way has covered each condition before it repeats any (the order within a seed is the
     grid's). Side-by-side jobs wait at most once per seed on that seed's shared source stage."""
-    return sorted(runs, key=lambda r: r["seed"])
+    return sorted(runs, key=lambda r: r.seed)

@@ -17,9 +17,10 @@ from pathlib import Path
 from typing import Any
 
 from demokit.execution import ExecutorSpec, MapOptions, executor_for
-from demokit.names import MANIFEST_FILE
+from demokit.runs import RunEval
 from demokit.study.config import StudyConfig
-from demokit.study.evals import EvalJob, run_evals
+from demokit.study.plan import StudyRun
+from demokit.study.work import StudyWork, study_run_spec
 
 PREFIX, TRAIN = "prefix", "train"
 
@@ -31,7 +32,7 @@ class RunTask:
 
     cfg: StudyConfig
     out: str
-    run: dict[str, Any]
+    run: StudyRun
     part: str = TRAIN
 
 
@@ -42,8 +43,8 @@ class EvalTask:
 
     cfg: StudyConfig
     out: str
-    run: dict[str, Any]
-    jobs: tuple[EvalJob, ...]
+    run: StudyRun
+    evals: tuple[RunEval, ...]
 
 
 @dataclasses.dataclass
@@ -63,19 +64,18 @@ def resources(cfg: StudyConfig) -> tuple[float, float]:
 def do_task(task: RunTask | EvalTask) -> TaskCounts:
     """In a worker: the task through ``StudyWork``, its log lines kept for the driver."""
     from demokit.errors import DemokitError
-    from demokit.study.work import StudyWork
 
     counts = TaskCounts()
     work = StudyWork(task.cfg, Path(task.out), counts.log.append)
     try:
         if isinstance(task, EvalTask):
-            work.score(list(task.jobs))
+            work.score(list(task.evals))
         elif task.part == PREFIX:
             _prefix(work, task.run)
         else:
             work.run_logged(task.run, evaluate=False)
     except DemokitError as e:
-        work.failed.append(f"{task.run['condition']} seed {task.run['seed']}: {e}")
+        work.failed.append(f"{task.run.condition.name} seed {task.run.seed}: {e}")
         counts.log.append(f"FAILED {work.failed[-1]}")
     finally:
         work.close()
@@ -84,44 +84,39 @@ def do_task(task: RunTask | EvalTask) -> TaskCounts:
     return counts
 
 
-def eval_tasks(cfg: StudyConfig, out: Path, runs: list[dict[str, Any]]) -> list[EvalTask]:
+def eval_tasks(cfg: StudyConfig, out: Path, runs: list[StudyRun]) -> list[EvalTask]:
     """One task per checkpoint that still lacks an evaluation, of the runs whose last stage is trained (a
     failed training was reported in its own phase); the evaluations shared by runs are the prefix phase's."""
     tasks = []
     for run in runs:
-        if not (out / "stages" / run["stages"][-1] / MANIFEST_FILE).is_file():
+        spec = study_run_spec(cfg, out, run)
+        if not spec.stage_done(spec.stages[-1]):
             continue
-        cond = next(c for c in cfg.conditions if c.name == run["condition"])
-        missing = [
-            j for j in run_evals(cfg, out, cond, run["stages"]) if j.step is not None and not j.out.is_file()
-        ]
-        for step in dict.fromkeys(j.step for j in missing):
-            jobs = tuple(j for j in missing if j.step == step)
-            tasks.append(EvalTask(cfg, str(out), run, jobs))
+        missing = [e for e in spec.evals if not e.shared and not e.is_done()]
+        for step in dict.fromkeys(e.checkpoint for e in missing):
+            evals = tuple(e for e in missing if e.checkpoint == step)
+            tasks.append(EvalTask(cfg, str(out), run, evals))
     return tasks
 
 
-def _prefix(work: Any, run: dict[str, Any]) -> None:
+def _prefix(work: Any, run: StudyRun) -> None:
     """All stages of ``run`` but its last, and the evaluations other runs share (the source's own)."""
-    cond = next(c for c in work.cfg.conditions if c.name == run["condition"])
-    keys, init = run["stages"], Path(cond.init) if cond.init else None
-    for st, key in zip(cond.stages[:-1], keys[:-1], strict=True):
-        work._train(st, key, run["seed"], init, final=False)
-        init = work.out / "stages" / key
-    work._evaluate([j for j in run_evals(work.cfg, work.out, cond, keys) if j.step is None])
+    spec = work.spec(run)
+    work.count(spec.train(lock=work.lock, upto=-1, log=work.log))
+    spec.evaluate(work.score, lock=work.lock, shared_only=True)
 
 
-def shared_prefixes(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def shared_prefixes(runs: list[StudyRun]) -> list[StudyRun]:
     """One run per distinct chain prefix (the runs with more than one stage), in run order."""
-    seen: dict[tuple[str, ...], dict[str, Any]] = {}
+    seen: dict[tuple[str, ...], StudyRun] = {}
     for run in runs:
-        if len(run["stages"]) > 1:
-            seen.setdefault(tuple(run["stages"][:-1]), run)
+        if len(run.stages) > 1:
+            seen.setdefault(run.stages[:-1], run)
     return list(seen.values())
 
 
 def run_on_executor(
-    cfg: StudyConfig, out: Path, runs: list[dict[str, Any]], spec: ExecutorSpec, log
+    cfg: StudyConfig, out: Path, runs: list[StudyRun], spec: ExecutorSpec, log
 ) -> TaskCounts:
     """The shared prefixes, then every run, as executor tasks; the counts a local run would give (a prefix
     stage the first phase trained is not also a reuse) and the failures of all of them."""

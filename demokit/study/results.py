@@ -25,11 +25,10 @@ REPORT_PATH_FIELDS = ("policy", "run")  # checkpoint paths inside an evaluation 
 
 def report_files(cfg: StudyConfig, out: Path) -> list[Path]:
     """Every evaluation report the study's plan has, relative to the study folder (done or not)."""
-    conditions = {c.name: c for c in cfg.conditions}
     files = {
         job.out.relative_to(out)
         for run in plan_study(cfg, out)
-        for job in run_evals(cfg, out, conditions[run["condition"]], run["stages"])
+        for job in run_evals(cfg, out, run.condition, run.stages)
     }
     return sorted(files)
 

@@ -27,6 +27,7 @@ from demokit.execution import LOCAL, ExecutorSpec
 from demokit.outguard import output_lock
 from demokit.study.config import StudyConfig, load_study
 from demokit.study.plan import (
+    StudyRun,
     check_config,
     datasets,
     missing_datasets,
@@ -120,7 +121,7 @@ def _run(
     )
 
 
-def _do_runs(cfg: StudyConfig, out: Path, runs: list[dict[str, Any]], work: StudyWork, executor, log) -> None:
+def _do_runs(cfg: StudyConfig, out: Path, runs: list[StudyRun], work: StudyWork, executor, log) -> None:
     """Every run, on the executor, on ``jobs`` threads or one after another."""
     if executor.kind != "local":
         from demokit.study.ray_runs import run_on_executor

@@ -39,17 +39,16 @@ def summarize(cfg: StudyConfig, out: Path) -> tuple[list[dict[str, Any]], dict, 
     are left out), e.g. to look at or commit a study that is still running."""
     curves: dict[str, dict[int, list[tuple[int, float]]]] = {}
     files: dict[str, Path] = {}
-    conditions = {c.name: c for c in cfg.conditions}
     for run in plan_study(cfg, out):
-        key = run["stages"][-1]
-        episodes = run_episode_rows(cfg, out, conditions[run["condition"]], run["seed"], run["stages"])
+        key = run.key
+        episodes = run_episode_rows(cfg, out, run.condition, run.seed, run.stages)
         if episodes:
             files[f"episodes {key}"] = _write_csv(out / "episodes" / f"{key}.csv", episodes, EPISODE_COLUMNS)
         rows = _curve_rows(out, key)
         if not rows:
             continue
         files[key] = _write_curve(out / "curves" / f"{key}.csv", rows)
-        curves.setdefault(run["condition"], {})[run["seed"]] = [(r["step"], r[cfg.metric]) for r in rows]
+        curves.setdefault(run.condition.name, {})[run.seed] = [(r["step"], r[cfg.metric]) for r in rows]
     metrics = [
         {"condition": name, **condition_metrics(by_seed, cfg.success_threshold)}
         for name, by_seed in curves.items()

@@ -13,9 +13,12 @@ from typing import Any
 from demokit import children
 from demokit.errors import BadInput, DemokitError
 from demokit.names import MANIFEST_FILE
+from demokit.runs import LAST, RunEval, RunSpec, StageOutcome
 from demokit.study.config import StudyConfig
 from demokit.study.eval_child import run_spec, spec_entry
-from demokit.study.evals import EvalJob, run_evals, run_is_done, splits
+from demokit.study.evals import EvalJob, run_evals, splits
+from demokit.study.plan import StudyRun
+from demokit.training.trainer import TrainConfig
 
 
 def import_before_threads() -> None:
@@ -36,8 +39,9 @@ def import_before_threads() -> None:
 
 
 class StudyWork:
-    """Trains and evaluates one run (condition x seed) at a time per calling thread; a stage shared by runs
-    is trained once (a lock per stage folder), every checkpoint of a final stage is evaluated once."""
+    """Trains and evaluates one run (condition x seed) at a time per calling thread, each as its ``RunSpec``;
+    a stage shared by runs is trained once (a lock per stage folder), every checkpoint of a final stage is
+    evaluated once."""
 
     def __init__(self, cfg: StudyConfig, out: Path, log, after_run=None):
         self.cfg, self.out, self.log = cfg, out, log
@@ -48,87 +52,55 @@ class StudyWork:
         self._guard = threading.Lock()
         self._warm: Any = None  # jobs 1: one WarmEvaluator for every run's evaluations (``close``)
 
-    def _lock(self, key: str) -> threading.Lock:
+    def lock(self, key: str) -> threading.Lock:
         with self._guard:
             return self._locks.setdefault(key, threading.Lock())
 
-    def check_finished(self, runs: list[dict[str, Any]]) -> None:
+    def check_finished(self, runs: list[StudyRun]) -> None:
         """Refuse at the start, not run by run, when a finished stage was trained with other options."""
         for run in runs:
-            cond = next(c for c in self.cfg.conditions if c.name == run["condition"])
-            for st, key in zip(cond.stages, run["stages"], strict=True):
+            for st, key in zip(run.condition.stages, run.stages, strict=True):
                 d = self.out / "stages" / key
                 if (d / MANIFEST_FILE).is_file():
                     check_stage_options(d, self.cfg.preset, st.steps, self.cfg.batch_size)
 
-    def run_logged(self, run: dict[str, Any], evaluate: bool = True) -> None:
+    def spec(self, run: StudyRun) -> RunSpec:
+        return study_run_spec(self.cfg, self.out, run)
+
+    def run_logged(self, run: StudyRun, evaluate: bool = True) -> None:
         """``run``, with a failure logged and kept (the other runs go on) instead of raised."""
         try:
             if self.run(run, evaluate) and self.after_run:
                 self.after_run()
         except DemokitError as e:
-            self.failed.append(f"{run['condition']} seed {run['seed']}: {e}")
-            self.log(f"FAILED {run['condition']} seed {run['seed']}: {e}")
+            self.failed.append(f"{run.condition.name} seed {run.seed}: {e}")
+            self.log(f"FAILED {run.condition.name} seed {run.seed}: {e}")
 
-    def run(self, run: dict[str, Any], evaluate: bool = True) -> bool:
-        """Train and (unless not ``evaluate``) evaluate what ``run`` lacks; False when it was done already."""
-        cond = next(c for c in self.cfg.conditions if c.name == run["condition"])
-        seed, keys = run["seed"], run["stages"]
-        jobs = run_evals(self.cfg, self.out, cond, keys)
-        if run_is_done(jobs):  # every evaluation is there: no stage needs training again
+    def run(self, run: StudyRun, evaluate: bool = True) -> bool:
+        """Train and (unless not ``evaluate``) evaluate what ``run`` lacks; False when it was done already
+        (every evaluation there: no stage needs training again)."""
+        outcomes = self.spec(run).train_and_evaluate(self.score, self.lock, self.log, evaluate)
+        if outcomes is None:
             self.skipped += 1
             return False
-        init: Path | None = Path(cond.init) if cond.init else None
-        for j, (st, key) in enumerate(zip(cond.stages, keys, strict=True)):
-            with self._lock(key):
-                self._train(st, key, seed, init, final=j == len(keys) - 1)
-            init = self.out / "stages" / key
-        if evaluate:
-            self._evaluate(jobs)
+        self.count(outcomes)
         return True
 
-    def _train(self, st, key: str, seed: int, init: Path | None, final: bool) -> None:
-        from demokit.training import TrainConfig, train_policy
+    def count(self, outcomes: list[StageOutcome]) -> None:
+        """Stages trained here, and those found done (reused)."""
+        for outcome in outcomes:
+            if outcome.result is None:
+                self.skipped += 1
+            else:
+                self.trained += 1
 
-        d = self.out / "stages" / key
-        if (d / MANIFEST_FILE).is_file():  # trained as it would be now: check_finished
-            self.skipped += 1
-            return
-        self.log(f"train {key}")
-        cfg = self.cfg
-        train_policy(
-            TrainConfig(
-                dataset=cfg.dataset(st.task, st.size, seed, st.mix),
-                out=d,
-                preset=cfg.preset,
-                steps=st.steps,
-                batch_size=cfg.batch_size,
-                device=cfg.device,
-                init_from=init,
-                seed=seed,
-                save_every=cfg.eval_every if final else None,
-                jobs=cfg.jobs,
-            )
-        )
-        self.trained += 1
-
-    def _evaluate(self, jobs: list[EvalJob]) -> None:
-        """The run's missing evaluations; a source's own (shared by the runs fine-tuned from it) under that
-        source's lock, so two runs never score it twice."""
-        shared = [j for j in jobs if j.step is None]
-        for stage in dict.fromkeys(j.stage for j in shared):
-            with self._lock(f"evaluate {stage}"):
-                self.score([j for j in shared if j.stage == stage])
-        self.score([j for j in jobs if j.step is not None])
-
-    def score(self, jobs: list[EvalJob]) -> None:
-        """``jobs`` not done yet, all by one warm evaluator: in a child process of their own when ``jobs`` >
-        1, else in this process by the one kept for every run (the env pool started once)."""
+    def score(self, evals: list[RunEval]) -> None:
+        """``evals`` not done yet, all by one warm evaluator: in a child process of their own when ``jobs``
+        > 1, else in this process by the one kept for every run (the env pool started once)."""
         entries = []
-        for job in (j for j in jobs if not j.out.is_file()):
-            step = "last" if job.step is None else job.step
-            self.log(f"eval {job.stage} step {step} on {job.env_id} ({job.split})")
-            entries.append(spec_entry(eval_config(self.cfg, self._checkpoint(job), job), job.out))
+        for ev in (e for e in evals if not e.is_done()):
+            self.log(f"eval {ev.label}")
+            entries.append(spec_entry(ev.config(), ev.out))
         if not entries:
             return
         if self.cfg.jobs > 1:
@@ -146,14 +118,45 @@ class StudyWork:
         if warm is not None:
             warm.close()
 
-    def _checkpoint(self, job: EvalJob) -> Path:
-        from demokit.training import checkpoint_dirs
 
-        found = dict(checkpoint_dirs(self.out / "stages" / job.stage))
-        step = max(found) if job.step is None and found else job.step
-        if step not in found:
-            raise DemokitError(f"{self.out / 'stages' / job.stage}: no checkpoint at step {step}")
-        return found[step]
+def study_run_spec(cfg: StudyConfig, out: Path, run: StudyRun) -> RunSpec:
+    """``run`` as a ``RunSpec``: its stages (the last saving a checkpoint every ``eval_every``), each
+    fine-tuned from the one before, and every evaluation it needs (``study.evals``)."""
+    init: Path | None = Path(run.condition.init) if run.condition.init else None
+    stages = []
+    for j, (st, key) in enumerate(zip(run.condition.stages, run.stages, strict=True)):
+        folder = out / "stages" / key
+        final = j == len(run.stages) - 1
+        stages.append(
+            TrainConfig(
+                dataset=cfg.dataset(st.task, st.size, run.seed, st.mix),
+                out=folder,
+                preset=cfg.preset,
+                steps=st.steps,
+                batch_size=cfg.batch_size,
+                device=cfg.device,
+                init_from=init,
+                seed=run.seed,
+                save_every=cfg.eval_every if final else None,
+                jobs=cfg.jobs,
+            )
+        )
+        init = folder
+    evals = tuple(run_eval(cfg, out, job) for job in run_evals(cfg, out, run.condition, run.stages))
+    return RunSpec(run.key, tuple(stages), evals)
+
+
+def run_eval(cfg: StudyConfig, out: Path, job: EvalJob) -> RunEval:
+    """One of a run's evaluations: a checkpoint of its stage (a source's last one, shared by the runs
+    fine-tuned from it) with the study's episodes, seeds, step limit and sampler."""
+    step = LAST if job.step is None else job.step
+    return RunEval(
+        settings=eval_config(cfg, out / "stages" / job.stage, job),
+        out=job.out,
+        checkpoint=step,
+        shared=job.stage if job.step is None else None,
+        label=f"{job.stage} step {step} on {job.env_id} ({job.split})",
+    )
 
 
 def check_stage_options(stage: Path, preset_name: str, steps: int, batch_size: int | None) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import pytest
 from fixture_files import REPO
@@ -99,12 +100,12 @@ def test_a_study_task_asks_for_a_gpu_when_the_study_trains_on_cuda():
     Cfg.device = "cpu"
     assert resources(Cfg()) == (1.0, 0.0)
     runs = [
-        {"stages": ["src-s0", "a"]},
-        {"stages": ["b"]},
-        {"stages": ["src-s0", "c"]},
-        {"stages": ["src-s1", "d"]},
+        SimpleNamespace(stages=("src-s0", "a")),
+        SimpleNamespace(stages=("b",)),
+        SimpleNamespace(stages=("src-s0", "c")),
+        SimpleNamespace(stages=("src-s1", "d")),
     ]
-    assert [r["stages"][-1] for r in shared_prefixes(runs)] == ["a", "d"]  # one task per shared prefix
+    assert [r.stages[-1] for r in shared_prefixes(runs)] == ["a", "d"]  # one task per shared prefix
 
 
 def test_a_study_on_an_executor_evaluates_each_checkpoint_in_a_task_of_its_own(tmp_path):
@@ -125,15 +126,16 @@ def test_a_study_on_an_executor_evaluates_each_checkpoint_in_a_task_of_its_own(t
     runs = plan_study(cfg, out)
     assert eval_tasks(cfg, out, runs) == []  # nothing trained yet
     for run in runs:
-        (out / "stages" / run["stages"][-1]).mkdir(parents=True, exist_ok=True)
-        (out / "stages" / run["stages"][-1] / MANIFEST_FILE).write_text("{}")
+        (out / "stages" / run.key).mkdir(parents=True, exist_ok=True)
+        (out / "stages" / run.key / MANIFEST_FILE).write_text("{}")
     tasks = eval_tasks(cfg, out, runs)
-    steps = {(t.run["condition"], t.jobs[0].step) for t in tasks}
+    steps = {(t.run.condition.name, t.evals[0].checkpoint) for t in tasks}
     assert len(tasks) == len(steps) == 4  # 2 runs x checkpoints 2 and 4
-    assert all({j.split for j in t.jobs} >= {"test", "val"} for t in tasks)
-    assert all(j.step is not None for t in tasks for j in t.jobs)  # a source's own scores: the prefix phase
-    first = tasks[0].jobs[0].out
+    assert {c for _, c in steps} == {2, 4}
+    assert all({e.settings.seed for e in t.evals} >= {cfg.test_seed, cfg.val_seed} for t in tasks)
+    assert not any(e.shared for t in tasks for e in t.evals)  # a source's own scores: the prefix phase
+    first = tasks[0].evals[0].out
     first.parent.mkdir(parents=True, exist_ok=True)
     first.write_text("{}")
     again = eval_tasks(cfg, out, runs)
-    assert len(again) == 4 and first not in [j.out for t in again for j in t.jobs]
+    assert len(again) == 4 and first not in [e.out for t in again for e in t.evals]

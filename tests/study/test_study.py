@@ -99,8 +99,8 @@ def test_runs_are_ordered_seed_major():
     order = seed_major(plan_study(cfg, Path("/nonexistent")))
     n_conditions = len(cfg.conditions)
     assert n_conditions == 9 and len(order) == 27
-    assert [r["seed"] for r in order] == [0] * 9 + [1] * 9 + [2] * 9
-    assert [r["condition"] for r in order[:n_conditions]] == [c.name for c in cfg.conditions]
+    assert [r.seed for r in order] == [0] * 9 + [1] * 9 + [2] * 9
+    assert [r.condition.name for r in order[:n_conditions]] == [c.name for c in cfg.conditions]
 
 
 def test_missing_datasets_refused(run_cli, tmp_path):
