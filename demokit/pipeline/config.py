@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from demokit.names import TRAJECTORY_STEM
+from demokit.errors import BadInput
+from demokit.names import TRAJECTORY_STEM, WORKSPACE_FILE
 from demokit.workspace import Workspace
 
 TASKS = ("PickCube-v1", "PushCube-v1")
@@ -17,46 +18,113 @@ OBS_MODE = "state"
 GENERATED = "scripted"  # demos/<env>/scripted
 MERGED = "merged"  # demos/<env>/merged: replayed recorded demos + generated demos
 
-PROFILES: dict[str, dict[str, Any]] = {
-    # replay: recorded episodes replayed per task (None: all); generate: scripted demos per task
-    # train_steps: a count, a count per task, or None (the preset's own; cpu: 2,000). PickCube needs about
-    # 4,000 (65% at 2,000, 85% at 4,000: BENCHMARKS.md); eval_max_steps: the peer baselines' 100-step limit;
-    # hold: frames of the final state appended to each training episode (export --hold), a count or a count per
-    # task: on 100 recorded PickCube demos 20 took success_at_end from 39% to 82% (BENCHMARKS.md, "export
-    # --hold"); PushCube, already 88% at the end without, scored 78% with it in one main job: not held
-    "tiny": {
-        "replay": 4,
-        "generate": 2,
-        "sizes": [3],
-        "seeds": [0],
-        "preset": "small",
-        "train_steps": 2,
-        "hold": 0,
-        "eval_episodes": 1,
-        "eval_max_steps": None,
-    },
-    "small": {
-        "replay": None,
-        "generate": 10,
-        "sizes": [25, 100],
-        "seeds": [0],
-        "preset": "cpu",
-        "train_steps": {"PickCube-v1": 4000, "PushCube-v1": 2000},
-        "hold": {"PickCube-v1": 20},
-        "eval_episodes": 50,
-        "eval_max_steps": 100,
-    },
-    "full": {
-        "replay": None,
-        "generate": 40,
-        "sizes": [25, 50, 100],
-        "seeds": [0, 1, 2, 3, 4],
-        "preset": "cpu",
-        "train_steps": {"PickCube-v1": 4000, "PushCube-v1": 2000},
-        "hold": {"PickCube-v1": 20},
-        "eval_episodes": 100,
-        "eval_max_steps": 100,
-    },
+
+@dataclasses.dataclass(frozen=True)
+class Profile:
+    """The main job's sizes and choices: one of ``PROFILES``, with ``[defaults.pipeline]`` of demokit.toml and
+    then the command's flags over it (``PipelineConfig.settings``), each value checked once.
+
+    replay: recorded episodes replayed per task (None: all); generate: scripted demos per task; train_steps:
+    a count, a count per task, or None (the preset's own; cpu: 2,000). PickCube needs about 4,000 (65% at
+    2,000, 85% at 4,000: BENCHMARKS.md); eval_max_steps: the peer baselines' 100-step limit; hold: frames of
+    the final state appended to each training episode (export --hold), a count or a count per task: on 100
+    recorded PickCube demos 20 took success_at_end from 39% to 82% (BENCHMARKS.md, "export --hold");
+    PushCube, already 88% at the end without, scored 78% with it in one main job: not held."""
+
+    replay: int | None
+    generate: int
+    sizes: tuple[int, ...]
+    seeds: tuple[int, ...]
+    preset: str
+    train_steps: int | dict[str, int] | None
+    hold: int | dict[str, int]
+    eval_episodes: int
+    eval_max_steps: int | None
+
+    def over(self, values: Mapping[str, Any], where: str) -> Profile:
+        """This profile with ``values`` (None: not given) in place of its own, or BadInput naming ``where``
+        and the key."""
+        known = [f.name for f in dataclasses.fields(self)]
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise BadInput(f"{where} {', '.join(unknown)}: unknown (known: {', '.join(known)})")
+        given = {k: _checked(k, v, where) for k, v in values.items() if v is not None}
+        return dataclasses.replace(self, **given)
+
+
+_COUNT, _COUNTS, _NAME, _PER_TASK = (
+    "a whole number",
+    "a list of whole numbers",
+    "a string",
+    "a whole number or a table of them by task",
+)
+_KINDS = {
+    "replay": _COUNT,
+    "generate": _COUNT,
+    "sizes": _COUNTS,
+    "seeds": _COUNTS,
+    "preset": _NAME,
+    "train_steps": _PER_TASK,
+    "hold": _PER_TASK,
+    "eval_episodes": _COUNT,
+    "eval_max_steps": _COUNT,
+}
+
+
+def _checked(key: str, value: Any, where: str) -> Any:
+    """``value`` as the field ``key`` holds it (lists as tuples), or BadInput naming ``where`` and the key."""
+
+    def count(v: Any) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+    kind = _KINDS[key]
+    if kind == _COUNT and count(value):
+        return value
+    if kind == _COUNTS and isinstance(value, list | tuple) and value and all(count(v) for v in value):
+        return tuple(value)
+    if kind == _NAME and isinstance(value, str):
+        return value
+    if kind == _PER_TASK and (
+        count(value) or (isinstance(value, dict) and all(count(v) for v in value.values()))
+    ):
+        return dict(value) if isinstance(value, dict) else value
+    raise BadInput(f"{where} {key} = {value!r}: expected {kind}")
+
+
+PROFILES: dict[str, Profile] = {
+    "tiny": Profile(
+        replay=4,
+        generate=2,
+        sizes=(3,),
+        seeds=(0,),
+        preset="small",
+        train_steps=2,
+        hold=0,
+        eval_episodes=1,
+        eval_max_steps=None,
+    ),
+    "small": Profile(
+        replay=None,
+        generate=10,
+        sizes=(25, 100),
+        seeds=(0,),
+        preset="cpu",
+        train_steps={"PickCube-v1": 4000, "PushCube-v1": 2000},
+        hold={"PickCube-v1": 20},
+        eval_episodes=50,
+        eval_max_steps=100,
+    ),
+    "full": Profile(
+        replay=None,
+        generate=40,
+        sizes=(25, 50, 100),
+        seeds=(0, 1, 2, 3, 4),
+        preset="cpu",
+        train_steps={"PickCube-v1": 4000, "PushCube-v1": 2000},
+        hold={"PickCube-v1": 20},
+        eval_episodes=100,
+        eval_max_steps=100,
+    ),
 }
 
 
@@ -98,13 +166,21 @@ class PipelineConfig:
     overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     source: str = "auto"  # one of SOURCE_CHOICES
     report: Reporter = dataclasses.field(default_factory=Reporter)
+    _settings: dict[str, Profile] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
-    def value(self, key: str, ws: Workspace | None = None) -> Any:
-        if key in self.overrides and self.overrides[key] is not None:
-            return self.overrides[key]
-        if ws is not None and key in ws.defaults.pipeline:
-            return ws.defaults.pipeline[key]
-        return PROFILES[self.profile][key]
+    def settings(self, ws: Workspace | None = None) -> Profile:
+        """The profile's values, with the workspace's ``[defaults.pipeline]`` and then the flags
+        (``overrides``) over them: checked once (a wrong key or value: BadInput naming demokit.toml and the
+        key), the same object after that."""
+        key = str(ws.root) if ws is not None else ""
+        if key not in self._settings:
+            if self.profile not in PROFILES:
+                raise BadInput(f"unknown profile {self.profile!r}: choose one of {', '.join(PROFILES)}")
+            values = PROFILES[self.profile]
+            if ws is not None and ws.defaults.pipeline:
+                values = values.over(ws.defaults.pipeline, f"{ws.root / WORKSPACE_FILE}: [defaults.pipeline]")
+            self._settings[key] = values.over(self.overrides, "the main job's option")
+        return self._settings[key]
 
 
 @dataclasses.dataclass

@@ -54,11 +54,10 @@ def step_layout(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 def generate_count(ws: Workspace, cfg: PipelineConfig, env_id: str) -> int:
     """Scripted demos for a task: the profile's own, plus, for a task without recorded demos, as many as
     would have been replayed (all of them: the largest split size), so the splits are the same sizes."""
-    n = int(cfg.value("generate", ws))
+    settings = cfg.settings(ws)
     if ws.sources.get(env_id):
-        return n
-    replay = cfg.value("replay", ws)
-    return n + int(replay if replay is not None else max(cfg.value("sizes", ws)))
+        return settings.generate
+    return settings.generate + (settings.replay if settings.replay is not None else max(settings.sizes))
 
 
 def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
@@ -85,7 +84,7 @@ def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     from demokit.replay.core import ReplayOptions, replay_file
     from demokit.resolve.replay import default_out
 
-    count = cfg.value("replay", ws)
+    count = cfg.settings(ws).replay
     made, notes = [], []
     for env_id, paths in ws.sources.items():
         for p in paths:
@@ -125,7 +124,7 @@ def step_merge(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 def step_subsample(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     from demokit.splits.subsample import SplitGrid, subsample
 
-    sizes, seeds = list(cfg.value("sizes", ws)), list(cfg.value("seeds", ws))
+    sizes, seeds = list(cfg.settings(ws).sizes), list(cfg.settings(ws).seeds)
     made, notes = [], []
     for env_id in ws.tasks:
         out = ws.split_root(env_id, MERGED)

@@ -8,11 +8,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 from demokit.envmodes import check_modes
-from demokit.errors import BadInput
 from demokit.pipeline.config import (
     CONTROL_MODE,
     OBS_MODE,
-    PROFILES,
     PipelineConfig,
     StepResult,
 )
@@ -63,9 +61,9 @@ class PipelineRun:
 
 
 def run_pipeline(cfg: PipelineConfig, only: list[str] | None = None) -> PipelineRun:
-    if cfg.profile not in PROFILES:
-        raise BadInput(f"unknown profile {cfg.profile!r}: choose one of {', '.join(PROFILES)}")
+    cfg.settings()  # an unknown profile or a wrong flag value: refused before the workspace is touched
     ws, demos = open_workspace(cfg)
+    cfg.settings(ws)  # and a wrong [defaults.pipeline] of its demokit.toml, before any step runs
     for env_id in ws.tasks:  # every task's robot and env take the pipeline's modes, before any step runs
         check_modes(env_id, CONTROL_MODE, OBS_MODE)
     cfg.report.line(demos.line())

@@ -64,20 +64,20 @@ def task_run(ws: Workspace, cfg: PipelineConfig, env_id: str) -> RunSpec:
 
     folder = ws.dir("runs") / f"train-{env_id}"
     record = ws.dir("runs") / f"eval-{env_id}"
-    limit = cfg.value("eval_max_steps", ws)
+    settings = cfg.settings(ws)
     train = TrainConfig(
         dataset=train_export(ws, cfg, env_id),
         out=folder,
-        preset=str(cfg.value("preset", ws)),
-        steps=task_steps(cfg.value("train_steps", ws), env_id),
+        preset=settings.preset,
+        steps=task_steps(settings.train_steps, env_id),
         device="cpu",
         force=True,
     )
     evaluation = EvalConfig(
         policy=folder,
         env_id=env_id,
-        episodes=int(cfg.value("eval_episodes", ws)),
-        max_episode_steps=int(limit) if limit is not None else None,
+        episodes=settings.eval_episodes,
+        max_episode_steps=settings.eval_max_steps,
         envs=DEFAULT_ENVS,
         record=record,
         force=True,

@@ -57,8 +57,8 @@ def train_split(ws: Workspace, cfg: PipelineConfig, env_id: str) -> tuple[int, i
     fewer eligible episodes (e.g. ``--replay-count 100`` of demos with two repeated seeds trains on n98)."""
     from demokit.splits.subsample import eligible_episodes
 
-    seed = list(cfg.value("seeds", ws))[0]
-    return train_size(list(cfg.value("sizes", ws)), eligible_episodes(train_source(ws, env_id))), seed
+    settings = cfg.settings(ws)
+    return train_size(list(settings.sizes), eligible_episodes(train_source(ws, env_id))), settings.seeds[0]
 
 
 def train_export(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
@@ -92,7 +92,7 @@ def make_train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
         stats="union",
         stats_from=[train_source(ws, e) for e in ws.tasks if e != env_id],
         repo_id=f"demokit/train-{env_id}-{name}",
-        hold=task_hold(cfg.value("hold", ws), env_id),
+        hold=task_hold(cfg.settings(ws).hold, env_id),
         force=True,
     )
     return export

@@ -32,7 +32,7 @@ def study_provenance(cfg: StudyConfig) -> dict[str, Any]:
     from demokit.evaluation.evaluate import DEFAULT_INFERENCE_STEPS, DEFAULT_SAMPLER
     from demokit.training.presets import preset
 
-    values = preset(cfg.preset)
+    values = preset(cfg.preset).values()
     return {
         "commit": demokit_commit(),
         "preset_values": values,

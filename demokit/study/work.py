@@ -168,9 +168,9 @@ def check_stage_options(stage: Path, preset_name: str, steps: int, batch_size: i
 
     done = TrainingManifest.from_manifest(Manifest.read(stage / MANIFEST_FILE))
     now = preset(preset_name)
-    wanted = {"preset": preset_name, "steps": steps, "batch_size": batch_size or now["batch_size"]}
+    wanted = {"preset": preset_name, "steps": steps, "batch_size": batch_size or now.batch_size}
     recorded = {"preset": done.preset, "steps": done.steps, "batch_size": done.batch_size}
-    recorded_values, now_values = _flat(done.preset_values), _flat(json.loads(json.dumps(now)))
+    recorded_values, now_values = _flat(done.preset_values), _flat(now.values())
     diffs = [f"{k}: {recorded[k]} there, {v} now" for k, v in wanted.items() if recorded[k] != v]
     keys = sorted(set(recorded_values) | set(now_values))
     diffs += [

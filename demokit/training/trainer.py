@@ -44,9 +44,7 @@ from demokit.training.presets import (
     NORMALIZATION_MAPPING,
     cli_value,
     default_preset,
-    ema_power,
     preset,
-    warmup_steps,
 )
 
 POLICIES = ("diffusion",)
@@ -75,6 +73,11 @@ class TrainConfig:
     def preset_name(self) -> str:
         return self.preset or default_preset()
 
+    @property
+    def run_steps(self) -> int:
+        """The steps this run takes: ``steps``, else its preset's."""
+        return self.steps if self.steps is not None else preset(self.preset_name).steps
+
 
 @dataclasses.dataclass
 class TrainResult:
@@ -90,16 +93,15 @@ def lerobot_args(
 ) -> list[str]:
     """The lerobot-train options for this run (everything explicit, nothing left to LeRobot's defaults
     that matters for a ManiSkill export)."""
-    p = preset(cfg.preset_name)
-    steps = cfg.steps if cfg.steps is not None else p["steps"]
+    p, steps = preset(cfg.preset_name), cfg.run_steps
     args = [
         f"--dataset.repo_id={data.repo_id}",
         f"--dataset.root={data.root}",
         "--dataset.video_backend=pyav",
         f"--output_dir={output_dir}",
         f"--steps={steps}",
-        f"--batch_size={cfg.batch_size or p['batch_size']}",
-        f"--num_workers={p['num_workers'] if cfg.num_workers is None else cfg.num_workers}",
+        f"--batch_size={cfg.batch_size or p.batch_size}",
+        f"--num_workers={p.num_workers if cfg.num_workers is None else cfg.num_workers}",
         f"--save_freq={cfg.save_every or steps}",
         f"--log_freq={max(1, min(200, (cfg.save_every or steps)))}",
         "--eval_freq=0",
@@ -108,8 +110,8 @@ def lerobot_args(
         f"--policy.device={cfg.device}",
         "--policy.push_to_hub=false",
     ]
-    policy_opts = dict(p["policy"])
-    warmup = warmup_steps(p, steps)
+    policy_opts = p.values()["policy"]  # a copy: the preset itself stays as it is
+    warmup = p.warmup_steps(steps)
     if warmup is not None:
         policy_opts["scheduler_warmup_steps"] = warmup
     if pretrained is None:
@@ -218,8 +220,7 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     if cfg.policy not in POLICIES:
         raise BadInput(f"`policy` {cfg.policy}: demokit trains {', '.join(POLICIES)}")
     _check_device(cfg.device)
-    p = preset(cfg.preset_name)
-    steps = cfg.steps if cfg.steps is not None else p["steps"]
+    p, steps = preset(cfg.preset_name), cfg.run_steps
     if steps < 1:
         raise BadInput(f"`steps` {steps}: need at least one gradient step")
     from demokit.seeds import MAX_SEED
@@ -237,7 +238,7 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     out = Path(cfg.out)
     with atomic_dir(out, force=cfg.force) as tmp:
         args = lerobot_args(cfg, data, tmp / LEROBOT_DIR, source.pretrained if source else None)
-        env = child_env(cpu_threads(cfg.jobs), ema_power(p), cfg.data_path)
+        env = child_env(cpu_threads(cfg.jobs), p.ema, cfg.data_path)
         child = _run_lerobot(args, tmp / LOG_FILE, steps, env, f"train {out.name}")
         _check_child(child, cfg, out, tmp)
         ckpts = [s for s, _ in checkpoint_dirs(tmp)]
@@ -287,13 +288,13 @@ def _write_run_files(run: Path, cfg: TrainConfig, data: DatasetFacts, source, ou
 
 
 def _manifest(cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome, lerobot_cmd: str):
-    steps, values = outcome.steps, preset(cfg.preset_name)
+    steps, p = outcome.steps, preset(cfg.preset_name)
     params: dict[str, Any] = {
         "policy": cfg.policy,
         "preset": cfg.preset_name,
-        "preset_values": values,
+        "preset_values": p.values(),
         "steps": steps,
-        "batch_size": cfg.batch_size or values["batch_size"],
+        "batch_size": cfg.batch_size or p.batch_size,
         "extra_lerobot_options": list(cfg.extra_args),
         "device": cfg.device,
         "torch_cpu_threads": cpu_threads(cfg.jobs),
@@ -307,7 +308,7 @@ def _manifest(cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome, l
             "normalizer stats with the new dataset's)",
             "export_stats_choice": data.stats_choice,
         },
-        "ema": EMA_APPLIED.format(power=ema_power(values)) if ema_power(values) > 0 else EMA_NOTE,
+        "ema": EMA_APPLIED.format(power=p.ema) if p.ema > 0 else EMA_NOTE,
         "init_from": str(source.pretrained) if source else None,
         "lerobot_command": lerobot_cmd,
         "env_ids": data.env_ids,

@@ -3,6 +3,7 @@
 import json
 import tomllib
 
+import pytest
 from fixture_files import FIXTURES
 
 from demokit.formats.maniskill.validate import validate
@@ -107,7 +108,63 @@ def test_held_frames_are_a_count_or_a_count_per_task():
     from demokit.pipeline.config import PROFILES
     from demokit.pipeline.train_data import task_hold
 
-    small = PROFILES["small"]["hold"]
+    small = PROFILES["small"].hold
     assert task_hold(small, "PickCube-v1") == 20 and task_hold(small, "PushCube-v1") == 0
     assert task_hold(small, "StackCube-v1") == 0 and task_hold(3, "PushCube-v1") == 3
-    assert task_hold(PROFILES["tiny"]["hold"], "PickCube-v1") == 0
+    assert task_hold(PROFILES["tiny"].hold, "PickCube-v1") == 0
+
+
+def _settings(tmp_path, table: str, **overrides):
+    from demokit.pipeline.config import PipelineConfig
+    from demokit.workspace import load_workspace
+
+    (tmp_path / "demokit.toml").write_text(f'[tasks]\nenvs = ["PushCube-v1"]\n[defaults.pipeline]\n{table}')
+    return PipelineConfig(tmp_path, profile="small", overrides=overrides).settings(load_workspace(tmp_path))
+
+
+def test_settings_are_the_profile_then_the_workspace_then_the_flags(tmp_path):
+    from demokit.pipeline.config import PROFILES, PipelineConfig
+
+    s = _settings(
+        tmp_path, "eval_episodes = 7\nsizes = [5, 10]\nhold = {PushCube-v1 = 4}\n", sizes=[3], hold=None
+    )
+    assert s.eval_episodes == 7 and s.sizes == (3,) and s.hold == {"PushCube-v1": 4}  # a flag given wins
+    assert s.train_steps == PROFILES["small"].train_steps and s.replay is None  # the rest: the profile's
+    cfg = PipelineConfig(tmp_path, profile="small")
+    assert cfg.settings() is cfg.settings() and cfg.settings() == PROFILES["small"]  # checked once, kept
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ('eval_episodes = "many"', r"\[defaults.pipeline\] eval_episodes = 'many': expected a whole number$"),
+        ("sizes = [25, -1]", r"sizes = \[25, -1\]: expected a list of whole numbers$"),
+        ('hold = {PickCube-v1 = "x"}', r"hold = \{'PickCube-v1': 'x'\}: expected a whole number or a table"),
+        ("n_demos = 7", r"\[defaults.pipeline\] n_demos: unknown \(known: replay, generate, sizes"),
+    ],
+)
+def test_a_wrong_pipeline_default_is_refused_naming_the_file_and_key(tmp_path, table, message):
+    from demokit.errors import BadInput
+
+    with pytest.raises(BadInput, match=message) as e:
+        _settings(tmp_path, table + "\n")
+    assert str(e.value).startswith(f"{tmp_path / 'demokit.toml'}: ")
+
+
+def test_an_unknown_profile_is_refused(tmp_path):
+    from demokit.errors import BadInput
+    from demokit.pipeline.config import PipelineConfig
+
+    with pytest.raises(BadInput, match="unknown profile 'huge': choose one of tiny, small, full"):
+        PipelineConfig(tmp_path, profile="huge").settings()
+
+
+def test_the_main_job_refuses_a_wrong_pipeline_default_before_any_step(tmp_path, run_cli):
+    ws = tmp_path / "ws"
+    ws.mkdir()
+    (ws / "demokit.toml").write_text('[tasks]\nenvs = ["PushCube-v1"]\n[defaults.pipeline]\nseeds = "0-4"\n')
+    rc, _, err = run_cli("pipeline", "--workspace", ws, "--tiny")
+    assert rc == 2 and err.strip().splitlines() == [
+        f"demokit: error: {ws / 'demokit.toml'}: [defaults.pipeline] seeds = '0-4': expected a list of whole numbers"
+    ]
+    assert sorted(p.name for p in ws.iterdir()) == ["demokit.toml"]  # nothing made
