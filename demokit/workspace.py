@@ -12,6 +12,16 @@ import tomli_w
 
 from demokit.errors import BadInput
 from demokit.names import SUBDIRS, WORKSPACE_FILE
+from demokit.table_check import COUNT, PATHS, TEXT, TEXTS, Keys, check_tables
+
+# demokit.toml's tables and their keys' kinds (demokit.table_check)
+WORKSPACE_TABLES: dict[str, Keys] = {
+    "workspace": {"version": COUNT},
+    "tasks": {"envs": TEXTS},
+    "sources": PATHS,  # env id -> its recorded demo files
+    "layout": {"pad_to": TEXTS, "align": TEXT},
+    "defaults": None,  # WorkspaceDefaults.parse checks it
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,6 +166,7 @@ def load_workspace(root: Path | str) -> Workspace:
         data = tomllib.loads(f.read_text())
     except (OSError, tomllib.TOMLDecodeError) as e:
         raise BadInput(f"{f}: not a readable workspace file ({e})") from e
+    check_tables(data, WORKSPACE_TABLES, str(f))
     return Workspace(
         root=root,
         tasks=list(data.get("tasks", {}).get("envs", [])),

@@ -39,7 +39,7 @@ def _workspace(tmp_path, defaults: str):
 
 
 def test_defaults_are_typed_and_given_values_win(tmp_path):
-    d = _workspace(tmp_path, 'sizes = [10, 20]\nworkers = 1\n[defaults.pipeline]\nn_demos = 7\n').defaults
+    d = _workspace(tmp_path, "sizes = [10, 20]\nworkers = 1\n[defaults.pipeline]\nn_demos = 7\n").defaults
     assert d.sizes == (10, 20) and d.workers == 1 and d.pipeline == {"n_demos": 7}
     assert d.split_seeds == (0, 1, 2, 3, 4) and d.control_mode == "pd_ee_delta_pos"
     assert WorkspaceDefaults.parse(d.to_dict(), tmp_path) == d
@@ -68,3 +68,30 @@ def test_init_writes_every_default(tmp_path, run_cli):
     text = (tmp_path / "ws" / "demokit.toml").read_text()
     assert WRITTEN in text
     assert load_workspace(tmp_path / "ws").defaults == WorkspaceDefaults()
+
+
+@pytest.mark.parametrize(
+    ("toml", "message"),
+    [
+        ('[tasks]\nenvs = "PushCube-v1"\n', r"\[tasks\] envs = 'PushCube-v1': expected a list of strings$"),
+        ('[tasks]\nenv = ["PushCube-v1"]\n', r"\[tasks\] env: unknown key \(known: envs\)$"),
+        (
+            '[tasks]\nenvs = ["PushCube-v1"]\n[sources]\nPushCube-v1 = "a.h5"\n',
+            r"\[sources\] PushCube-v1 = 'a.h5'",
+        ),
+        (
+            '[tasks]\nenvs = ["PushCube-v1"]\n[layout]\npad_to = "PushCube-v1"\n',
+            r"\[layout\] pad_to = 'PushCube-v1'",
+        ),
+        (
+            '[tasks]\nenvs = ["PushCube-v1"]\n[notes]\nx = 1\n',
+            r"\[notes\]: unknown table \(known: workspace, tasks",
+        ),
+    ],
+)
+def test_a_wrong_workspace_table_is_refused_naming_the_file_and_key(tmp_path, toml, message):
+    """Not a list of characters for a string of tasks, not a silently ignored table: one line (exit 2)."""
+    (tmp_path / "demokit.toml").write_text(toml)
+    with pytest.raises(BadInput, match=message) as e:
+        load_workspace(tmp_path)
+    assert str(e.value).startswith(f"{tmp_path / 'demokit.toml'}: ")

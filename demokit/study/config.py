@@ -50,10 +50,13 @@ from typing import Any
 
 from demokit.errors import BadInput
 from demokit.seeds import EVAL_SEED_BASE, MAX_SEED
+from demokit.study.config_schema import check_study_shape
+from demokit.table_check import SAME_AS_TARGET
+from demokit.training.presets import PRESETS
+from demokit.training.trainer import DEVICES
 
 MODES = ("scratch", "transfer", "transfer_mix")
 METRICS = ("success_once", "success_at_end")
-SAME_AS_TARGET = "target"  # [grid] source_sizes = ["target"]: the source has the target's size
 VAL_SEED_BASE = 2_000_000  # validation seeds: far from the test seeds (EVAL_SEED_BASE upward)
 
 
@@ -198,12 +201,15 @@ def load_study(path: Path | str) -> StudyConfig:
         raise BadInput(f"{path}: cannot read study config ({e.strerror})") from e
     except tomllib.TOMLDecodeError as e:
         raise BadInput(f"{path}: not valid TOML ({e})") from e
+    check_study_shape(raw, path)
     st, ds = raw.get("study", {}), raw.get("datasets", {})
     w = "[study]"
     steps = _get(st, "steps", int, 20, w)
     metric = _get(st, "metric", str, "success_once", w)
     if metric not in METRICS:
         raise BadInput(f"{path}: [study].metric {metric!r}: choose {' or '.join(METRICS)}")
+    _check_choice(path, "preset", st.get("preset", "small"), tuple(PRESETS))
+    _check_choice(path, "device", st.get("device", "cpu"), DEVICES)
     eval_every = _get(st, "eval_every", int, max(1, steps // 2), w)
     if steps < 1 or eval_every < 1:
         raise BadInput(f"{path}: [study] steps and eval_every must be at least 1")
@@ -243,6 +249,11 @@ def load_study(path: Path | str) -> StudyConfig:
         conditions=_conditions(raw.get("grid", {}), raw.get("chains", []), steps, source_steps, path),
         raw=raw,
     )
+
+
+def _check_choice(path: Path, key: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise BadInput(f"{path}: [study] {key} = {value!r}: choose one of {', '.join(choices)}")
 
 
 def _eval_seed_starts(st: dict[str, Any], path: Path) -> tuple[int, int]:
