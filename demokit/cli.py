@@ -14,7 +14,6 @@ import click
 from demokit import __version__
 from demokit.cli_util import flag_message
 from demokit.errors import EXIT_BAD_INPUT, DemokitError
-from demokit.manifest import set_cli_argv
 from demokit.outpaths import one_line
 
 # name -> (module, short help). Each module defines ``command``, a click command.
@@ -124,7 +123,6 @@ def _error_line(message: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args
-    set_cli_argv(list(args))
     from demokit.pool import allow_fork
 
     allow_fork(next((a for a in args if not a.startswith("-")), "") in FORKING_COMMANDS)
@@ -164,7 +162,6 @@ def main(argv: list[str] | None = None) -> int:
         from demokit.outguard import release_all
 
         release_all()  # the outputs this command locked, also when it stopped before writing them
-        set_cli_argv(None)
         allow_fork(False)
     return int(rv or 0)
 

@@ -123,6 +123,14 @@ def command_argv() -> list[str]:
     return list(obj["argv"]) if isinstance(obj, dict) and "argv" in obj else list(sys.argv)
 
 
+def command_line() -> str:
+    """The running command's line as its manifests record it (``demokit`` and its arguments): what each
+    command passes to the job it starts as ``command``."""
+    from demokit.manifest import command_text
+
+    return command_text(command_argv()[1:])
+
+
 def summary(line: str) -> None:
     """The short closing line every long command prints (on one line: ``outpaths.one_line``)."""
     from demokit.outpaths import one_line

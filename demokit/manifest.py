@@ -13,6 +13,7 @@ import os
 import platform
 import shlex
 import sys
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
@@ -54,21 +55,17 @@ def _stack_versions() -> dict[str, str]:
     return out
 
 
-_CLI_ARGV: list[str] | None = None  # set by demokit.cli.main while a command runs (also in-process)
+def command_text(argv: Sequence[str]) -> str:
+    """A command line as a user would retype it, from its arguments after the program. The program is always
+    ``demokit``: the path it was started from (a console script, ``python -m``, a script calling the
+    library) is the machine's, and a shortened form of it would still name the checkout's folders."""
+    return shlex.join(["demokit", *argv])
 
 
-def set_cli_argv(argv: list[str] | None) -> None:
-    """Record the arguments of the running ``demokit`` command (None: fall back to ``sys.argv``)."""
-    global _CLI_ARGV
-    _CLI_ARGV = None if argv is None else ["demokit", *argv]
-
-
-def current_command() -> str:
-    """The command line that is running, as a user would retype it. The program is always ``demokit``:
-    the path it was started from (a console script, ``python -m``, a script calling the library) is the
-    machine's, and a shortened form of it would still name the checkout's folders."""
-    argv = list(_CLI_ARGV) if _CLI_ARGV is not None else ["demokit", *sys.argv[1:]]
-    return shlex.join(argv)
+def process_command() -> str:
+    """This process's own arguments as a command line (``command_text``): what a job records when its caller
+    gave it no ``command`` (a script calling the library). The CLI passes each command's own line."""
+    return command_text(sys.argv[1:])
 
 
 def timestamp() -> str:
@@ -106,7 +103,7 @@ class Manifest:
     seeds: dict[str, Any] = dataclasses.field(default_factory=dict)
     results: dict[str, Any] = dataclasses.field(default_factory=dict)
     parents: list[dict[str, Any]] = dataclasses.field(default_factory=list)
-    command: str = dataclasses.field(default_factory=current_command)
+    command: str = dataclasses.field(default_factory=process_command)
     versions: dict[str, str] = dataclasses.field(default_factory=stack_versions)
     created_at: str = dataclasses.field(default_factory=lambda: timestamp())
     schema: int = MANIFEST_SCHEMA

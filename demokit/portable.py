@@ -16,7 +16,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-from demokit.manifest import Manifest, current_command, dumps_readable
+from demokit.manifest import Manifest, dumps_readable
 from demokit.workspace import enclosing_workspace, working_dir
 
 WORKSPACE_BASE = "relative to the workspace root"
@@ -123,11 +123,13 @@ def base_for(dataset: Path | str) -> PathBase:
 
 def write_manifest(manifest: Manifest, path: Path | str) -> Path:
     """Write ``manifest`` to ``path`` with its paths portable (relative to the workspace, or to the folder
-    holding the dataset ``path`` is written in; SHA-256 stays the inputs' identity)."""
+    holding the dataset ``path`` is written in; SHA-256 stays the inputs' identity). Its command is the one
+    that started the job writing it, in this process's working folder (its relative paths are re-based);
+    its parents' commands are portable already."""
     path = Path(path)
     base = base_for(path.parent)
     data = base.tree(manifest.as_parent())
-    data["command"] = base.command(manifest.command, typed_here=manifest.command == current_command())
+    data["command"] = base.command(manifest.command, typed_here=True)
     data["paths"] = base.kind
     path.write_text(dumps_readable(data) + "\n")
     return path

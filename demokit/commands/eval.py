@@ -5,6 +5,7 @@ from pathlib import Path
 import click
 
 from demokit.cli_util import (
+    command_line,
     executor_option,
     executor_spec,
     force_option,
@@ -117,6 +118,7 @@ def command(
         device=device,
         force=force,
         executor=spec,
+        command=command_line(),
     )
     report = evaluate_policy(cfg)
     if out:

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import click
 
-from demokit.cli_util import force_option, json_option, out_dir_option, print_json, summary
+from demokit.cli_util import command_line, force_option, json_option, out_dir_option, print_json, summary
 
 
 @click.group("expert")
@@ -104,6 +104,7 @@ def train(
         snapshot=snapshot,
         keep=keep,
         force=force,
+        command=command_line(),
     )
     res = train_ppo(
         cfg,

@@ -4,6 +4,7 @@ import click
 
 from demokit.cli_util import (
     allow_mixed_option,
+    command_line,
     executor_option,
     executor_spec,
     flagged,
@@ -96,6 +97,7 @@ def command(
     quiet_env()
     spec = executor_spec(executor)
     opts = dict(pad_to=pad_to, layout=layout_file, stats=stats, task=list(task), hold=hold, executor=spec)
+    opts.update(command=command_line())
     if paths:
         opts.update(align=align or "fields", repo_id=repo_id, mix=mix, seed=seed, stats_from=list(stats_from))
         opts.update(allow_mixed_demonstrators=allow_mixed_demonstrators)

@@ -3,6 +3,7 @@ from __future__ import annotations
 import click
 
 from demokit.cli_util import (
+    command_line,
     executor_option,
     executor_spec,
     flagged,
@@ -74,7 +75,7 @@ def command(
     )
     spec = executor_spec(executor)
     target = generation_out(req, out)
-    opts = RunOptions(workers=workers, resume=resume, force=force, executor=spec)
+    opts = RunOptions(workers=workers, resume=resume, force=force, executor=spec, command=command_line())
     res = generate_demos(req, target, opts, seed_workspace(target))
     if as_json:
         print_json(res.to_dict())

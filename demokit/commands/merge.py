@@ -4,6 +4,7 @@ import click
 
 from demokit.cli_util import (
     allow_mixed_option,
+    command_line,
     flagged,
     force_option,
     json_option,
@@ -31,7 +32,7 @@ def command(
     from demokit.resolve.splits import merge_out
     from demokit.splits.merge import merge
 
-    r = merge(list(paths), merge_out(list(paths), out), force, allow_mixed_demonstrators)
+    r = merge(list(paths), merge_out(list(paths), out), force, allow_mixed_demonstrators, command_line())
     for w in r.warnings:
         click.echo(f"demokit: warning: {flagged(w)}", err=True)
     if as_json:

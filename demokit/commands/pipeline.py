@@ -4,7 +4,7 @@ from pathlib import Path
 
 import click
 
-from demokit.cli_util import flagged, force_option, print_table, summary
+from demokit.cli_util import command_line, flagged, force_option, print_table, summary
 from demokit.pipeline import (
     PROFILES,
     SOURCE_CHOICES,
@@ -102,6 +102,7 @@ def command(
             line=lambda text: click.echo(flagged(text), err=True),
             table=lambda rows, headers, title: print_table(rows, headers, title=title),
         ),
+        command=command_line(),
     )
     _print_run(run_pipeline(cfg, list(only) or None), cfg.profile)
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 import click
 
 from demokit.cli_util import (
+    command_line,
     executor_option,
     executor_spec,
     force_option,
@@ -70,6 +71,7 @@ def command(
         record_rewards=record_rewards,
         executor=executor_spec(executor),
         retry=not no_retry,
+        command=command_line(),
     )
     plan = replay_jobs(path, out, opts)
     results = [replay_file(s, o, plan.options, force=force) for s, o in plan.jobs]

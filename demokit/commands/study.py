@@ -5,6 +5,7 @@ from pathlib import Path
 import click
 
 from demokit.cli_util import (
+    command_line,
     executor_option,
     executor_spec,
     flagged,
@@ -51,7 +52,7 @@ def command(
 ) -> None:
     """Run a grid of train/eval runs (resumable): per-run CSVs, metrics table and plot."""
     from demokit.resolve.study import study_out
-    from demokit.study import load_study, run_study
+    from demokit.study import StudyOptions, load_study, run_study
 
     if dry_run:
         return _dry_run(config, out, as_json)
@@ -60,7 +61,8 @@ def command(
     spec = executor_spec(executor)
     log = lambda m: click.echo(flagged(m), err=True)  # noqa: E731
     folder = study_out(load_study(config), out)
-    r = run_study(config, folder, force=force, log=log, executor=spec, results=results)
+    options = StudyOptions(force=force, executor=spec, results=results, command=command_line())
+    r = run_study(config, folder, options, log=log)
     if as_json:
         print_json(
             {"out": str(r.out), "metrics": r.metrics, "files": {k: str(v) for k, v in r.files.items()}}
@@ -97,7 +99,7 @@ def _summarize(config: str, out: str | None, results: str | None) -> None:
 
     cfg = load_study(config)
     folder = study_out(cfg, out)
-    _, curves, _ = write_summary(cfg, folder)
+    _, curves, _ = write_summary(cfg, folder, command_line())
     if results:
         copy_results(folder, Path(results), cfg)
     summary(

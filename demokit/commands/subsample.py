@@ -4,7 +4,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from demokit.cli_util import force_option, json_option, out_dir_option, print_json, summary
+from demokit.cli_util import command_line, force_option, json_option, out_dir_option, print_json, summary
 
 if TYPE_CHECKING:
     from demokit.splits.subsample import SplitGrid
@@ -47,7 +47,7 @@ def command(
     grid = _grid(
         n, seed, sizes, seeds, val, include_failed=include_failed, keep_duplicate_seeds=keep_duplicate_seeds
     )
-    results = subsample_many(subsample_jobs(path, out), grid, force)
+    results = subsample_many(subsample_jobs(path, out), grid, force, command_line())
     if as_json:
         print_json([{**vars(r), "dir": str(r.dir), "source": str(r.source)} for r in results])
     train = [r for r in results if r.role == "train"]

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import click
 
-from demokit.cli_util import force_option, json_option, print_json, summary
+from demokit.cli_util import command_line, force_option, json_option, print_json, summary
 
 
 @click.command("train", context_settings={"ignore_unknown_options": False})
@@ -84,6 +84,7 @@ def command(
         extra_args=tuple(lerobot_options),
         data_path=data_path,
         force=force,
+        command=command_line(),
     )
     r = train_policy(cfg)
     if as_json:

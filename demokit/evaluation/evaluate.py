@@ -19,7 +19,7 @@ from demokit.evaluation.rollout import EvalSpec, run_episodes
 from demokit.evaluation.stats import rate
 from demokit.execution import LOCAL, ExecutorSpec, executor_for
 from demokit.lengths import length_summary
-from demokit.manifest import Manifest
+from demokit.manifest import Manifest, process_command
 from demokit.manifest_types import EvaluationManifest, ExportManifest, reserved_seeds, typed
 from demokit.names import MANIFEST_FILE
 from demokit.outguard import guard_outputs
@@ -60,6 +60,7 @@ class EvalConfig:
     precision: str = "float32"  # "float64": per-seed results exactly independent of envs, slower policy
     force: bool = False
     executor: ExecutorSpec = LOCAL  # the envs as local worker processes or as Ray actors
+    command: str = dataclasses.field(default_factory=process_command)  # recorded in its manifest
 
 
 def eval_plan(ckpt: Checkpoint, cfg: EvalConfig) -> dict[str, Any]:
@@ -232,7 +233,8 @@ def _manifest(ckpt: Checkpoint, cfg: EvalConfig, plan, report: dict[str, Any]) -
             recorded="every rollout, failures included (ManiSkill RecordEpisode)",
             episode_seeds=plan["seeds"],
             **{k: report[k] for k in ("success_once", "success_at_end", "episode_length")},
-        )
+        ),
+        command=cfg.command,
     )
     m.add_input(ckpt.pretrained / "model.safetensors", role="policy")
     m.add_parent(ckpt.manifest)

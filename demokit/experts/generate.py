@@ -47,6 +47,7 @@ from demokit.experts.generation_run import (
 from demokit.experts.shipped import expert_location
 from demokit.experts.signals import SignalStop, StopRequested
 from demokit.experts.worker import SIM_BACKEND, Attempt, WorkerConfig, init_worker, iter_block, run_block
+from demokit.manifest import process_command
 from demokit.names import TRAJECTORY_STEM, trajectory_paths
 from demokit.outguard import releases_claims
 from demokit.workspace import Workspace
@@ -63,6 +64,7 @@ class RunOptions:
     force: bool = False
     progress: bool = True
     executor: ExecutorSpec = LOCAL
+    command: str = dataclasses.field(default_factory=process_command)  # recorded in its manifest
 
 
 def env_info_for(cfg: WorkerConfig) -> dict[str, Any]:
@@ -149,7 +151,7 @@ def generate_demos(
                     _simulate(run, cfg, outputs, opts)
             shutil.rmtree(scratch)
             wall = (previous.wall_time_s if previous else 0.0) + (time.perf_counter() - t0)
-            write_generation_manifest(tmp, run, ex, wall)
+            write_generation_manifest(tmp, run, ex, wall, opts.command)
     finally:
         gc.unfreeze()  # workers=1 froze this process's objects in init_worker
     return run.result(out, wall)

@@ -86,10 +86,10 @@ def generation_manifest(run: GenerationRun, ex: Expert, wall: float) -> Generati
     return GenerationManifest(**_parameters(run, ex), **_seeds(run), **_results(run, wall))
 
 
-def write_generation_manifest(tmp: Path, run: GenerationRun, ex: Expert, wall: float) -> None:
-    """Write ``tmp/manifest.json`` for the run whose files are in ``tmp``."""
+def write_generation_manifest(tmp: Path, run: GenerationRun, ex: Expert, wall: float, command: str) -> None:
+    """Write ``tmp/manifest.json`` for the run whose files are in ``tmp`` (``command``: the one that ran)."""
 
-    m = Manifest.of(generation_manifest(run, ex, wall))
+    m = Manifest.of(generation_manifest(run, ex, wall), command=command)
     if (made_expert := ex.provenance()) is not None:
         m.add_parent(Manifest.from_dict(made_expert))
     for path, role in _expert_inputs(ex):

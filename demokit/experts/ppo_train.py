@@ -39,7 +39,7 @@ from demokit.experts.ppo_env import (
     padded_size,
 )
 from demokit.layout import Layout
-from demokit.manifest import Manifest, manifest_beside
+from demokit.manifest import Manifest, manifest_beside, process_command
 from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 from demokit.outguard import releases_claims
 from demokit.portable import write_manifest
@@ -66,6 +66,7 @@ class ExpertTrainConfig:
     snapshot: Path | str | None = None  # also save the model there at every curve point
     keep: str = "best"  # "best": the best curve point's weights; "final": those at the end
     force: bool = False
+    command: str = dataclasses.field(default_factory=process_command)  # recorded in its manifest
 
 
 @dataclasses.dataclass(frozen=True)
@@ -342,7 +343,8 @@ def train_ppo(cfg: ExpertTrainConfig, log: Callable[[str], None] = lambda s: Non
             curve_eval=seeds.curve,
             final_eval=seeds.final,
             **results,
-        )
+        ),
+        command=cfg.command,
     )
     if src is not None:
         manifest.add_input(src[0], "init_from")

@@ -29,6 +29,7 @@ from demokit.export.inputs import (
 from demokit.export.norm_stats import STATS_CHOICES, StatsAccumulator
 from demokit.formats.export_frames import Frames, episode_frames, task_text
 from demokit.layout import Layout
+from demokit.manifest import process_command
 
 DEFAULT_REPO_PREFIX = "demokit"
 
@@ -140,6 +141,7 @@ class ExportRequest:
     hold: int = 0  # frames of each episode's final state appended, holding still (demokit.export.hold)
     executor: ExecutorSpec = LOCAL  # where `workers` shards run (demokit.execution); the bytes are the same
     allow_mixed_demonstrators: bool = False  # inputs of one env from different demonstrators: no warning
+    command: str = dataclasses.field(default_factory=process_command)  # recorded in its manifest
 
 
 @dataclasses.dataclass

@@ -76,7 +76,7 @@ def _camera_notes(plan: ExportPlan) -> dict[str, str]:
 
 def export_envelope(plan: ExportPlan, result: WriteResult) -> Manifest:
     """The manifest to write: the typed export manifest with its inputs and parents."""
-    m = Manifest.of(export_manifest(plan, result))
+    m = Manifest.of(export_manifest(plan, result), command=plan.request.command)
     for s in plan.sources:
         m.add_input(s.h5_path, "trajectory")
         m.add_input(s.json_path, "trajectory-json")

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.errors import BadInput
+from demokit.manifest import process_command
 from demokit.names import TRAJECTORY_STEM, WORKSPACE_FILE
 from demokit.workspace import Workspace
 
@@ -166,6 +167,7 @@ class PipelineConfig:
     overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     source: str = "auto"  # one of SOURCE_CHOICES
     report: Reporter = dataclasses.field(default_factory=Reporter)
+    command: str = dataclasses.field(default_factory=process_command)  # what every step's manifests record
     _settings: dict[str, Profile] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     def settings(self, ws: Workspace | None = None) -> Profile:

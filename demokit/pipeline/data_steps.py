@@ -74,7 +74,7 @@ def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
             notes.append(f"{env_id}: up to date")
         else:
             req = GenerationRequest(env_id, "scripted", n, control_mode=CONTROL_MODE, obs_mode=OBS_MODE)
-            r = generate_demos(req, out, RunOptions(workers=cfg.workers, force=True), seed_workspace(out))
+            r = generate_demos(req, out, RunOptions(workers=cfg.workers, force=True, command=cfg.command), seed_workspace(out))
             notes.append(r.line())
         made.append(str(out))
     return StepResult("generate", 0.0, made, "; ".join(notes))
@@ -92,7 +92,7 @@ def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
             if exists(out) and not cfg.force:
                 notes.append(f"{env_id}: up to date")
             else:
-                r = replay_file(p, out, ReplayOptions(CONTROL_MODE, OBS_MODE, cfg.workers, count), force=True)
+                r = replay_file(p, out, ReplayOptions(CONTROL_MODE, OBS_MODE, cfg.workers, count, command=cfg.command), force=True)
                 notes.append(f"{env_id}: {r.line()}")
             made.append(str(out))
     return StepResult("replay", 0.0, made, "; ".join(notes) or "no recorded demos to replay")
@@ -115,7 +115,7 @@ def step_merge(ws: Workspace, cfg: PipelineConfig) -> StepResult:
         if exists(out) and not cfg.force:
             notes.append(f"{env_id}: up to date")
         else:
-            r = merge(_merge_inputs(ws, env_id), out, force=True)
+            r = merge(_merge_inputs(ws, env_id), out, force=True, command=cfg.command)
             notes.append(f"{env_id}: {r.line()}")
         made.append(str(out))
     return StepResult("merge", 0.0, made, "; ".join(notes))
@@ -131,7 +131,8 @@ def step_subsample(ws: Workspace, cfg: PipelineConfig) -> StepResult:
         if out.is_dir() and any(out.iterdir()) and not cfg.force:
             notes.append(f"{env_id}: up to date")
         else:
-            results = subsample(ws.demo_dir(env_id, MERGED), out, SplitGrid.of(sizes, seeds), force=True)
+            grid = SplitGrid.of(sizes, seeds)
+            results = subsample(ws.demo_dir(env_id, MERGED), out, grid, force=True, command=cfg.command)
             notes.append(f"{env_id}: {len(results)} subsets")
         made.append(str(out))
     return StepResult("subsample", 0.0, made, f"sizes {sizes} x seeds {seeds}; " + "; ".join(notes))
@@ -148,7 +149,7 @@ def step_export(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     existing = exports(ws)
     if existing and not cfg.force:
         return StepResult("export", 0.0, [str(ws.dir("exports"))], f"up to date ({len(existing)} exports)")
-    results = export_workspace(ws, formats=["lerobot", "zarr"], force=True, workers=1)
+    results = export_workspace(ws, formats=["lerobot", "zarr"], force=True, workers=1, command=cfg.command)
     warned = [w for r in results for w in r.warnings]  # episodes shorter than the policy horizon
     more = f"; {len(warned)} warnings, the first: {warned[0]}" if warned else ""
     return StepResult(

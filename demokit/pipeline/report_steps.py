@@ -72,6 +72,7 @@ def task_run(ws: Workspace, cfg: PipelineConfig, env_id: str) -> RunSpec:
         steps=task_steps(settings.train_steps, env_id),
         device="cpu",
         force=True,
+        command=cfg.command,
     )
     evaluation = EvalConfig(
         policy=folder,
@@ -81,6 +82,7 @@ def task_run(ws: Workspace, cfg: PipelineConfig, env_id: str) -> RunSpec:
         envs=DEFAULT_ENVS,
         record=record,
         force=True,
+        command=cfg.command,
     )
     return RunSpec(f"train-{env_id}", (train,), (RunEval(evaluation, record / "report.json"),))
 

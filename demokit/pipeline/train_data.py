@@ -82,7 +82,8 @@ def make_train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
         return export
     size, seed = train_split(ws, cfg, env_id)
     name = split_dirname(size, seed)
-    subsample(train_source(ws, env_id), export.parent, SplitGrid.of([size], [seed]), force=True)
+    grid = SplitGrid.of([size], [seed])
+    subsample(train_source(ws, env_id), export.parent, grid, force=True, command=cfg.command)
     export_dataset(
         [export.parent / name / f"{TRAJECTORY_STEM}.h5"],
         "lerobot",
@@ -94,6 +95,7 @@ def make_train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
         repo_id=f"demokit/train-{env_id}-{name}",
         hold=task_hold(cfg.settings(ws).hold, env_id),
         force=True,
+        command=cfg.command,
     )
     return export
 

@@ -36,7 +36,7 @@ from demokit.formats.maniskill.episode_copy import check_selected, copy_episodes
 from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.formats.maniskill.validate import open_checked
 from demokit.lengths import length_summary
-from demokit.manifest import Manifest, file_entry, manifest_beside
+from demokit.manifest import Manifest, file_entry, manifest_beside, process_command
 from demokit.manifest_types import ReplayManifest
 from demokit.names import LEDGER_FILE, MANIFEST_FILE, trajectory_paths
 from demokit.outguard import releases_claims
@@ -170,6 +170,7 @@ class ReplayOptions:
     sim_backend: str = "physx_cpu"
     executor: ExecutorSpec = LOCAL
     retry: bool = True
+    command: str = dataclasses.field(default_factory=process_command)  # recorded in its manifest
 
     def check(self) -> None:
         if self.count is not None and self.count < 1:
@@ -390,7 +391,7 @@ def _manifest(
         shortened=sum(1 for m in id_map if m["steps_after"] < m["steps_before"]),
         ledger=ledger.summary(),
     )
-    m = Manifest.of(body)
+    m = Manifest.of(body, command=run.opts.command)
     m.inputs = [file_entry(source.h5_path, "source"), file_entry(source.json_path, "source_json")]
     m.add_parent(manifest_beside(source.h5_path))
     entry = file_entry(folder / LEDGER_FILE, "ledger")

@@ -26,7 +26,7 @@ from demokit.formats.maniskill.episode_copy import (
 from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.hashing import sha256_file
 from demokit.ioerrors import check_space
-from demokit.manifest import Manifest, manifest_beside
+from demokit.manifest import Manifest, manifest_beside, process_command
 from demokit.manifest_types import MergeManifest
 from demokit.names import MANIFEST_FILE, trajectory_paths
 from demokit.outguard import releases_claims
@@ -153,14 +153,19 @@ def _manifest(
 
 @releases_claims
 def merge(
-    paths: Sequence[Path | str], out: Path | str, force: bool = False, allow_mixed_demonstrators: bool = False
+    paths: Sequence[Path | str],
+    out: Path | str,
+    force: bool = False,
+    allow_mixed_demonstrators: bool = False,
+    command: str | None = None,
 ) -> MergeResult:
     """Write ``out/trajectory.{h5,json}`` + ``out/manifest.json`` holding every episode of ``paths``.
 
     One input is allowed here (the main job's ``merged`` demos of a task without recorded demos: its
     generated ones, renumbered with origins); ``demokit merge`` asks for two. Inputs whose demonstrators
     differ (``demokit.audit.demonstrators``) are merged with a warning in the result, unless
-    ``allow_mixed_demonstrators``; the manifest records the comparison either way."""
+    ``allow_mixed_demonstrators``; the manifest records the comparison either way, and ``command`` (default:
+    this process's, ``process_command``)."""
     if not paths:
         raise BadInput("merge: give at least one trajectory file")
     out = Path(out).absolute()
@@ -179,7 +184,9 @@ def merge(
         with atomic_dir(out, force=force) as tmp:
             items = progress(plan.items, len(plan.items), "merge")
             copy_episodes(tmp, sources[0].env_info, items, source_type, desc)
-            write_manifest(_manifest(sources, plan, demonstrators, tmp, out), tmp / MANIFEST_FILE)
+            m = _manifest(sources, plan, demonstrators, tmp, out)
+            m.command = command or process_command()
+            write_manifest(m, tmp / MANIFEST_FILE)
     h5, js = trajectory_paths(out)
     warned = demonstrators.warning() if demonstrators is not None else None
     return MergeResult(

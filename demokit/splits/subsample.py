@@ -25,7 +25,7 @@ from demokit.formats.maniskill.episode_copy import (
 from demokit.formats.maniskill.read import ManiSkillSource, trajectory_pair
 from demokit.hashing import sha256_file
 from demokit.ioerrors import check_space
-from demokit.manifest import Manifest, manifest_beside, stack_versions
+from demokit.manifest import Manifest, manifest_beside, process_command, stack_versions
 from demokit.manifest_types import SplitManifest
 from demokit.names import MANIFEST_FILE, split_dirname, val_dirname
 from demokit.outguard import guard_outputs, releases_claims
@@ -73,6 +73,7 @@ class _Job:
     json_sha256: str
     parent: dict[str, Any] | None  # the source's own manifest, embedded in every split manifest
     versions: dict[str, str]
+    command: str  # the command line that asked for the splits
 
     def targets(self) -> list[tuple[Path, str, int, SeedPlan]]:
         t = []
@@ -117,18 +118,21 @@ def _final_success(src: ManiSkillSource) -> list[bool | None]:
     return out
 
 
-def subsample(source: Path | str, out: Path | str, grid: SplitGrid, force: bool = False) -> list[SplitResult]:
-    """Write ``out/n<size>-seed<seed>/`` for every size and seed (and ``out/val-seed<seed>/`` with ``val``)."""
-    return subsample_many([(source, out)], grid, force)
+def subsample(
+    source: Path | str, out: Path | str, grid: SplitGrid, force: bool = False, command: str | None = None
+) -> list[SplitResult]:
+    """Write ``out/n<size>-seed<seed>/`` for every size and seed (and ``out/val-seed<seed>/`` with ``val``);
+    ``command``, the line their manifests record (default: this process's, ``process_command``)."""
+    return subsample_many([(source, out)], grid, force, command)
 
 
 @releases_claims
 def subsample_many(
-    jobs: Sequence[tuple[Path | str, Path | str]], grid: SplitGrid, force: bool = False
+    jobs: Sequence[tuple[Path | str, Path | str]], grid: SplitGrid, force: bool = False, command: str | None = None
 ) -> list[SplitResult]:
     """``subsample`` for several (source, out) pairs, all planned and checked before any is written."""
     sizes, seeds, val = _as_list(grid.sizes, "size"), _as_list(grid.seeds, "seed"), grid.val
-    versions = stack_versions()
+    versions, command = stack_versions(), command or process_command()
     with contextlib.ExitStack() as stack:
         hasher = stack.enter_context(ThreadPoolExecutor(1))
         planned: list[_Job] = []
@@ -152,6 +156,7 @@ def subsample_many(
                 sha256_file(src.json_path),
                 parent.as_parent() if parent is not None else None,
                 versions,
+                command,
             )
             planned.append(job)
         targets = [(job, *t) for job in planned for t in job.targets()]
@@ -217,6 +222,7 @@ def _write_split(job: _Job, t: _Target, grid: SplitGrid, force: bool) -> None:
             ],
             parents=[job.parent] if job.parent is not None else [],
             versions=job.versions,
+            command=job.command,
         )
         m.outputs = output_entries(tmp, folder)
         write_manifest(m, tmp / MANIFEST_FILE)

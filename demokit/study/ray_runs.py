@@ -33,6 +33,7 @@ class RunTask:
     cfg: StudyConfig
     out: str
     run: StudyRun
+    command: str  # the study's command line (its trainings' manifests record it)
     part: str = TRAIN
 
 
@@ -45,6 +46,7 @@ class EvalTask:
     out: str
     run: StudyRun
     evals: tuple[RunEval, ...]
+    command: str
 
 
 @dataclasses.dataclass
@@ -66,7 +68,7 @@ def do_task(task: RunTask | EvalTask) -> TaskCounts:
     from demokit.errors import DemokitError
 
     counts = TaskCounts()
-    work = StudyWork(task.cfg, Path(task.out), counts.log.append)
+    work = StudyWork(task.cfg, Path(task.out), counts.log.append, command=task.command)
     try:
         if isinstance(task, EvalTask):
             work.score(list(task.evals))
@@ -84,18 +86,18 @@ def do_task(task: RunTask | EvalTask) -> TaskCounts:
     return counts
 
 
-def eval_tasks(cfg: StudyConfig, out: Path, runs: list[StudyRun]) -> list[EvalTask]:
+def eval_tasks(cfg: StudyConfig, out: Path, runs: list[StudyRun], command: str) -> list[EvalTask]:
     """One task per checkpoint that still lacks an evaluation, of the runs whose last stage is trained (a
     failed training was reported in its own phase); the evaluations shared by runs are the prefix phase's."""
     tasks = []
     for run in runs:
-        spec = study_run_spec(cfg, out, run)
+        spec = study_run_spec(cfg, out, run, command)
         if not spec.stage_done(spec.stages[-1]):
             continue
         missing = [e for e in spec.evals if not e.shared and not e.is_done()]
         for step in dict.fromkeys(e.checkpoint for e in missing):
             evals = tuple(e for e in missing if e.checkpoint == step)
-            tasks.append(EvalTask(cfg, str(out), run, evals))
+            tasks.append(EvalTask(cfg, str(out), run, evals, command))
     return tasks
 
 
@@ -116,7 +118,7 @@ def shared_prefixes(runs: list[StudyRun]) -> list[StudyRun]:
 
 
 def run_on_executor(
-    cfg: StudyConfig, out: Path, runs: list[StudyRun], spec: ExecutorSpec, log
+    cfg: StudyConfig, out: Path, runs: list[StudyRun], spec: ExecutorSpec, log, command: str
 ) -> TaskCounts:
     """The shared prefixes, then every run, as executor tasks; the counts a local run would give (a prefix
     stage the first phase trained is not also a reuse) and the failures of all of them."""
@@ -125,9 +127,9 @@ def run_on_executor(
     opts = MapOptions(workers=max(1, cfg.jobs), num_cpus=cpus, num_gpus=gpus)
     ex.check_storage([out.parent])
     folder = Path(out.resolve())
-    prefixes = _phase(ex, [RunTask(cfg, str(folder), r, PREFIX) for r in shared_prefixes(runs)], opts, log)
-    total = _phase(ex, [RunTask(cfg, str(folder), r) for r in runs], opts, log)
-    evals = _phase(ex, eval_tasks(cfg, folder, runs), opts, log)
+    prefixes = _phase(ex, [RunTask(cfg, str(folder), r, command, PREFIX) for r in shared_prefixes(runs)], opts, log)
+    total = _phase(ex, [RunTask(cfg, str(folder), r, command) for r in runs], opts, log)
+    evals = _phase(ex, eval_tasks(cfg, folder, runs, command), opts, log)
     total.trained += prefixes.trained
     total.skipped -= prefixes.trained  # each run of a prefix found it done; locally the first trains it
     total.evaluated += prefixes.evaluated + evals.evaluated

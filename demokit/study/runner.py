@@ -24,6 +24,7 @@ from typing import Any
 
 from demokit.errors import BadInput, DemokitError
 from demokit.execution import LOCAL, ExecutorSpec
+from demokit.manifest import process_command
 from demokit.outguard import output_lock
 from demokit.study.config import StudyConfig, load_study
 from demokit.study.plan import (
@@ -40,7 +41,7 @@ from demokit.study.results import copy_results, restore_results
 from demokit.study.summary import summarize
 from demokit.study.work import StudyWork, import_before_threads
 
-__all__ = ["StudyResult", "copy_results", "plan_study", "run_study", "stage_keys", "summarize"]
+__all__ = ["StudyOptions", "StudyResult", "copy_results", "plan_study", "run_study", "stage_keys", "summarize"]
 
 
 @dataclasses.dataclass
@@ -56,19 +57,27 @@ class StudyResult:
     seconds: float
 
 
+@dataclasses.dataclass(frozen=True)
+class StudyOptions:
+    """How a study runs (none of it changes its results): ``force`` continues a folder run with another
+    config; the executor its runs go on; ``results``, where its small results are copied after every run;
+    ``command``, the line its manifests and study.json record (None: this process's, ``process_command``)."""
+
+    force: bool = False
+    executor: ExecutorSpec = LOCAL
+    results: Path | str | None = None
+    command: str | None = None
+
+
 def run_study(
-    config: Path | str,
-    out: Path | str,
-    force: bool = False,
-    log=lambda msg: None,
-    executor: ExecutorSpec = LOCAL,
-    results: Path | str | None = None,
+    config: Path | str, out: Path | str, options: StudyOptions | None = None, log=lambda msg: None
 ) -> StudyResult:
     """Run (or resume) the study described by ``config``: ``jobs`` runs at a time (threads over local child
-    processes, or Ray tasks with ``executor`` ray), then curves and metrics. With ``results``, the
+    processes, or Ray tasks with the ray executor), then curves and metrics. With ``results``, the
     evaluations committed there are restored first (those runs are done) and the small results are copied
     there after every finished run (``demokit study``'s default ``out``: ``demokit.resolve.study``)."""
     t0 = time.perf_counter()
+    opts = options or StudyOptions()
     cfg = load_study(config)
     out = Path(out)
     missing = missing_datasets(cfg)
@@ -78,28 +87,27 @@ def run_study(
             "(demokit export --format lerobot, with one --pad-to layout for transfer) or fix [datasets] template"
         )
     with output_lock(out, [cfg.path, *datasets(cfg)]):  # one study process per run folder
-        return _run(cfg, out, force, log, t0, executor, Path(results) if results else None)
+        return _run(cfg, out, opts, log, t0)
 
 
-def _run(
-    cfg: StudyConfig, out: Path, force: bool, log, t0: float, executor: ExecutorSpec, results: Path | None
-) -> StudyResult:
-    check_config(cfg, out, force)
+def _run(cfg: StudyConfig, out: Path, opts: StudyOptions, log, t0: float) -> StudyResult:
+    check_config(cfg, out, opts.force)
     partial = remove_partials(out)
     for p in partial:
         log(f"partial run removed, will redo: {p}")
+    results, command = Path(opts.results) if opts.results else None, opts.command or process_command()
     if results and results.is_dir():
         restored = restore_results(results, cfg, out)
         if restored:
             log(f"{restored} evaluation reports restored from {results}")
-    work = StudyWork(cfg, out, log, after_run=_results_writer(cfg, out, results))
+    work = StudyWork(cfg, out, log, after_run=_results_writer(cfg, out, results, command), command=command)
     runs = seed_major(plan_study(cfg, out))
     work.check_finished(runs)
     try:
-        _do_runs(cfg, out, runs, work, executor, log)
+        _do_runs(cfg, out, runs, work, opts.executor, log)
     finally:
         work.close()
-    metrics, curves, files = summarize(cfg, out)
+    metrics, curves, files = summarize(cfg, out, command)
     if results:
         copy_results(out, results, cfg)
     if work.failed:
@@ -126,7 +134,7 @@ def _do_runs(cfg: StudyConfig, out: Path, runs: list[StudyRun], work: StudyWork,
     if executor.kind != "local":
         from demokit.study.ray_runs import run_on_executor
 
-        done = run_on_executor(cfg, out, runs, executor, log)
+        done = run_on_executor(cfg, out, runs, executor, log, work.command)
         work.trained, work.skipped, work.evaluated, work.failed = (
             done.trained, done.skipped, done.evaluated, done.failed,
         )  # fmt: skip
@@ -142,7 +150,7 @@ def _do_runs(cfg: StudyConfig, out: Path, runs: list[StudyRun], work: StudyWork,
             work.run_logged(run)
 
 
-def _results_writer(cfg: StudyConfig, out: Path, results: Path | None):
+def _results_writer(cfg: StudyConfig, out: Path, results: Path | None, command: str):
     """After each finished run: the summary so far, copied to ``results`` (one writer at a time)."""
     if results is None:
         return None
@@ -150,7 +158,7 @@ def _results_writer(cfg: StudyConfig, out: Path, results: Path | None):
 
     def write() -> None:
         with lock:
-            summarize(cfg, out)
+            summarize(cfg, out, command)
             copy_results(out, results, cfg)
 
     return write

@@ -11,7 +11,7 @@ from typing import Any
 
 from demokit.atomic import atomic_file
 from demokit.hashing import sha256_file
-from demokit.manifest import current_command, stack_versions
+from demokit.manifest import process_command, stack_versions
 from demokit.manifest_types.study_kind import StudyManifest
 from demokit.study.config import StudyConfig
 from demokit.study.episodes import EPISODE_COLUMNS, run_episode_rows
@@ -34,7 +34,9 @@ CSV_COLUMNS = (
 )
 
 
-def summarize(cfg: StudyConfig, out: Path) -> tuple[list[dict[str, Any]], dict, dict[str, Path]]:
+def summarize(
+    cfg: StudyConfig, out: Path, command: str | None = None
+) -> tuple[list[dict[str, Any]], dict, dict[str, Path]]:
     """Curves, metrics, plot and study.json from the evaluations in ``out`` so far (runs not evaluated yet
     are left out), e.g. to look at or commit a study that is still running."""
     curves: dict[str, dict[int, list[tuple[int, float]]]] = {}
@@ -53,7 +55,7 @@ def summarize(cfg: StudyConfig, out: Path) -> tuple[list[dict[str, Any]], dict, 
         {"condition": name, **condition_metrics(by_seed, cfg.success_threshold)}
         for name, by_seed in curves.items()
     ]
-    files.update(_write_summary(cfg, out, metrics, curves))
+    files.update(_write_summary(cfg, out, metrics, curves, command or process_command()))
     return metrics, curves, files
 
 
@@ -123,7 +125,7 @@ def metrics_markdown(cfg: StudyConfig, metrics: list[dict[str, Any]]) -> str:
     return head + body
 
 
-def _write_summary(cfg: StudyConfig, out: Path, metrics, curves) -> dict[str, Path]:
+def _write_summary(cfg: StudyConfig, out: Path, metrics, curves, command: str) -> dict[str, Path]:
     paths = {"metrics_csv": out / "metrics.csv", "metrics_md": out / "metrics.md", "plot": out / "curves.png"}
     with atomic_file(paths["metrics_csv"], force=True) as tmp:
         tmp.write_text(_csv_text(metrics, METRIC_COLUMNS))
@@ -138,7 +140,7 @@ def _write_summary(cfg: StudyConfig, out: Path, metrics, curves) -> dict[str, Pa
         name=cfg.name,
         config=cfg.path.name,
         config_sha256=sha256_file(cfg.path),
-        command=current_command(),
+        command=command,
         versions=stack_versions(),
         metric=cfg.metric,
         success_threshold=cfg.success_threshold,

@@ -3,6 +3,7 @@ processes when ``jobs`` > 1."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import tempfile
@@ -12,6 +13,7 @@ from typing import Any
 
 from demokit import children
 from demokit.errors import BadInput, DemokitError
+from demokit.manifest import process_command
 from demokit.names import MANIFEST_FILE
 from demokit.runs import LAST, RunEval, RunSpec, StageOutcome
 from demokit.study.config import StudyConfig
@@ -43,8 +45,9 @@ class StudyWork:
     a stage shared by runs is trained once (a lock per stage folder), every checkpoint of a final stage is
     evaluated once."""
 
-    def __init__(self, cfg: StudyConfig, out: Path, log, after_run=None):
+    def __init__(self, cfg: StudyConfig, out: Path, log, after_run=None, command: str | None = None):
         self.cfg, self.out, self.log = cfg, out, log
+        self.command = command or process_command()  # what its trainings' manifests record
         self.after_run = after_run  # called after each run trained and evaluated here (not after a skip)
         self.trained = self.skipped = self.evaluated = 0
         self.failed: list[str] = []
@@ -65,7 +68,7 @@ class StudyWork:
                     check_stage_options(d, self.cfg.preset, st.steps, self.cfg.batch_size)
 
     def spec(self, run: StudyRun) -> RunSpec:
-        return study_run_spec(self.cfg, self.out, run)
+        return study_run_spec(self.cfg, self.out, run, self.command)
 
     def run_logged(self, run: StudyRun, evaluate: bool = True) -> None:
         """``run``, with a failure logged and kept (the other runs go on) instead of raised."""
@@ -119,7 +122,7 @@ class StudyWork:
             warm.close()
 
 
-def study_run_spec(cfg: StudyConfig, out: Path, run: StudyRun) -> RunSpec:
+def study_run_spec(cfg: StudyConfig, out: Path, run: StudyRun, command: str) -> RunSpec:
     """``run`` as a ``RunSpec``: its stages (the last saving a checkpoint every ``eval_every``), each
     fine-tuned from the one before, and every evaluation it needs (``study.evals``)."""
     init: Path | None = Path(run.condition.init) if run.condition.init else None
@@ -139,19 +142,20 @@ def study_run_spec(cfg: StudyConfig, out: Path, run: StudyRun) -> RunSpec:
                 seed=run.seed,
                 save_every=cfg.eval_every if final else None,
                 jobs=cfg.jobs,
+                command=command,
             )
         )
         init = folder
-    evals = tuple(run_eval(cfg, out, job) for job in run_evals(cfg, out, run.condition, run.stages))
+    evals = tuple(run_eval(cfg, out, job, command) for job in run_evals(cfg, out, run.condition, run.stages))
     return RunSpec(run.key, tuple(stages), evals)
 
 
-def run_eval(cfg: StudyConfig, out: Path, job: EvalJob) -> RunEval:
+def run_eval(cfg: StudyConfig, out: Path, job: EvalJob, command: str) -> RunEval:
     """One of a run's evaluations: a checkpoint of its stage (a source's last one, shared by the runs
     fine-tuned from it) with the study's episodes, seeds, step limit and sampler."""
     step = LAST if job.step is None else job.step
     return RunEval(
-        settings=eval_config(cfg, out / "stages" / job.stage, job),
+        settings=dataclasses.replace(eval_config(cfg, out / "stages" / job.stage, job), command=command),
         out=job.out,
         checkpoint=step,
         shared=job.stage if job.step is None else None,

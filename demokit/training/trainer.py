@@ -21,7 +21,7 @@ from typing import Any
 from demokit import children, envvars
 from demokit.atomic import atomic_dir, check_writable
 from demokit.errors import BadInput, DemokitError, Unavailable
-from demokit.manifest import Manifest, current_command, stack_versions
+from demokit.manifest import Manifest, process_command, stack_versions
 from demokit.manifest_types import TrainingManifest
 from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 from demokit.portable import write_manifest
@@ -68,6 +68,7 @@ class TrainConfig:
     jobs: int = 1  # trainings running at once on this machine (a study's jobs): they share the cores
     data_path: str = MEMORY  # training items: "memory" (demokit.training.frames) or "lerobot" (LeRobot's own)
     force: bool = False
+    command: str = dataclasses.field(default_factory=process_command)  # recorded in its manifest
 
     @property
     def preset_name(self) -> str:
@@ -280,7 +281,7 @@ def _write_run_files(run: Path, cfg: TrainConfig, data: DatasetFacts, source, ou
     """command.txt, layout.json and the training manifest of the run folder."""
 
     lerobot_cmd = shlex.join(["lerobot-train", *outcome.args])
-    (run / COMMAND_FILE).write_text(f"{current_command()}\n# LeRobot's trainer, as run:\n{lerobot_cmd}\n")
+    (run / COMMAND_FILE).write_text(f"{cfg.command}\n# LeRobot's trainer, as run:\n{lerobot_cmd}\n")
     if data.layout is not None:
         shutil.copyfile(data.root / LAYOUT_FILE, run / LAYOUT_FILE)
     m = _manifest(cfg, data, source, outcome, lerobot_cmd)
@@ -328,6 +329,7 @@ def _manifest(cfg: TrainConfig, data: DatasetFacts, source, outcome: _Outcome, l
             max_episode_length=data.max_episode_length,
         ),
         versions=stack_versions(),
+        command=cfg.command,
     )
     m.add_input(data.root / "meta" / "info.json", role="dataset")
     if (data.root / "meta" / "stats.json").is_file():

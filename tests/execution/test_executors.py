@@ -124,11 +124,11 @@ def test_a_study_on_an_executor_evaluates_each_checkpoint_in_a_task_of_its_own(t
     cfg = load_study(tmp_path / "study.toml")
     out = tmp_path / "out"
     runs = plan_study(cfg, out)
-    assert eval_tasks(cfg, out, runs) == []  # nothing trained yet
+    assert eval_tasks(cfg, out, runs, "demokit study") == []  # nothing trained yet
     for run in runs:
         (out / "stages" / run.key).mkdir(parents=True, exist_ok=True)
         (out / "stages" / run.key / MANIFEST_FILE).write_text("{}")
-    tasks = eval_tasks(cfg, out, runs)
+    tasks = eval_tasks(cfg, out, runs, "demokit study")
     steps = {(t.run.condition.name, t.evals[0].checkpoint) for t in tasks}
     assert len(tasks) == len(steps) == 4  # 2 runs x checkpoints 2 and 4
     assert {c for _, c in steps} == {2, 4}
@@ -137,5 +137,5 @@ def test_a_study_on_an_executor_evaluates_each_checkpoint_in_a_task_of_its_own(t
     first = tasks[0].evals[0].out
     first.parent.mkdir(parents=True, exist_ok=True)
     first.write_text("{}")
-    again = eval_tasks(cfg, out, runs)
+    again = eval_tasks(cfg, out, runs, "demokit study")
     assert len(again) == 4 and first not in [e.out for t in again for e in t.evals]

@@ -270,14 +270,14 @@ def test_a_tiny_study_on_ray_gives_the_local_results(ray_cluster, tmp_path_facto
     """2 conditions x 2 seeds (a shared source per seed): every training and evaluation a Ray task."""
     from trainkit_data import lerobot_export
 
-    from demokit.study import run_study
+    from demokit.study import StudyOptions, run_study
 
     for env in ("PickCube-v1", "PushCube-v1"):
         (tmp_path / "ex" / env).mkdir(parents=True)
         (tmp_path / "ex" / env / "n2").symlink_to(lerobot_export(tmp_path_factory, env))
     (tmp_path / "study.toml").write_text(TINY_STUDY)
     local = run_study(tmp_path / "study.toml", tmp_path / "local")
-    ray = run_study(tmp_path / "study.toml", tmp_path / "ray", executor=RAY)
+    ray = run_study(tmp_path / "study.toml", tmp_path / "ray", StudyOptions(executor=RAY))
     assert (ray.trained, ray.skipped, ray.evaluated) == (local.trained, local.skipped, local.evaluated)
     assert (local.trained, local.evaluated) == (6, 8)
     assert ray.metrics == local.metrics

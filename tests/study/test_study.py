@@ -12,7 +12,15 @@ from fixture_files import REPO
 from trainkit_data import TRAIN_STEPS, lerobot_export, trained_run
 
 from demokit.errors import BadInput
-from demokit.study import condition_metrics, load_study, plan_study, run_study, saturation, steps_to_threshold
+from demokit.study import (
+    StudyOptions,
+    condition_metrics,
+    load_study,
+    plan_study,
+    run_study,
+    saturation,
+    steps_to_threshold,
+)
 from demokit.study.plan import seed_major, stage_keys
 
 
@@ -256,7 +264,7 @@ modes = ["transfer"]
 """,
     )
     out, res = tmp_path / "out", tmp_path / "results"
-    r = run_study(cfg_path, out, results=res)
+    r = run_study(cfg_path, out, StudyOptions(results=res))
     # step 0 (test, val) + step 2 (test, val) + the source on PickCube + the last checkpoint on PickCube
     assert (r.trained, r.evaluated) == (2, 6)
     key = stage_keys(load_study(cfg_path).conditions[0], 0, 2)[-1]
@@ -287,6 +295,6 @@ modes = ["transfer"]
     )
     assert json.loads((res / reports[-1]).read_text())["policy"].startswith("stages/")
     fresh = tmp_path / "fresh"
-    r = run_study(cfg_path, fresh, results=res)
+    r = run_study(cfg_path, fresh, StudyOptions(results=res))
     assert (r.trained, r.evaluated, r.skipped) == (0, 0, 1) and not (fresh / "stages").exists()
     assert (fresh / "episodes" / f"{key}.csv").read_text() == (out / "episodes" / f"{key}.csv").read_text()
