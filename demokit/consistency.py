@@ -37,9 +37,13 @@ from typing import Any
 
 import numpy as np
 
+from demokit import envfacts, filecache
+from demokit.envfacts import env_facts
+from demokit.envmodes import check_control_mode, env_modes, obs_listing, obs_mode_ok
 from demokit.errors import BadInput
 from demokit.problem import Problem
 from demokit.seeds import MAX_SEED
+from demokit.sim import check_env_id
 
 SEED_MAX = MAX_SEED  # numpy's legacy seeding, which ManiSkill's reset uses: 0..2**32-1
 MARGIN = 0.05  # of each action range: planners and clipping leave actions on (or just past) the bounds
@@ -64,7 +68,6 @@ def _default_mode_problems(src: Any) -> list[Problem]:
     """An ``env_kwargs`` without a control mode (or a null one: the env is made with its default) over records of another
     mode: ManiSkill's replay builds the env from ``env_kwargs`` and would step these actions through the
     default controller."""
-    from demokit.envmodes import env_modes
 
     env_kwargs = ((src.meta.get("env_info") or {}).get("env_kwargs")) or {}
     if env_kwargs.get("control_mode") is not None or not src.control_mode:  # None: gym.make's default too
@@ -121,7 +124,9 @@ def _seed_problem(key: str, value: Any) -> str | None:
     """A recorded seed (a whole number, or a list of them) against ManiSkill's range."""
     seeds = value if isinstance(value, list) and value else [value]
     if not all(_is_whole(s) for s in seeds):
-        return f"{key} is {value!r}, expected a whole number 0..2**32-1: the episode's reset cannot be repeated"
+        return (
+            f"{key} is {value!r}, expected a whole number 0..2**32-1: the episode's reset cannot be repeated"
+        )
     bad = [s for s in seeds if not 0 <= s <= SEED_MAX]
     return f"{key} {bad[0]} is outside ManiSkill's seed range 0..2**32-1 ({SEED_MAX})" if bad else None
 
@@ -130,7 +135,9 @@ def _seed_problems(src: Any) -> list[Problem]:
     probs = []
     for raw in src.meta["episodes"]:
         reset = raw.get("reset_kwargs")
-        recorded = [("reset_kwargs.seed", reset["seed"])] if isinstance(reset, dict) and "seed" in reset else []
+        recorded = (
+            [("reset_kwargs.seed", reset["seed"])] if isinstance(reset, dict) and "seed" in reset else []
+        )
         recorded += [("episode_seed", raw["episode_seed"])] if "episode_seed" in raw else []
         msgs = [m for key, value in recorded if (m := _seed_problem(key, value))]
         mismatch = _seed_mismatch(*[v for _, v in recorded]) if len(recorded) == 2 and not msgs else None
@@ -143,8 +150,10 @@ def _seed_mismatch(reset_seed: Any, episode_seed: Any) -> str | None:
     seeds = reset_seed if isinstance(reset_seed, list) else [reset_seed]
     if seeds == [episode_seed]:
         return None
-    return (f"reset_kwargs.seed {reset_seed!r} is not the episode_seed {episode_seed!r} (ManiSkill's replay "
-            "asserts they are equal)")
+    return (
+        f"reset_kwargs.seed {reset_seed!r} is not the episode_seed {episode_seed!r} (ManiSkill's replay "
+        "asserts they are equal)"
+    )
 
 
 def odd_ones_out(keys_by_episode: list[tuple[Any, set[str]]]) -> list[tuple[Any, list[str]]]:
@@ -161,8 +170,6 @@ def odd_ones_out(keys_by_episode: list[tuple[Any, set[str]]]) -> list[tuple[Any,
 
 def _env_problems(src: Any) -> list[Problem]:
     """The env id is ManiSkill's, and its robot has the file's control mode (remembered per version)."""
-    from demokit.envmodes import check_control_mode, env_modes, obs_listing, obs_mode_ok
-    from demokit.sim import check_env_id
 
     try:
         check_env_id(src.env_id)
@@ -181,8 +188,6 @@ def consistency_problems(src: Any) -> list[Problem]:
     """``header_problems``, then (for a sound header) the header against the ``.h5``'s data."""
     from importlib.metadata import version
 
-    from demokit import envfacts, filecache
-
     probs = header_problems(src)
     if probs:
         return probs
@@ -195,7 +200,6 @@ def consistency_problems(src: Any) -> list[Problem]:
 def data_problems(src: Any) -> list[Problem]:
     """The state names of the file and the first episode's actions past the bounds, against the env (HDF5's
     low-level calls)."""
-    from demokit.envfacts import env_facts
 
     facts = env_facts(src.env_id, src.control_mode)
     low, high = np.asarray(facts.action_low), np.asarray(facts.action_high)
@@ -232,9 +236,7 @@ def _common_names(per_episode: list[tuple[int, dict[str, set[str]]]]) -> dict[st
     return names
 
 
-def _missing_names(
-    per_episode: list[tuple[int, dict[str, set[str]]]], facts: Any
-) -> list[tuple[int, str]]:
+def _missing_names(per_episode: list[tuple[int, dict[str, set[str]]]], facts: Any) -> list[tuple[int, str]]:
     """(episode, message) for each episode whose states lack an object the env has and the other episodes
     name (``odd_ones_out``): its states were lost, and the replay would leave that object where the reset put
     it. An episode naming an object the env lacks is one of a task that builds another object per episode: it

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from demokit.action_spec import action_spec
 from demokit.episode import Episode, iter_leaves
 from demokit.errors import BadInput
 from demokit.layout import ENV_STATE, GROUPS, PAD, STATE, Layout, group_of, layout_for
@@ -224,7 +225,6 @@ class DatasetView:
         return getattr(self.src, "sha256", None)
 
     def action_spec(self):
-        from demokit.action_spec import action_spec
 
         return action_spec(self.env_id, self.control_mode)
 

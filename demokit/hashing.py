@@ -8,9 +8,10 @@ import os
 from pathlib import Path
 from typing import BinaryIO
 
+from demokit import filecache
+
 
 def sha256_file(path: Path | str) -> str:
-    from demokit import filecache
 
     def compute() -> str:
         with open(path, "rb") as f:

@@ -11,7 +11,8 @@ from __future__ import annotations
 from pathlib import Path, PurePosixPath
 
 from demokit.errors import BadInput
-from demokit.hashing import sha256_path
+from demokit.hashing import sha256_file, sha256_path
+from demokit.manifest import Manifest
 from demokit.names import MANIFEST_FILE
 from demokit.problem import Problem
 
@@ -45,7 +46,6 @@ def located(folder: Path, recorded: list[str]) -> dict[str, Path | None]:
 def manifest_problems(path: Path | str) -> tuple[list[Problem], Path | None]:
     """(problems, the manifest checked, or None where the dataset has none): each output file the manifest
     beside ``path`` lists is there, with the SHA-256 it records."""
-    from demokit.manifest import Manifest
 
     folder = dataset_folder(path)
     mpath = folder / MANIFEST_FILE
@@ -71,7 +71,6 @@ def manifest_problems(path: Path | str) -> tuple[list[Problem], Path | None]:
 
 def output_entries(folder: Path, skip: tuple[str, ...] = (MANIFEST_FILE,)) -> list[dict[str, str]]:
     """``outputs`` entries (path relative to ``folder``, SHA-256, role) of every file below ``folder``."""
-    from demokit.hashing import sha256_file
 
     files = sorted(
         p for p in folder.rglob("*") if p.is_file() and p.relative_to(folder).as_posix() not in skip

@@ -12,6 +12,8 @@ import signal
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
+from demokit.children import die_with_parent
+
 T = TypeVar("T")
 R = TypeVar("R")
 
@@ -60,7 +62,6 @@ def fork_is_safe() -> bool:
 
 
 def _init(parent: int, user_init: Callable[..., None] | None, args: tuple[Any, ...]) -> None:
-    from demokit.children import die_with_parent
 
     die_with_parent(parent)  # a worker ends with this process, also when it is SIGKILLed
     # a forked worker inherits the parent's Python signal handlers (generate's clean-stop handler):

@@ -16,6 +16,7 @@ from collections import defaultdict
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
+from demokit.errors import BadInput
 from demokit.names import TRAJECTORY_STEM
 
 GENERATION_SEED_BASE = 10_000
@@ -35,7 +36,6 @@ def free_seeds(start: int, reserved: Iterable[int] = ()) -> Iterator[int]:
 
 def take_seeds(start: int, n: int, reserved: Iterable[int] = ()) -> list[int]:
     """``n`` free seeds from ``start`` (BadInput outside the reset-seed range 0 .. MAX_SEED)."""
-    from demokit.errors import BadInput
 
     if int(start) < 0:
         raise BadInput(f"`seed` {start}: reset seeds must be between 0 and {MAX_SEED}")

@@ -13,6 +13,8 @@ import numpy as np
 from demokit.action_spec import ActionSpec
 from demokit.audit.findings import Finding, runs
 from demokit.dataset_view import ENV_STATES, EpisodeView
+from demokit.lengths import horizon_warning, length_summary
+from demokit.seeds import duplicate_seeds
 
 CHECKS = (
     "nan",
@@ -246,7 +248,6 @@ def check_gripper_chatter(ep: EpisodeView, spec: ActionSpec | None, cfg: AuditCo
 # --- dataset checks ---------------------------------------------------------------------------
 def check_median_short(eps: list[EpisodeView], horizon: int) -> list[Finding]:
     """The dataset's median episode shorter than the policy horizon: most training windows are padding."""
-    from demokit.lengths import horizon_warning, length_summary
 
     preset, preset_horizon = _preset_horizon()
     of = f"the {preset} preset's policy horizon" if horizon == preset_horizon else "the policy horizon"
@@ -302,7 +303,6 @@ def check_constant_dims(eps: list[EpisodeView]) -> list[Finding]:
 
 
 def check_duplicate_seeds(eps: list[EpisodeView]) -> list[Finding]:
-    from demokit.seeds import duplicate_seeds
 
     dups = duplicate_seeds((e.episode_id, e.seed) for e in eps if isinstance(e.seed, int) and not e.copy)
     return [

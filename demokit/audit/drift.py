@@ -15,7 +15,9 @@ import numpy as np
 from demokit.audit.checks import AuditConfig
 from demokit.audit.findings import Finding
 from demokit.episode import iter_leaves, slice_tree
+from demokit.progress import progress
 from demokit.replay.ledger import Ledger, LedgerRow
+from demokit.sim import make_env
 
 _STATIC = ("table", "ground", "workspace")
 
@@ -73,8 +75,6 @@ def drift(stored: dict, replayed: dict) -> dict[str, Any]:
 
 def check_replay(view, eps, cfg: AuditConfig) -> tuple[list[Finding], dict[str, Any]]:
     """Replay every episode that has env states; a finding where positions drift past ``drift_tol``."""
-    from demokit.progress import progress
-    from demokit.sim import make_env
 
     src = view.src
     sim_backend = getattr(src, "sim_backend", "physx_cpu")

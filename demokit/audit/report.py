@@ -13,6 +13,9 @@ from demokit.audit.demonstrators import DemonstratorStats, demonstrator_stats
 from demokit.audit.findings import SEVERITIES, Finding
 from demokit.dataset_view import DatasetView, EpisodeView
 from demokit.errors import BadInput
+from demokit.integrity import manifest_problems
+from demokit.manifest import Manifest
+from demokit.progress import progress
 
 REPORT_KIND = "demokit-audit"
 
@@ -159,8 +162,6 @@ def _spec(view: DatasetView, eps: list[EpisodeView]) -> ActionSpec | None:
 def _replay_check(view: DatasetView, eps: list[EpisodeView], cfg: C.AuditConfig):
     """``--replay``: a replay output's ledger when it has one its manifest vouches for, else a re-simulation."""
     from demokit.audit.drift import check_replay, ledger_replay
-    from demokit.integrity import manifest_problems
-    from demokit.manifest import Manifest
     from demokit.replay.ledger import ledger_beside, read_ledger
 
     where = ledger_beside(view.path)
@@ -183,7 +184,6 @@ def audit_dataset(
     step_limit: int | None = None,
 ) -> AuditReport:
     """Every check over ``path`` (any source demokit reads); ``replay`` also re-simulates the actions."""
-    from demokit.progress import progress
 
     with DatasetView(path) as view:
         eps = [_light(e) for e in progress(view.episodes(ids), total=len(ids or view.ids), desc="audit")]

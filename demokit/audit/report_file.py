@@ -6,8 +6,10 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from demokit.atomic import atomic_file
 from demokit.audit.report import AuditReport
 from demokit.errors import BadInput
+from demokit.manifest import json_default
 
 if TYPE_CHECKING:
     from demokit.workspace import Workspace
@@ -36,8 +38,6 @@ def report_path_in(ws: Workspace, path: Path | str) -> Path:
 
 
 def write_report(report: AuditReport, out: Path | str, force: bool = False) -> Path:
-    from demokit.atomic import atomic_file
-    from demokit.manifest import json_default
 
     out = Path(out)
     with atomic_file(out, force=force, inputs=[report.path]) as tmp:

@@ -6,10 +6,13 @@ import json
 from pathlib import Path
 from typing import Any
 
+from demokit.atomic import atomic_file, check_writable
+from demokit.audit.report_file import dataset_name, report_path_in
 from demokit.cards.render import DEFAULT_LICENSE, render_card
 from demokit.errors import BadInput
 from demokit.manifest import Manifest, manifest_beside
 from demokit.outguard import releases_claims
+from demokit.portable import base_for
 from demokit.workspace import enclosing_workspace
 
 CARD_FILE = "README.md"
@@ -46,7 +49,6 @@ def find_audit(report: Path | None) -> dict[str, Any] | None:
 def workspace_audit(dataset_path: Path | str) -> Path | None:
     """``audits/<dataset>.json`` of the workspace holding ``dataset_path``, None outside one (the command's
     working folder is the resolve layer's: ``demokit.resolve.audit.report_path``)."""
-    from demokit.audit.report_file import report_path_in
 
     p = Path(dataset_path).resolve()
     ws = enclosing_workspace(p if p.is_dir() else p.parent)
@@ -54,7 +56,6 @@ def workspace_audit(dataset_path: Path | str) -> Path | None:
 
 
 def default_card_path(dataset_path: Path | str) -> Path:
-    from demokit.audit.report_file import dataset_name
 
     p = Path(dataset_path).resolve()
     folder = p if p.is_dir() else p.parent
@@ -72,7 +73,6 @@ def card_text(
 ) -> str:
     """The card of ``dataset_path``; ``named``: the folder it will be renamed to (an export being written);
     ``audit_file``: the audit report it summarizes (default: the one of the workspace holding it)."""
-    from demokit.audit.report_file import dataset_name
 
     m = dataset_manifest(dataset_path)
     p = Path(named or dataset_path).resolve()
@@ -87,7 +87,6 @@ def card_text(
 def portable_manifest(m: Manifest, folder: Path) -> Manifest:
     """``m`` with its paths relative to the workspace or the dataset's folder (older manifests recorded
     absolute paths; demokit.portable)."""
-    from demokit.portable import base_for
 
     base = base_for(folder)
     data = base.tree(m.as_parent())
@@ -114,7 +113,6 @@ def write_card(
 ) -> Path:
     """Render the card of ``dataset_path`` and write it atomically; returns its path (``audit_file``: the
     audit report it summarizes, default the one of the workspace holding the dataset)."""
-    from demokit.atomic import atomic_file, check_writable
 
     target = Path(out) if out is not None else default_card_path(dataset_path)
     folder = Path(dataset_path) if Path(dataset_path).is_dir() else Path(dataset_path).parent

@@ -24,6 +24,7 @@ from demokit.manifest_types import (
     table_env_ids,
     typed,
 )
+from demokit.training.presets import horizon_note
 
 _BIG_RESULTS = ("id_map", "episode_table", "layout", "dropped", "per_episode", "ids", "episodes_list")
 
@@ -211,7 +212,6 @@ def _hold(export: ExportManifest | None) -> str:
 
 
 def _data_stats(data: ExportManifest | None, steps: list[Manifest]) -> dict[str, Any]:
-    from demokit.training.presets import horizon_note
 
     table = (data.episode_table if data else None) or []
     lengths = [int(r.get("length", 0)) for r in table]

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.manifest import Manifest
 from demokit.manifest_types import SourceManifest
+from demokit.seeds import duplicate_seeds
 
 PROVENANCE_UNKNOWN = (
     "Provenance unknown: the file has no demokit manifest, so what made it (tool, expert or teleoperation, "
@@ -20,8 +22,6 @@ PROVENANCE_UNKNOWN = (
 
 def raw_manifest(path: Path | str) -> Manifest:
     """The ``source`` manifest of a ManiSkill file, read from the file alone."""
-    from demokit.formats.maniskill.read import ManiSkillSource
-    from demokit.seeds import duplicate_seeds
 
     with ManiSkillSource(path) as src:
         lengths = [int(n) for n in src.lengths()]

@@ -17,7 +17,10 @@ from typing import Any
 
 import numpy as np
 
+from demokit.children import die_with_parent
 from demokit.errors import BadInput, DemokitError
+from demokit.pool import fork_is_safe, single_thread_worker
+from demokit.sim import make_env
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,7 +43,6 @@ class StepResult:
 
 
 def make_spec_env(spec: EnvSpec):
-    from demokit.sim import make_env
 
     env = make_env(
         spec.env_id,
@@ -81,8 +83,6 @@ def _serve(conn, spec: EnvSpec, parent: int) -> None:
     """Worker loop: ("reset", seed) -> obs; ("step", action) -> (obs, reward, success); ("make", spec) -> a
     fresh env in place of the last (the warm evaluator's next evaluation, as a new worker would make it);
     ("drop", answer) closes the env (RecordEpisode writes its last episode); ("close", None) ends."""
-    from demokit.children import die_with_parent
-    from demokit.pool import single_thread_worker
 
     die_with_parent(parent)  # ends with the evaluating process, also when it is SIGKILLed
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -137,7 +137,6 @@ class LockstepEnvs:
     build their envs while the caller goes on (loading the policy): ``action_dim`` waits for them."""
 
     def __init__(self, spec: EnvSpec, k: int, record_dirs: list[str | None] | None = None, fork: bool = True):
-        from demokit.pool import fork_is_safe
 
         ctx = mp.get_context("fork" if fork and fork_is_safe() else "spawn")
         self.k, self.active = k, 0

@@ -12,13 +12,13 @@ import numpy as np
 
 from demokit.evaluation.envpool import EnvSpec, StepResult, flat_array, info_flag, make_spec_env
 from demokit.execution import ExecutorSpec, executor_for
+from demokit.pool import single_thread_worker
 
 
 class EnvServer:
     """One env in a Ray actor: ``reset(seed)`` -> obs, ``step(action)`` -> (obs, reward, success)."""
 
     def __init__(self, spec: EnvSpec) -> None:
-        from demokit.pool import single_thread_worker
 
         single_thread_worker()
         self.env = make_spec_env(spec)

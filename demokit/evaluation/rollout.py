@@ -19,6 +19,8 @@ import numpy as np
 
 from demokit.errors import BadInput
 from demokit.evaluation.envpool import EnvSpec, LockstepEnvs
+from demokit.evaluation.observation import ObservationBuilder
+from demokit.evaluation.policy import LoadedPolicy
 from demokit.execution import LOCAL, ExecutorSpec
 from demokit.layout import Layout
 
@@ -69,7 +71,6 @@ class ColdStart:
 
     def policy(self, spec: EvalSpec):
         """``spec``'s checkpoint loaded, in its precision (the rest is set by ``run_episodes``)."""
-        from demokit.evaluation.policy import LoadedPolicy
 
         policy = LoadedPolicy(Path(spec.pretrained), spec.device)
         policy.use_precision(spec.precision)
@@ -112,7 +113,6 @@ def run_episodes(
 
 def _configure(policy, spec: EvalSpec, env_action_dim: int):
     """``policy`` set to ``spec``'s action steps and sampler; the observation builder of its layout."""
-    from demokit.evaluation.observation import ObservationBuilder
 
     policy.use_action_steps(spec.action_steps)
     if policy.action_dim < env_action_dim:

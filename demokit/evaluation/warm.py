@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.evaluation.envpool import EnvSpec, LockstepEnvs
+from demokit.evaluation.evaluate import evaluate_policy
 from demokit.evaluation.rollout import ColdStart, EvalSpec, record_dirs
 
 
@@ -43,7 +44,6 @@ class WarmEvaluator:
     def evaluate(self, cfg, on_episode=None) -> dict[str, Any]:
         """``evaluate_policy(cfg, on_episode)`` with this evaluator's envs and policy. A failed evaluation
         closes them (workers may be mid-episode); the next one starts afresh."""
-        from demokit.evaluation.evaluate import evaluate_policy
 
         if cfg.executor.kind != "local":
             return evaluate_policy(cfg, on_episode)

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TypeVar
 
 from demokit.execution.base import MapOptions
+from demokit.pool import ordered_map
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -17,7 +18,6 @@ class LocalExecutor:
     kind = "local"
 
     def map(self, fn: Callable[[T], R], tasks: Sequence[T], opts: MapOptions) -> Iterator[R]:
-        from demokit.pool import ordered_map
 
         results = ordered_map(fn, tasks, opts.workers, opts.initializer, opts.initargs, opts.start_method)
         try:

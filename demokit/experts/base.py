@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from demokit.errors import BadInput
+from demokit.sim import flat_state
 
 EXPERTS: dict[str, str] = {
     "scripted": "demokit.experts.scripted_smooth:make_scripted_expert",
@@ -138,6 +139,5 @@ def make_expert(spec: str, env_id: str) -> Expert:
 
 def state_obs(env: Any) -> np.ndarray:
     """The flat ``state`` observation (D,) of a single env, whatever obs mode the env was made with."""
-    from demokit.sim import flat_state
 
     return flat_state(env)

@@ -26,8 +26,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from demokit.atomic import atomic_dir, check_writable
+from demokit.episode import EpisodeRecord
 from demokit.errors import BadInput
 from demokit.execution import LOCAL, ExecutorSpec, MapOptions, executor_for
+from demokit.experts.base import parse_spec
 from demokit.experts.generation_manifest import FAILED_SUBDIR, write_generation_manifest
 from demokit.experts.generation_params import (
     GenerationParams,
@@ -47,9 +50,13 @@ from demokit.experts.generation_run import (
 from demokit.experts.shipped import expert_location
 from demokit.experts.signals import SignalStop, StopRequested
 from demokit.experts.worker import SIM_BACKEND, Attempt, WorkerConfig, init_worker, iter_block, run_block
+from demokit.formats.maniskill.write import ManiSkillWriter
 from demokit.manifest import process_command
 from demokit.names import TRAJECTORY_STEM, trajectory_paths
 from demokit.outguard import releases_claims
+from demokit.pool import fork_is_safe
+from demokit.progress import progress
+from demokit.seeds import workspace_seeds
 from demokit.workspace import Workspace
 
 SCRATCH_DIR = ".scratch"  # per-attempt recordings, inside the temporary sibling, removed before the rename
@@ -85,7 +92,6 @@ def reserved_seeds(ws: Workspace | None, out: Path) -> set[int]:
     """Every seed recorded in ``ws`` outside ``out`` (none without a workspace)."""
     if ws is None:
         return set()
-    from demokit.seeds import workspace_seeds
 
     return workspace_seeds(ws, exclude=[out])
 
@@ -119,8 +125,6 @@ def generate_demos(
 
     On ``opts.resume``, parameters left None are taken from the earlier run in ``out``.
     """
-    from demokit.atomic import atomic_dir, check_writable
-    from demokit.experts.base import parse_spec
 
     t0 = time.perf_counter()
     out = Path(out)
@@ -169,7 +173,6 @@ class _Outputs:
     """The run's output files: successes in ``tmp/trajectory.h5``, failures in ``tmp/failed/`` (keep_failed)."""
 
     def __init__(self, tmp: Path, cfg: WorkerConfig, params: GenerationParams) -> None:
-        from demokit.formats.maniskill.write import ManiSkillWriter
 
         env_info = env_info_for(cfg)
         h5_path, _ = trajectory_paths(tmp)
@@ -198,8 +201,6 @@ class _Outputs:
         """Copy one finished attempt into the output (successes) or the failed file, then drop its scratch."""
         import h5py
 
-        from demokit.episode import EpisodeRecord
-
         target = self.writer if att.success else self.failed
         if att.file is None:
             return
@@ -213,8 +214,6 @@ class _Outputs:
 def _copy_episodes(folder: Path, writer: Any) -> None:
     import h5py
 
-    from demokit.episode import EpisodeRecord
-
     h5p, jsp = trajectory_paths(folder)
     if not jsp.exists():
         return
@@ -225,8 +224,6 @@ def _copy_episodes(folder: Path, writer: Any) -> None:
 
 def _simulate(run: GenerationRun, cfg: WorkerConfig, outputs: _Outputs, opts: RunOptions) -> None:
     """Run the new seeds on the executor and copy their episodes in order, until done, spent or stopped."""
-    from demokit.pool import fork_is_safe
-    from demokit.progress import progress
 
     ex = executor_for(opts.executor)
     fn = iter_block if ex.in_process(opts.workers) else run_block

@@ -12,10 +12,15 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
+from demokit.envmodes import check_modes
 from demokit.errors import BadInput
-from demokit.experts.base import Expert
+from demokit.experts.base import Expert, make_expert
 from demokit.experts.worker import LoggedAttempt
+from demokit.manifest import Manifest
+from demokit.manifest_types import GenerationManifest
 from demokit.names import MANIFEST_FILE
+from demokit.seeds import GENERATION_SEED_BASE
+from demokit.sim import check_env_id, env_spec
 
 # parameters that must match when resuming (n and max_attempts may grow)
 RESUME_FIXED = ("env_id", "expert", "seed", "control_mode", "obs_mode", "max_episode_steps", "keep_failed")
@@ -26,7 +31,6 @@ def default_max_attempts(n: int) -> int:
 
 
 def env_default_steps(env_id: str) -> int | None:
-    from demokit.sim import env_spec
 
     return env_spec(env_id)["max_episode_steps"]
 
@@ -79,8 +83,6 @@ class PreviousRun:
     @classmethod
     def read(cls, out: Path) -> PreviousRun | None:
         """The earlier run in ``out``, or None when nothing was written there."""
-        from demokit.manifest import Manifest
-        from demokit.manifest_types import GenerationManifest
 
         mpath = out / MANIFEST_FILE
         if not out.exists():
@@ -137,7 +139,6 @@ def _steps_default(req: GenerationRequest, prev: PreviousRun | None) -> bool:
 
 def _check_counts(req: GenerationRequest) -> tuple[int, int, int]:
     """(n, seed, max_attempts), checked and with their defaults."""
-    from demokit.seeds import GENERATION_SEED_BASE
 
     if req.n is None or int(req.n) < 1:
         raise BadInput(f"`n` must be at least 1 (got {req.n})")
@@ -182,9 +183,6 @@ def _settle_modes(ex: Expert, req: GenerationRequest) -> tuple[str, str]:
 
 def resolve_params(req: GenerationRequest, prev: PreviousRun | None) -> tuple[GenerationParams, Expert]:
     """The run's parameters and its expert (built once here: bad input fails before any worker starts)."""
-    from demokit.envmodes import check_modes
-    from demokit.experts.base import make_expert
-    from demokit.sim import check_env_id
 
     steps_default = _steps_default(req, prev)
     if prev is not None:

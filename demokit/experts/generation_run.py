@@ -11,8 +11,10 @@ from itertools import islice
 from pathlib import Path
 from typing import Any
 
+from demokit.errors import BadInput
 from demokit.experts.generation_params import GenerationParams, PreviousRun
 from demokit.experts.worker import Attempt, LoggedAttempt
+from demokit.seeds import free_seeds
 
 BLOCK = 8  # seeds per freshly built scene (see worker.iter_block); changing it changes the output bytes
 EXIT_SHORT = 1  # stopped at max_attempts with fewer than n successes (the output is still written)
@@ -65,7 +67,6 @@ class GenerationRun:
         cls, params: GenerationParams, previous: PreviousRun | None, reserved: set[int]
     ) -> GenerationRun:
         """The run with its seeds allocated: the earlier run's attempts, then free seeds up to max_attempts."""
-        from demokit.seeds import free_seeds
 
         done = list(previous.attempt_log) if previous else []
         start = done[-1].seed + 1 if done else params.seed
@@ -104,7 +105,6 @@ class GenerationRun:
 
     def check_rerun(self, att: Attempt) -> None:
         """A re-run attempt must reproduce the earlier run's outcome."""
-        from demokit.errors import BadInput
 
         logged = self.log[att.index]
         if (att.success, att.steps) != (logged.success, logged.steps):

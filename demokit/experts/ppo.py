@@ -25,6 +25,7 @@ from demokit.experts.ppo_env import (
     padded_size,
 )
 from demokit.experts.shipped import expert_location, shipped_experts
+from demokit.hashing import sha256_file
 from demokit.layout import Layout, layout_for
 from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 from demokit.sim import flat_state
@@ -332,7 +333,6 @@ class PPOExpert(Expert):
         return self.manifest
 
     def describe(self) -> dict[str, Any]:
-        from demokit.hashing import sha256_file
 
         return {
             **super().describe(),

@@ -19,6 +19,8 @@ import numpy as np
 
 from demokit.errors import BadInput, Unavailable
 from demokit.layout import Layout
+from demokit.pool import single_thread_worker
+from demokit.sim import make_env, quiet_imports
 
 REWARD_MODE = "normalized_dense"
 DEFAULT_CONTROL_MODE = "pd_joint_delta_pos"  # 2.5x cheaper CPU steps than ee-delta IK; learns PushCube faster
@@ -90,8 +92,6 @@ def make_cpu_env(
     """One CPU env (numpy API) with padded state obs and the training reward, running to the step limit."""
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
-    from demokit.sim import make_env, quiet_imports
-
     quiet_imports()
     import logging
 
@@ -129,7 +129,6 @@ def _worker_env(
 ) -> gym.Env:
     """Subprocess env factory: one torch/BLAS thread per worker (module level, so it pickles); a worker
     ends with the process that started it (``parent``)."""
-    from demokit.pool import single_thread_worker
 
     if parent is not None and parent != os.getpid():  # DummyVecEnv builds it in this process
         from demokit.children import die_with_parent

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from demokit.atomic import atomic_dir, check_writable
+from demokit.envmodes import check_modes
 from demokit.errors import BadInput
 from demokit.experts.ppo import (
     CURVE_CSV,
@@ -34,15 +36,21 @@ from demokit.experts.ppo import (
 from demokit.experts.ppo_env import (
     DEFAULT_CONTROL_MODE,
     REWARD_MODE,
+    check_sim_backend,
     make_cpu_env,
     make_train_vec_env,
     padded_size,
 )
+from demokit.hashing import sha256_file
 from demokit.layout import Layout
 from demokit.manifest import Manifest, manifest_beside, process_command
+from demokit.manifest_types import ExpertManifest
 from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 from demokit.outguard import releases_claims
 from demokit.portable import write_manifest
+from demokit.progress import progress
+from demokit.seeds import eval_seeds
+from demokit.sim import check_env_id, env_spec
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,8 +159,6 @@ def _make_callback(curve: _Curve, eval_every: int, total_updates: int):
     """The SB3 callback that adds a curve point every ``eval_every`` timesteps and drives the progress bar."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from demokit.progress import progress
-
     class CurveCallback(BaseCallback):
         def _on_training_start(self) -> None:
             self.next_eval = eval_every
@@ -174,10 +180,6 @@ def _make_callback(curve: _Curve, eval_every: int, total_updates: int):
 # --- training ---------------------------------------------------------------------------------
 def _check(cfg: ExpertTrainConfig) -> None:
     """Refuse bad parameters before anything is built."""
-    from demokit.atomic import check_writable
-    from demokit.envmodes import check_modes
-    from demokit.experts.ppo_env import check_sim_backend
-    from demokit.sim import check_env_id
 
     check_env_id(cfg.env_id, "`env_id`")
     check_modes(cfg.env_id, cfg.control_mode)
@@ -210,7 +212,6 @@ def _check(cfg: ExpertTrainConfig) -> None:
 
 def _seeds(cfg: ExpertTrainConfig) -> _Seeds:
     """Training reset seeds, then evaluation seeds apart from them (the curve's are the final's first)."""
-    from demokit.seeds import eval_seeds
 
     train = [cfg.seed + i for i in range(cfg.n_envs)]
     final = eval_seeds(cfg.final_eval_episodes, train)
@@ -298,8 +299,6 @@ def _parameters(cfg: ExpertTrainConfig, t: _Trained, layout: Layout, horizon: in
 
 def _write_folder(cfg: ExpertTrainConfig, t: _Trained, layout: Layout, manifest: Any) -> None:
     """The expert folder: model, layout, curve, final evaluation and manifest, written atomically."""
-    from demokit.atomic import atomic_dir
-    from demokit.hashing import sha256_file
 
     with atomic_dir(Path(cfg.out), force=cfg.force, inputs=[cfg.init_from]) as tmp:
         t.model.save(str(tmp / MODEL_FILE))
@@ -323,9 +322,6 @@ def train_ppo(cfg: ExpertTrainConfig, log: Callable[[str], None] = lambda s: Non
     final evaluation, on seeds that include and extend the curve's, is of the kept weights.
     """
     import torch
-
-    from demokit.manifest_types import ExpertManifest
-    from demokit.sim import env_spec
 
     _check(cfg)
     torch.set_num_threads(1)

@@ -19,7 +19,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from demokit.experts.base import Expert, ExpertFailure
+from demokit.experts.base import Expert, ExpertFailure, make_expert, state_obs
+from demokit.sim import make_env, quiet_imports
 
 SIM_BACKEND = "physx_cpu"
 
@@ -102,8 +103,6 @@ class _KeepOpen(gym.Wrapper):
 def init_worker(cfg: WorkerConfig) -> None:
     """Build this process's env and expert (called once per worker; in-process for workers=1)."""
     global _worker
-    from demokit.experts.base import make_expert
-    from demokit.sim import make_env, quiet_imports
 
     quiet_imports()
     if _worker is not None:
@@ -163,7 +162,6 @@ def _sim(call: Any, *args: Any, **kwargs: Any) -> Any:
 def _play(rec: Any, w: _Worker, seed: int) -> dict[str, Any]:
     """Step the expert's actions until success (once the expert's ``episode_done``), failure or the time
     limit; the last step's info."""
-    from demokit.experts.base import state_obs
 
     obs, info = _sim(rec.reset, seed=seed)
     w.expert.reset(rec, seed)

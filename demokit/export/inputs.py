@@ -6,16 +6,20 @@ from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 
+from demokit.action_spec import action_spec
+from demokit.envfacts import env_facts as facts_of
 from demokit.errors import BadInput
 from demokit.export.norm_stats import StatsAccumulator
 from demokit.formats.export_frames import camera_names, episode_frames
-from demokit.layout import ALIGNMENTS, Layout, layout_for
+from demokit.formats.lerobot.write import action_names
+from demokit.formats.maniskill.obs_fields import file_task_fields, source_contents
+from demokit.formats.maniskill.read import ManiSkillSource
+from demokit.formats.maniskill.validate import open_checked
+from demokit.layout import ALIGNMENTS, Layout, layout_for, task_fields
 
 
 def open_sources(paths: Sequence[Path | str]) -> list:
     """The inputs as checked ManiSkill sources with observations (BadInput otherwise)."""
-    from demokit.formats.maniskill.read import ManiSkillSource
-    from demokit.formats.maniskill.validate import open_checked
 
     out = []
     for p in paths:
@@ -35,7 +39,6 @@ def open_sources(paths: Sequence[Path | str]) -> list:
 @lru_cache(maxsize=32)
 def env_facts(env_id: str, control_mode: str) -> tuple[int, int]:
     """(action size, control frequency in Hz) of ``env_id`` under ``control_mode`` (demokit.envfacts)."""
-    from demokit.envfacts import env_facts as facts_of
 
     facts = facts_of(env_id, control_mode)
     hz = facts.control_freq
@@ -87,8 +90,6 @@ def _split_envs(pad_to: Sequence[str] | str) -> list[str]:
 def export_action_names(layout: Layout, control_mode: str) -> list[str]:
     """What each action dimension of the layout commands (``ee.dx`` ... ``gripper``; ``pad`` past every
     task's own size), from the controller of the layout's widest task (demokit.action_spec)."""
-    from demokit.action_spec import action_spec
-    from demokit.formats.lerobot.write import action_names
 
     if not layout.action_dims:
         return []
@@ -98,8 +99,6 @@ def export_action_names(layout: Layout, control_mode: str) -> list[str]:
 
 def own_fields(sources: list) -> dict:
     """{env id: the state fields its input files hold} (any obs mode, exported as it is)."""
-    from demokit.formats.maniskill.obs_fields import file_task_fields
-    from demokit.layout import task_fields
 
     return file_task_fields(sources, task_fields)
 
@@ -107,7 +106,6 @@ def own_fields(sources: list) -> dict:
 def camera_shapes(sources: list) -> dict[str, tuple[int, ...]]:
     """Camera streams (``formats.export_frames.camera_names``: rgb, and ``<cam>_depth``) and per-step shapes,
     which every input must share (read from the first episode's headers)."""
-    from demokit.formats.maniskill.obs_fields import source_contents
 
     shapes: dict[str, tuple[int, ...]] | None = None
     for src in sources:

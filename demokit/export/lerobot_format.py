@@ -10,16 +10,21 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from demokit.execution import MapOptions, executor_for
 from demokit.export.plan import ExportPlan, PlannedEpisode, iter_frames
 from demokit.export.write_result import WriteResult
+from demokit.formats.export_frames import is_depth
+from demokit.formats.lerobot.video_prefetch import VideoPrefetch
+from demokit.formats.lerobot.write import VIDEO_CODEC, LeRobotWriter, sort_stats, write_stats
+from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.layout import Layout
+from demokit.pool import fork_is_safe
 
 STORE = "the export folder is the LeRobot dataset root"
 
 
 def write_lerobot(plan: ExportPlan, tmp: Path) -> WriteResult:
     """Write the dataset, its statistics (union stats replace LeRobot's own) and its train files."""
-    from demokit.formats.lerobot.write import sort_stats, write_stats
     from demokit.training.train_command import write_train_files
 
     _write_frames(plan, tmp)
@@ -46,10 +51,6 @@ class _ShardJob:
 def _write_lerobot_shard(job: _ShardJob) -> int:
     """Worker: write one LeRobot dataset from a slice of the plan (also used in-process). Camera videos are
     encoded ahead in a thread (``VideoPrefetch``), started before LeRobot is imported."""
-    from demokit.formats.export_frames import is_depth
-    from demokit.formats.lerobot.video_prefetch import VideoPrefetch
-    from demokit.formats.lerobot.write import VIDEO_CODEC, LeRobotWriter
-    from demokit.formats.maniskill.read import ManiSkillSource
 
     layout = Layout.from_dict(job.layout)
     if Path(job.root).exists():  # a retried shard (its worker died): LeRobot writes a new root
@@ -117,8 +118,6 @@ def _write_frames(plan: ExportPlan, tmp: Path) -> None:
     processes or Ray tasks) joined by LeRobot."""
     sources, episodes, layout, repo_id = plan.sources, plan.episodes, plan.layout, plan.repo_id
     fps, cameras, names, workers = plan.fps, plan.cameras, plan.action_names, plan.request.workers
-    from demokit.execution import MapOptions, executor_for
-    from demokit.pool import fork_is_safe
 
     paths = [str(Path(s.h5_path).resolve()) for s in sources]  # absolute: Ray workers run elsewhere
 

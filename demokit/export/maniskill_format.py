@@ -8,13 +8,13 @@ from pathlib import Path
 from demokit.errors import BadInput
 from demokit.export.plan import ExportPlan
 from demokit.export.write_result import WriteResult
+from demokit.formats.maniskill.episode_copy import copy_episodes
 
 STORE = "the export folder holds a ManiSkill trajectory (trajectory.h5 + trajectory.json)"
 
 
 def write_maniskill(plan: ExportPlan, tmp: Path) -> WriteResult:
     """Copy the plan's episodes into ``tmp/trajectory.{h5,json}`` (one env: a ManiSkill file has one)."""
-    from demokit.formats.maniskill.episode_copy import copy_episodes
 
     envs = sorted({s.env_id for s in plan.sources})
     if len(envs) > 1:

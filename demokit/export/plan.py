@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from demokit.audit.demonstrators import Comparison, compare_sources
+from demokit.envmodes import robot_of
 from demokit.errors import BadInput
 from demokit.execution import LOCAL, ExecutorSpec
 from demokit.export.hold import check_hold, with_hold
@@ -27,7 +28,7 @@ from demokit.export.inputs import (
     union_stats,
 )
 from demokit.export.norm_stats import STATS_CHOICES, StatsAccumulator
-from demokit.formats.export_frames import Frames, episode_frames, task_text
+from demokit.formats.export_frames import Frames, episode_frames, parse_task_option, task_text
 from demokit.layout import Layout
 from demokit.manifest import process_command
 
@@ -191,7 +192,6 @@ class ExportPlan:
 def resolve_common(sources: list, request: ExportRequest) -> tuple[Common, dict[str, str]]:
     """The layout, control mode, task texts and statistics choice of ``sources`` under ``request`` (and the
     ``--task`` overrides as parsed)."""
-    from demokit.formats.export_frames import parse_task_option
 
     env_ids = list(dict.fromkeys(s.env_id for s in sources))
     modes = {s.control_mode for s in sources}
@@ -264,7 +264,6 @@ def resolve(request: ExportRequest, sources: list) -> ExportPlan:
 def robot_type(sources: list) -> str:
     """The robot of the inputs' episodes: each file's ``robot_uids``, else its env's default robot
     (``demokit.envmodes``); several robots joined by ``,``."""
-    from demokit.envmodes import robot_of
 
     robots = []
     for s in sources:

@@ -8,6 +8,7 @@ from demokit.export.hold import HOLD_RULE
 from demokit.export.plan import ExportPlan
 from demokit.export.write_result import WriteResult
 from demokit.formats.export_frames import TIME_PADDING
+from demokit.formats.lerobot.video import STATS_NOTE
 from demokit.manifest import Manifest, manifest_beside
 from demokit.manifest_types import ExportManifest
 
@@ -60,7 +61,6 @@ def _camera_notes(plan: ExportPlan) -> dict[str, str]:
     """How the export stores its cameras and computes their statistics (the card repeats it)."""
     if not plan.cameras:
         return {}
-    from demokit.formats.lerobot.video import STATS_NOTE
 
     lerobot = (
         "rgb as h264 video (LeRobot's encoder settings), depth as int16 parquet `observation.depth.<cam>`"

@@ -11,18 +11,23 @@ from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_dir, check_writable
+from demokit.cards import write_card
+from demokit.cards.card_file import card_inside
 from demokit.errors import BadInput
 from demokit.execution import executor_for
 from demokit.export.inputs import open_sources, union_stats
+from demokit.export.lerobot_format import quiet_datasets
 from demokit.export.plan import DEFAULT_REPO_PREFIX, ExportPlan, ExportRequest, resolve, resolve_common
 from demokit.export.record import export_envelope
 from demokit.export.writers import FORMATS, writer_for
+from demokit.integrity import output_entries
 from demokit.ioerrors import check_space
 from demokit.layout import GROUPS, Layout
 from demokit.manifest import Manifest
 from demokit.names import LAYOUT_FILE, MANIFEST_FILE, TRAJECTORY_STEM
 from demokit.outguard import releases_claims
 from demokit.portable import write_manifest
+from demokit.training.presets import horizon_note
 
 
 @dataclasses.dataclass
@@ -104,7 +109,6 @@ def estimated_bytes(plan: ExportPlan) -> int:
 def _warnings(plan: ExportPlan) -> list[str]:
     """What a user training on the export should know: episodes mostly shorter than the policy horizon,
     inputs of one env from different demonstrators."""
-    from demokit.training.presets import horizon_note
 
     note = horizon_note(p.length for p in plan.episodes)
     mixed = plan.demonstrators.warning() if plan.demonstrators is not None else None
@@ -114,7 +118,6 @@ def _warnings(plan: ExportPlan) -> list[str]:
 def _write(plan: ExportPlan, tmp: Path) -> Manifest:
     """The format's files, then ``layout.json`` and ``manifest.json`` (with the SHA-256 of every file before
     it: ``demokit validate`` checks them, demokit.integrity)."""
-    from demokit.integrity import output_entries
 
     written = writer_for(plan.fmt)(plan, tmp)
     plan.layout.write(tmp / LAYOUT_FILE)
@@ -126,7 +129,6 @@ def _write(plan: ExportPlan, tmp: Path) -> Manifest:
 
 def _card_inside(tmp: Path, out: Path, audit_file: Path | None) -> Path | None:
     """Outside a workspace the card is the export's ``README.md``, written before the rename."""
-    from demokit.cards.card_file import card_inside
 
     return card_inside(tmp, out, audit_file)
 
@@ -134,14 +136,12 @@ def _card_inside(tmp: Path, out: Path, audit_file: Path | None) -> Path | None:
 def _write_card(out: Path, audit_file: Path | None) -> Path | None:
     """Inside a workspace the data card is ``data_cards/<dataset>.md`` (demokit.cards), a file of its own
     written after the export is in place."""
-    from demokit.cards import write_card
 
     return write_card(out, force=True, audit_file=audit_file)
 
 
 def quiet_env() -> None:
     """Offline, quiet LeRobot/HF (exports never download)."""
-    from demokit.export.lerobot_format import quiet_datasets
 
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("HF_DATASETS_OFFLINE", "1")

@@ -10,6 +10,7 @@ from demokit.export.norm_stats import StatsAccumulator, stats_to_json
 from demokit.export.plan import ExportPlan, iter_frames
 from demokit.export.write_result import WriteResult
 from demokit.formats.export_frames import is_depth
+from demokit.formats.zarr.write import ZarrWriter
 from demokit.layout import ENV_STATE as ENV_STATE_KEY
 from demokit.layout import STATE as STATE_KEY
 from demokit.layout import Layout
@@ -20,7 +21,6 @@ STORE = "the export folder is the zarr (format 2) replay buffer"
 
 def write_zarr(plan: ExportPlan, tmp: Path) -> WriteResult:
     """Write the store and its statistics: the union's, or (``--stats own``) its distinct episodes'."""
-    from demokit.formats.zarr.write import ZarrWriter
 
     lay = plan.layout
     writer, own = ZarrWriter(tmp), StatsAccumulator()

@@ -5,6 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.export.run import export_workspace
+from demokit.formats.maniskill.validate import validate
+from demokit.layout import layout_for
 from demokit.names import LAYOUT_FILE, TRAJECTORY_STEM
 from demokit.pipeline.config import (
     CONTROL_MODE,
@@ -16,12 +19,15 @@ from demokit.pipeline.config import (
     exists,
 )
 from demokit.pipeline.demos import describe_workspace
+from demokit.replay.core import ReplayOptions, replay_file
+from demokit.resolve.replay import default_out
+from demokit.splits.merge import merge
+from demokit.splits.subsample import SplitGrid, subsample
+from demokit.trajectory_info import trajectory_info
 from demokit.workspace import Workspace
 
 
 def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.formats.maniskill.validate import validate
-    from demokit.trajectory_info import trajectory_info
 
     demos = describe_workspace(ws)
     made, notes = [], [demos.line()] if demos.kind == "scripted" else []
@@ -40,7 +46,6 @@ def step_inspect(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 
 def step_layout(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.layout import layout_for
 
     layout = layout_for(ws.pad_to(), ws.align())
     path = layout.write(ws.root / LAYOUT_FILE)
@@ -74,15 +79,18 @@ def step_generate(ws: Workspace, cfg: PipelineConfig) -> StepResult:
             notes.append(f"{env_id}: up to date")
         else:
             req = GenerationRequest(env_id, "scripted", n, control_mode=CONTROL_MODE, obs_mode=OBS_MODE)
-            r = generate_demos(req, out, RunOptions(workers=cfg.workers, force=True, command=cfg.command), seed_workspace(out))
+            r = generate_demos(
+                req,
+                out,
+                RunOptions(workers=cfg.workers, force=True, command=cfg.command),
+                seed_workspace(out),
+            )
             notes.append(r.line())
         made.append(str(out))
     return StepResult("generate", 0.0, made, "; ".join(notes))
 
 
 def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.replay.core import ReplayOptions, replay_file
-    from demokit.resolve.replay import default_out
 
     count = cfg.settings(ws).replay
     made, notes = [], []
@@ -92,14 +100,18 @@ def step_replay(ws: Workspace, cfg: PipelineConfig) -> StepResult:
             if exists(out) and not cfg.force:
                 notes.append(f"{env_id}: up to date")
             else:
-                r = replay_file(p, out, ReplayOptions(CONTROL_MODE, OBS_MODE, cfg.workers, count, command=cfg.command), force=True)
+                r = replay_file(
+                    p,
+                    out,
+                    ReplayOptions(CONTROL_MODE, OBS_MODE, cfg.workers, count, command=cfg.command),
+                    force=True,
+                )
                 notes.append(f"{env_id}: {r.line()}")
             made.append(str(out))
     return StepResult("replay", 0.0, made, "; ".join(notes) or "no recorded demos to replay")
 
 
 def _merge_inputs(ws: Workspace, env_id: str) -> list[Path]:
-    from demokit.resolve.replay import default_out
 
     inputs = [default_out(ws, p, OBS_MODE, CONTROL_MODE) for p in ws.sources.get(env_id, [])]
     inputs.append(ws.demo_dir(env_id, GENERATED))
@@ -107,7 +119,6 @@ def _merge_inputs(ws: Workspace, env_id: str) -> list[Path]:
 
 
 def step_merge(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.splits.merge import merge
 
     made, notes = [], []
     for env_id in ws.tasks:
@@ -122,7 +133,6 @@ def step_merge(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 
 def step_subsample(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.splits.subsample import SplitGrid, subsample
 
     sizes, seeds = list(cfg.settings(ws).sizes), list(cfg.settings(ws).seeds)
     made, notes = [], []
@@ -144,7 +154,6 @@ def exports(ws: Workspace) -> list[Path]:
 
 
 def step_export(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.export.run import export_workspace
 
     existing = exports(ws)
     if existing and not cfg.force:

@@ -6,6 +6,12 @@ import dataclasses
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.formats.maniskill.demo_folder import (
+    PIPELINE_KIND,
+    embedded_demo_root,
+    maniskill_demo_root,
+    pipeline_demos,
+)
 from demokit.names import WORKSPACE_FILE
 from demokit.pipeline.config import CONTROL_MODE, OBS_MODE, SOURCE_CHOICES, TASKS, PipelineConfig
 from demokit.workspace import Workspace, load_workspace
@@ -38,7 +44,6 @@ class DemoSource:
 
 
 def _folder_source(kind: str, root: Path, flag: str) -> DemoSource:
-    from demokit.formats.maniskill.demo_folder import PIPELINE_KIND, pipeline_demos
 
     files = pipeline_demos(root, TASKS)
     if files is None:
@@ -52,7 +57,6 @@ def choose_source(fixtures: Path | None, choice: str = "auto") -> DemoSource:
     else ManiSkill's demo folder when it holds every task, else none (scripted experts only).
 
     ``choice`` (SOURCE_CHOICES) forces one; a folder that exists but lacks a task's demos is BadInput."""
-    from demokit.formats.maniskill.demo_folder import embedded_demo_root, maniskill_demo_root, pipeline_demos
 
     if choice not in SOURCE_CHOICES:
         raise BadInput(f"`source` {choice}: choose one of {', '.join(SOURCE_CHOICES)}")
@@ -83,7 +87,6 @@ def choose_source(fixtures: Path | None, choice: str = "auto") -> DemoSource:
 
 def describe_workspace(ws: Workspace) -> DemoSource:
     """The DemoSource a pipeline workspace was made from, read back from its configured sources."""
-    from demokit.formats.maniskill.demo_folder import embedded_demo_root, maniskill_demo_root
 
     files = {env: Path(paths[0]) for env, paths in ws.sources.items() if paths}
     if not files:

@@ -5,11 +5,17 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from demokit.audit import dataset_name, write_report
+from demokit.audit.report import audit_dataset
+from demokit.cards.card_file import default_card_path, write_card
 from demokit.errors import BadInput
+from demokit.evaluation.evaluate import DEFAULT_ENVS, EvalConfig, evaluate_policy
 from demokit.pipeline.config import MERGED, PipelineConfig, StepResult
 from demokit.pipeline.data_steps import exports
 from demokit.pipeline.train_data import source_kind, train_export, train_exports
 from demokit.runs import RunEval, RunSpec
+from demokit.training.trainer import TrainConfig
+from demokit.viz import write_recording
 from demokit.workspace import Workspace
 
 
@@ -21,8 +27,6 @@ def _audit_targets(ws: Workspace) -> list[Path]:
 
 
 def step_audit(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.audit import dataset_name, write_report
-    from demokit.audit.report import audit_dataset
 
     made, errors = [], 0
     for path in _audit_targets(ws):
@@ -37,15 +41,12 @@ def step_audit(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 
 def step_cards(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     """Re-render every export's card (export wrote one already) now that the audit reports exist."""
-    from demokit.cards.card_file import default_card_path, write_card
 
     made = [str(write_card(e, default_card_path(e), force=True)) for e in exports(ws) + train_exports(ws)]
     return StepResult("cards", 0.0, made, f"{len(made)} data cards (with audit summaries where audited)")
 
 
 def step_viz(ws: Workspace, cfg: PipelineConfig) -> StepResult:
-    from demokit.audit import dataset_name
-    from demokit.viz import write_recording
 
     made = []
     for path in _audit_targets(ws):
@@ -59,8 +60,6 @@ def step_viz(ws: Workspace, cfg: PipelineConfig) -> StepResult:
 def task_run(ws: Workspace, cfg: PipelineConfig, env_id: str) -> RunSpec:
     """A task's run: its policy trained on its training export (``runs/train-<env>``), then scored in the
     simulator on unseen seeds (``runs/eval-<env>``, its report.json)."""
-    from demokit.evaluation.evaluate import DEFAULT_ENVS, EvalConfig
-    from demokit.training.trainer import TrainConfig
 
     folder = ws.dir("runs") / f"train-{env_id}"
     record = ws.dir("runs") / f"eval-{env_id}"
@@ -98,7 +97,9 @@ def step_train(ws: Workspace, cfg: PipelineConfig) -> StepResult:
             continue
         dataset = run.stages[0].dataset
         if not (dataset / "manifest.json").is_file():
-            raise BadInput(f"{dataset}: no training export yet: run the train-data step first (`only` train-data)")
+            raise BadInput(
+                f"{dataset}: no training export yet: run the train-data step first (`only` train-data)"
+            )
         r = run.train(redo=cfg.force)[0].result
         assert r is not None  # trained: the stage was not done, or redone
         loss = f", loss {r.final_loss:.3f}" if r.final_loss is not None else ""
@@ -118,7 +119,6 @@ def task_steps(value: Any, env_id: str) -> int | None:
 
 def step_eval(ws: Workspace, cfg: PipelineConfig) -> StepResult:
     """Each task's policy in the simulator on unseen seeds: success rates with 95% intervals."""
-    from demokit.evaluation.evaluate import evaluate_policy
 
     made, notes = [], []
     for env_id in ws.tasks:

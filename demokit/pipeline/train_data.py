@@ -18,8 +18,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from demokit.export.run import export_dataset
 from demokit.names import TRAJECTORY_STEM, split_dirname
 from demokit.pipeline.config import CONTROL_MODE, GENERATED, OBS_MODE, PipelineConfig, StepResult
+from demokit.resolve.replay import default_out
+from demokit.splits.subsample import SplitGrid, eligible_episodes, subsample
 from demokit.workspace import Workspace
 
 TRAIN_DATA = "train-data"
@@ -28,7 +31,6 @@ TRAIN_DATA = "train-data"
 def train_source(ws: Workspace, env_id: str) -> Path:
     """The trajectory file a task's policy learns from: its first replayed recorded file, else its
     generated demos."""
-    from demokit.resolve.replay import default_out
 
     recorded = [default_out(ws, p, OBS_MODE, CONTROL_MODE) for p in ws.sources.get(env_id, [])]
     folder = recorded[0] if recorded else ws.demo_dir(env_id, GENERATED)
@@ -55,7 +57,6 @@ def train_size(sizes: list[int], available: int) -> int:
 def train_split(ws: Workspace, cfg: PipelineConfig, env_id: str) -> tuple[int, int]:
     """(size, seed) of the split a task trains on: the profile's largest size, or fewer when the demos have
     fewer eligible episodes (e.g. ``--replay-count 100`` of demos with two repeated seeds trains on n98)."""
-    from demokit.splits.subsample import eligible_episodes
 
     settings = cfg.settings(ws)
     return train_size(list(settings.sizes), eligible_episodes(train_source(ws, env_id))), settings.seeds[0]
@@ -74,8 +75,6 @@ def train_exports(ws: Workspace) -> list[Path]:
 def make_train_dataset(ws: Workspace, cfg: PipelineConfig, env_id: str) -> Path:
     """The task's training split and its LeRobot export (``train_export``), made when missing or with
     ``force``: union statistics over the same kind of demos of every task, the task's held frames."""
-    from demokit.export.run import export_dataset
-    from demokit.splits.subsample import SplitGrid, subsample
 
     export = train_export(ws, cfg, env_id)
     if (export / "manifest.json").is_file() and not cfg.force:

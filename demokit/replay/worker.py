@@ -14,6 +14,8 @@ import io
 from pathlib import Path
 from typing import Any
 
+from demokit.sim import quiet_imports
+
 # Lines of ManiSkill's replay output worth keeping (the rest is progress-bar chatter).
 _KEEP = ("not replayed successfully", "does not exist", "Replayed ")
 
@@ -35,7 +37,6 @@ class ShardResult:
 
 def init_worker() -> None:
     """Pool initializer: ManiSkill's start-up warnings are not actionable here."""
-    from demokit.sim import quiet_imports
 
     quiet_imports()
 

@@ -7,13 +7,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from demokit.errors import BadInput
+from demokit.experts.base import parse_spec
 from demokit.experts.generation_params import GenerationRequest
 from demokit.workspace import Workspace, find_workspace
 
 
 def generation_out(req: GenerationRequest, out: Path | str | None) -> Path:
     """``out``, or ``demos/<env_id>/<expert name>`` of the working folder's workspace."""
-    from demokit.experts.base import parse_spec
 
     if out is not None:
         return Path(out)

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from demokit.audit.report_file import dataset_name
 from demokit.resolve.audit import dataset_workspace
 from demokit.workspace import working_dir
 
 
 def recording_out(path: Path | str, out: Path | str | None) -> Path:
     """``out`` as given, else the default above."""
-    from demokit.audit.report_file import dataset_name
 
     if out is not None:
         return Path(out)
@@ -24,7 +24,6 @@ def recording_out(path: Path | str, out: Path | str | None) -> Path:
 
 def _default_name(path: Path | str) -> str:
     """``<env id>-<folder>`` for a ManiSkill file (``PickCube-v1-motionplanning``), else the folder name."""
-    from demokit.audit.report_file import dataset_name
 
     name = dataset_name(path)
     p = Path(path)

@@ -16,6 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from demokit.atomic import atomic_file
+from demokit.children import adopt
+from demokit.errors import DemokitError
+from demokit.evaluation import EvalConfig
+from demokit.evaluation.warm import WarmEvaluator
+from demokit.execution import ExecutorSpec
+from demokit.pool import allow_fork
 
 
 def spec_entry(cfg: Any, out: Path) -> dict[str, Any]:
@@ -29,9 +35,6 @@ def run_spec(entries: list[dict[str, Any]], evaluator: Any = None) -> None:
     """Every entry scored in order by one warm evaluator (``evaluator``, else one made and closed here): the
     env pool started once, the policy code imported and its model built once, each checkpoint's weights
     loaded into it."""
-    from demokit.evaluation import EvalConfig
-    from demokit.evaluation.warm import WarmEvaluator
-    from demokit.execution import ExecutorSpec
 
     path_fields = {"policy", "record", "rrd"}
     warm = evaluator or WarmEvaluator()
@@ -50,9 +53,6 @@ def run_spec(entries: list[dict[str, Any]], evaluator: Any = None) -> None:
 
 
 def main(argv: list[str]) -> int:
-    from demokit.children import adopt
-    from demokit.errors import DemokitError
-    from demokit.pool import allow_fork
 
     adopt()  # dies with the study process; its env workers die with it
     allow_fork()  # this process only evaluates: its env workers may be forked (no simulator is built here)

@@ -8,8 +8,10 @@ from pathlib import Path
 from typing import Any
 
 from demokit import children
+from demokit.evaluation.evaluate import DEFAULT_INFERENCE_STEPS, DEFAULT_SAMPLER
 from demokit.study.config import StudyConfig
 from demokit.study.evals import splits
+from demokit.training.presets import preset
 
 CHECKOUT = Path(__file__).resolve().parents[2]
 
@@ -29,8 +31,6 @@ def demokit_commit() -> str:
 
 
 def study_provenance(cfg: StudyConfig) -> dict[str, Any]:
-    from demokit.evaluation.evaluate import DEFAULT_INFERENCE_STEPS, DEFAULT_SAMPLER
-    from demokit.training.presets import preset
 
     values = preset(cfg.preset).values()
     return {

@@ -16,6 +16,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
+from demokit.errors import DemokitError
 from demokit.execution import ExecutorSpec, MapOptions, executor_for
 from demokit.runs import RunEval
 from demokit.study.config import StudyConfig
@@ -65,7 +66,6 @@ def resources(cfg: StudyConfig) -> tuple[float, float]:
 
 def do_task(task: RunTask | EvalTask) -> TaskCounts:
     """In a worker: the task through ``StudyWork``, its log lines kept for the driver."""
-    from demokit.errors import DemokitError
 
     counts = TaskCounts()
     work = StudyWork(task.cfg, Path(task.out), counts.log.append, command=task.command)
@@ -127,7 +127,9 @@ def run_on_executor(
     opts = MapOptions(workers=max(1, cfg.jobs), num_cpus=cpus, num_gpus=gpus)
     ex.check_storage([out.parent])
     folder = Path(out.resolve())
-    prefixes = _phase(ex, [RunTask(cfg, str(folder), r, command, PREFIX) for r in shared_prefixes(runs)], opts, log)
+    prefixes = _phase(
+        ex, [RunTask(cfg, str(folder), r, command, PREFIX) for r in shared_prefixes(runs)], opts, log
+    )
     total = _phase(ex, [RunTask(cfg, str(folder), r, command) for r in runs], opts, log)
     evals = _phase(ex, eval_tasks(cfg, folder, runs, command), opts, log)
     total.trained += prefixes.trained

@@ -13,13 +13,17 @@ from typing import Any
 
 from demokit import children
 from demokit.errors import BadInput, DemokitError
-from demokit.manifest import process_command
+from demokit.evaluation import EvalConfig
+from demokit.evaluation.evaluate import DEFAULT_INFERENCE_STEPS
+from demokit.manifest import Manifest, process_command
+from demokit.manifest_types.run_kinds import TrainingManifest
 from demokit.names import MANIFEST_FILE
 from demokit.runs import LAST, RunEval, RunSpec, StageOutcome
 from demokit.study.config import StudyConfig
 from demokit.study.eval_child import run_spec, spec_entry
 from demokit.study.evals import EvalJob, run_evals, splits
 from demokit.study.plan import StudyRun
+from demokit.training.presets import preset
 from demokit.training.trainer import TrainConfig
 
 
@@ -166,9 +170,6 @@ def run_eval(cfg: StudyConfig, out: Path, job: EvalJob, command: str) -> RunEval
 def check_stage_options(stage: Path, preset_name: str, steps: int, batch_size: int | None) -> None:
     """A finished stage is reused only if it was trained as it would be now: the same preset values, steps
     and batch size (a preset changed since, or an edited config, must not mix old runs into the results)."""
-    from demokit.manifest import Manifest
-    from demokit.manifest_types.run_kinds import TrainingManifest
-    from demokit.training.presets import preset
 
     done = TrainingManifest.from_manifest(Manifest.read(stage / MANIFEST_FILE))
     now = preset(preset_name)
@@ -201,8 +202,6 @@ def _flat(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def eval_config(cfg: StudyConfig, checkpoint: Path, job: EvalJob):
     """The evaluation of ``checkpoint`` for ``job``: the study's episodes, seeds, step limit and sampler."""
-    from demokit.evaluation import EvalConfig
-    from demokit.evaluation.evaluate import DEFAULT_INFERENCE_STEPS
 
     _, first_seed, episodes = next(s for s in splits(cfg) if s[0] == job.split)
     return EvalConfig(

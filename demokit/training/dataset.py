@@ -12,6 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from demokit.errors import BadInput
+from demokit.formats.lerobot.checks import missing_parts
+from demokit.formats.maniskill.read import read_env_info
 from demokit.layout import ENV_STATE, STATE, Layout
 from demokit.manifest import Manifest
 from demokit.manifest_types import (
@@ -60,7 +62,6 @@ def dataset_env_ids(m: Manifest | None) -> list[str]:
 
 def _input_env_info(m: Manifest | None) -> dict[str, Any]:
     """env_info of the first ManiSkill trajectory named as an input in the chain (when it still exists)."""
-    from demokit.formats.maniskill.read import read_env_info
 
     for node in [m, *m.ancestors()] if m is not None else []:
         for entry in node.inputs:
@@ -155,7 +156,6 @@ def read_dataset(root: Path | str) -> DatasetFacts:
 
 def _episode_lengths(root: Path, repo_id: str) -> list[int]:
     """Per-episode frame counts from LeRobot's own metadata loader."""
-    from demokit.formats.lerobot.checks import missing_parts
 
     problem = missing_parts(root)
     if problem:

@@ -22,6 +22,10 @@ import math
 import os
 import sys
 
+import demokit.training.frames as frames
+from demokit.children import adopt, tie_forks
+from demokit.envvars import TrainerChannel
+
 NONFINITE_EXIT = 3
 NONFINITE_MARK = "demokit: non-finite"
 EMA_MAX_DECAY = 0.9999
@@ -78,8 +82,6 @@ class TrainingGuard:
 
 
 def main(argv: list[str]) -> None:
-    from demokit.children import adopt, tie_forks
-    from demokit.envvars import TrainerChannel
 
     adopt()  # this trainer dies with the demokit process that started it
     tie_forks()  # and its DataLoader workers with it
@@ -89,8 +91,6 @@ def main(argv: list[str]) -> None:
     torch.set_num_threads(channel.threads)
     import lerobot.scripts.lerobot_train as lerobot_train
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    import demokit.training.frames as frames
 
     if channel.data_path == frames.LEROBOT:
         print(f"{frames.DATA_PATH_MARK} {frames.LEROBOT}: asked for (`data_path` lerobot)", flush=True)

@@ -15,6 +15,7 @@ from types import MappingProxyType
 from typing import Any
 
 from demokit.errors import BadInput
+from demokit.lengths import horizon_warning, length_summary
 
 # LeRobot 0.4.4's diffusion default maps only VISUAL, STATE and ACTION; observation.environment_state (type
 # ENV) would be left unnormalized. Diffusion Policy normalizes every low-dim input to [-1, 1] (min-max).
@@ -29,6 +30,7 @@ EMA_APPLIED = (
     "applied around LeRobot's trainer (demokit.training.lerobot_entry): diffusers' EMAModel with warm-up "
     "power {power}, max decay 0.9999, updated every step; checkpoints hold the EMA weights"
 )
+
 
 @dataclasses.dataclass(frozen=True)
 class Preset:
@@ -161,7 +163,6 @@ def policy_horizon(preset: str = HORIZON_PRESET) -> int:
 
 def horizon_note(lengths: Iterable[int]) -> str | None:
     """The warning line when the median of ``lengths`` is shorter than the cpu preset's horizon, else None."""
-    from demokit.lengths import horizon_warning, length_summary
 
     return horizon_warning(
         length_summary(lengths), policy_horizon(), f"the {HORIZON_PRESET} preset's policy horizon"

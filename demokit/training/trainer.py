@@ -25,7 +25,9 @@ from demokit.manifest import Manifest, process_command, stack_versions
 from demokit.manifest_types import TrainingManifest
 from demokit.names import LAYOUT_FILE, MANIFEST_FILE
 from demokit.portable import write_manifest
+from demokit.progress import bar
 from demokit.registry import check_dataset
+from demokit.seeds import MAX_SEED
 from demokit.training.checkpoint import (
     COMMAND_FILE,
     LEROBOT_DIR,
@@ -185,8 +187,6 @@ def _run_lerobot(args: list[str], log_path: Path, total: int, env: dict[str, str
     a progress bar follows its step counter."""
     import time
 
-    from demokit.progress import bar
-
     cmd = [sys.executable, "-m", "demokit.training.lerobot_entry", *args]
     tail: deque[str] = deque(maxlen=30)
     loss, done, data_path = None, 0, ("", "")
@@ -224,7 +224,6 @@ def train_policy(cfg: TrainConfig) -> TrainResult:
     p, steps = preset(cfg.preset_name), cfg.run_steps
     if steps < 1:
         raise BadInput(f"`steps` {steps}: need at least one gradient step")
-    from demokit.seeds import MAX_SEED
 
     if not 0 <= cfg.seed <= MAX_SEED:
         raise BadInput(f"`seed` {cfg.seed}: a training seed must be between 0 and {MAX_SEED}")

@@ -22,7 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from demokit.audit.findings import Finding
+from demokit.audit.report import audit_views
 from demokit.dataset_view import ACTION, ENV_STATES, DatasetView, EpisodeView
+from demokit.progress import progress
+from demokit.viz.kinematics import tcp_positions
 
 FRAME, STEP, EPISODE = "frame", "step", "episode"
 _LEVEL = {"error": "ERROR", "warning": "WARN", "info": "INFO"}
@@ -227,7 +230,6 @@ def recording_id(view: DatasetView, ids: list[int]) -> str:
 
 def add_tcp_paths(eps: list[EpisodeView]) -> None:
     """Fill ``ee`` by forward kinematics for episodes that store joint positions but no TCP pose."""
-    from demokit.viz.kinematics import tcp_positions
 
     for e in eps:
         if e.ee is None and e.robot_qpos is not None and e.robot_root is not None:
@@ -236,8 +238,6 @@ def add_tcp_paths(eps: list[EpisodeView]) -> None:
 
 def load(path: Path | str, ids: list[int] | None = None, with_findings: bool = True):
     """(view, episodes, findings) of ``path``; findings from the audit checks over the same episodes."""
-    from demokit.audit.report import audit_views
-    from demokit.progress import progress
 
     view = DatasetView(path)
     try:

@@ -6,8 +6,12 @@ import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
+from demokit.atomic import atomic_file, check_writable
+from demokit.dataset_view import DatasetView
+from demokit.errors import BadInput
 from demokit.outguard import releases_claims
 from demokit.viz.episodes import select
+from demokit.viz.recording import blueprint, load, log_dataset, recording_id
 
 
 @dataclasses.dataclass
@@ -31,10 +35,6 @@ def write_recording(
     """Write ``out`` (.rrd) with the selected episodes of ``path``; nothing opens a window (``demokit viz``'s
     default ``out`` is ``demokit.resolve.viz.recording_out``'s)."""
     import rerun as rr
-
-    from demokit.atomic import atomic_file, check_writable
-    from demokit.errors import BadInput
-    from demokit.viz.recording import blueprint, load, log_dataset, recording_id
 
     rr.set_strict_mode(True)  # a malformed column raises instead of warning and writing a broken file
     out = Path(out)
@@ -81,8 +81,6 @@ def start_server(
     """Start Rerun's gRPC server and web viewer in this process with the recording logged; returns at once."""
     import rerun as rr
 
-    from demokit.viz.recording import blueprint, load, log_dataset, recording_id
-
     rr.set_strict_mode(True)
     view, eps, findings = _open(path, episodes, True, load)
     try:
@@ -100,7 +98,6 @@ def start_server(
 
 
 def _open(path, episodes, with_findings, load):
-    from demokit.dataset_view import DatasetView
 
     with DatasetView(path) as v:
         ids = select(v.ids, episodes) if episodes else None

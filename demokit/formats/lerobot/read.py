@@ -20,7 +20,7 @@ from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.formats.export_frames import ACTION, DEPTH_PREFIX, DONE, IMAGE_PREFIX, REWARD, SUCCESS
 from demokit.formats.export_read import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
-from demokit.formats.lerobot.checks import info_problem, missing_parts
+from demokit.formats.lerobot.checks import info_problem, missing_parts, read_info
 from demokit.formats.lerobot.detect import is_lerobot
 from demokit.layout import ENV_STATE, STATE
 
@@ -59,11 +59,12 @@ def load_lerobot(root: Path, repo_id: str | None = None):
 
 def is_demokit_export(root: Path) -> bool:
     """A LeRobot folder with the features demokit writes (state, environment state, action)."""
-    from demokit.formats.lerobot.checks import read_info
 
     info = read_info(root)
-    return isinstance(info, dict) and isinstance(info.get("features"), dict) and all(
-        k in info["features"] for k in (STATE, ENV_STATE, ACTION)
+    return (
+        isinstance(info, dict)
+        and isinstance(info.get("features"), dict)
+        and all(k in info["features"] for k in (STATE, ENV_STATE, ACTION))
     )
 
 

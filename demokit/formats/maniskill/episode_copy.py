@@ -10,9 +10,11 @@ import h5py
 
 from demokit.episode import EpisodeRecord
 from demokit.formats.maniskill.read import ManiSkillSource
+from demokit.formats.maniskill.validate import open_listed, sound_episodes_check
 from demokit.formats.maniskill.write import ManiSkillWriter
 from demokit.manifest import file_entry
 from demokit.names import trajectory_paths
+from demokit.problem import raise_first
 
 
 def copy_episodes(
@@ -44,7 +46,6 @@ def open_for_copy(path: Path | str) -> ManiSkillSource:
     on them all. Episodes that are not copied cost nothing, so cutting 25 episodes from a 1,000-episode
     file reads 25 episodes, not 1,000.
     """
-    from demokit.formats.maniskill.validate import open_listed
 
     return open_listed(path)
 
@@ -53,8 +54,6 @@ def check_selected(src: ManiSkillSource, ids: Iterable[int]) -> None:
     """Each episode to copy passes the schema check with its arrays read (``maniskill.validate.episode_check``:
     dtypes, shapes, lengths against its record, widths against the first episode, NaN/Inf); the first
     problem is raised as BadInput."""
-    from demokit.formats.maniskill.validate import sound_episodes_check
-    from demokit.problem import raise_first
 
     by_id = {r.episode_id: r for r in src.records}
     raise_first(sound_episodes_check(src, [by_id[i] for i in ids]))

@@ -12,12 +12,15 @@ from typing import Any
 
 import numpy as np
 
+from demokit.envfacts import env_facts
+from demokit.envmodes import check_control_mode
 from demokit.episode import ArrayTree, Episode, EpisodeRecord
 from demokit.errors import BadInput
 from demokit.formats.maniskill.header import TrajectoryHeader, parse_header
 from demokit.hashing import sha256_file
 from demokit.outpaths import shown
 from demokit.schema import FileSchema, Leaf, episode_problems, file_schema
+from demokit.sim import check_env_id
 
 _STEP_FLAGS = ("success", "terminated", "truncated", "fail")
 
@@ -218,9 +221,6 @@ class ManiSkillSource:
         """(the file's action size, where it comes from): the env's controller under the file's control
         mode (its metadata, ``demokit.envfacts``), else the width most episodes' actions have (naming the
         disagreement); (None, "") where neither says."""
-        from demokit.envfacts import env_facts
-        from demokit.envmodes import check_control_mode
-        from demokit.sim import check_env_id
 
         try:
             check_env_id(self.env_id)

@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
+from demokit import filecache
 from demokit.consistency import consistency_problems
 from demokit.episode import EpisodeRecord
 from demokit.formats.maniskill.read import ManiSkillSource
@@ -64,7 +65,6 @@ def episode_check(src: ManiSkillSource, records: Iterable[EpisodeRecord], data: 
 def sound_episodes_check(src: ManiSkillSource, records: list[EpisodeRecord]) -> list[Problem]:
     """``episode_check`` with the arrays read, skipping episodes of this unchanged file found sound before
     (``demokit.filecache``: the ids checked sound are remembered with the file's identity)."""
-    from demokit import filecache
 
     paths: list[Path | str] = [src.h5_path, src.json_path]
     before = filecache.identities(paths)
@@ -112,7 +112,6 @@ def agreement_problems(src: ManiSkillSource) -> list[Problem]:
 def _remembered_if_sound(kind: str, src: ManiSkillSource, check) -> list[Problem]:
     """``check(src)``, skipped for a ``.h5``/``.json`` pair that passed it unchanged before (an empty list
     is remembered; problems never are)."""
-    from demokit import filecache
 
     return filecache.cached(kind, [src.h5_path, src.json_path], lambda: check(src), keep=lambda p: not p)
 
