@@ -22,6 +22,7 @@ from demokit.layout import ENV_STATE, GROUPS, PAD, STATE, Layout, group_of, layo
 from demokit.manifest import Manifest, manifest_beside
 from demokit.names import LAYOUT_FILE
 from demokit.registry import open_source
+from demokit.sim import env_spec
 
 ACTION = "action"
 ENV_STATES = "env_states"
@@ -208,8 +209,6 @@ class DatasetView:
     def max_episode_steps(self) -> int | None:
         limit = getattr(self.src, "max_episode_steps", None)
         if limit is None:
-            from demokit.sim import env_spec
-
             limit = env_spec(self.env_id)["max_episode_steps"]
         return None if limit is None else int(limit)
 

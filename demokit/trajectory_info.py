@@ -8,6 +8,7 @@ from typing import Any
 from demokit.formats.maniskill.validate import open_validated
 from demokit.lengths import LengthSummary, length_summary
 from demokit.seeds import duplicate_seeds
+from demokit.sim import env_spec
 
 
 def _steps(s: LengthSummary) -> dict[str, Any]:
@@ -21,8 +22,6 @@ def trajectory_info(path: Path | str) -> dict[str, Any]:
         lengths = src.lengths()
         limit = src.max_episode_steps
         if limit is None:
-            from demokit.sim import env_spec
-
             limit = env_spec(src.env_id)["max_episode_steps"]
         successes = [r.success for r in src.records if r.success is not None]
         over = [r.episode_id for r, n in zip(src.records, lengths, strict=True) if limit and n > limit]

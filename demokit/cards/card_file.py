@@ -8,6 +8,7 @@ from typing import Any
 
 from demokit.atomic import atomic_file, check_writable
 from demokit.audit.report_file import dataset_name, report_path_in
+from demokit.cards.raw import raw_manifest
 from demokit.cards.render import DEFAULT_LICENSE, render_card
 from demokit.errors import BadInput
 from demokit.manifest import Manifest, manifest_beside
@@ -24,8 +25,6 @@ def dataset_manifest(dataset_path: Path | str) -> Manifest:
         raise BadInput(f"{p}: no such file or directory")
     m = manifest_beside(p)
     if m is None and p.is_file() and p.suffix in (".h5", ".json"):
-        from demokit.cards.raw import raw_manifest
-
         return raw_manifest(p)  # a ManiSkill file of unknown provenance: what the file says
     if m is None:
         folder = p if p.is_dir() else p.parent

@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from demokit.cards.raw import raw_limitations
 from demokit.layout import GROUPS, Layout
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest
@@ -377,7 +378,5 @@ def _limitations(ctx: dict[str, Any], steps: list[Manifest], audit: dict[str, An
     if not ctx["cameras"]:
         out.append("No camera observations: state-based policies only.")
     if steps and steps[-1].kind == "source":
-        from demokit.cards.raw import raw_limitations
-
         out.extend(raw_limitations(steps[-1]))
     return out

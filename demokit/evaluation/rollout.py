@@ -21,6 +21,7 @@ from demokit.errors import BadInput
 from demokit.evaluation.envpool import EnvSpec, LockstepEnvs
 from demokit.evaluation.observation import ObservationBuilder
 from demokit.evaluation.policy import LoadedPolicy
+from demokit.evaluation.ray_envs import RayLockstepEnvs
 from demokit.execution import LOCAL, ExecutorSpec
 from demokit.layout import Layout
 
@@ -51,8 +52,6 @@ class EvalSpec:
 def open_envs(spec: EvalSpec, env_spec: EnvSpec, k: int):
     """The K lockstep envs: worker processes of this machine, or Ray actors (``ray_envs``)."""
     if spec.executor.kind == "ray":
-        from demokit.evaluation.ray_envs import RayLockstepEnvs
-
         return RayLockstepEnvs(env_spec, k, record_dirs(spec, k), spec.executor)
     return LockstepEnvs(env_spec, k, record_dirs(spec, k))
 

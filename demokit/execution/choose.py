@@ -7,6 +7,7 @@ import sys
 
 from demokit.errors import Unavailable
 from demokit.execution.base import LOCAL, Executor, ExecutorSpec
+from demokit.execution.local import LocalExecutor
 
 _executors: dict[ExecutorSpec, Executor] = {}
 
@@ -30,8 +31,6 @@ def executor_for(spec: ExecutorSpec | None = None) -> Executor:
     spec = spec or LOCAL
     if spec not in _executors:
         if spec.kind == "local":
-            from demokit.execution.local import LocalExecutor
-
             _executors[spec] = LocalExecutor()
         else:
             require_ray()

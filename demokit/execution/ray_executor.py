@@ -24,6 +24,7 @@ from demokit.envvars import demokit_vars
 from demokit.errors import BadInput, Unavailable
 from demokit.execution.base import ExecutorSpec, MapOptions, TaskFailed
 from demokit.execution.storage import SHARED_HINT, driver_probes, file_stamp, probe_folders
+from demokit.pool import single_thread_worker
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -52,8 +53,6 @@ def demokit_task(
 
     key = pickle.dumps((initializer, initargs))
     if key not in _ready:
-        from demokit.pool import single_thread_worker
-
         single_thread_worker()
         if initializer is not None:
             initializer(*initargs)

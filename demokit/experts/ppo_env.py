@@ -17,6 +17,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from demokit.children import die_with_parent
 from demokit.errors import BadInput, Unavailable
 from demokit.layout import Layout
 from demokit.pool import single_thread_worker
@@ -131,8 +132,6 @@ def _worker_env(
     ends with the process that started it (``parent``)."""
 
     if parent is not None and parent != os.getpid():  # DummyVecEnv builds it in this process
-        from demokit.children import die_with_parent
-
         die_with_parent(parent)
     single_thread_worker()
     return make_cpu_env(env_id, Layout.from_dict(layout_dict), control_mode, max_episode_steps, monitor=True)
@@ -162,8 +161,6 @@ def make_train_vec_env(
     check_sim_backend(sim_backend)
     if sim_backend == "physx_cuda":
         from mani_skill.vector.wrappers.sb3 import ManiSkillSB3VectorEnv
-
-        from demokit.sim import make_env
 
         env = make_env(
             env_id,

@@ -15,7 +15,7 @@ from demokit.export.plan import ExportPlan, PlannedEpisode, iter_frames
 from demokit.export.write_result import WriteResult
 from demokit.formats.export_frames import is_depth
 from demokit.formats.lerobot.video_prefetch import VideoPrefetch
-from demokit.formats.lerobot.write import VIDEO_CODEC, LeRobotWriter, sort_stats, write_stats
+from demokit.formats.lerobot.write import VIDEO_CODEC, LeRobotWriter, fix_index_stats, sort_stats, write_stats
 from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.layout import Layout
 from demokit.pool import fork_is_safe
@@ -151,7 +151,6 @@ def _write_frames(plan: ExportPlan, tmp: Path) -> None:
                 roots=[Path(j.root) for j in jobs],
                 aggr_root=tmp,
             )
-        from demokit.formats.lerobot.write import fix_index_stats
 
         fix_index_stats(tmp)  # the shards' own numbering, as one writer would have written it
     finally:

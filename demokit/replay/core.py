@@ -35,6 +35,7 @@ from demokit.execution import LOCAL, ExecutorSpec, MapOptions, executor_for
 from demokit.formats.maniskill.episode_copy import check_selected, copy_episodes, output_entries
 from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.formats.maniskill.validate import open_checked
+from demokit.ioerrors import output_of, write_error
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest, file_entry, manifest_beside, process_command
 from demokit.manifest_types import ReplayManifest
@@ -343,8 +344,6 @@ def _check(
     res: ShardResult, shard_records: list[EpisodeRecord], source: ManiSkillSource, target: str, tmp: Path
 ) -> None:
     if res.error is not None or res.out_h5 is None:
-        from demokit.ioerrors import output_of, write_error
-
         io = write_error(RuntimeError(res.error), output_of(tmp), tmp) if res.error else None
         if io is not None:  # the shard could not be written (a full disk): not the source's fault
             raise io

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from demokit.audit.report_file import dataset_name
+from demokit.formats.maniskill.read import read_env_info
 from demokit.resolve.audit import dataset_workspace
 from demokit.workspace import working_dir
 
@@ -28,8 +29,6 @@ def _default_name(path: Path | str) -> str:
     name = dataset_name(path)
     p = Path(path)
     if p.suffix in (".h5", ".json"):
-        from demokit.formats.maniskill.read import read_env_info
-
         env_id = read_env_info(p)["env_id"]
         if env_id not in name:
             name = f"{env_id}-{name}"

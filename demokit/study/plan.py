@@ -13,6 +13,7 @@ from demokit.errors import OutputExists
 from demokit.hashing import sha256_file
 from demokit.names import MANIFEST_FILE
 from demokit.study.config import Condition, StudyConfig
+from demokit.training import resolve_checkpoint
 
 
 def _slug(s: str) -> str:
@@ -23,8 +24,6 @@ def stage_keys(cond: Condition, seed: int, eval_every: int) -> list[str]:
     """Folder names of a condition's stages; a prefix shared by two chains has one name (trained once)."""
     prefix = ""
     if cond.init:
-        from demokit.training import resolve_checkpoint
-
         prefix = f"init-{sha256_file(resolve_checkpoint(cond.init).pretrained / 'model.safetensors')[:8]}"
     keys = []
     for j, st in enumerate(cond.stages):

@@ -37,11 +37,20 @@ from demokit.study.plan import (
     seed_major,
     stage_keys,
 )
+from demokit.study.ray_runs import run_on_executor
 from demokit.study.results import copy_results, restore_results
 from demokit.study.summary import summarize
 from demokit.study.work import StudyWork, import_before_threads
 
-__all__ = ["StudyOptions", "StudyResult", "copy_results", "plan_study", "run_study", "stage_keys", "summarize"]
+__all__ = [
+    "StudyOptions",
+    "StudyResult",
+    "copy_results",
+    "plan_study",
+    "run_study",
+    "stage_keys",
+    "summarize",
+]
 
 
 @dataclasses.dataclass
@@ -132,8 +141,6 @@ def _run(cfg: StudyConfig, out: Path, opts: StudyOptions, log, t0: float) -> Stu
 def _do_runs(cfg: StudyConfig, out: Path, runs: list[StudyRun], work: StudyWork, executor, log) -> None:
     """Every run, on the executor, on ``jobs`` threads or one after another."""
     if executor.kind != "local":
-        from demokit.study.ray_runs import run_on_executor
-
         done = run_on_executor(cfg, out, runs, executor, log, work.command)
         work.trained, work.skipped, work.evaluated, work.failed = (
             done.trained, done.skipped, done.evaluated, done.failed,

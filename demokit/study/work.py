@@ -15,6 +15,7 @@ from demokit import children
 from demokit.errors import BadInput, DemokitError
 from demokit.evaluation import EvalConfig
 from demokit.evaluation.evaluate import DEFAULT_INFERENCE_STEPS
+from demokit.evaluation.warm import WarmEvaluator
 from demokit.manifest import Manifest, process_command
 from demokit.manifest_types.run_kinds import TrainingManifest
 from demokit.names import MANIFEST_FILE
@@ -113,8 +114,6 @@ class StudyWork:
         if self.cfg.jobs > 1:
             _eval_in_child(entries)
         else:
-            from demokit.evaluation.warm import WarmEvaluator
-
             self._warm = self._warm or WarmEvaluator()
             run_spec(entries, self._warm)
         self.evaluated += len(entries)

@@ -28,6 +28,8 @@ from demokit.formats.export_frames import (
     Frames,
     is_depth,
 )
+from demokit.formats.lerobot.video import EpisodeVideoEncoder
+from demokit.formats.lerobot.video_appends import DeferredAppends
 from demokit.layout import ENV_STATE, STATE, Layout
 
 VIDEO_CODEC = "h264"  # decodable by pyav everywhere; LeRobot's default (libsvtav1) is slower on CPU
@@ -196,9 +198,6 @@ class LeRobotWriter:
         )
         self.encoder = self.appends = None
         if self.has_video:
-            from demokit.formats.lerobot.video import EpisodeVideoEncoder
-            from demokit.formats.lerobot.video_appends import DeferredAppends
-
             self.appends = DeferredAppends(self.root)
 
             # save_episode takes each camera's video and statistics from its streaming encoder: ours

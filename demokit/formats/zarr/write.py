@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from demokit.errors import BadInput
 from demokit.formats.export_frames import ACTION, DONE, REWARD, SUCCESS, Frames
 from demokit.layout import ENV_STATE, STATE
 
@@ -74,8 +75,6 @@ class ZarrWriter:
     def write(self, frames: Frames) -> None:
         rows = self._rows(frames)
         if self._arrays and set(rows) != set(self._arrays):
-            from demokit.errors import BadInput
-
             raise BadInput(
                 f"episode {self.episodes} has keys {sorted(rows)} but the store has {sorted(self._arrays)}"
             )
