@@ -15,8 +15,8 @@ from pathlib import Path
 
 from demokit.errors import BadInput
 from demokit.formats.base import Format, Source
-from demokit.formats.lerobot.checks import info_problem, lerobot_problems, missing_parts
 from demokit.formats.lerobot.detect import is_lerobot
+from demokit.formats.lerobot.folder_checks import info_problem, lerobot_problems, missing_parts
 from demokit.formats.lerobot.read import LeRobotSource, is_demokit_export, load_lerobot
 from demokit.formats.maniskill.detect import is_maniskill
 from demokit.formats.maniskill.validate import open_consistent, validate

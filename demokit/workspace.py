@@ -36,7 +36,7 @@ class WorkspaceDefaults:
     formats: tuple[str, ...] = ("lerobot", "zarr")
     workers: int = 2
     executor: str = "local"  # or "ray": generate, replay and export run their workers on Ray (demokit.execution)
-    pipeline: dict[str, Any] = dataclasses.field(default_factory=dict)  # the main job's (demokit.pipeline.config)
+    pipeline: dict[str, Any] = dataclasses.field(default_factory=dict)  # the main job's (demokit.pipeline.settings)
 
     @classmethod
     def parse(cls, data: Any, where: Path) -> WorkspaceDefaults:

@@ -1,5 +1,5 @@
 """A v2 study's committed per-episode CSVs (studies/results/<study>/episodes/<run>.csv, the columns of
-demokit.study.episodes) read into runs, and the per-run summaries report.py aggregates: the checkpoint chosen
+demokit.study.episode_csv) read into runs, and the per-run summaries report.py aggregates: the checkpoint chosen
 on the validation seeds and scored on the test seeds, the final checkpoint, the mean of the last three,
 the normalized area under the learning curve, and the first step reaching the success threshold."""
 
@@ -15,7 +15,7 @@ from typing import Any
 
 from stats import normalized_auc
 
-from demokit.study.episodes import EPISODE_COLUMNS
+from demokit.study.episode_csv import EPISODE_COLUMNS
 
 METRICS = ("success_once", "success_at_end")
 SUMMARIES = ("chosen", "final", "last3", "auc")

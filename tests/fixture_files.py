@@ -53,3 +53,19 @@ def other_demonstrator(src_path: Path, out_h5: Path, ids: list[int]) -> Path:
             ep.actions = a
             w.write(ep)
     return out_h5
+
+
+def patch_everywhere(monkeypatch, module, name: str, replacement) -> int:
+    """``module.name`` replaced, and so is every loaded demokit module's own binding of the same object (a
+    module that did ``from module import name``): a guard such as "no simulator starts" then holds whichever
+    module calls it. Returns how many bindings were replaced."""
+    import sys
+
+    original, n = getattr(module, name), 0
+    for mod_name, mod in list(sys.modules.items()):
+        if (mod_name == module.__name__ or mod_name.startswith("demokit")) and getattr(
+            mod, name, None
+        ) is original:
+            monkeypatch.setattr(mod, name, replacement)
+            n += 1
+    return n

@@ -7,10 +7,11 @@ from __future__ import annotations
 import types
 
 import pytest
-from fixture_files import PUSH, write_subset
+from fixture_files import PUSH, patch_everywhere, write_subset
 
 from demokit import envmodes
 from demokit.errors import BadInput
+from demokit.workspace import WorkspaceDefaults
 
 ENV = "PushCube-v1"
 
@@ -22,11 +23,11 @@ def no_simulator(monkeypatch):
     def refuse(*a, **k):
         raise AssertionError("a simulator was started")
 
+    import demokit.pipeline  # noqa: F401 (every module that could build an env, loaded: each binding patched)
     import demokit.replay.core as core
     import demokit.sim as sim
 
-    monkeypatch.setattr(sim, "make_env", refuse)
-    monkeypatch.setattr(envmodes, "make_env", refuse)
+    assert patch_everywhere(monkeypatch, sim, "make_env", refuse) >= 3  # sim, envmodes and their importers
     monkeypatch.setattr(core, "executor_for", refuse)  # the shards of ManiSkill replay
 
 
@@ -81,7 +82,7 @@ def test_pipeline_checks_its_modes_before_any_step(tmp_path, monkeypatch, no_sim
 
     monkeypatch.setattr(main_job, "CONTROL_MODE", "not_a_mode")
     monkeypatch.setattr(main_job, "STEPS", [("boom", lambda ws, cfg: pytest.fail("a step ran"))])
-    ws = types.SimpleNamespace(tasks=[ENV])
+    ws = types.SimpleNamespace(tasks=[ENV], root=tmp_path / "ws", defaults=WorkspaceDefaults())
     monkeypatch.setattr(main_job, "open_workspace", lambda cfg: (ws, None))
     with pytest.raises(BadInput, match="'not_a_mode' is not a control mode of PushCube-v1"):
         pipeline.run_pipeline(pipeline.PipelineConfig(workspace=tmp_path / "ws"))

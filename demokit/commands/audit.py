@@ -53,7 +53,7 @@ def command(
     from demokit.atomic import check_writable
     from demokit.audit import audit_dataset, write_report
     from demokit.resolve.audit import report_path
-    from demokit.viz.episodes import parse_episodes
+    from demokit.viz.episode_spec import parse_episodes
 
     ids = parse_episodes(spec) if spec else None
     target = Path(out) if out else report_path(path)

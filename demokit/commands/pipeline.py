@@ -14,7 +14,7 @@ from demokit.pipeline import (
     Reporter,
     run_pipeline,
 )
-from demokit.splits.plan import parse_int_list
+from demokit.splits.seed_plan import parse_int_list
 
 
 @click.command("pipeline")

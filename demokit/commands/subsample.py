@@ -66,7 +66,7 @@ def _grid(
     ``defaults.sizes``/``defaults.split_seeds`` apply; outside one, a size is required and the seed is 0.
     """
     from demokit.errors import BadInput
-    from demokit.splits.plan import parse_int_list, parse_val
+    from demokit.splits.seed_plan import parse_int_list, parse_val
     from demokit.splits.subsample import SplitGrid
     from demokit.workspace import find_workspace
 

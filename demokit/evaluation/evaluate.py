@@ -14,8 +14,8 @@ from demokit.atomic import atomic_dir, atomic_file
 from demokit.envmodes import check_modes
 from demokit.errors import BadInput
 from demokit.evaluation.observation import layout_for_env
-from demokit.evaluation.record import merge_chunks, write_rrd
 from demokit.evaluation.rollout import EvalSpec, run_episodes
+from demokit.evaluation.rollout_files import merge_chunks, write_rrd
 from demokit.evaluation.stats import rate
 from demokit.execution import LOCAL, ExecutorSpec, executor_for
 from demokit.lengths import length_summary

@@ -4,7 +4,7 @@ One attempt = one seed = one episode. Each attempt is recorded by a fresh ``Reco
 scratch file (with env states, so the output replays and converts to other modes); the main process copies
 successful episodes, in seed order, into ``DIR/trajectory.h5`` with ``ManiSkillWriter.copy_from`` (and
 failures into ``DIR/failed/trajectory.h5`` with ``keep_failed``). Blocks of attempts run on an executor
-(``demokit.execution``: the local worker pool or Ray tasks, workers in ``experts/worker.py``) whose results
+(``demokit.execution``: the local worker pool or Ray tasks, workers in ``experts/generation_worker.py``) whose results
 come back in seed order, so the output depends on neither the worker count nor the executor.
 
 Seeds follow demokit.seeds (``generation_run.GenerationRun.plan``); ``n`` counts successes; generation
@@ -47,9 +47,16 @@ from demokit.experts.generation_run import (
     GenerationResult,
     GenerationRun,
 )
+from demokit.experts.generation_worker import (
+    SIM_BACKEND,
+    Attempt,
+    WorkerConfig,
+    init_worker,
+    iter_block,
+    run_block,
+)
 from demokit.experts.shipped import expert_location
 from demokit.experts.signals import SignalStop, StopRequested
-from demokit.experts.worker import SIM_BACKEND, Attempt, WorkerConfig, init_worker, iter_block, run_block
 from demokit.formats.maniskill.write import ManiSkillWriter
 from demokit.manifest import process_command
 from demokit.names import TRAJECTORY_STEM, trajectory_paths

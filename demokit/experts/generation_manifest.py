@@ -10,7 +10,7 @@ from typing import Any
 
 from demokit.experts.base import Expert
 from demokit.experts.generation_run import BLOCK, GenerationRun
-from demokit.experts.worker import SIM_BACKEND
+from demokit.experts.generation_worker import SIM_BACKEND
 from demokit.lengths import length_summary
 from demokit.manifest import Manifest, file_entry
 from demokit.manifest_types import GenerationManifest

@@ -15,7 +15,7 @@ from typing import Any
 from demokit.envmodes import check_modes
 from demokit.errors import BadInput
 from demokit.experts.base import Expert, make_expert
-from demokit.experts.worker import LoggedAttempt
+from demokit.experts.generation_worker import LoggedAttempt
 from demokit.manifest import Manifest
 from demokit.manifest_types import GenerationManifest
 from demokit.names import MANIFEST_FILE

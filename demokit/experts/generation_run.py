@@ -13,7 +13,7 @@ from typing import Any
 
 from demokit.errors import BadInput
 from demokit.experts.generation_params import GenerationParams, PreviousRun
-from demokit.experts.worker import Attempt, LoggedAttempt
+from demokit.experts.generation_worker import Attempt, LoggedAttempt
 from demokit.seeds import free_seeds
 
 BLOCK = 8  # seeds per freshly built scene (see worker.iter_block); changing it changes the output bytes

@@ -15,10 +15,10 @@ from demokit.cards import write_card
 from demokit.cards.card_file import card_inside
 from demokit.errors import BadInput
 from demokit.execution import executor_for
+from demokit.export.export_manifest import export_envelope
 from demokit.export.inputs import open_sources, union_stats
 from demokit.export.lerobot_format import quiet_datasets
 from demokit.export.plan import DEFAULT_REPO_PREFIX, ExportPlan, ExportRequest, resolve, resolve_common
-from demokit.export.record import export_envelope
 from demokit.export.writers import FORMATS, writer_for
 from demokit.integrity import output_entries
 from demokit.ioerrors import check_space

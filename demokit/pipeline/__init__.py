@@ -17,7 +17,11 @@ profile (``tiny`` for tests, ``small`` by default, ``full`` for the reference gr
 ``demokit.toml``'s ``[defaults.pipeline]`` table.
 """
 
-from demokit.pipeline.config import (
+from demokit.pipeline.data_steps import generate_count
+from demokit.pipeline.demos import DemoSource, choose_source, describe_workspace
+from demokit.pipeline.main_job import STEPS, PipelineRun, run_pipeline
+from demokit.pipeline.report_steps import success_text
+from demokit.pipeline.settings import (
     CONTROL_MODE,
     GENERATED,
     MERGED,
@@ -29,10 +33,6 @@ from demokit.pipeline.config import (
     Reporter,
     StepResult,
 )
-from demokit.pipeline.data_steps import generate_count
-from demokit.pipeline.demos import DemoSource, choose_source, describe_workspace
-from demokit.pipeline.main_job import STEPS, PipelineRun, run_pipeline
-from demokit.pipeline.report_steps import success_text
 
 __all__ = [
     "CONTROL_MODE",

@@ -9,7 +9,8 @@ from demokit.export.run import export_workspace
 from demokit.formats.maniskill.validate import validate
 from demokit.layout import layout_for
 from demokit.names import LAYOUT_FILE, TRAJECTORY_STEM
-from demokit.pipeline.config import (
+from demokit.pipeline.demos import describe_workspace
+from demokit.pipeline.settings import (
     CONTROL_MODE,
     GENERATED,
     MERGED,
@@ -18,7 +19,6 @@ from demokit.pipeline.config import (
     StepResult,
     exists,
 )
-from demokit.pipeline.demos import describe_workspace
 from demokit.replay.core import ReplayOptions, replay_file
 from demokit.resolve.replay import default_out
 from demokit.splits.merge import merge

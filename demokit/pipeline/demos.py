@@ -13,7 +13,7 @@ from demokit.formats.maniskill.demo_folder import (
     pipeline_demos,
 )
 from demokit.names import WORKSPACE_FILE
-from demokit.pipeline.config import CONTROL_MODE, OBS_MODE, SOURCE_CHOICES, TASKS, PipelineConfig
+from demokit.pipeline.settings import CONTROL_MODE, OBS_MODE, SOURCE_CHOICES, TASKS, PipelineConfig
 from demokit.workspace import Workspace, load_workspace
 from demokit.workspace_init import init_workspace
 

@@ -8,12 +8,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 from demokit.envmodes import check_modes
-from demokit.pipeline.config import (
-    CONTROL_MODE,
-    OBS_MODE,
-    PipelineConfig,
-    StepResult,
-)
 from demokit.pipeline.data_steps import (
     step_export,
     step_generate,
@@ -30,6 +24,12 @@ from demokit.pipeline.report_steps import (
     step_eval,
     step_train,
     step_viz,
+)
+from demokit.pipeline.settings import (
+    CONTROL_MODE,
+    OBS_MODE,
+    PipelineConfig,
+    StepResult,
 )
 from demokit.pipeline.train_data import step_train_data
 from demokit.workspace import Workspace

@@ -10,8 +10,8 @@ from demokit.audit.report import audit_dataset
 from demokit.cards.card_file import default_card_path, write_card
 from demokit.errors import BadInput
 from demokit.evaluation.evaluate import DEFAULT_ENVS, EvalConfig, evaluate_policy
-from demokit.pipeline.config import MERGED, PipelineConfig, StepResult
 from demokit.pipeline.data_steps import exports
+from demokit.pipeline.settings import MERGED, PipelineConfig, StepResult
 from demokit.pipeline.train_data import source_kind, train_export, train_exports
 from demokit.runs import RunEval, RunSpec
 from demokit.training.trainer import TrainConfig

@@ -20,7 +20,7 @@ from typing import Any
 
 from demokit.export.run import export_dataset
 from demokit.names import TRAJECTORY_STEM, split_dirname
-from demokit.pipeline.config import CONTROL_MODE, GENERATED, OBS_MODE, PipelineConfig, StepResult
+from demokit.pipeline.settings import CONTROL_MODE, GENERATED, OBS_MODE, PipelineConfig, StepResult
 from demokit.resolve.replay import default_out
 from demokit.splits.subsample import SplitGrid, eligible_episodes, subsample
 from demokit.workspace import Workspace

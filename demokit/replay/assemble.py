@@ -19,7 +19,7 @@ from demokit.episode import EpisodeRecord
 from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.formats.maniskill.write import ManiSkillWriter
 from demokit.replay.ledger import Attempt, LedgerRow, deviation
-from demokit.replay.worker import ShardResult
+from demokit.replay.shard_worker import ShardResult
 
 FIRST_TRY = "actions"  # an attempt that replays the recorded actions (ManiSkill's default replay)
 

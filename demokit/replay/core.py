@@ -45,7 +45,7 @@ from demokit.portable import write_manifest
 from demokit.progress import bar
 from demokit.replay.assemble import FIRST_TRY, Assembler, Target, drop_row
 from demokit.replay.ledger import Ledger, LedgerRow, write_ledger
-from demokit.replay.worker import ShardResult, ShardTask, init_worker, replay_shard
+from demokit.replay.shard_worker import ShardResult, ShardTask, init_worker, replay_shard
 
 SHARD_TARGET = 4  # shards per file (2 or 4 workers stay busy; each shard pays two env set-ups) ...
 SHARD_MAX = 32  # ... but never more episodes than this in one shard (load balance on long files)

@@ -1,7 +1,7 @@
 """Nested seeded splits (``subsample``), merges (``merge``), and the group-copy helpers they share."""
 
 from demokit.splits.merge import MergeResult, merge
-from demokit.splits.plan import eligible, parse_int_list, parse_val, permutation, plan_seed
+from demokit.splits.seed_plan import eligible, parse_int_list, parse_val, permutation, plan_seed
 from demokit.splits.subsample import SplitGrid, SplitResult, subsample, subsample_many
 
 __all__ = [

@@ -31,7 +31,7 @@ from demokit.names import MANIFEST_FILE, split_dirname, val_dirname
 from demokit.outguard import guard_outputs, releases_claims
 from demokit.portable import write_manifest
 from demokit.progress import progress
-from demokit.splits.plan import METHOD, Eligibility, SeedPlan, eligible, plan_seed
+from demokit.splits.seed_plan import METHOD, Eligibility, SeedPlan, eligible, plan_seed
 
 
 @dataclasses.dataclass

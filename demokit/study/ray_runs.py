@@ -20,7 +20,7 @@ from demokit.errors import DemokitError
 from demokit.execution import ExecutorSpec, MapOptions, executor_for
 from demokit.runs import RunEval
 from demokit.study.config import StudyConfig
-from demokit.study.plan import StudyRun
+from demokit.study.run_plan import StudyRun
 from demokit.study.work import StudyWork, study_run_spec
 
 PREFIX, TRAIN = "prefix", "train"

@@ -17,7 +17,7 @@ from pathlib import Path
 from demokit.atomic import atomic_file
 from demokit.study.config import StudyConfig
 from demokit.study.evals import run_evals
-from demokit.study.plan import plan_study
+from demokit.study.run_plan import plan_study
 
 RESULT_FILES = ("metrics.csv", "metrics.md", "curves.png", "study.json")
 REPORT_PATH_FIELDS = ("policy", "run")  # checkpoint paths inside an evaluation report

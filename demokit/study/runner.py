@@ -27,7 +27,9 @@ from demokit.execution import LOCAL, ExecutorSpec
 from demokit.manifest import process_command
 from demokit.outguard import output_lock
 from demokit.study.config import StudyConfig, load_study
-from demokit.study.plan import (
+from demokit.study.ray_runs import run_on_executor
+from demokit.study.results import copy_results, restore_results
+from demokit.study.run_plan import (
     StudyRun,
     check_config,
     datasets,
@@ -37,8 +39,6 @@ from demokit.study.plan import (
     seed_major,
     stage_keys,
 )
-from demokit.study.ray_runs import run_on_executor
-from demokit.study.results import copy_results, restore_results
 from demokit.study.summary import summarize
 from demokit.study.work import StudyWork, import_before_threads
 

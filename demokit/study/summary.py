@@ -14,11 +14,11 @@ from demokit.hashing import sha256_file
 from demokit.manifest import process_command, stack_versions
 from demokit.manifest_types.study_kind import StudyManifest
 from demokit.study.config import StudyConfig
-from demokit.study.episodes import EPISODE_COLUMNS, run_episode_rows
+from demokit.study.episode_csv import EPISODE_COLUMNS, run_episode_rows
 from demokit.study.metrics import condition_metrics, fmt
-from demokit.study.plan import plan_study
 from demokit.study.plot import plot_curves
 from demokit.study.provenance import study_provenance
+from demokit.study.run_plan import plan_study
 
 CSV_COLUMNS = (
     "step",

@@ -23,7 +23,7 @@ from demokit.runs import LAST, RunEval, RunSpec, StageOutcome
 from demokit.study.config import StudyConfig
 from demokit.study.eval_child import run_spec, spec_entry
 from demokit.study.evals import EvalJob, run_evals, splits
-from demokit.study.plan import StudyRun
+from demokit.study.run_plan import StudyRun
 from demokit.training.presets import preset
 from demokit.training.trainer import TrainConfig
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from demokit.errors import BadInput
-from demokit.formats.lerobot.checks import missing_parts
+from demokit.formats.lerobot.folder_checks import missing_parts
 from demokit.formats.maniskill.read import read_env_info
 from demokit.layout import ENV_STATE, STATE, Layout
 from demokit.manifest import Manifest

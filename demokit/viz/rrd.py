@@ -10,7 +10,7 @@ from demokit.atomic import atomic_file, check_writable
 from demokit.dataset_view import DatasetView
 from demokit.errors import BadInput
 from demokit.outguard import releases_claims
-from demokit.viz.episodes import select
+from demokit.viz.episode_spec import select
 from demokit.viz.recording import blueprint, load, log_dataset, recording_id
 
 

@@ -95,7 +95,7 @@ def test_cli_shows_a_library_field_as_its_flag(tmp_path, monkeypatch, run_cli):
 def test_library_messages_name_the_field(tmp_path, monkeypatch):
     from demokit.experts.generate import GenerationRequest
     from demokit.resolve.generate import generation_out
-    from demokit.splits.plan import parse_int_list, parse_val
+    from demokit.splits.seed_plan import parse_int_list, parse_val
     from demokit.workspace_init import init_workspace
 
     monkeypatch.chdir(tmp_path)

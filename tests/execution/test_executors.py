@@ -113,8 +113,8 @@ def test_a_study_on_an_executor_evaluates_each_checkpoint_in_a_task_of_its_own(t
     together), only for runs whose last stage is trained; evaluations already there make no task."""
     from demokit.names import MANIFEST_FILE
     from demokit.study.config import load_study
-    from demokit.study.plan import plan_study
     from demokit.study.ray_runs import eval_tasks
+    from demokit.study.run_plan import plan_study
 
     (tmp_path / "study.toml").write_text(
         '[study]\nsteps = 4\nsource_steps = 2\neval_every = 2\neval_episodes = 1\nval_episodes = 1\n'

@@ -87,7 +87,10 @@ def test_pipeline_source_choice(asset_dir, tmp_path, monkeypatch):
         s.kind == "embedded" and s.root == embedded_demo_root() == FIXTURES and list(s.files) == list(TASKS)
     )
     assert choose_source(None, "embedded").files == s.files
-    monkeypatch.setattr(demo_folder, "embedded_demo_root", lambda: tmp_path / "no-embedded")  # a bare package
+    import demokit.pipeline.demos as pipeline_demos
+
+    for where in (demo_folder, pipeline_demos):  # a bare package: no embedded demos
+        monkeypatch.setattr(where, "embedded_demo_root", lambda: tmp_path / "no-embedded")
     with pytest.raises(BadInput, match="must hold"):
         choose_source(None, "embedded")
     s = choose_source(tmp_path / "no-such-folder")  # then ManiSkill's demo folder

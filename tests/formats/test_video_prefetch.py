@@ -136,7 +136,7 @@ def test_deferred_appends_give_the_packets_and_files_of_appending_episode_by_epi
     roots = {}
     for name in ("deferred", "per-episode"):
         if name == "per-episode":  # no DeferredAppends: LeRobot's own append per episode
-            monkeypatch.setattr("demokit.formats.lerobot.video_appends.DeferredAppends", lambda root: None)
+            monkeypatch.setattr("demokit.formats.lerobot.write.DeferredAppends", lambda root: None)
         root = roots[name] = tmp_path / name
         with LeRobotWriter(root, f"t/{name}", 20, layout, {"cam": (16, 16, 3)}) as w:
             assert (w.appends is None) == (name == "per-episode")

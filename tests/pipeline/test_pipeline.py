@@ -105,7 +105,7 @@ def test_a_task_trains_on_as_many_eligible_demos_as_there_are_up_to_the_largest_
 
 def test_held_frames_are_a_count_or_a_count_per_task():
     """The small profile holds PickCube's training episodes (measured to help it) and no other task's."""
-    from demokit.pipeline.config import PROFILES
+    from demokit.pipeline.settings import PROFILES
     from demokit.pipeline.train_data import task_hold
 
     small = PROFILES["small"].hold
@@ -115,7 +115,7 @@ def test_held_frames_are_a_count_or_a_count_per_task():
 
 
 def _settings(tmp_path, table: str, **overrides):
-    from demokit.pipeline.config import PipelineConfig
+    from demokit.pipeline.settings import PipelineConfig
     from demokit.workspace import load_workspace
 
     (tmp_path / "demokit.toml").write_text(f'[tasks]\nenvs = ["PushCube-v1"]\n[defaults.pipeline]\n{table}')
@@ -123,7 +123,7 @@ def _settings(tmp_path, table: str, **overrides):
 
 
 def test_settings_are_the_profile_then_the_workspace_then_the_flags(tmp_path):
-    from demokit.pipeline.config import PROFILES, PipelineConfig
+    from demokit.pipeline.settings import PROFILES, PipelineConfig
 
     s = _settings(
         tmp_path, "eval_episodes = 7\nsizes = [5, 10]\nhold = {PushCube-v1 = 4}\n", sizes=[3], hold=None
@@ -153,7 +153,7 @@ def test_a_wrong_pipeline_default_is_refused_naming_the_file_and_key(tmp_path, t
 
 def test_an_unknown_profile_is_refused(tmp_path):
     from demokit.errors import BadInput
-    from demokit.pipeline.config import PipelineConfig
+    from demokit.pipeline.settings import PipelineConfig
 
     with pytest.raises(BadInput, match="unknown profile 'huge': choose one of tiny, small, full"):
         PipelineConfig(tmp_path, profile="huge").settings()

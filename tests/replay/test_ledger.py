@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from fixture_files import PUSH
+from fixture_files import PUSH, patch_everywhere
 from vizaudit_data import edit_copy
 
 from demokit.hashing import sha256_file
@@ -153,7 +153,7 @@ def _no_simulator(monkeypatch):
     def refuse(*a, **k):
         raise AssertionError("audit --replay built an env or ran ManiSkill's replay")
 
-    monkeypatch.setattr(demokit.sim, "make_env", refuse)
+    patch_everywhere(monkeypatch, demokit.sim, "make_env", refuse)  # drift's own binding too
     monkeypatch.setattr(rt, "main", refuse)
     monkeypatch.setattr(demokit.audit.drift, "resimulate", refuse)
 

@@ -34,7 +34,7 @@ from report_data import (  # noqa: E402
     run_summary,
 )
 
-from demokit.study.episodes import EPISODE_COLUMNS  # noqa: E402
+from demokit.study.episode_csv import EPISODE_COLUMNS  # noqa: E402
 
 SCRATCH, TRANSFER = "scratch PushCube-v1 n25", "transfer PickCube-v1 n25->PushCube-v1 n25"
 

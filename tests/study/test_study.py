@@ -21,7 +21,7 @@ from demokit.study import (
     saturation,
     steps_to_threshold,
 )
-from demokit.study.plan import seed_major, stage_keys
+from demokit.study.run_plan import seed_major, stage_keys
 
 
 def _config(tmp_path: Path, body: str) -> Path:

@@ -20,8 +20,8 @@ from demokit.episode import Episode
 from demokit.errors import BadInput
 from demokit.formats.export_frames import ACTION, DEPTH_PREFIX, DONE, IMAGE_PREFIX, REWARD, SUCCESS
 from demokit.formats.export_read import ExportFrames, ExportMeta, ExportSourceMixin, make_episode
-from demokit.formats.lerobot.checks import info_problem, missing_parts, read_info
 from demokit.formats.lerobot.detect import is_lerobot
+from demokit.formats.lerobot.folder_checks import info_problem, missing_parts, read_info
 from demokit.layout import ENV_STATE, STATE
 
 # LeRobot's loader (through ``datasets`` and tqdm's thread_map) is not safe in two threads at once: tqdm's

@@ -1,5 +1,5 @@
 """Write ``episodes/*.csv`` beside this file: a synthetic v2 study in the exact format of
-demokit.study.episodes (the columns, the row order of demokit.study.evals.run_evals, total_step counting
+demokit.study.episode_csv (the columns, the row order of demokit.study.evals.run_evals, total_step counting
 the 1,000 source steps), small enough to check report.py's numbers by hand (tests/study/test_report.py).
 
 Two conditions (scratch PushCube n25; transfer from PickCube n25), seeds 0-2, checkpoints 100-400 (400
@@ -14,7 +14,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from demokit.study.episodes import EPISODE_COLUMNS
+from demokit.study.episode_csv import EPISODE_COLUMNS
 
 HERE = Path(__file__).parent
 STEPS = (100, 200, 300, 400)
