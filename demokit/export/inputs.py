@@ -11,7 +11,7 @@ from demokit.envfacts import env_facts as facts_of
 from demokit.errors import BadInput
 from demokit.export.norm_stats import StatsAccumulator
 from demokit.formats.export_frames import camera_names, episode_frames
-from demokit.formats.lerobot.write import action_names
+from demokit.formats.lerobot.write import padded_action_names
 from demokit.formats.maniskill.obs_fields import file_task_fields, source_contents
 from demokit.formats.maniskill.read import ManiSkillSource
 from demokit.formats.maniskill.validate import open_checked
@@ -94,7 +94,7 @@ def export_action_names(layout: Layout, control_mode: str) -> list[str]:
     if not layout.action_dims:
         return []
     widest = max(layout.action_dims, key=lambda e: layout.action_dims[e])
-    return action_names(layout, action_spec(widest, control_mode).names)
+    return padded_action_names(layout, action_spec(widest, control_mode).names)
 
 
 def own_fields(sources: list) -> dict:

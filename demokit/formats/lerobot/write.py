@@ -59,7 +59,7 @@ def lerobot_features(
             "shape": (layout.sizes[ENV_STATE],),
             "names": layout.dim_names(ENV_STATE),
         },
-        ACTION: {"dtype": "float32", "shape": (action_dim,), "names": action_names(layout, names)},
+        ACTION: {"dtype": "float32", "shape": (action_dim,), "names": padded_action_names(layout, names)},
         REWARD: {"dtype": "float32", "shape": (1,), "names": None},
         DONE: {"dtype": "bool", "shape": (1,), "names": None},
         SUCCESS: {"dtype": "bool", "shape": (1,), "names": None},
@@ -73,7 +73,7 @@ def lerobot_features(
     return feats
 
 
-def action_names(layout: Layout, names: list[str] | None = None) -> list[str]:
+def padded_action_names(layout: Layout, names: list[str] | None = None) -> list[str]:
     """``names`` (what each dimension commands, demokit.action_spec) or ``action.<i>`` for dimensions some
     task uses, ``pad`` for dimensions no task fills."""
     used = max(layout.action_dims.values())
