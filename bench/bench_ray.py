@@ -6,7 +6,7 @@
 each as its own ``demokit`` process, timed from the shell (imports and worker start-up included): local, then
 ray (``--executor ray`` with ``RAY_ADDRESS`` at the cluster), then the outputs' SHA-256 compared. The fixed
 start-up costs are measured apart: bringing the cluster up (``ray start --head`` and a second ``ray start``,
-each 1 CPU, as the tests' fixture does: ``tests/ray_cluster.py``), and a driver that connects and runs one
+each 1 CPU, as the tests' fixture does: ``tests/support/ray_cluster.py``), and a driver that connects and runs one
 empty task on each of 2 workers (a new job: Ray starts its worker processes) against the same driver's bare
 imports. Target (issue 24): ray >= 0.9x local for the 120-episode replay.
 
@@ -155,7 +155,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1000, help="generate episodes (0: skip)")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "ray.md"))
     a = ap.parse_args()
-    sys.path[:0] = [str(REPO), str(REPO / "tests")]  # demokit, and the tests' cluster (tests/ray_cluster.py)
+    sys.path[:0] = [str(REPO), str(REPO / "tests" / "support")]  # demokit, and the tests' cluster (tests/support/ray_cluster.py)
     from ray_cluster import AUTH_ENV
 
     os.environ.update(AUTH_ENV)  # before Ray is imported; the demokit processes inherit it

@@ -1,7 +1,7 @@
 """A fresh bad-input sweep (issue 26): random damage, drawn from a seed, to a sound five-episode ManiSkill file
 and to its zarr and LeRobot exports, each damaged copy run through every dataset command in-process.
 
-Unlike ``tests/test_fuzz_inputs.py`` (named variants, each a test), the variants here are drawn: which
+Unlike ``tests/integration/test_fuzz_inputs.py`` (named variants, each a test), the variants here are drawn: which
 episode, which array or JSON field, which damage and which value come from ``--seed``, so each seed gives
 cases nobody wrote down. Every damage drawn is one the data cannot be sound with (a required array deleted,
 cut or widened, a non-finite or out-of-bounds value, a wrong type, a field that lies about the data); damage

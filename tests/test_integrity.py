@@ -45,7 +45,7 @@ def test_a_file_the_manifest_lists_and_that_is_gone(split, run_cli):
 
 def test_an_export_records_every_file_and_validate_checks_them(tmp_path, run_cli):
     import zarr
-    from test_fuzz_inputs import state_obs_file
+    from stand_in_data import state_obs_file
 
     h5 = state_obs_file(tmp_path / "in" / "trajectory.h5")
     out = tmp_path / "export.zarr"
@@ -66,7 +66,7 @@ def test_a_deleted_file_is_not_matched_by_a_like_one_elsewhere(tmp_path, run_cli
     manifest check names it missing rather than matching the root one."""
     import shutil
 
-    from test_fuzz_inputs import state_obs_file
+    from stand_in_data import state_obs_file
 
     h5 = state_obs_file(tmp_path / "in" / "trajectory.h5")
     out = tmp_path / "export.zarr"

@@ -82,7 +82,7 @@ SIZED = {  # the writing commands whose output's size is known before they write
 
 @pytest.fixture(scope="module")
 def small_state_file(tmp_path_factory) -> Path:
-    from test_fuzz_inputs import state_obs_file
+    from stand_in_data import state_obs_file
 
     return state_obs_file(tmp_path_factory.mktemp("space") / "in" / "trajectory.h5")
 

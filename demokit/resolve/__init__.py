@@ -3,6 +3,6 @@ folder's) turned into explicit paths and typed requests, by command (``audit``, 
 ``splits``, ``study``, ``viz``).
 
 Only ``demokit/commands/`` and ``demokit/pipeline/`` call it; below it, jobs take explicit paths and values and
-never call ``find_workspace`` or read the working folder (``tests/test_layers.py``). Callers import its
+never call ``find_workspace`` or read the working folder (``tests/integration/test_layers.py``). Callers import its
 modules (``from demokit.resolve.replay import replay_jobs``): this face hands on nothing.
 """

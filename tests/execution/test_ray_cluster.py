@@ -176,7 +176,7 @@ def test_a_driver_stopped_mid_generate_resumes_to_the_same_bytes(
 
 # --- export ---------------------------------------------------------------------------------------------
 def test_ray_lerobot_export_in_shards_writes_the_local_bytes(ray_cluster, tmp_path):
-    from test_fuzz_inputs import state_obs_file
+    from stand_in_data import state_obs_file
 
     from demokit.export.run import export_dataset
 

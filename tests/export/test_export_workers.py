@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
-from test_fuzz_inputs import state_obs_file
+from stand_in_data import state_obs_file
 
 
 def _rows(root: Path, pattern: str) -> dict[str, list]:

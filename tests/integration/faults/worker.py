@@ -1,7 +1,7 @@
 """Run one demokit command many times in this process, under the LD_PRELOAD write layer (faultwrite.c),
 failing the Nth write below the output's folder with an errno; one JSON line of results per run.
 
-Usage (by tests/test_fault_injection.py): LD_PRELOAD=faultwrite.so python worker.py SPEC.json RESULTS.json
+Usage (by tests/integration/test_fault_injection.py): LD_PRELOAD=faultwrite.so python worker.py SPEC.json RESULTS.json
 SPEC: {"argv": [...], "out": path, "inputs": [paths], "errnos": [28, 5], "most": K or null}
 """
 

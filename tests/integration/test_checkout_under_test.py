@@ -9,7 +9,7 @@ from pathlib import Path
 
 import demokit
 
-CHECKOUT = Path(__file__).resolve().parent.parent
+CHECKOUT = Path(__file__).resolve().parents[2]
 
 
 def test_this_process_imports_the_checkout():

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 FIXTURES = REPO / "demos" / "maniskill"
 PUSH = FIXTURES / "PushCube-v1" / "motionplanning" / "trajectory.h5"
 PICK = FIXTURES / "PickCube-v1" / "motionplanning" / "trajectory.h5"

@@ -17,9 +17,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from fixture_files import PUSH, write_subset
+from stand_in_data import edit_json as _edit_json
+from stand_in_data import state_obs_file
 
-IDS = [0, 1, 2, 3, 4]
 BAD = 2  # the damaged episode (episode 0 stays sound: it is the file's reference)
 TRAJ: dict[str, Callable[[Path], None]] = {}  # damage to a ManiSkill .h5/.json pair
 EXPORT: dict[str, tuple[str, Callable[[Path], None]]] = {}  # damage to an export folder: (format, edit)
@@ -49,31 +49,6 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
         export_dataset([h5], fmt, root / f"export.{fmt}", card=False)
         out[fmt] = root / f"export.{fmt}"
     return out
-
-
-def state_obs_file(h5: Path) -> Path:
-    """Five PushCube fixture episodes with stand-in flat state observations of the task's width and
-    rewards (obs_mode state): exportable without a simulator."""
-    from demokit.layout import layout_for
-
-    write_subset(PUSH, h5, IDS)
-    width = layout_for(["PushCube-v1"]).tasks["PushCube-v1"].size
-    rng = np.random.default_rng(0)
-    with h5py.File(h5, "r+") as f:
-        for i in IDS:
-            g = f[f"traj_{i}"]
-            del g["obs"]
-            g["obs"] = rng.normal(size=(g["actions"].shape[0] + 1, width)).astype(np.float32)
-            g["rewards"] = rng.normal(size=g["actions"].shape[0]).astype(np.float32)
-    _edit_json(h5, lambda m: m["env_info"]["env_kwargs"].update(obs_mode="state"))
-    return h5
-
-
-def _edit_json(h5: Path, fn: Callable[[dict], None]) -> None:
-    js = h5.with_suffix(".json")
-    meta = json.loads(js.read_text())
-    fn(meta)
-    js.write_text(json.dumps(meta))
 
 
 def _record(h5: Path, **fields) -> None:

@@ -51,7 +51,7 @@ def shim(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory) -> dict[str, Path]:
-    from test_fuzz_inputs import state_obs_file
+    from stand_in_data import state_obs_file
 
     root = tmp_path_factory.mktemp("faults-in")
     return {
@@ -95,7 +95,7 @@ def _run(name: str, shim: Path, inputs: dict[str, Path], tmp_path: Path) -> None
     env = {
         **os.environ,
         "LD_PRELOAD": str(shim),
-        "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "tests")]),
+        "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "tests" / "support")]),
     }
     proc = subprocess.run(
         [sys.executable, str(HERE / "worker.py"), str(tmp_path / "spec.json"), str(tmp_path / "res.json")],

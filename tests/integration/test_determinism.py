@@ -18,7 +18,7 @@ def tree(root: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def source(tmp_path_factory) -> Path:
-    from test_fuzz_inputs import state_obs_file
+    from stand_in_data import state_obs_file
 
     return state_obs_file(tmp_path_factory.mktemp("det") / "in" / "trajectory.h5")
 

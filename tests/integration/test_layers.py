@@ -8,7 +8,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-PACKAGE = Path(__file__).resolve().parents[1] / "demokit"
+PACKAGE = Path(__file__).resolve().parents[2] / "demokit"
 CLI_ONLY = ("click", "rich", "demokit.cli_util", "demokit.commands", "demokit.cli")
 
 
