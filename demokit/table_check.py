@@ -24,6 +24,8 @@ TEXTS, COUNTS, SEEDS = (
     "a list of distinct seeds",
 )
 SOURCE_SIZES = f"a list of whole numbers of at least 1 or {SAME_AS_TARGET!r}"
+COUNTS0 = "a list of whole numbers of at least 0"
+PER_TASK = "a whole number of at least 0 or a table of them by task"
 PATHS = "a list of paths (strings)"  # may be empty
 
 
@@ -54,6 +56,8 @@ _CHECKS: dict[str, Callable[[Any], bool]] = {
         isinstance(v, list) and len(v) > 0 and all(x == SAME_AS_TARGET or _whole(x, 1) for x in v)
     ),
     PATHS: lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v),
+    COUNTS0: lambda v: isinstance(v, list | tuple) and len(v) > 0 and all(_whole(x, 0) for x in v),
+    PER_TASK: lambda v: _whole(v, 0) or (isinstance(v, dict) and all(_whole(x, 0) for x in v.values())),
 }
 
 

@@ -11,6 +11,7 @@ from typing import Any
 from demokit.errors import BadInput
 from demokit.manifest import process_command
 from demokit.names import TRAJECTORY_STEM, WORKSPACE_FILE
+from demokit.table_check import COUNT0, COUNTS0, PER_TASK, TEXT, check_table
 from demokit.workspace import Workspace
 
 TASKS = ("PickCube-v1", "PushCube-v1")
@@ -43,53 +44,25 @@ class Profile:
     eval_max_steps: int | None
 
     def over(self, values: Mapping[str, Any], where: str) -> Profile:
-        """This profile with ``values`` (None: not given) in place of its own, or BadInput naming ``where``
-        and the key."""
-        known = [f.name for f in dataclasses.fields(self)]
-        unknown = sorted(set(values) - set(known))
-        if unknown:
-            raise BadInput(f"{where} {', '.join(unknown)}: unknown (known: {', '.join(known)})")
-        given = {k: _checked(k, v, where) for k, v in values.items() if v is not None}
+        """This profile with ``values`` (None: not given) in place of its own, each checked
+        (``table_check``: BadInput naming ``where`` and the key); lists become tuples."""
+        given = {k: v for k, v in values.items() if v is not None}
+        check_table(given, PROFILE_KEYS, where)
+        given = {k: tuple(v) if isinstance(v, list) else v for k, v in given.items()}
         return dataclasses.replace(self, **given)
 
 
-_COUNT, _COUNTS, _NAME, _PER_TASK = (
-    "a whole number",
-    "a list of whole numbers",
-    "a string",
-    "a whole number or a table of them by task",
-)
-_KINDS = {
-    "replay": _COUNT,
-    "generate": _COUNT,
-    "sizes": _COUNTS,
-    "seeds": _COUNTS,
-    "preset": _NAME,
-    "train_steps": _PER_TASK,
-    "hold": _PER_TASK,
-    "eval_episodes": _COUNT,
-    "eval_max_steps": _COUNT,
+PROFILE_KEYS = {  # each Profile field's kind (demokit.table_check), as [defaults.pipeline] and the flags give it
+    "replay": COUNT0,
+    "generate": COUNT0,
+    "sizes": COUNTS0,
+    "seeds": COUNTS0,
+    "preset": TEXT,
+    "train_steps": PER_TASK,
+    "hold": PER_TASK,
+    "eval_episodes": COUNT0,
+    "eval_max_steps": COUNT0,
 }
-
-
-def _checked(key: str, value: Any, where: str) -> Any:
-    """``value`` as the field ``key`` holds it (lists as tuples), or BadInput naming ``where`` and the key."""
-
-    def count(v: Any) -> bool:
-        return isinstance(v, int) and not isinstance(v, bool) and v >= 0
-
-    kind = _KINDS[key]
-    if kind == _COUNT and count(value):
-        return value
-    if kind == _COUNTS and isinstance(value, list | tuple) and value and all(count(v) for v in value):
-        return tuple(value)
-    if kind == _NAME and isinstance(value, str):
-        return value
-    if kind == _PER_TASK and (
-        count(value) or (isinstance(value, dict) and all(count(v) for v in value.values()))
-    ):
-        return dict(value) if isinstance(value, dict) else value
-    raise BadInput(f"{where} {key} = {value!r}: expected {kind}")
 
 
 PROFILES: dict[str, Profile] = {

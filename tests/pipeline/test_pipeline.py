@@ -137,10 +137,16 @@ def test_settings_are_the_profile_then_the_workspace_then_the_flags(tmp_path):
 @pytest.mark.parametrize(
     ("table", "message"),
     [
-        ('eval_episodes = "many"', r"\[defaults.pipeline\] eval_episodes = 'many': expected a whole number$"),
-        ("sizes = [25, -1]", r"sizes = \[25, -1\]: expected a list of whole numbers$"),
-        ('hold = {PickCube-v1 = "x"}', r"hold = \{'PickCube-v1': 'x'\}: expected a whole number or a table"),
-        ("n_demos = 7", r"\[defaults.pipeline\] n_demos: unknown \(known: replay, generate, sizes"),
+        (
+            'eval_episodes = "many"',
+            r"\[defaults.pipeline\] eval_episodes = 'many': expected a whole number of at least 0$",
+        ),
+        ("sizes = [25, -1]", r"sizes = \[25, -1\]: expected a list of whole numbers of at least 0$"),
+        (
+            'hold = {PickCube-v1 = "x"}',
+            r"hold = \{'PickCube-v1': 'x'\}: expected a whole number of at least 0 or a table of them by task$",
+        ),
+        ("n_demos = 7", r"\[defaults.pipeline\] n_demos: unknown key \(known: replay, generate, sizes"),
     ],
 )
 def test_a_wrong_pipeline_default_is_refused_naming_the_file_and_key(tmp_path, table, message):
@@ -165,6 +171,6 @@ def test_the_main_job_refuses_a_wrong_pipeline_default_before_any_step(tmp_path,
     (ws / "demokit.toml").write_text('[tasks]\nenvs = ["PushCube-v1"]\n[defaults.pipeline]\nseeds = "0-4"\n')
     rc, _, err = run_cli("pipeline", "--workspace", ws, "--tiny")
     assert rc == 2 and err.strip().splitlines() == [
-        f"demokit: error: {ws / 'demokit.toml'}: [defaults.pipeline] seeds = '0-4': expected a list of whole numbers"
+        f"demokit: error: {ws / 'demokit.toml'}: [defaults.pipeline] seeds = '0-4': expected a list of whole numbers of at least 0"
     ]
     assert sorted(p.name for p in ws.iterdir()) == ["demokit.toml"]  # nothing made
